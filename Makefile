@@ -1,0 +1,36 @@
+# Two targets do all set-up on a fresh machine: `make case-study` (the main job) and `make test`.
+# Both create .venv and install the pinned dependencies (requirements/constraints.txt) first.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+OUT ?= out
+
+.PHONY: case-study city test lint bench clean
+
+$(STAMP): pyproject.toml requirements/constraints.txt
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c requirements/constraints.txt -e '.[dev]'
+	touch $(STAMP)
+
+# The main job. Until the case study lands it draws the case-study city.
+case-study: $(STAMP)
+	$(BIN)/ecaaf city --out $(OUT)/city.geojson --png $(OUT)/city.png
+
+city: $(STAMP)
+	$(BIN)/ecaaf city --out $(OUT)/city.geojson --png $(OUT)/city.png
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests
+	$(BIN)/ruff format --check src tests
+	$(BIN)/mypy
+
+test: $(STAMP) lint
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/ecaaf bench --json $(OUT)/bench.json
+
+clean:
+	rm -rf $(VENV) $(OUT)

@@ -1,0 +1,52 @@
+"""The ``ecaaf`` command. Each sub-command lives in its own module and registers itself here.
+
+Every user error (:class:`ecaaf.errors.EcaafError`, a bad option) ends as one line on stderr
+and exit code 2; nothing half-written is left behind because all outputs are written atomically.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+import typer
+
+from ecaaf.errors import EcaafError
+
+app = typer.Typer(
+    name="ecaaf",
+    help="Edge Computing Assisted Autonomous Flight: city, radio map, case study, campaign, benchmarks.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+
+
+def _register() -> None:
+    from ecaaf.cli import bench_cmd, city_cmd, config_cmd
+
+    app.add_typer(config_cmd.app, name="config")
+    app.command("city")(city_cmd.city)
+    app.command("bench")(bench_cmd.bench)
+
+
+def main(argv: list[str] | None = None) -> int:
+    _register()
+    try:
+        app(args=argv, standalone_mode=False)
+    except EcaafError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except click.exceptions.Exit as ex:
+        return int(ex.exit_code)
+    except click.exceptions.Abort:
+        print("error: aborted", file=sys.stderr)
+        return 130
+    except click.ClickException as err:
+        print(f"error: {err.format_message()}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,5 @@
+import sys
+
+from ecaaf.cli import main
+
+sys.exit(main())

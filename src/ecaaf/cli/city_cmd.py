@@ -1,0 +1,38 @@
+"""``ecaaf city``: generate (or import) the true city, write GeoJSON and a top-view picture."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ecaaf.config import load_scenario
+from ecaaf.errors import InputError
+
+
+def city(
+    out: Annotated[Path, typer.Option("--out", "-o", help="GeoJSON file to write.")],
+    seed: Annotated[int | None, typer.Option(help="Root seed (default: the config's).")] = None,
+    config: Annotated[Path | None, typer.Option("--config", "-c", help="Scenario TOML.")] = None,
+    png: Annotated[Path | None, typer.Option(help="Also write a top-view PNG.")] = None,
+) -> None:
+    """Build the city from config + seed and write it as GeoJSON (and optionally a PNG)."""
+    from ecaaf.world.city import build_city
+    from ecaaf.world.geojson import write_city_geojson
+
+    for target in (out, png):
+        if target is not None and target.is_dir():
+            raise InputError(f"output path {target} is a directory")
+    scenario = load_scenario(config, seed=seed)
+    c = build_city(scenario)
+    if png is not None:
+        from ecaaf.plots.city import save_city_png
+
+        save_city_png(c, png, title=f"ecaaf city, seed {scenario.seed}")
+    write_city_geojson(c, out)
+    sx, sy = c.size_m
+    typer.echo(
+        f"city: {len(c.boxes)} buildings, {sx:.0f} x {sy:.0f} m, built-up {c.building_fraction:.3f}, "
+        f"{len(c.stations)} base stations -> {out}" + (f", {png}" if png else "")
+    )

@@ -1,0 +1,1 @@
+"""What the UAV knows: explored map and radio map."""

@@ -1,0 +1,1 @@
+"""Figures only (matplotlib, headless Agg backend); algorithms never plot."""
