@@ -1,14 +1,29 @@
 """ExploredMap: what the UAV knows of the city (paper Sec. IV-A, "explored 3D map").
 
-A 2.5D raster on the city's grid: ``heights_m[ix, iy]`` (0 = ground) is meaningful only where
-``known[ix, iy]`` is True; unknown cells hold NaN heights so that reading one by mistake
-cannot pass for ground. The map never holds a cell that was not observed: cells are written
-only through :meth:`ExploredMap.observe`, which reports exactly the cells whose belief changed
-so the radio map can update incrementally.
+A 2.5D raster on the city's grid that keeps, per cell, an interval that surely contains the
+roof height: ``lower_m <= true height <= upper_m``.
 
-Conflict rule when a cell is observed again: the latest observation wins (it is the freshest
-and, from the edge server, the better-localised one), except that an observation flagged as
-lower quality (onboard SLAM) never overwrites a cell last written by a higher-quality one.
+- never observed: ``lower_m = 0``, ``upper_m = prior_max_m`` (the tallest building thought
+  possible) — the cell is *unknown*;
+- a ray that ends on the ground or a roof measures the height exactly: ``lower = upper = h`` —
+  the cell is *known*;
+- a ray that hits a wall at height z proves ``h >= z`` (raises ``lower_m``);
+- a ray that crosses the cell's column at height z without hitting proves ``h <= z``
+  (lowers ``upper_m``).
+
+``known = (lower_m == upper_m)`` and ``heights_m`` (NaN where unknown) give the plain
+"height + known mask" view. The LoS engine uses the interval directly: a segment below
+``lower_m`` is surely blocked (NLoS), one above ``upper_m`` everywhere is surely clear (LoS),
+anything else is *assumed LoS* (paper: unknown space is assumed LoS until CSI says otherwise).
+
+The map never holds a cell that was not observed: bounds move only through the ``observe_*``
+methods, each of which returns exactly the cells whose interval changed so that the radio map
+can update incrementally.
+
+Conflict rule (noisy poses can give contradicting evidence): intervals only shrink; hits
+(exact heights and wall hits) are direct measurements of matter and win over free-space
+passes, because a false "free" is the unsafe error. A new exact height replaces an older exact
+height unless it comes from a lower-quality source (onboard SLAM never overwrites edge SLAM).
 """
 
 from __future__ import annotations
@@ -23,96 +38,155 @@ from ecaaf.errors import InputError
 from ecaaf.io import atomic_write
 
 #: Observation quality levels: higher may overwrite lower, never the reverse.
+QUALITY_NONE = 0
 QUALITY_LOCAL = 1
 QUALITY_EDGE = 2
 QUALITY_TRUTH = 3
+
+Cells = tuple[NDArray[np.intp], NDArray[np.intp]]
 
 
 @dataclass(eq=False)
 class ExploredMap:
     cell_m: float
-    heights_m: NDArray[np.float64]  # (nx, ny); NaN where unknown
-    known: NDArray[np.bool_]  # (nx, ny)
-    quality: NDArray[np.int8]  # (nx, ny); 0 where unknown
+    lower_m: NDArray[np.float64]  # (nx, ny) proven lower bound of the roof height
+    upper_m: NDArray[np.float64]  # (nx, ny) proven upper bound of the roof height
+    quality: NDArray[np.int8]  # (nx, ny) quality of the last exact height, 0 = none
+    prior_max_m: float  # upper bound of never-observed cells
 
     @classmethod
-    def empty(cls, shape: tuple[int, int], cell_m: float) -> ExploredMap:
+    def empty(cls, shape: tuple[int, int], cell_m: float, prior_max_m: float) -> ExploredMap:
+        if prior_max_m <= 0:
+            raise InputError("prior_max_m must be positive")
         return cls(
             cell_m,
-            np.full(shape, np.nan, dtype=np.float64),
-            np.zeros(shape, dtype=bool),
+            np.zeros(shape, dtype=np.float64),
+            np.full(shape, float(prior_max_m), dtype=np.float64),
             np.zeros(shape, dtype=np.int8),
+            float(prior_max_m),
         )
 
     @classmethod
     def from_truth(cls, heights_m: NDArray[np.float64], cell_m: float) -> ExploredMap:
         """A fully known map (GlobeMap's belief, or a test's ground truth)."""
         h = np.array(heights_m, dtype=np.float64)
-        return cls(cell_m, h, np.ones(h.shape, dtype=bool), np.full(h.shape, QUALITY_TRUTH, dtype=np.int8))
+        return cls(
+            cell_m, h, h.copy(), np.full(h.shape, QUALITY_TRUTH, dtype=np.int8), float(max(h.max(), 1.0))
+        )
 
+    # -- views -------------------------------------------------------------------------------
     @property
     def shape(self) -> tuple[int, int]:
-        return (int(self.known.shape[0]), int(self.known.shape[1]))
+        return (int(self.lower_m.shape[0]), int(self.lower_m.shape[1]))
+
+    @property
+    def known(self) -> NDArray[np.bool_]:
+        return self.lower_m == self.upper_m
+
+    @property
+    def heights_m(self) -> NDArray[np.float64]:
+        """Exact heights of known cells, NaN elsewhere."""
+        return np.where(self.known, self.lower_m, np.nan)
+
+    @property
+    def observed(self) -> NDArray[np.bool_]:
+        """Cells with any evidence at all (a bound moved away from the prior)."""
+        return (self.lower_m > 0) | (self.upper_m < self.prior_max_m)
 
     def coverage(self) -> float:
-        """Fraction of cells known."""
+        """Fraction of cells whose height is known exactly."""
         return float(self.known.mean())
 
     def copy(self) -> ExploredMap:
-        return ExploredMap(self.cell_m, self.heights_m.copy(), self.known.copy(), self.quality.copy())
+        return ExploredMap(
+            self.cell_m, self.lower_m.copy(), self.upper_m.copy(), self.quality.copy(), self.prior_max_m
+        )
 
-    def observe(
+    # -- evidence ------------------------------------------------------------------------------
+    def observe_exact(
         self,
         ix: NDArray[np.intp],
         iy: NDArray[np.intp],
         heights_m: NDArray[np.float64],
         quality: int = QUALITY_EDGE,
-    ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-        """Merge observed cell heights; return the (ix, iy) of cells whose belief changed.
+    ) -> Cells:
+        """Cells whose roof (or ground, 0) was measured; within one call the highest reading wins."""
+        flat, h = self._reduce(ix, iy, heights_m, highest=True)
+        allowed = self.quality.ravel()[flat] <= quality
+        flat, h = flat[allowed], h[allowed]
+        lo, up, q = self.lower_m.ravel(), self.upper_m.ravel(), self.quality.ravel()
+        changed = (lo[flat] != h) | (up[flat] != h)
+        lo[flat] = h
+        up[flat] = h
+        q[flat] = quality
+        return self._cells(flat[changed])
 
-        Repeated cells inside one call: the highest observed height wins (a roof seen by one ray
-        and the street seen past its edge by another cannot both be right for a whole cell; the
-        roof is the safe choice).
-        """
+    def observe_lower(
+        self, ix: NDArray[np.intp], iy: NDArray[np.intp], heights_m: NDArray[np.float64]
+    ) -> Cells:
+        """Wall hits: the roof is at least this high. A hit above ``upper_m`` lifts it too."""
+        flat, h = self._reduce(ix, iy, heights_m, highest=True)
+        lo, up = self.lower_m.ravel(), self.upper_m.ravel()
+        exact = self.quality.ravel()[flat] > QUALITY_NONE
+        flat, h = flat[~exact], h[~exact]  # an exact height is not revised by a bound
+        new_lo = np.maximum(lo[flat], h)
+        new_up = np.maximum(up[flat], new_lo)
+        changed = (new_lo != lo[flat]) | (new_up != up[flat])
+        lo[flat] = new_lo
+        up[flat] = new_up
+        return self._cells(flat[changed])
+
+    def observe_upper(
+        self, ix: NDArray[np.intp], iy: NDArray[np.intp], heights_m: NDArray[np.float64]
+    ) -> Cells:
+        """Free-space passes: the roof is at most this high (never below the proven lower bound)."""
+        flat, h = self._reduce(ix, iy, heights_m, highest=False)
+        lo, up = self.lower_m.ravel(), self.upper_m.ravel()
+        exact = self.quality.ravel()[flat] > QUALITY_NONE
+        flat, h = flat[~exact], h[~exact]
+        new_up = np.maximum(np.minimum(up[flat], h), lo[flat])
+        changed = new_up != up[flat]
+        up[flat] = new_up
+        return self._cells(flat[changed])
+
+    def _reduce(
+        self, ix: NDArray[np.intp], iy: NDArray[np.intp], h: NDArray[np.float64], highest: bool
+    ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
         ix = np.asarray(ix, dtype=np.intp).ravel()
         iy = np.asarray(iy, dtype=np.intp).ravel()
-        h = np.asarray(heights_m, dtype=np.float64).ravel()
-        if not (ix.shape == iy.shape == h.shape):
+        hv = np.asarray(h, dtype=np.float64).ravel()
+        if not (ix.shape == iy.shape == hv.shape):
             raise InputError("observe: ix, iy and heights_m must have the same length")
         if ix.size == 0:
-            return ix, iy
+            return ix, hv
         nx, ny = self.shape
         if ix.min() < 0 or iy.min() < 0 or ix.max() >= nx or iy.max() >= ny:
             raise InputError("observe: cell index outside the map")
-        if not np.all(np.isfinite(h)) or h.min() < 0:
+        if not np.all(np.isfinite(hv)) or hv.min() < 0:
             raise InputError("observe: heights must be finite and non-negative")
         flat = ix * ny + iy
-        order = np.lexsort((-h, flat))
-        flat, h = flat[order], h[order]
+        order = np.lexsort((-hv if highest else hv, flat))
+        flat, hv = flat[order], hv[order]
         first = np.ones(flat.size, dtype=bool)
         first[1:] = flat[1:] != flat[:-1]
-        flat, h = flat[first], h[first]
-        q_old = self.quality.ravel()[flat]
-        allowed = q_old <= quality
-        flat, h = flat[allowed], h[allowed]
-        hv, kv, qv = self.heights_m.ravel(), self.known.ravel(), self.quality.ravel()
-        changed = ~kv[flat] | (hv[flat] != h)
-        hv[flat] = h
-        kv[flat] = True
-        qv[flat] = quality
-        cf = flat[changed]
-        return cf // ny, cf % ny
+        return flat[first], hv[first]
 
+    def _cells(self, flat: NDArray[np.intp]) -> Cells:
+        ny = self.shape[1]
+        return flat // ny, flat % ny
+
+    # -- persistence ---------------------------------------------------------------------------
     def save(self, path: str | Path) -> None:
-        """Write a compressed ``.npz`` (heights_m with NaN for unknown, known, quality, cell_m)."""
+        """Write a compressed ``.npz``: lower_m, upper_m, quality, cell_m, prior_max_m."""
 
         def write(fh: object) -> None:
             np.savez_compressed(
                 fh,  # type: ignore[arg-type]
-                heights_m=self.heights_m,
-                known=self.known,
+                lower_m=self.lower_m,
+                upper_m=self.upper_m,
                 quality=self.quality,
                 cell_m=np.float64(self.cell_m),
+                prior_max_m=np.float64(self.prior_max_m),
             )
 
         atomic_write(Path(path), write)
@@ -127,25 +201,22 @@ class ExploredMap:
             raise InputError(f"explored-map file not found: {p}")
         try:
             with np.load(p, allow_pickle=False) as z:
-                heights, known, quality, c = (
-                    z["heights_m"],
-                    z["known"],
-                    z["quality"],
-                    float(z["cell_m"]),
-                )
+                lower, upper, quality = z["lower_m"], z["upper_m"], z["quality"]
+                c, prior = float(z["cell_m"]), float(z["prior_max_m"])
         except (OSError, KeyError, ValueError) as err:
             raise InputError(f"{p}: not an ecaaf explored-map file ({err})") from None
-        if heights.ndim != 2 or heights.shape != known.shape or heights.shape != quality.shape:
-            raise InputError(f"{p}: arrays heights_m/known/quality must be 2-D and of one shape")
-        if shape is not None and tuple(heights.shape) != tuple(shape):
+        if lower.ndim != 2 or lower.shape != upper.shape or lower.shape != quality.shape:
+            raise InputError(f"{p}: arrays lower_m/upper_m/quality must be 2-D and of one shape")
+        if shape is not None and tuple(lower.shape) != tuple(shape):
             raise InputError(
-                f"{p}: explored map has shape {tuple(heights.shape)}, the city grid is {tuple(shape)}"
+                f"{p}: explored map has shape {tuple(lower.shape)}, the city grid is {tuple(shape)}"
             )
         if cell_m is not None and abs(c - cell_m) > 1e-9:
             raise InputError(f"{p}: explored map has {c} m cells, the city grid has {cell_m} m")
-        known = known.astype(bool)
-        if np.any(~np.isfinite(heights[known])) or np.any(heights[known] < 0):
-            raise InputError(f"{p}: known cells must have finite, non-negative heights")
-        heights = heights.astype(np.float64)
-        heights[~known] = np.nan
-        return cls(c, heights, known, quality.astype(np.int8))
+        if (
+            not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)))
+            or np.any(lower < 0)
+            or np.any(lower > upper)
+        ):
+            raise InputError(f"{p}: bounds must be finite with 0 <= lower_m <= upper_m")
+        return cls(c, lower.astype(np.float64), upper.astype(np.float64), quality.astype(np.int8), prior)
