@@ -8,8 +8,12 @@ from __future__ import annotations
 
 import sys
 
-import click
 import typer
+
+try:  # typer >= 0.20 vendors click
+    from typer._click.exceptions import ClickException
+except ImportError:  # pragma: no cover - older typer on real click
+    from click import ClickException  # type: ignore[assignment]
 
 from ecaaf.errors import EcaafError
 
@@ -37,13 +41,15 @@ def main(argv: list[str] | None = None) -> int:
     except EcaafError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    except click.exceptions.Exit as ex:
+    except typer.Exit as ex:
         return int(ex.exit_code)
-    except click.exceptions.Abort:
+    except typer.Abort:
         print("error: aborted", file=sys.stderr)
         return 130
-    except click.ClickException as err:
-        print(f"error: {err.format_message()}", file=sys.stderr)
+    except ClickException as err:
+        message = err.format_message()
+        if message:  # empty for "no arguments: help was shown"
+            print(f"error: {message}", file=sys.stderr)
         return 2
     return 0
 

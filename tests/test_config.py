@@ -1,0 +1,98 @@
+"""Scenario config: paper defaults, TOML round trip, one-line validation errors."""
+
+import math
+
+import pytest
+
+from ecaaf.config import (
+    ITU_P1410_STATISTICS,
+    Scenario,
+    dump_scenario,
+    load_scenario,
+    scenario_from_dict,
+    scenario_to_toml,
+)
+from ecaaf.errors import ConfigError
+
+
+def test_defaults_are_the_paper_case_study() -> None:
+    s = Scenario()
+    assert (s.area.size_x_m, s.area.size_y_m, s.area.cell_m) == (400.0, 400.0, 1.0)
+    assert s.city.height_scale_m == 35.0
+    assert (s.city.built_up_fraction, s.city.buildings_per_km2) == ITU_P1410_STATISTICS["dense_urban"][:2]
+    assert s.stations.count == 3 and s.stations.height_m == 25.0
+    assert s.uav.max_speed_mps == 15.0 and s.uav.max_altitude_m == 50.0 and s.uav.tx_power_dbm == 30.0
+    assert s.vision.frames_per_m == 2.0 and s.vision.frame_bits == 1e6 and s.vision.fov_h_deg == 120.0
+    assert s.planning.horizon_s == 10.0
+    assert s.mission.start_dest_distance_m == 320.0
+    assert s.campaign.tests == 20
+
+
+def test_itu_building_width_and_street() -> None:
+    c = Scenario().city
+    assert c.building_width_m == pytest.approx(1000 * math.sqrt(0.5 / 300), rel=1e-12)
+    assert c.building_width_m == pytest.approx(40.82, abs=0.005)
+    assert c.street_width_m == pytest.approx(16.91, abs=0.005)
+
+
+def test_toml_round_trip(tmp_path) -> None:
+    s = Scenario(seed=7)
+    s.stations.positions_m = [(10.0, 20.0), (200.0, 210.0), (390.0, 5.0)]
+    s.mission.start_m = (8.0, 9.0)
+    path = tmp_path / "s.toml"
+    dump_scenario(s, path)
+    back = load_scenario(path)
+    assert back == s
+    assert scenario_to_toml(back) == scenario_to_toml(s)
+
+
+def test_partial_file_takes_defaults(tmp_path) -> None:
+    path = tmp_path / "p.toml"
+    path.write_text("seed = 3\n[uav]\nmax_speed_mps = 12.0\n")
+    s = load_scenario(path)
+    assert s.seed == 3 and s.uav.max_speed_mps == 12.0 and s.uav.max_altitude_m == 50.0
+
+
+@pytest.mark.parametrize(
+    ("data", "expected"),
+    [
+        (
+            {"uav": {"max_speed_mps": -3}},
+            "uav.max_speed_mps: Input should be greater than 0 (got -3); allowed: (0, 100]",
+        ),
+        ({"uav": {"max_altitude_m": 0}}, "uav.max_altitude_m"),
+        ({"city": {"environment": "jungle"}}, "'suburban', 'urban', 'dense_urban', 'high_rise_urban'"),
+        ({"uav": {"max_speed_mps": "fast"}}, "uav.max_speed_mps: Input should be a valid number"),
+        ({"stations": {"positions_m": [[500, 10], [1, 1], [2, 2]]}}, "outside the area"),
+        ({"stations": {"count": 2, "positions_m": [[1, 1]]}}, "positions_m has 1 entries but count is 2"),
+        ({"uav": {"max_sped_mps": 3}}, "uav.max_sped_mps: Extra inputs are not permitted"),
+        ({"area": {"cell_m": 0.7}}, "whole number of cells"),
+        ({"radiomap": {"z_max_m": 60}}, "exceeds uav.max_altitude_m"),
+        ({"city": {"height_min_m": 60, "height_max_m": 50}}, "height_min_m"),
+    ],
+)
+def test_validation_errors_name_field_and_range(data, expected) -> None:
+    with pytest.raises(ConfigError) as exc:
+        scenario_from_dict(data)
+    msg = str(exc.value)
+    assert expected in msg
+    assert "\n" not in msg
+
+
+def test_bad_toml_and_missing_file(tmp_path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("seed = = 3")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_scenario(bad)
+    with pytest.raises(ConfigError, match="not found"):
+        load_scenario(tmp_path / "none.toml")
+
+
+def test_rng_streams_are_independent_and_reproducible() -> None:
+    s = Scenario(seed=11)
+    a1 = s.rng("city", "heights").random(5)
+    _ = s.rng("vision").random(100)
+    a2 = s.rng("city", "heights").random(5)
+    assert (a1 == a2).all()
+    assert not (s.rng("city", "heights").random(5) == s.rng("csi").random(5)).all()
+    assert not (Scenario(seed=12).rng("city", "heights").random(5) == a1).all()
