@@ -362,6 +362,12 @@ class MissionConfig(_Section):
     goal_tolerance_m: float = Field(
         3.0, gt=0, le=100, description="Arrival tolerance around the destination, m."
     )
+    mapping_frame_rate_hz: float = Field(
+        2.0,
+        gt=0,
+        le=100,
+        description="Frames actually rendered and fused per second, at most the achievable rate (which alone sets the speed limit).",
+    )
     start_dest_distance_m: float = Field(
         320.0,
         gt=0,
