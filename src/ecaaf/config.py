@@ -186,10 +186,13 @@ class RadioConfig(_Section):
         2.0, gt=0.5, le=6.0, description="Carrier frequency, GHz (TR 36.777 / 38.901 UMa: 2 GHz)."
     )
     uplink_bandwidth_hz: float = Field(
-        1.0e6,
+        1.08e6,
         gt=0,
         le=400e6,
-        description="Uplink bandwidth given to the UAV, Hz (chosen so case-study capacities match the paper).",
+        description=(
+            "Uplink bandwidth given to the UAV, Hz: 6 LTE resource blocks x 180 kHz (a 1.4 MHz carrier),"
+            " calibrated so case-study capacities span ~5-24 Mbit/s, mean 14.5 (docs/calibration.md)."
+        ),
     )
     downlink_bandwidth_hz: float = Field(
         10.0e6, gt=0, le=400e6, description="Downlink bandwidth, Hz (TR 36.814, assumed)."
@@ -210,7 +213,10 @@ class RadioConfig(_Section):
         0.0,
         ge=0,
         le=40,
-        description="Interference-over-thermal at the serving BS from ground UEs, dB (assumed).",
+        description=(
+            "Interference-over-thermal at the serving BS from ground UEs, dB (assumed 0: the paper models"
+            " no uplink interference; docs/calibration.md)."
+        ),
     )
     bs_element_gain_dbi: float = Field(
         8.0, ge=0, le=20, description="BS element maximum gain, dBi (TR 38.901 Table 7.3-1)."

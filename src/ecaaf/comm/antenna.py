@@ -1,0 +1,137 @@
+"""Antenna gains: the 3-sector BS of the cellular-connected-UAV literature, and the UAV antenna.
+
+BS (3GPP TR 36.873 Table 7.1-1 = TR 38.901 Table 7.3-1, element; Zeng group's array):
+
+* element, theta = zenith angle, phi = azimuth from the sector boresight (deg):
+  A_V = -min{12 ((theta - 90)/65)^2, 30}, A_H = -min{12 (phi/65)^2, 30},
+  A = G_E,max - min{-(A_V + A_H), 30}, G_E,max = 8 dBi;
+* 8-element vertical ULA, spacing d = lambda/2, electrical downtilt 10 deg: weights
+  w_m = N^(-1/2) exp(-j k m d cos(theta_tilt)), theta_tilt = 90 + 10 = 100 deg zenith, so the
+  array factor is |AF|^2 = (1/N) |sum_m exp(j k m d (cos theta - cos theta_tilt))|^2 (peak N);
+* gain = A + 10 log10 |AF|^2; 3 sectors with boresights 0, +120, -120 deg; the UE is served
+  by the sector with the largest gain toward it.
+
+Frames: azimuth is measured in the area frame from +x (east) toward +y (north), so boresight
+0 deg points east. The element pattern is not mechanically tilted (only electrical tilt).
+
+UAV: isotropic 0 dBi (TR 36.777 default), or a downward-facing directional antenna with a
+3GPP-style parabolic main lobe around the nadir, G(alpha) = G0 - min{12 (alpha/HPBW)^2, 30} dB
+(alpha = angle off the nadir; HPBW from ``UavConfig.directional_beamwidth_deg``, so the gain is
+3 dB down at alpha = HPBW/2), with G0 chosen so that the pattern integrates to 4 pi over the
+sphere (a lossless antenna: mean gain 0 dBi).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.comm._checks import finite_array, positions
+from ecaaf.config import RadioConfig, UavConfig
+from ecaaf.errors import InputError
+
+ELEMENT_HPBW_DEG = 65.0
+ELEMENT_SLA_DB = 30.0  # side-lobe / front-back limits A_m = SLA_V = 30 dB
+
+
+def wrap_deg(angle_deg: Any) -> NDArray[np.float64]:
+    """Angles wrapped to [-180, 180) degrees."""
+    return np.asarray((np.asarray(angle_deg, dtype=np.float64) + 180.0) % 360.0 - 180.0)
+
+
+def element_gain_dbi(
+    azimuth_deg: Any, zenith_deg: Any, max_gain_dbi: float = 8.0, hpbw_deg: float = ELEMENT_HPBW_DEG
+) -> NDArray[np.float64]:
+    """TR 38.901 Table 7.3-1 element pattern, dBi; ``azimuth_deg`` relative to boresight."""
+    phi = wrap_deg(finite_array(azimuth_deg, "azimuth_deg"))
+    theta = finite_array(zenith_deg, "zenith_deg", 0.0, 180.0)
+    a_v = -np.minimum(12.0 * ((theta - 90.0) / hpbw_deg) ** 2, ELEMENT_SLA_DB)
+    a_h = -np.minimum(12.0 * (phi / hpbw_deg) ** 2, ELEMENT_SLA_DB)
+    return np.asarray(max_gain_dbi - np.minimum(-(a_v + a_h), ELEMENT_SLA_DB))
+
+
+def array_factor_db(zenith_deg: Any, n_elements: int, downtilt_deg: float) -> NDArray[np.float64]:
+    """10 log10 |AF|^2 of the vertical lambda/2 ULA with unit-norm downtilt weights, dB.
+
+    Closed form of the sum: |AF|^2 = sin^2(N psi/2) / (N sin^2(psi/2)),
+    psi = pi (cos theta - cos theta_tilt); equals N (10 log10 N dB) at theta = theta_tilt.
+    """
+    theta = np.radians(finite_array(zenith_deg, "zenith_deg", 0.0, 180.0))
+    psi = np.pi * (np.cos(theta) - np.cos(np.radians(90.0 + downtilt_deg)))
+    half = psi / 2.0
+    s = np.sin(half)
+    small = np.abs(s) < 1e-9
+    ratio = np.where(small, float(n_elements**2), np.sin(n_elements * half) ** 2 / np.where(small, 1.0, s**2))
+    return np.asarray(10.0 * np.log10(np.maximum(ratio / n_elements, 1e-30)))
+
+
+def bs_sector_gain_dbi(
+    azimuth_deg: Any, zenith_deg: Any, radio: RadioConfig, boresight_deg: float = 0.0
+) -> NDArray[np.float64]:
+    """Gain of one BS sector toward (azimuth, zenith) in the area frame, dBi."""
+    el = element_gain_dbi(
+        np.asarray(azimuth_deg, dtype=np.float64) - boresight_deg, zenith_deg, radio.bs_element_gain_dbi
+    )
+    return np.asarray(el + array_factor_db(zenith_deg, radio.bs_elements_vertical, radio.bs_downtilt_deg))
+
+
+def direction_deg(from_xyz: Any, to_xyz: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(azimuth, zenith) in degrees of the direction from ``from_xyz`` to ``to_xyz``."""
+    a = positions(from_xyz, "from_xyz")
+    b = positions(to_xyz, "to_xyz")
+    d = b - a
+    r = np.linalg.norm(d, axis=-1)
+    if np.any(r <= 0):
+        raise InputError("BS and UE positions coincide; the antenna direction is undefined")
+    az = np.degrees(np.arctan2(d[..., 1], d[..., 0]))
+    zen = np.degrees(np.arccos(np.clip(d[..., 2] / r, -1.0, 1.0)))
+    return np.asarray(az), np.asarray(zen)
+
+
+def bs_gain_dbi(bs_xyz: Any, ue_xyz: Any, radio: RadioConfig) -> NDArray[np.float64]:
+    """Best-sector BS gain toward the UE, dBi, shape = broadcast of the leading axes."""
+    az, zen = direction_deg(bs_xyz, ue_xyz)
+    af = array_factor_db(zen, radio.bs_elements_vertical, radio.bs_downtilt_deg)
+    best = np.full(az.shape, -np.inf)
+    for b in radio.bs_sector_boresights_deg:
+        best = np.maximum(best, element_gain_dbi(az - b, zen, radio.bs_element_gain_dbi))
+    return np.asarray(best + af)
+
+
+def serving_sector(bs_xyz: Any, ue_xyz: Any, radio: RadioConfig) -> NDArray[np.intp]:
+    """Index into ``radio.bs_sector_boresights_deg`` of the sector that serves the UE."""
+    az, zen = direction_deg(bs_xyz, ue_xyz)
+    gains = np.stack(
+        [element_gain_dbi(az - b, zen, radio.bs_element_gain_dbi) for b in radio.bs_sector_boresights_deg]
+    )
+    return np.asarray(np.argmax(gains, axis=0))
+
+
+@lru_cache(maxsize=32)
+def directional_peak_gain_dbi(hpbw_deg: float, floor_db: float = ELEMENT_SLA_DB) -> float:
+    """G0 that normalises the nadir pattern to 4 pi steradians (mean gain 0 dBi).
+
+    Azimuthal symmetry: (1/2) int_0^pi 10^(g(alpha)/10) sin(alpha) d alpha = 10^(-G0/10),
+    g = -min{12 (alpha/HPBW)^2, floor}; evaluated with a fine trapezoid rule.
+    """
+    alpha = np.linspace(0.0, np.pi, 200_001)
+    g = -np.minimum(12.0 * (np.degrees(alpha) / hpbw_deg) ** 2, floor_db)
+    mean = 0.5 * np.trapezoid(10.0 ** (g / 10.0) * np.sin(alpha), alpha)
+    return float(-10.0 * np.log10(mean))
+
+
+def uav_gain_dbi(uav_xyz: Any, peer_xyz: Any, uav: UavConfig) -> NDArray[np.float64]:
+    """UAV antenna gain toward its peer (BS), dBi: isotropic 0 dBi or downward directional."""
+    a = positions(uav_xyz, "uav_xyz")
+    b = positions(peer_xyz, "peer_xyz")
+    shape = np.broadcast_shapes(a.shape, b.shape)[:-1]
+    if uav.antenna == "isotropic":
+        return np.zeros(shape)
+    _, zen = direction_deg(a, b)
+    off_nadir = 180.0 - zen  # zenith 180 deg = straight down
+    hpbw = uav.directional_beamwidth_deg
+    g = -np.minimum(12.0 * (off_nadir / hpbw) ** 2, ELEMENT_SLA_DB)
+    return np.asarray(directional_peak_gain_dbi(hpbw) + g)
