@@ -92,7 +92,10 @@ def main() -> None:
         print(_row(f"fixed BS, z={h:g} m", c[m]) + f"  LoS={lo[m].mean():.3f}")
     print(f"LoS fraction (fixed BS): {lo.mean():.3f}")
     snr = 10 * np.log10(2.0 ** (c / radio.uplink_bandwidth_hz) - 1.0)
-    print("SNR dB percentiles " + "  ".join(f"p{q}={v:.1f}" for q, v in zip(PCTS, np.percentile(snr, PCTS), strict=True)))
+    print(
+        "SNR dB percentiles "
+        + "  ".join(f"p{q}={v:.1f}" for q, v in zip(PCTS, np.percentile(snr, PCTS), strict=True))
+    )
 
 
 if __name__ == "__main__":

@@ -84,7 +84,9 @@ def test_sector_selection_and_best_gain() -> None:
     bs = np.array([200.0, 200.0, 25.0])
     d2d = 25.0 / np.tan(np.radians(10.0))  # UE 10 deg below the horizon -> zenith 100 deg
     az = np.array([10.0, 100.0, -100.0, 175.0, 60.0])
-    ue = np.stack([bs[0] + d2d * np.cos(np.radians(az)), bs[1] + d2d * np.sin(np.radians(az)), np.zeros(5)], axis=1)
+    ue = np.stack(
+        [bs[0] + d2d * np.cos(np.radians(az)), bs[1] + d2d * np.sin(np.radians(az)), np.zeros(5)], axis=1
+    )
     assert list(serving_sector(bs, ue, RADIO)[:4]) == [0, 1, 2, 1]  # boresights [0, 120, -120]
     g = bs_gain_dbi(bs, ue, RADIO)
     expected = [bs_sector_gain_dbi(10.0, 100.0, RADIO), bs_sector_gain_dbi(-20.0, 100.0, RADIO)]
@@ -121,7 +123,9 @@ def test_directional_pattern_is_normalised_over_the_sphere() -> None:
     for hpbw in (40.0, 90.0, 150.0):
         g = uav_gain_dbi(uav, v, UavConfig(antenna="directional", directional_beamwidth_deg=hpbw))
         assert np.mean(10 ** (g / 10)) == pytest.approx(1.0, rel=0.01)
-    assert directional_peak_gain_dbi(40.0) > directional_peak_gain_dbi(90.0) > directional_peak_gain_dbi(150.0)
+    assert (
+        directional_peak_gain_dbi(40.0) > directional_peak_gain_dbi(90.0) > directional_peak_gain_dbi(150.0)
+    )
 
 
 def test_bad_input() -> None:

@@ -56,14 +56,21 @@ def test_terrestrial_branch_matches_ns3(d2d_m: float, los: bool, pl_db: float) -
     assert uma_av_pathloss_db(d2d_m, 1.5, los, carrier_ghz=5.0) == pytest.approx(pl_db, abs=0.05)
 
 
-def _sionna_uma_pathloss_db(d2d: np.ndarray, h_ut: np.ndarray, los: np.ndarray, fc_hz: float, h_bs: float) -> np.ndarray:
+def _sionna_uma_pathloss_db(
+    d2d: np.ndarray, h_ut: np.ndarray, los: np.ndarray, fc_hz: float, h_bs: float
+) -> np.ndarray:
     """NVlabs/sionna, sionna/channel/tr38901/uma_scenario.py, UMaScenario._compute_pathloss_basic,
     re-expressed in numpy with its random h_E fixed to 1 m (its r = 1 branch)."""
     d3d = np.sqrt(d2d**2 + (h_bs - h_ut) ** 2)
     h_e = 1.0
     d_bp = 4 * (h_bs - h_e) * (h_ut - h_e) * fc_hz / SPEED_OF_LIGHT_MPS
     pl_1 = 28.0 + 22.0 * np.log10(d3d) + 20.0 * np.log10(fc_hz / 1e9)
-    pl_2 = 28.0 + 40.0 * np.log10(d3d) + 20.0 * np.log10(fc_hz / 1e9) - 9.0 * np.log10(d_bp**2 + (h_bs - h_ut) ** 2)
+    pl_2 = (
+        28.0
+        + 40.0 * np.log10(d3d)
+        + 20.0 * np.log10(fc_hz / 1e9)
+        - 9.0 * np.log10(d_bp**2 + (h_bs - h_ut) ** 2)
+    )
     pl_los = np.where(d2d < d_bp, pl_1, pl_2)
     pl_3 = 13.54 + 39.08 * np.log10(d3d) + 20.0 * np.log10(fc_hz / 1e9) - 0.6 * (h_ut - 1.5)
     return np.where(los, pl_los, np.maximum(pl_los, pl_3))
@@ -85,7 +92,9 @@ def test_terrestrial_branch_matches_sionna_formulas() -> None:
     los = rng.random(500) < 0.5
     ref = _sionna_uma_pathloss_db(d2d, h, los, 2.0e9, 25.0)
     np.testing.assert_allclose(uma_av_pathloss_db(d2d, h, los, 2.0, 25.0), ref, atol=1e-9)
-    np.testing.assert_allclose(uma_av_los_probability(d2d, h), _sionna_uma_los_probability(d2d, h), atol=1e-12)
+    np.testing.assert_allclose(
+        uma_av_los_probability(d2d, h), _sionna_uma_los_probability(d2d, h), atol=1e-12
+    )
 
 
 def test_uma_av_los_probability() -> None:
@@ -145,7 +154,9 @@ def test_al_hourani_is_degrees_and_mean_pathloss_in_db() -> None:
     assert al_hourani_los_probability(90.0, "urban") > 0.999
     assert al_hourani_los_probability(np.pi / 2, "urban") < 0.05
     # eta added in dB: at 90 deg (P ~ 1) the mean loss is FSPL + eta_LoS = FSPL + 1.0 dB.
-    assert al_hourani_mean_pathloss_db(100.0, 90.0, "urban", 2.0) == pytest.approx(fspl_db(100.0, 2.0) + 1.0, abs=1e-3)
+    assert al_hourani_mean_pathloss_db(100.0, 90.0, "urban", 2.0) == pytest.approx(
+        fspl_db(100.0, 2.0) + 1.0, abs=1e-3
+    )
     p = float(al_hourani_los_probability(20.0, "urban"))
     assert al_hourani_mean_pathloss_db(300.0, 20.0, "urban", 2.0) == pytest.approx(
         fspl_db(300.0, 2.0) + p * 1.0 + (1 - p) * 20.0

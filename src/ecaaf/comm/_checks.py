@@ -35,5 +35,7 @@ def positions(value: Any, name: str) -> NDArray[np.float64]:
 def bool_array(value: Any, name: str) -> NDArray[np.bool_]:
     arr = np.asarray(value)
     if arr.dtype != np.bool_:
-        raise InputError(f"{name} must be a boolean array; allowed: True (LoS), False (NLoS); got dtype {arr.dtype}")
+        raise InputError(
+            f"{name} must be a boolean array; allowed: True (LoS), False (NLoS); got dtype {arr.dtype}"
+        )
     return arr

@@ -22,13 +22,17 @@ from ecaaf.config import Scenario
 from ecaaf.world.city import City
 
 
-def sampled_los(city: City, a_xyz: NDArray[np.float64], b_xyz: NDArray[np.float64], step_m: float) -> NDArray[np.bool_]:
+def sampled_los(
+    city: City, a_xyz: NDArray[np.float64], b_xyz: NDArray[np.float64], step_m: float
+) -> NDArray[np.bool_]:
     """True where the straight segment a -> b stays at or above every roof it passes over.
 
     ``a_xyz`` and ``b_xyz`` broadcast to (n, 3); endpoints themselves are not tested (the UAV
     and the BS antenna are in free space by construction).
     """
-    a = np.broadcast_to(np.asarray(a_xyz, dtype=np.float64), np.broadcast_shapes(np.shape(a_xyz), np.shape(b_xyz)))
+    a = np.broadcast_to(
+        np.asarray(a_xyz, dtype=np.float64), np.broadcast_shapes(np.shape(a_xyz), np.shape(b_xyz))
+    )
     b = np.broadcast_to(np.asarray(b_xyz, dtype=np.float64), a.shape)
     a, b = a.reshape(-1, 3), b.reshape(-1, 3)
     n = a.shape[0]

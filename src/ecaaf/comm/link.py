@@ -79,7 +79,9 @@ def uplink_capacity_bps(gain_db: Any, scenario: Scenario) -> NDArray[np.float64]
     return shannon_capacity_bps(uplink_snr_db(gain_db, scenario), scenario.radio.uplink_bandwidth_hz)
 
 
-def downlink_sinr_db(gain_serving_db: Any, gain_interferers_db: Any, scenario: Scenario) -> NDArray[np.float64]:
+def downlink_sinr_db(
+    gain_serving_db: Any, gain_interferers_db: Any, scenario: Scenario
+) -> NDArray[np.float64]:
     """Downlink SINR at the UAV, dB; ``gain_interferers_db`` has shape (n_interferers, ...)."""
     r = scenario.radio
     gs = finite_array(gain_serving_db, "gain_serving_db", -400.0, 100.0)
@@ -88,7 +90,9 @@ def downlink_sinr_db(gain_serving_db: Any, gain_interferers_db: Any, scenario: S
         gi = finite_array(gi, "gain_interferers_db", -400.0, 100.0)
         if gi.ndim == 0:
             gi = gi[None]
-    noise_mw = 10.0 ** (noise_power_dbm(r.downlink_bandwidth_hz, scenario.uav.noise_figure_db, r.noise_psd_dbm_per_hz) / 10.0)
+    noise_mw = 10.0 ** (
+        noise_power_dbm(r.downlink_bandwidth_hz, scenario.uav.noise_figure_db, r.noise_psd_dbm_per_hz) / 10.0
+    )
     interference_mw = (
         np.sum(10.0 ** ((r.bs_tx_power_dbm + gi) / 10.0), axis=0) if gi.size else np.zeros(gs.shape)
     )
@@ -130,4 +134,6 @@ def baseline_expected_uplink_capacity_bps(
         g_nlos = channel_gain_db(bs, uav, np.zeros(p.shape, dtype=bool), scenario)
     else:
         raise InputError(f"pathloss_model {pathloss_model!r} is unknown; allowed: 'al_hourani', 'uma_av'")
-    return np.asarray(p * uplink_capacity_bps(g_los, scenario) + (1.0 - p) * uplink_capacity_bps(g_nlos, scenario))
+    return np.asarray(
+        p * uplink_capacity_bps(g_los, scenario) + (1.0 - p) * uplink_capacity_bps(g_nlos, scenario)
+    )
