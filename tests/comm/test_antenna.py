@@ -137,3 +137,57 @@ def test_bad_input() -> None:
         bs_gain_dbi(np.zeros(2), np.ones(2), RADIO)
     with pytest.raises(InputError, match="zenith_deg"):
         element_gain_dbi(0.0, 200.0)
+
+
+# --- Independent implementation by the Zeng group (the setup the seed paper cites) ------------
+# xuxiaoli-seu/SNARM-UAV-Learning, radio_environment.py (commit 3aabe2ec), functions
+# getAntennaGain, getReceivedPower_RicianAndRayleighFastFading (angles) and
+# getLargeScalePowerFromBS (sector gains, TR 36.777 UMa path loss), re-expressed below for one
+# point with positions in metres (theirs are in km). BS_thetaD = 100 deg, 8 vertical elements.
+def _snarm_antenna_gain_db(theta_deg: float, phi_deg: float) -> float:
+    wavelength = 3e8 / 2e9
+    dv = 0.5 * wavelength
+    a3db, am, gemax = 65.0, 30.0, 8.0
+    ah = -min(12 * (phi_deg / a3db) ** 2, am)
+    av = -min(12 * ((theta_deg - 90) / a3db) ** 2, am)
+    felement = np.sqrt(10 ** ((gemax - min(-(ah + av), am)) / 10))
+    k = 2 * np.pi / wavelength
+    kz = k * np.cos(np.radians(theta_deg))
+    steering = np.exp(-1j * np.arange(8) * dv * kz)
+    weight = (1 / np.sqrt(8)) * np.exp(-1j * k * np.arange(8) * dv * np.cos(np.radians(100.0)))
+    af = np.conjugate(weight) @ steering
+    return float(10 * np.log10(np.abs(felement * af) ** 2))
+
+
+def _snarm_angles_deg(point: np.ndarray, bs: np.ndarray) -> tuple[float, float]:
+    horizon = np.hypot(bs[0] - point[0], bs[1] - point[1])
+    theta_deg = np.degrees(np.arctan((bs[2] - point[2]) / horizon)) + 90
+    phi_deg = np.degrees(np.arctan((point[1] - bs[1]) / (point[0] - bs[0] + 0.00001)))
+    if point[1] > bs[1] and point[0] < bs[0]:
+        phi_deg += 180
+    elif point[1] < bs[1] and point[0] < bs[0]:
+        phi_deg -= 180
+    return float(theta_deg), float(phi_deg)
+
+
+def _snarm_best_sector_gain_db(point: np.ndarray, bs: np.ndarray) -> float:
+    theta, phi = _snarm_angles_deg(point, bs)
+    ref = phi - np.array([-120.0, 0.0, 120.0])
+    ref[ref < -180] += 360
+    ref[ref > 180] -= 360
+    return max(_snarm_antenna_gain_db(theta, float(p)) for p in ref)
+
+
+def test_bs_gain_matches_zeng_group_implementation() -> None:
+    rng = np.random.default_rng(21)
+    bs = np.array([200.0, 200.0, 25.0])
+    pts = np.stack([rng.uniform(0, 400, 400), rng.uniform(0, 400, 400), rng.uniform(10, 300, 400)], axis=1)
+    pts = pts[np.hypot(pts[:, 0] - bs[0], pts[:, 1] - bs[1]) > 1.0]
+    ref = np.array([_snarm_best_sector_gain_db(p, bs) for p in pts])
+    np.testing.assert_allclose(bs_gain_dbi(bs, pts, RADIO), ref, atol=1e-3)  # their +1e-5 m in atan
+    # And per sector on an angle grid, where their code takes (zenith, azimuth) directly.
+    for theta in (0.0, 45.0, 80.0, 90.0, 100.0, 120.0, 170.0):
+        for phi in (-179.0, -90.0, -32.5, 0.0, 20.0, 64.0, 150.0):
+            assert bs_sector_gain_dbi(phi, theta, RADIO) == pytest.approx(
+                _snarm_antenna_gain_db(theta, phi), abs=1e-9
+            )

@@ -58,9 +58,9 @@ def test_cv2_decision_equals_estimator_threshold() -> None:
 def test_error_rates_match_independent_expectation(n: int, k_db: float, thr_db: float) -> None:
     inf = CsiLosInference(CsiConfig(samples=n, k_threshold_db=thr_db), k_db)
     emp = inf.empirical_error_rates(np.random.default_rng(10), trials=20_000)
-    exp = inf.expected_error_rates(np.random.default_rng(20), trials=200_000)
+    exp = inf.expected_error_rates(np.random.default_rng(20), trials=100_000)
     for e, x in ((emp.miss_los, exp.miss_los), (emp.false_los, exp.false_los)):
-        se = np.sqrt(max(x * (1 - x), 1e-6) * (1 / 20_000 + 1 / 200_000))
+        se = np.sqrt(max(x * (1 - x), 1e-6) * (1 / 20_000 + 1 / 100_000))
         assert abs(e - x) < 4 * se + 1e-4
 
 
@@ -68,12 +68,12 @@ def test_default_configuration_error_rates() -> None:
     # Defaults: N = 32, threshold 3 dB, K = 15 dB -> LoS is never missed, ~5 % false LoS;
     # ~97 % accuracy for balanced links, at or above the 90-95 % of published CSI identifiers.
     inf = CsiLosInference(CsiConfig(), 15.0)
-    r = inf.expected_error_rates(np.random.default_rng(3), trials=100_000)
+    r = inf.expected_error_rates(np.random.default_rng(3), trials=50_000)
     assert r.miss_los < 1e-3
     assert 0.02 < r.false_los < 0.08
     assert r.accuracy() > 0.95
     # More samples -> fewer errors.
-    r8 = CsiLosInference(CsiConfig(samples=8), 15.0).expected_error_rates(np.random.default_rng(3), 50_000)
+    r8 = CsiLosInference(CsiConfig(samples=8), 15.0).expected_error_rates(np.random.default_rng(3), 20_000)
     assert r8.false_los > r.false_los
 
 

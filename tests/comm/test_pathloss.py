@@ -197,3 +197,18 @@ def test_bad_input(call, needle: str) -> None:  # type: ignore[no-untyped-def]
         call()
     assert "\n" not in str(err.value)
     assert "allowed" in str(err.value)
+
+
+def test_aerial_branch_matches_zeng_group_implementation() -> None:
+    # xuxiaoli-seu/SNARM-UAV-Learning, radio_environment.py (commit 3aabe2ec),
+    # getLargeScalePowerFromBS: "3GPP TR36.777 Urban Macro Cell model ... UAV height between
+    # 22.5m and 300m", re-expressed with positions in metres (theirs in km).
+    rng = np.random.default_rng(9)
+    d2d = rng.uniform(10.0, 4000.0, 300)
+    h = rng.uniform(22.6, 300.0, 300)
+    distance = np.sqrt(d2d**2 + (25.0 - h) ** 2)
+    fc = 2
+    ref_los = 28 + 22 * np.log10(distance) + 20 * np.log10(fc)
+    ref_nlos = -17.5 + (46 - 7 * np.log10(h)) * np.log10(distance) + 20 * np.log10(40 * np.pi * fc / 3)
+    np.testing.assert_allclose(uma_av_pathloss_db(d2d, h, True), ref_los, atol=1e-9)
+    np.testing.assert_allclose(uma_av_pathloss_db(d2d, h, False), ref_nlos, atol=1e-9)
