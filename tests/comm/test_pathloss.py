@@ -212,3 +212,11 @@ def test_aerial_branch_matches_zeng_group_implementation() -> None:
     ref_nlos = -17.5 + (46 - 7 * np.log10(h)) * np.log10(distance) + 20 * np.log10(40 * np.pi * fc / 3)
     np.testing.assert_allclose(uma_av_pathloss_db(d2d, h, True), ref_los, atol=1e-9)
     np.testing.assert_allclose(uma_av_pathloss_db(d2d, h, False), ref_nlos, atol=1e-9)
+
+
+def test_branch_switch_at_22_5_m_matches_the_standards() -> None:
+    # Hand values (module docstring): LoS continuous, NLoS +8.1 dB from TR 38.901 to TR 36.777.
+    assert uma_av_pathloss_db(200.0, 22.5, True) == pytest.approx(84.644, abs=1e-3)
+    assert uma_av_pathloss_db(200.0, 22.6, True) == pytest.approx(84.644, abs=1e-3)
+    assert uma_av_pathloss_db(200.0, 22.5, False) == pytest.approx(96.886, abs=1e-3)
+    assert uma_av_pathloss_db(200.0, 22.6, False) == pytest.approx(105.000, abs=1e-3)

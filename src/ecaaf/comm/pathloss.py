@@ -12,6 +12,10 @@ losses in dB. Conventions:
   the BS mast, so the path-loss formulas are evaluated at max(d2D, 10 m) for *every* height
   (this also keeps the UMa-AV log terms finite when the UAV is level with the BS antenna).
   The LoS probabilities need no clamp (they equal 1 near the BS).
+* **Branch switch at h_UT = 22.5 m (from the standards, kept as is):** LoS path loss is
+  continuous there, NLoS jumps up by about 8 dB (d2D = 200 m at 2 GHz: 96.9 dB from TR 38.901
+  at 22.5 m, 105.0 dB from TR 36.777 at 22.6 m), so NLoS links just below 22.5 m look better
+  than just above. The radio map and planner inherit this; it is not smoothed here.
 """
 
 from __future__ import annotations
