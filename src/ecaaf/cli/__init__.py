@@ -23,11 +23,12 @@ app = typer.Typer(
 
 
 def _register() -> None:
-    from ecaaf.cli import bench_cmd, city_cmd, config_cmd
+    from ecaaf.cli import bench_cmd, campaign_cmd, city_cmd, config_cmd
 
     app.add_typer(config_cmd.app, name="config")
     app.command("city")(city_cmd.city)
     app.command("bench")(bench_cmd.bench)
+    app.command("campaign")(campaign_cmd.campaign)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -37,12 +38,13 @@ def main(argv: list[str] | None = None) -> int:
     except EcaafError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    except click.exceptions.Exit as ex:
+    except (click.exceptions.Exit, typer.Exit) as ex:
         return int(ex.exit_code)
-    except click.exceptions.Abort:
+    except (click.exceptions.Abort, typer.Abort):
         print("error: aborted", file=sys.stderr)
         return 130
-    except click.ClickException as err:
+    # typer >= 0.25 vendors click: its parameter errors are TyperExceptions, not click's.
+    except (click.ClickException, typer.TyperException) as err:
         print(f"error: {err.format_message()}", file=sys.stderr)
         return 2
     return 0

@@ -1,0 +1,63 @@
+"""``ecaaf campaign``: the paper's Sec. V-B Monte Carlo campaign and its Table 1."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ecaaf.config import load_scenario
+from ecaaf.errors import InputError
+
+
+def _cpu_count() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def campaign(
+    tests: Annotated[
+        int | None, typer.Option(min=1, help="Number of tests (default: the config's, paper: 20).")
+    ] = None,
+    seed: Annotated[int | None, typer.Option(help="Root seed (default: the config's).")] = None,
+    config: Annotated[Path | None, typer.Option("--config", "-c", help="Scenario TOML.")] = None,
+    workers: Annotated[
+        int | None, typer.Option(min=1, help="Parallel worker processes (default: CPU count).")
+    ] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output directory (resumable).")] = Path(
+        "campaign-out"
+    ),
+    dask: Annotated[
+        str | None,
+        typer.Option(help="Run on Dask: a scheduler address, or 'local' for a LocalCluster."),
+    ] = None,
+    dask_timeout_s: Annotated[
+        float, typer.Option(min=0.1, help="Seconds to wait for the Dask scheduler.")
+    ] = 5.0,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Run (or resume) the Monte Carlo campaign; print Table 1 beside the paper's numbers."""
+    from ecaaf.experiments.campaign import DEFAULT_RUNNER, run_campaign
+
+    if out.exists() and not out.is_dir():
+        raise InputError(f"output directory {out} is a file")
+    scenario = load_scenario(config, seed=seed)
+    if tests is not None:
+        scenario = scenario.model_copy(
+            update={"campaign": scenario.campaign.model_copy(update={"tests": tests})}
+        )
+    outcome = run_campaign(
+        scenario,
+        out,
+        runner=DEFAULT_RUNNER,
+        workers=workers or _cpu_count(),
+        dask=dask,
+        dask_timeout_s=dask_timeout_s,
+        progress=progress,
+    )
+    typer.echo(outcome.table_text)
+    typer.echo(
+        f"campaign: {len(outcome.ran)} tests run, {len(outcome.skipped)} reused -> "
+        f"{out / 'summary.json'}, {out / 'per_test.csv'}"
+    )

@@ -1,0 +1,346 @@
+"""The Sec. V-B Monte Carlo campaign: resumable, parallel (processes or Dask), deterministic.
+
+Test i gets its own scenario: the seed is drawn from ``scenario.rng("campaign", "test", i)`` (so
+it depends only on the root seed and i), the city is built from that seed and the endpoints are
+drawn in free street space with ``rng("campaign", "endpoints")`` of the test's scenario, at least
+``planning.safety_margin_m`` from buildings, and written into ``mission.start_m/destination_m``.
+The injected runner ``run_test(scenario, test_index) -> dict[str, MissionMetrics]`` flies every
+configured strategy on it. Runners are passed as ``"module:function"`` references so that worker
+processes can import them.
+
+Output directory::
+
+    manifest.json         config hash, runner, resolved scenario, package version
+    tests/test_00007.json one record per finished test, written atomically the moment it ends
+    per_test.csv          tidy table: test, seed, strategy, metric columns
+    summary.json          Table 1 with CIs and paired differences (ecaaf.experiments.report)
+    table1.txt            the same as text, beside the paper's numbers
+
+A rerun with the same arguments skips finished tests; a different configuration (other seed,
+city, strategies, runner ...) in the same directory is refused, never mixed. The number of
+tests is not part of the hash: asking for more tests extends a finished campaign.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import importlib
+import io
+import json
+import multiprocessing
+import sys
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ecaaf.config import Scenario, scenario_from_dict
+from ecaaf.errors import EcaafError, InputError
+from ecaaf.experiments.endpoints import draw_endpoints
+from ecaaf.experiments.report import build_summary, format_table1
+from ecaaf.io import atomic_write_text
+from ecaaf.sim.metrics import NUMERIC_METRICS, MissionMetrics
+
+DEFAULT_RUNNER = "ecaaf.sim.mission:run_campaign_test"
+FORMAT_VERSION = 1
+RunTest = Callable[[Scenario, int], dict[str, MissionMetrics]]
+
+
+class CampaignIncomplete(EcaafError):
+    """Some tests raised; the finished ones are saved and a rerun resumes."""
+
+
+@dataclass(frozen=True)
+class CampaignOutcome:
+    out_dir: Path
+    ran: tuple[int, ...]
+    skipped: tuple[int, ...]
+    summary: dict[str, Any]
+    table_text: str
+
+
+def dumps(obj: Any) -> str:
+    """Canonical JSON (sorted keys, strict: NaN is not allowed)."""
+    return json.dumps(obj, sort_keys=True, indent=2, allow_nan=False) + "\n"
+
+
+def runner_reference(runner: str | Callable[..., Any]) -> str:
+    """``"module:function"`` for a runner given as such a string or as a module-level function."""
+    if isinstance(runner, str):
+        return runner
+    ref = f"{runner.__module__}:{runner.__qualname__}"
+    if "<" in ref or resolve_runner(ref) is not runner:
+        raise InputError(f"runner {ref} is not a module-level function that worker processes can import")
+    return ref
+
+
+def resolve_runner(ref: str) -> RunTest:
+    """Import ``module:function``; :class:`InputError` with one line if it does not exist."""
+    mod_name, sep, attr = ref.partition(":")
+    if not sep or not mod_name or not attr:
+        raise InputError(f"runner reference {ref!r} must look like 'package.module:function'")
+    try:
+        mod = importlib.import_module(mod_name)
+    except ImportError as err:
+        raise InputError(f"mission runner {ref} is not available: cannot import {mod_name} ({err})") from None
+    fn = mod
+    for part in attr.split("."):
+        fn = getattr(fn, part, None)  # type: ignore[assignment]
+        if fn is None:
+            raise InputError(f"mission runner {ref} is not available: {mod_name} has no {attr}")
+    if not callable(fn):
+        raise InputError(f"mission runner {ref} is not callable")
+    return fn  # type: ignore[return-value]
+
+
+def config_hash(scenario: Scenario, runner_ref: str) -> str:
+    """SHA-256 of everything that determines a test's result (the test count excluded)."""
+    data = scenario.model_dump(mode="json")
+    data["campaign"].pop("tests")
+    doc = {"format": FORMAT_VERSION, "runner": runner_ref, "scenario": data}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+
+def derive_test_scenario(scenario: Scenario, index: int) -> Scenario:
+    """Test ``index``'s scenario: derived seed, its city's free-space endpoints filled in."""
+    from ecaaf.world.city import build_city
+
+    seed = int(scenario.rng("campaign", "test", index).integers(0, 2**63 - 1))
+    data = scenario.model_dump(mode="json")
+    data["seed"] = seed
+    data["mission"]["start_m"] = data["mission"]["destination_m"] = None
+    derived = scenario_from_dict(data)
+    city = build_city(derived)
+    cc = scenario.campaign
+    start, dest = draw_endpoints(
+        city,
+        derived.rng("campaign", "endpoints"),
+        cc.distance_min_m,
+        cc.distance_max_m,
+        clearance_m=scenario.planning.safety_margin_m,
+    )
+    data["mission"]["start_m"] = [float(v) for v in start]
+    data["mission"]["destination_m"] = [float(v) for v in dest]
+    return scenario_from_dict(data)
+
+
+def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, Any]:
+    """One test, in a worker: derive its scenario, run the runner, return a JSON-ready record."""
+    scenario = Scenario.model_validate_json(scenario_json)
+    ts = derive_test_scenario(scenario, index)
+    result = resolve_runner(runner_ref)(ts, index)
+    strategies = list(scenario.mission.strategies)
+    if not isinstance(result, dict) or sorted(result) != sorted(strategies):
+        got = sorted(result) if isinstance(result, dict) else type(result).__name__
+        raise InputError(f"runner {runner_ref} returned {got} for test {index}, expected strategies {strategies}")
+    metrics = {}
+    for s in strategies:
+        m = result[s]
+        if not isinstance(m, MissionMetrics) or m.strategy != s:
+            raise InputError(f"runner {runner_ref}: result for {s!r} in test {index} is not its MissionMetrics")
+        metrics[s] = m.to_dict()
+    assert ts.mission.start_m is not None and ts.mission.destination_m is not None
+    return {
+        "test": index,
+        "seed": ts.seed,
+        "start_m": list(ts.mission.start_m),
+        "destination_m": list(ts.mission.destination_m),
+        "metrics": metrics,
+    }
+
+
+def record_path(out_dir: Path, index: int) -> Path:
+    return out_dir / "tests" / f"test_{index:05d}.json"
+
+
+def _load_record(path: Path, index: int, chash: str) -> dict[str, Any]:
+    try:
+        rec = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise InputError(f"{path}: unreadable test record ({err}); delete it to rerun that test") from None
+    if not isinstance(rec, dict) or rec.get("config_hash") != chash or rec.get("test") != index:
+        raise InputError(
+            f"{path} was written by a different campaign configuration; use another --out directory"
+        )
+    return rec
+
+
+def _check_manifest(out_dir: Path, chash: str) -> None:
+    path = out_dir / "manifest.json"
+    if path.exists():
+        try:
+            old = json.loads(path.read_text(encoding="utf-8")).get("config_hash")
+        except (OSError, ValueError, AttributeError):
+            raise InputError(f"{path} is not a campaign manifest; use another --out directory") from None
+        if old != chash:
+            raise InputError(
+                f"{out_dir} holds results of a different configuration (hash {str(old)[:12]} != "
+                f"{chash[:12]}); use another --out directory or delete it"
+            )
+    elif (out_dir / "tests").exists():
+        raise InputError(f"{out_dir}/tests exists without a manifest.json; use another --out directory")
+
+
+def _check_out_dir(out_dir: Path) -> None:
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"output directory {out_dir} is a file")
+    for p in (out_dir / "tests", out_dir / "manifest.json"):
+        if p.exists() and p.is_dir() != (p.name == "tests"):
+            raise InputError(f"{p} has the wrong type for a campaign output")
+
+
+def _pool_results(tasks: list[tuple[str, int, str]], workers: int) -> Iterable[tuple[int, Any]]:
+    """(index, record or exception) as tests finish, on a local process pool (in-process for 1)."""
+    if workers == 1:
+        for t in tasks:
+            try:
+                yield t[1], run_one_test(*t)
+            except Exception as err:
+                yield t[1], err
+        return
+    # spawn: no fork of a parent that holds threads (tqdm, Dask); same start method as Dask.
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(run_one_test, *t): t[1] for t in tasks}
+        try:
+            for f in as_completed(futures):
+                err = f.exception()
+                yield futures[f], (err if err is not None else f.result())
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def connect_dask(address: str, workers: int, timeout_s: float) -> Any:
+    """A Dask client: a process LocalCluster for ``"local"``, else the scheduler at ``address``."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise InputError("--dask needs the 'distributed' package") from None
+    if address == "local":
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+        return Client(cluster)
+    try:
+        return Client(address, timeout=timeout_s)
+    except (OSError, TimeoutError, ValueError) as err:
+        raise InputError(f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s ({type(err).__name__})") from None
+
+
+def _dask_results(client: Any, tasks: list[tuple[str, int, str]]) -> Iterable[tuple[int, Any]]:
+    from distributed import as_completed as dask_completed
+
+    futures = {client.submit(run_one_test, *t, pure=False): t[1] for t in tasks}
+    for f in dask_completed(list(futures)):
+        try:
+            yield futures[f], f.result()
+        except Exception as err:
+            yield futures[f], err
+
+
+def run_campaign(
+    scenario: Scenario,
+    out_dir: str | Path,
+    *,
+    runner: str | Callable[..., Any] = DEFAULT_RUNNER,
+    workers: int = 1,
+    dask: str | None = None,
+    dask_timeout_s: float = 5.0,
+    progress: bool = True,
+) -> CampaignOutcome:
+    """Run (or resume) ``scenario.campaign.tests`` tests and write the outputs above."""
+    out = Path(out_dir)
+    if workers < 1:
+        raise InputError(f"workers must be >= 1, got {workers}")
+    _check_out_dir(out)
+    ref = runner_reference(runner)
+    resolve_runner(ref)  # fail here, with one line, before any work
+    chash = config_hash(scenario, ref)
+    _check_manifest(out, chash)
+    n = scenario.campaign.tests
+    records: dict[int, dict[str, Any]] = {}
+    for i in range(n):
+        p = record_path(out, i)
+        if p.exists():
+            records[i] = _load_record(p, i, chash)
+    skipped = tuple(sorted(records))
+    pending = [i for i in range(n) if i not in records]
+    client = connect_dask(dask, workers, dask_timeout_s) if dask is not None and pending else None
+
+    from ecaaf import __version__
+
+    manifest = {
+        "config_hash": chash,
+        "ecaaf_version": __version__,
+        "format": FORMAT_VERSION,
+        "runner": ref,
+        "scenario": scenario.model_dump(mode="json"),
+    }
+    atomic_write_text(out / "manifest.json", dumps(manifest))
+    sj = scenario.model_dump_json()
+    tasks = [(sj, i, ref) for i in pending]
+    failures: list[tuple[int, BaseException]] = []
+    from tqdm import tqdm
+
+    bar = tqdm(total=n, initial=len(skipped), desc="campaign", unit="test", disable=not progress, file=sys.stderr)
+    try:
+        results = _dask_results(client, tasks) if client is not None else _pool_results(tasks, workers)
+        for i, rec in results:
+            if isinstance(rec, BaseException):
+                failures.append((i, rec))
+                continue
+            rec["config_hash"] = chash
+            atomic_write_text(record_path(out, i), dumps(rec))
+            records[i] = rec
+            bar.update(1)
+    finally:
+        bar.close()
+        if client is not None:
+            cluster = getattr(client, "cluster", None)
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    if failures:
+        failures.sort(key=lambda f: f[0])
+        i, err = failures[0]
+        raise CampaignIncomplete(
+            f"{len(failures)} of {n} tests failed (first: test {i}: {type(err).__name__}: {err}); "
+            f"{len(records)} finished tests are saved in {out / 'tests'}, rerun to resume"
+        )
+    return _finish(out, scenario, records, tuple(pending), skipped)
+
+
+def _finish(
+    out: Path, scenario: Scenario, records: dict[int, dict[str, Any]], ran: tuple[int, ...], skipped: tuple[int, ...]
+) -> CampaignOutcome:
+    strategies = list(scenario.mission.strategies)
+    ordered = [records[i] for i in sorted(records)]
+    atomic_write_text(out / "per_test.csv", tidy_csv(ordered, strategies))
+    metrics = [{s: MissionMetrics.from_dict(r["metrics"][s]) for s in strategies} for r in ordered]
+    summary = build_summary(metrics, strategies)
+    summary["config_hash"] = ordered[0]["config_hash"]
+    summary["seed"] = scenario.seed
+    atomic_write_text(out / "summary.json", dumps(summary))
+    text = format_table1(summary)
+    atomic_write_text(out / "table1.txt", text + "\n")
+    return CampaignOutcome(out, ran, skipped, summary, text)
+
+
+def tidy_csv(records: list[dict[str, Any]], strategies: list[str]) -> str:
+    """One row per (test, strategy); floats as exact round-trip reprs."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["test", "seed", "strategy", "end_reason", *NUMERIC_METRICS])
+    for r in records:
+        for s in strategies:
+            m = r["metrics"][s]
+            w.writerow([r["test"], r["seed"], s, m["end_reason"], *(_cell(m[k]) for k in NUMERIC_METRICS)])
+    return buf.getvalue()
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, bool):
+        return str(int(v))
+    return repr(v)

@@ -1,0 +1,188 @@
+"""Table 1 of the paper (Sec. V-B) with 95 % confidence intervals and paired differences.
+
+Per strategy, over the campaign's tests:
+
+* total distance (km) and total duration (s) — *summed* over tests, as the paper reports them;
+  the CI of a total is n times the t-based CI of the per-test mean;
+* average uplink capacity (Mbit/s) and average NLoS distance ratio (%) — the mean over tests of
+  each mission's time-averaged uplink and distance ratio, with a t-based CI.
+
+Paired differences against the reference strategy (Baseline) use the per-test differences
+(same city, same endpoints), t-based, scaled by n for totals. All tests are included, arrived
+or not; the arrival count is reported beside the table. A CI needs n >= 2 (else ``None``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from ecaaf.sim.metrics import NUMERIC_METRICS, MissionMetrics
+
+#: (Table 1 column, metric field, aggregation, scale to the column's unit).
+TABLE1_COLUMNS: tuple[tuple[str, str, str, float], ...] = (
+    ("total_distance_km", "distance_m", "sum", 1e-3),
+    ("total_duration_s", "duration_s", "sum", 1.0),
+    ("mean_uplink_mbps", "mean_uplink_mbps", "mean", 1.0),
+    ("mean_nlos_distance_ratio_pct", "nlos_distance_ratio_pct", "mean", 1.0),
+)
+
+#: The paper's Table 1 (20 tests).
+PAPER_TABLE1: dict[str, dict[str, float]] = {
+    "baseline": {
+        "total_distance_km": 6.1,
+        "total_duration_s": 971.0,
+        "mean_uplink_mbps": 14.8,
+        "mean_nlos_distance_ratio_pct": 49.2,
+    },
+    "ecaaf": {
+        "total_distance_km": 6.5,
+        "total_duration_s": 755.0,
+        "mean_uplink_mbps": 16.3,
+        "mean_nlos_distance_ratio_pct": 27.3,
+    },
+    "globemap": {
+        "total_distance_km": 6.4,
+        "total_duration_s": 742.0,
+        "mean_uplink_mbps": 16.4,
+        "mean_nlos_distance_ratio_pct": 26.8,
+    },
+}
+PAPER_TESTS = 20
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A point estimate with its confidence interval (``None`` bounds when n < 2)."""
+
+    value: float
+    ci_low: float | None
+    ci_high: float | None
+    n: int
+
+    def scaled(self, factor: float) -> Estimate:
+        lo = None if self.ci_low is None else self.ci_low * factor
+        hi = None if self.ci_high is None else self.ci_high * factor
+        if factor < 0:
+            lo, hi = hi, lo
+        return Estimate(self.value * factor, lo, hi, self.n)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"value": self.value, "ci_low": self.ci_low, "ci_high": self.ci_high, "n": self.n}
+
+
+def mean_interval(samples: Sequence[float] | np.ndarray, confidence: float = 0.95) -> Estimate:
+    """Sample mean and its Student-t confidence interval."""
+    x = np.asarray(samples, dtype=np.float64)
+    n = int(x.size)
+    if n == 0:
+        raise ValueError("mean_interval needs at least one sample")
+    mean = float(np.mean(x))
+    if n < 2:
+        return Estimate(mean, None, None, n)
+    sem = float(np.std(x, ddof=1)) / math.sqrt(n)
+    half = float(stats.t.ppf(0.5 + confidence / 2.0, n - 1)) * sem
+    return Estimate(mean, mean - half, mean + half, n)
+
+
+def paired_difference(
+    a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray, confidence: float = 0.95
+) -> Estimate:
+    """Mean of a - b over paired samples, with its t-based CI."""
+    a_, b_ = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a_.shape != b_.shape:
+        raise ValueError(f"paired samples differ in size: {a_.shape} vs {b_.shape}")
+    return mean_interval(a_ - b_, confidence)
+
+
+def _column(records: Sequence[dict[str, MissionMetrics]], strategy: str, field: str) -> np.ndarray:
+    return np.array([float(getattr(r[strategy], field)) for r in records], dtype=np.float64)
+
+
+def _aggregate(values: np.ndarray, how: str, scale: float, confidence: float) -> Estimate:
+    est = mean_interval(values, confidence)
+    return est.scaled(scale * (len(values) if how == "sum" else 1.0))
+
+
+def build_summary(
+    records: Sequence[dict[str, MissionMetrics]],
+    strategies: Sequence[str],
+    reference: str = "baseline",
+    confidence: float = 0.95,
+) -> dict[str, Any]:
+    """Table 1, paired differences and all per-metric means; ``records[i]`` = test i's metrics."""
+    if not records:
+        raise ValueError("build_summary needs at least one test")
+    table: dict[str, Any] = {}
+    paired: dict[str, Any] = {}
+    means: dict[str, Any] = {}
+    for s in strategies:
+        table[s] = {
+            col: _aggregate(_column(records, s, f), how, k, confidence).to_dict()
+            for col, f, how, k in TABLE1_COLUMNS
+        }
+        table[s]["arrived"] = int(sum(bool(r[s].arrived) for r in records))
+        means[s] = {f: mean_interval(_column(records, s, f), confidence).to_dict() for f in NUMERIC_METRICS}
+        if reference in strategies and s != reference:
+            paired[s] = {}
+            for col, f, how, k in TABLE1_COLUMNS:
+                diff = paired_difference(_column(records, s, f), _column(records, reference, f), confidence)
+                paired[s][col] = diff.scaled(k * (len(records) if how == "sum" else 1.0)).to_dict()
+    return {
+        "confidence": confidence,
+        "tests": len(records),
+        "strategies": list(strategies),
+        "reference": reference if reference in strategies else None,
+        "table1": table,
+        "paired_vs_reference": paired,
+        "metric_means": means,
+        "paper": {"tests": PAPER_TESTS, "table1": PAPER_TABLE1},
+    }
+
+
+def _ci(e: dict[str, Any], digits: int) -> str:
+    v = f"{e['value']:.{digits}f}"
+    if e["ci_low"] is None:
+        return v
+    return f"{v} [{e['ci_low']:.{digits}f}, {e['ci_high']:.{digits}f}]"
+
+
+_LABELS = {
+    "total_distance_km": ("distance km", 2),
+    "total_duration_s": ("duration s", 0),
+    "mean_uplink_mbps": ("uplink Mbit/s", 2),
+    "mean_nlos_distance_ratio_pct": ("NLoS dist %", 1),
+}
+
+
+def format_table1(summary: dict[str, Any]) -> str:
+    """Text table: our value [95 % CI] (paper value), then paired differences vs the reference."""
+    cols = [c for c, *_ in TABLE1_COLUMNS]
+    width = 30
+    pct = round(100 * summary["confidence"])
+    lines = [
+        f"Table 1 over {summary['tests']} tests: value [{pct}% CI]  (paper, {PAPER_TESTS} tests)",
+        f"{'strategy':10s} " + " ".join(f"{_LABELS[c][0]:>{width}s}" for c in cols) + "  arrived",
+    ]
+    for s in summary["strategies"]:
+        row = summary["table1"][s]
+        cells = []
+        for c in cols:
+            txt = _ci(row[c], _LABELS[c][1])
+            paper = PAPER_TABLE1.get(s, {}).get(c)
+            if paper is not None:
+                txt += f" ({paper:g})"
+            cells.append(f"{txt:>{width}s}")
+        lines.append(f"{s:10s} " + " ".join(cells) + f"  {row['arrived']}/{summary['tests']}")
+    ref = summary["reference"]
+    if summary["paired_vs_reference"]:
+        lines.append(f"Paired difference vs {ref} (mean over tests, totals x n) [{pct}% CI]")
+        for s, row in summary["paired_vs_reference"].items():
+            cells = [f"{_ci(row[c], _LABELS[c][1]):>{width}s}" for c in cols]
+            lines.append(f"{s:10s} " + " ".join(cells))
+    return "\n".join(lines)

@@ -1,0 +1,129 @@
+"""Per-mission metrics from a trace (paper Sec. V: distance, duration, uplink, NLoS ratio).
+
+Convention (zero-order hold): row k of the trace holds over the step [t_k, t_{k+1}); the step's
+length is |p_{k+1} - p_k| and its link state, uplink capacity, processing mode and velocity are
+those of row k. The last row closes the mission and starts no step.
+
+* ``nlos_distance_ratio_pct`` — the paper's definition: path length flown while the *true*
+  link to the serving BS is NLoS, over the total path length, in %. 0 when no path was flown.
+* ``mean_uplink_mbps`` — time average of the uplink capacity; the row's value when the trace has
+  a single row (no step).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ecaaf.errors import InputError
+from ecaaf.sim.energy import DEFAULT_ROTARY_WING, RotaryWingParams, mission_energy_j
+from ecaaf.sim.trace import END_REASONS, MissionResult
+
+if TYPE_CHECKING:
+    from ecaaf.world.city import City
+
+NLOS_CODE = 2  # ecaaf.geometry.los.NLOS
+LOCAL_MODE_CODE = 1  # ecaaf.sim.trace.ProcessingMode.LOCAL
+
+#: Metric fields that are numbers (the tidy campaign table's columns, in order).
+NUMERIC_METRICS: tuple[str, ...] = (
+    "distance_m",
+    "duration_s",
+    "mean_uplink_mbps",
+    "nlos_distance_ratio_pct",
+    "nlos_duration_s",
+    "local_mode_share_pct",
+    "fallbacks",
+    "collisions",
+    "energy_j",
+    "arrived",
+)
+
+
+@dataclass(frozen=True)
+class MissionMetrics:
+    """One strategy's mission, summarised."""
+
+    strategy: str
+    end_reason: str
+    arrived: bool
+    distance_m: float
+    duration_s: float
+    mean_uplink_mbps: float
+    nlos_distance_ratio_pct: float
+    nlos_duration_s: float
+    local_mode_share_pct: float
+    fallbacks: int
+    collisions: int
+    energy_j: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values (floats stay exact: ``json`` writes their round-trip repr)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> MissionMetrics:
+        names = {f.name for f in fields(cls)}
+        if set(data) != names:
+            raise InputError(
+                f"metrics record has fields {sorted(data)}, expected {sorted(names)}"
+            )
+        m = cls(**data)
+        if m.end_reason not in END_REASONS:
+            raise InputError(f"metrics record has unknown end_reason {m.end_reason!r}")
+        return m
+
+
+def compute_metrics(
+    result: MissionResult,
+    city: City | None = None,
+    energy_params: RotaryWingParams = DEFAULT_ROTARY_WING,
+) -> MissionMetrics:
+    """Metrics of one mission.
+
+    ``collisions`` counts trace rows whose position is not in free space of ``city`` (when
+    given), and is at least 1 when the mission ended with ``"collision"``.
+    """
+    tr = result.trace
+    n = len(tr)
+    if n == 0:
+        raise InputError(f"mission of strategy {result.strategy!r} has an empty trace")
+    t = tr["t_s"]
+    dt = np.diff(t)
+    if np.any(dt <= 0) or not np.all(np.isfinite(t)):
+        raise InputError(f"trace of strategy {result.strategy!r}: t_s must be finite and increasing")
+    pos = tr.positions_m
+    step_m = np.linalg.norm(np.diff(pos, axis=0), axis=1)
+    distance_m = float(np.sum(step_m))
+    duration_s = float(t[-1] - t[0])
+
+    nlos = tr["true_state"][:-1] == NLOS_CODE
+    nlos_m = float(np.sum(step_m[nlos]))
+    ratio = 100.0 * nlos_m / distance_m if distance_m > 0 else 0.0
+    if n == 1:
+        mean_uplink_bps = float(tr["uplink_bps"][0])
+        local_share = 100.0 * float(tr["mode"][0] == LOCAL_MODE_CODE)
+    else:
+        mean_uplink_bps = float(np.sum(tr["uplink_bps"][:-1] * dt) / duration_s)
+        local_share = 100.0 * float(np.sum(dt[tr["mode"][:-1] == LOCAL_MODE_CODE])) / duration_s
+
+    inside = 0
+    if city is not None:
+        inside = int(np.count_nonzero(~city.is_free(pos)))
+    collisions = max(inside, int(result.end_reason == "collision"))
+    return MissionMetrics(
+        strategy=result.strategy,
+        end_reason=result.end_reason,
+        arrived=result.arrived,
+        distance_m=distance_m,
+        duration_s=duration_s,
+        mean_uplink_mbps=mean_uplink_bps / 1e6,
+        nlos_distance_ratio_pct=ratio,
+        nlos_duration_s=float(np.sum(dt[nlos])),
+        local_mode_share_pct=local_share,
+        fallbacks=int(np.count_nonzero(tr["fallback"])),
+        collisions=collisions,
+        energy_j=mission_energy_j(tr, energy_params),
+    )

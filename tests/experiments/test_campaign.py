@@ -1,0 +1,174 @@
+"""The campaign machinery: resumable, deterministic across 1/2 workers and Dask, config-safe."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ecaaf.config import Scenario
+from ecaaf.errors import InputError
+from ecaaf.experiments.campaign import (
+    CampaignIncomplete,
+    config_hash,
+    derive_test_scenario,
+    record_path,
+    resolve_runner,
+    run_campaign,
+)
+from ecaaf.world.city import build_city
+
+RUNNER = "straight_runner:run_straight_test"
+
+
+def _scenario(tests: int = 3, seed: int = 7) -> Scenario:
+    return Scenario.model_validate({"seed": seed, "campaign": {"tests": tests}})
+
+
+def _outputs(out: Path) -> dict[str, bytes]:
+    files = ["summary.json", "per_test.csv", "table1.txt"]
+    files += [str(p.relative_to(out)) for p in sorted((out / "tests").glob("*.json"))]
+    return {f: (out / f).read_bytes() for f in files}
+
+
+def test_derived_tests_have_own_city_and_valid_endpoints() -> None:
+    sc = _scenario()
+    scen = [derive_test_scenario(sc, i) for i in range(3)]
+    assert len({s.seed for s in scen}) == 3
+    assert derive_test_scenario(sc, 1) == scen[1]  # deterministic in (root seed, i)
+    cities = [build_city(s) for s in scen]
+    assert not np.array_equal(cities[0].heights_m, cities[1].heights_m)
+    for s, c in zip(scen, cities, strict=True):
+        a, b = np.array(s.mission.start_m), np.array(s.mission.destination_m)
+        assert 200.0 <= np.linalg.norm(b - a) <= 400.0
+        assert np.all(c.height_at(np.stack([a, b])) == 0)
+
+
+def test_resume_after_failure_skips_finished_tests(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "c"
+    monkeypatch.setenv("ECAAF_TEST_FAIL_ON", "1")
+    with pytest.raises(CampaignIncomplete, match="1 of 3 tests failed.*test 1"):
+        run_campaign(_scenario(), out, runner=RUNNER, workers=2, progress=False)
+    assert record_path(out, 0).exists() and record_path(out, 2).exists()
+    assert not record_path(out, 1).exists()
+    assert not (out / "summary.json").exists()
+    assert not list((out / "tests").glob(".*"))  # no temporary leftovers
+    stamps = {i: record_path(out, i).stat().st_mtime_ns for i in (0, 2)}
+
+    monkeypatch.delenv("ECAAF_TEST_FAIL_ON")
+    res = run_campaign(_scenario(), out, runner=RUNNER, workers=2, progress=False)
+    assert res.ran == (1,) and res.skipped == (0, 2)
+    assert {i: record_path(out, i).stat().st_mtime_ns for i in (0, 2)} == stamps
+    fresh = run_campaign(_scenario(), tmp_path / "fresh", runner=RUNNER, workers=1, progress=False)
+    assert _outputs(out) == _outputs(fresh.out_dir)
+
+    again = run_campaign(_scenario(), out, runner=RUNNER, workers=1, progress=False)
+    assert again.ran == () and again.skipped == (0, 1, 2)
+
+
+def test_one_and_two_workers_identical(tmp_path: Path) -> None:
+    a = run_campaign(_scenario(4), tmp_path / "w1", runner=RUNNER, workers=1, progress=False)
+    b = run_campaign(_scenario(4), tmp_path / "w2", runner=RUNNER, workers=2, progress=False)
+    assert _outputs(a.out_dir) == _outputs(b.out_dir)
+    summary = json.loads((a.out_dir / "summary.json").read_text())
+    assert summary["tests"] == 4 and summary["table1"]["baseline"]["arrived"] == 4
+    # The straight runner's ECAAF flies higher and faster: fewer NLoS metres, shorter time.
+    diff = summary["paired_vs_reference"]["ecaaf"]
+    assert diff["total_duration_s"]["value"] < 0
+
+
+def test_dask_local_cluster_matches_process_pool(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    pool = run_campaign(_scenario(3), tmp_path / "pool", runner=RUNNER, workers=2, progress=False)
+    dask = run_campaign(_scenario(3), tmp_path / "dask", runner=RUNNER, workers=1, dask="local", progress=False)
+    assert (pool.out_dir / "summary.json").read_bytes() == (dask.out_dir / "summary.json").read_bytes()
+    assert _outputs(pool.out_dir) == _outputs(dask.out_dir)
+
+
+def test_unreachable_dask_address_fails_cleanly(tmp_path: Path) -> None:
+    out = tmp_path / "c"
+    run_campaign(_scenario(2), out, runner=RUNNER, workers=1, progress=False)
+    before = _outputs(out)
+    with pytest.raises(InputError, match="cannot reach the Dask scheduler"):
+        run_campaign(_scenario(3), out, runner=RUNNER, dask="tcp://127.0.0.1:9", dask_timeout_s=1.0, progress=False)
+    assert _outputs(out) == before  # nothing lost, nothing half-written
+
+
+def test_changed_config_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "c"
+    run_campaign(_scenario(2), out, runner=RUNNER, workers=1, progress=False)
+    with pytest.raises(InputError, match="different configuration"):
+        run_campaign(_scenario(2, seed=8), out, runner=RUNNER, workers=1, progress=False)
+    # More tests of the same configuration extend the campaign.
+    more = run_campaign(_scenario(3), out, runner=RUNNER, workers=1, progress=False)
+    assert more.skipped == (0, 1) and more.ran == (2,)
+
+
+def test_tampered_record_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "c"
+    run_campaign(_scenario(2), out, runner=RUNNER, workers=1, progress=False)
+    rec = json.loads(record_path(out, 1).read_text())
+    rec["config_hash"] = "0" * 64
+    record_path(out, 1).write_text(json.dumps(rec))
+    with pytest.raises(InputError, match="different campaign configuration"):
+        run_campaign(_scenario(2), out, runner=RUNNER, workers=1, progress=False)
+
+
+def test_config_hash_ignores_test_count_only() -> None:
+    assert config_hash(_scenario(3), RUNNER) == config_hash(_scenario(5), RUNNER)
+    assert config_hash(_scenario(3), RUNNER) != config_hash(_scenario(3, seed=8), RUNNER)
+    assert config_hash(_scenario(3), RUNNER) != config_hash(_scenario(3), "straight_runner:other")
+
+
+def test_missing_runner_is_one_line_error(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="not available"):
+        resolve_runner("ecaaf.sim.no_such_module:run")
+    with pytest.raises(InputError, match="has no"):
+        run_campaign(_scenario(1), tmp_path / "c", runner="straight_runner:nope", progress=False)
+    assert not (tmp_path / "c").exists()
+
+
+def test_output_path_that_is_a_file(tmp_path: Path) -> None:
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(InputError, match="is a file"):
+        run_campaign(_scenario(1), f, runner=RUNNER, progress=False)
+
+
+def test_failed_write_leaves_no_partial_record(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import ecaaf.experiments.campaign as campaign_mod
+
+    real = campaign_mod.dumps
+
+    def fail_on_record(obj: dict[str, object]) -> str:
+        text = real(obj)
+        if "metrics" in obj:  # a test record: fail after serialising, as a full disk would
+            raise OSError("disk full")
+        return text
+
+    out = tmp_path / "c"
+    run_campaign(_scenario(1), out, runner=RUNNER, progress=False)
+    old = record_path(out, 0).read_bytes()
+    monkeypatch.setattr(campaign_mod, "dumps", fail_on_record)
+    with pytest.raises(OSError, match="disk full"):
+        run_campaign(_scenario(2), out, runner=RUNNER, progress=False)
+    assert sorted(p.name for p in (out / "tests").iterdir()) == ["test_00000.json"]
+    assert record_path(out, 0).read_bytes() == old
+
+
+def test_atomic_write_keeps_old_file_on_failure(tmp_path: Path) -> None:
+    from ecaaf.io import atomic_write, atomic_write_text
+
+    target = tmp_path / "x.json"
+    atomic_write_text(target, "old")
+
+    def half(fh: object) -> None:
+        fh.write(b"partial")  # type: ignore[attr-defined]
+        raise OSError("interrupted")
+
+    with pytest.raises(OSError):
+        atomic_write(target, half)
+    assert target.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["x.json"]
