@@ -44,12 +44,25 @@ def run_straight_test(scenario: Scenario, test_index: int) -> dict[str, MissionM
             nlos = bool(np.any(city.height_at(seg[:, :2]) >= seg[:, 2]))
             moving = k < steps
             rec.append(
-                t_s=k * dt, x_m=p[0], y_m=p[1], z_m=z,
-                vx_mps=v * u[0] if moving else 0.0, vy_mps=v * u[1] if moving else 0.0, vz_mps=0.0,
-                serving_bs=0, true_state=2 if nlos else 0, predicted_state=1,
-                uplink_bps=8e6 if nlos else 20e6, downlink_bps=50e6, downlink_sinr_db=10.0,
-                mode=1 if nlos else 0, update_rate_hz=10.0, speed_limit_mps=v, coverage=0.5,
-                solver_status=0, fallback=False,
+                t_s=k * dt,
+                x_m=p[0],
+                y_m=p[1],
+                z_m=z,
+                vx_mps=v * u[0] if moving else 0.0,
+                vy_mps=v * u[1] if moving else 0.0,
+                vz_mps=0.0,
+                serving_bs=0,
+                true_state=2 if nlos else 0,
+                predicted_state=1,
+                uplink_bps=8e6 if nlos else 20e6,
+                downlink_bps=50e6,
+                downlink_sinr_db=10.0,
+                mode=1 if nlos else 0,
+                update_rate_hz=10.0,
+                speed_limit_mps=v,
+                coverage=0.5,
+                solver_status=0,
+                fallback=False,
             )
         result = MissionResult(name, rec.freeze(), "arrived", "reached the destination")
         out[name] = compute_metrics(result, city)

@@ -49,7 +49,7 @@ def test_derived_tests_have_own_city_and_valid_endpoints() -> None:
 def test_resume_after_failure_skips_finished_tests(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "c"
     monkeypatch.setenv("ECAAF_TEST_FAIL_ON", "1")
-    with pytest.raises(CampaignIncomplete, match="1 of 3 tests failed.*test 1"):
+    with pytest.raises(CampaignIncomplete, match=r"1 of 3 tests failed.*test 1"):
         run_campaign(_scenario(), out, runner=RUNNER, workers=2, progress=False)
     assert record_path(out, 0).exists() and record_path(out, 2).exists()
     assert not record_path(out, 1).exists()
@@ -82,7 +82,9 @@ def test_one_and_two_workers_identical(tmp_path: Path) -> None:
 def test_dask_local_cluster_matches_process_pool(tmp_path: Path) -> None:
     pytest.importorskip("distributed")
     pool = run_campaign(_scenario(3), tmp_path / "pool", runner=RUNNER, workers=2, progress=False)
-    dask = run_campaign(_scenario(3), tmp_path / "dask", runner=RUNNER, workers=1, dask="local", progress=False)
+    dask = run_campaign(
+        _scenario(3), tmp_path / "dask", runner=RUNNER, workers=1, dask="local", progress=False
+    )
     assert (pool.out_dir / "summary.json").read_bytes() == (dask.out_dir / "summary.json").read_bytes()
     assert _outputs(pool.out_dir) == _outputs(dask.out_dir)
 
@@ -92,7 +94,9 @@ def test_unreachable_dask_address_fails_cleanly(tmp_path: Path) -> None:
     run_campaign(_scenario(2), out, runner=RUNNER, workers=1, progress=False)
     before = _outputs(out)
     with pytest.raises(InputError, match="cannot reach the Dask scheduler"):
-        run_campaign(_scenario(3), out, runner=RUNNER, dask="tcp://127.0.0.1:9", dask_timeout_s=1.0, progress=False)
+        run_campaign(
+            _scenario(3), out, runner=RUNNER, dask="tcp://127.0.0.1:9", dask_timeout_s=1.0, progress=False
+        )
     assert _outputs(out) == before  # nothing lost, nothing half-written
 
 

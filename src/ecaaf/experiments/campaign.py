@@ -85,14 +85,14 @@ def resolve_runner(ref: str) -> RunTest:
         mod = importlib.import_module(mod_name)
     except ImportError as err:
         raise InputError(f"mission runner {ref} is not available: cannot import {mod_name} ({err})") from None
-    fn = mod
+    fn: Any = mod
     for part in attr.split("."):
-        fn = getattr(fn, part, None)  # type: ignore[assignment]
+        fn = getattr(fn, part, None)
         if fn is None:
             raise InputError(f"mission runner {ref} is not available: {mod_name} has no {attr}")
     if not callable(fn):
         raise InputError(f"mission runner {ref} is not callable")
-    return fn  # type: ignore[return-value]
+    return fn
 
 
 def config_hash(scenario: Scenario, runner_ref: str) -> str:
@@ -134,12 +134,16 @@ def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, A
     strategies = list(scenario.mission.strategies)
     if not isinstance(result, dict) or sorted(result) != sorted(strategies):
         got = sorted(result) if isinstance(result, dict) else type(result).__name__
-        raise InputError(f"runner {runner_ref} returned {got} for test {index}, expected strategies {strategies}")
+        raise InputError(
+            f"runner {runner_ref} returned {got} for test {index}, expected strategies {strategies}"
+        )
     metrics = {}
     for s in strategies:
         m = result[s]
         if not isinstance(m, MissionMetrics) or m.strategy != s:
-            raise InputError(f"runner {runner_ref}: result for {s!r} in test {index} is not its MissionMetrics")
+            raise InputError(
+                f"runner {runner_ref}: result for {s!r} in test {index} is not its MissionMetrics"
+            )
         metrics[s] = m.to_dict()
     assert ts.mission.start_m is not None and ts.mission.destination_m is not None
     return {
@@ -205,8 +209,8 @@ def _pool_results(tasks: list[tuple[str, int, str]], workers: int) -> Iterable[t
         futures = {pool.submit(run_one_test, *t): t[1] for t in tasks}
         try:
             for f in as_completed(futures):
-                err = f.exception()
-                yield futures[f], (err if err is not None else f.result())
+                exc = f.exception()
+                yield futures[f], (exc if exc is not None else f.result())
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
@@ -226,7 +230,9 @@ def connect_dask(address: str, workers: int, timeout_s: float) -> Any:
     try:
         return Client(address, timeout=timeout_s)
     except (OSError, TimeoutError, ValueError) as err:
-        raise InputError(f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s ({type(err).__name__})") from None
+        raise InputError(
+            f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s ({type(err).__name__})"
+        ) from None
 
 
 def _dask_results(client: Any, tasks: list[tuple[str, int, str]]) -> Iterable[tuple[int, Any]]:
@@ -267,6 +273,12 @@ def run_campaign(
             records[i] = _load_record(p, i, chash)
     skipped = tuple(sorted(records))
     pending = [i for i in range(n) if i not in records]
+    if pending:
+        # Pre-flight in the parent: a config that cannot give endpoints fails here, once, clearly.
+        try:
+            derive_test_scenario(scenario, pending[0])
+        except InputError as err:
+            raise InputError(f"campaign test {pending[0]}: {err}") from None
     client = connect_dask(dask, workers, dask_timeout_s) if dask is not None and pending else None
 
     from ecaaf import __version__
@@ -284,7 +296,9 @@ def run_campaign(
     failures: list[tuple[int, BaseException]] = []
     from tqdm import tqdm
 
-    bar = tqdm(total=n, initial=len(skipped), desc="campaign", unit="test", disable=not progress, file=sys.stderr)
+    bar = tqdm(
+        total=n, initial=len(skipped), desc="campaign", unit="test", disable=not progress, file=sys.stderr
+    )
     try:
         results = _dask_results(client, tasks) if client is not None else _pool_results(tasks, workers)
         for i, rec in results:
@@ -304,16 +318,20 @@ def run_campaign(
                 cluster.close()
     if failures:
         failures.sort(key=lambda f: f[0])
-        i, err = failures[0]
+        first, exc = failures[0]
         raise CampaignIncomplete(
-            f"{len(failures)} of {n} tests failed (first: test {i}: {type(err).__name__}: {err}); "
+            f"{len(failures)} of {n} tests failed (first: test {first}: {type(exc).__name__}: {_first_line(exc)}); "
             f"{len(records)} finished tests are saved in {out / 'tests'}, rerun to resume"
         )
     return _finish(out, scenario, records, tuple(pending), skipped)
 
 
 def _finish(
-    out: Path, scenario: Scenario, records: dict[int, dict[str, Any]], ran: tuple[int, ...], skipped: tuple[int, ...]
+    out: Path,
+    scenario: Scenario,
+    records: dict[int, dict[str, Any]],
+    ran: tuple[int, ...],
+    skipped: tuple[int, ...],
 ) -> CampaignOutcome:
     strategies = list(scenario.mission.strategies)
     ordered = [records[i] for i in sorted(records)]
@@ -326,6 +344,11 @@ def _finish(
     text = format_table1(summary)
     atomic_write_text(out / "table1.txt", text + "\n")
     return CampaignOutcome(out, ran, skipped, summary, text)
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else "(no message)"
 
 
 def tidy_csv(records: list[dict[str, Any]], strategies: list[str]) -> str:

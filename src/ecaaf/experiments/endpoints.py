@@ -62,9 +62,7 @@ def draw_endpoints(
     sx, sy = city.size_m
     ix, iy = np.nonzero(ok)
     # Farthest two valid points can be apart: bounding box of the valid cells.
-    span_m = math.hypot(
-        (ix.max() - ix.min() + 1) * city.cell_m, (iy.max() - iy.min() + 1) * city.cell_m
-    )
+    span_m = math.hypot((ix.max() - ix.min() + 1) * city.cell_m, (iy.max() - iy.min() + 1) * city.cell_m)
     if distance_min_m > span_m:
         raise InputError(
             f"start-destination distance {distance_min_m} m exceeds the largest free-space span "
@@ -74,7 +72,11 @@ def draw_endpoints(
     for _ in range(_MAX_BATCHES):
         pick = rng.integers(0, len(ix), size=_BATCH)
         start = (np.stack([ix[pick], iy[pick]], axis=1) + rng.random((_BATCH, 2))) * c
-        d = rng.uniform(distance_min_m, distance_max_m, size=_BATCH) if distance_max_m > distance_min_m else np.full(_BATCH, distance_min_m)
+        d = (
+            rng.uniform(distance_min_m, distance_max_m, size=_BATCH)
+            if distance_max_m > distance_min_m
+            else np.full(_BATCH, distance_min_m)
+        )
         ang = rng.uniform(0.0, 2.0 * np.pi, size=_BATCH)
         dest = start + d[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
         inside = (dest[:, 0] >= 0) & (dest[:, 0] < sx) & (dest[:, 1] >= 0) & (dest[:, 1] < sy)

@@ -113,6 +113,9 @@ def min_power_speed_mps(params: RotaryWingParams = DEFAULT_ROTARY_WING) -> float
     from scipy.optimize import minimize_scalar
 
     res = minimize_scalar(
-        lambda v: float(propulsion_power_w(v, params)), bounds=(0.0, params.tip_speed_mps / 2), method="bounded", options={"xatol": 1e-6}
+        lambda v: float(propulsion_power_w(v, params)),
+        bounds=(0.0, params.tip_speed_mps / 2),
+        method="bounded",
+        options={"xatol": 1e-6},
     )
     return float(res.x)

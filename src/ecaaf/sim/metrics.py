@@ -67,9 +67,7 @@ class MissionMetrics:
     def from_dict(cls, data: dict[str, Any]) -> MissionMetrics:
         names = {f.name for f in fields(cls)}
         if set(data) != names:
-            raise InputError(
-                f"metrics record has fields {sorted(data)}, expected {sorted(names)}"
-            )
+            raise InputError(f"metrics record has fields {sorted(data)}, expected {sorted(names)}")
         m = cls(**data)
         if m.end_reason not in END_REASONS:
             raise InputError(f"metrics record has unknown end_reason {m.end_reason!r}")

@@ -201,7 +201,7 @@ class TraceRecorder:
 def parquet_available() -> bool:
     """True when ``pyarrow`` can be imported (Parquet traces possible)."""
     try:
-        import pyarrow  # noqa: F401
+        import pyarrow
         import pyarrow.parquet  # noqa: F401
     except ImportError:
         return False

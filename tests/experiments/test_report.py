@@ -1,0 +1,78 @@
+"""Table 1 statistics against scipy.stats on known data."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from ecaaf.experiments.report import (
+    PAPER_TABLE1,
+    build_summary,
+    format_table1,
+    mean_interval,
+    paired_difference,
+)
+from ecaaf.sim.metrics import MissionMetrics
+
+DATA = np.array([3.1, 4.7, 2.2, 5.9, 4.4, 3.8, 6.1, 2.9])
+
+
+def test_mean_interval_matches_scipy() -> None:
+    est = mean_interval(DATA)
+    lo, hi = stats.t.interval(0.95, len(DATA) - 1, loc=DATA.mean(), scale=stats.sem(DATA))
+    assert est.value == pytest.approx(DATA.mean())
+    assert (est.ci_low, est.ci_high) == (pytest.approx(lo), pytest.approx(hi))
+    est90 = mean_interval(DATA, 0.9)
+    lo90, hi90 = stats.t.interval(0.9, len(DATA) - 1, loc=DATA.mean(), scale=stats.sem(DATA))
+    assert (est90.ci_low, est90.ci_high) == (pytest.approx(lo90), pytest.approx(hi90))
+
+
+def test_paired_difference_matches_ttest_rel() -> None:
+    other = DATA + np.array([0.5, -0.2, 0.9, 0.1, 0.4, 0.7, -0.1, 0.3])
+    est = paired_difference(other, DATA)
+    ci = stats.ttest_rel(other, DATA).confidence_interval(0.95)
+    assert est.value == pytest.approx(float(np.mean(other - DATA)))
+    assert (est.ci_low, est.ci_high) == (pytest.approx(ci.low), pytest.approx(ci.high))
+
+
+def test_single_sample_has_no_interval() -> None:
+    est = mean_interval([2.0])
+    assert est.value == 2.0 and est.ci_low is None and est.ci_high is None
+
+
+def _m(strategy: str, dist: float, dur: float, up: float, nlos: float) -> MissionMetrics:
+    return MissionMetrics(strategy, "arrived", True, dist, dur, up, nlos, 0.0, 0.0, 0, 0, 1.0)
+
+
+def test_summary_totals_and_paired_differences() -> None:
+    rng = np.random.default_rng(0)
+    recs = []
+    for _ in range(6):
+        d, t = rng.uniform(200, 400), rng.uniform(30, 80)
+        recs.append(
+            {
+                "baseline": _m("baseline", d, t, rng.uniform(12, 16), rng.uniform(30, 60)),
+                "ecaaf": _m("ecaaf", d * 1.05, t * 0.8, rng.uniform(15, 18), rng.uniform(15, 35)),
+            }
+        )
+    s = build_summary(recs, ["baseline", "ecaaf"])
+    dist = np.array([r["ecaaf"].distance_m for r in recs])
+    total = s["table1"]["ecaaf"]["total_distance_km"]
+    assert total["value"] == pytest.approx(dist.sum() / 1e3)
+    lo, hi = stats.t.interval(0.95, 5, loc=dist.mean(), scale=stats.sem(dist))
+    assert (total["ci_low"], total["ci_high"]) == (pytest.approx(6 * lo / 1e3), pytest.approx(6 * hi / 1e3))
+    up = np.array([r["ecaaf"].mean_uplink_mbps for r in recs])
+    assert s["table1"]["ecaaf"]["mean_uplink_mbps"]["value"] == pytest.approx(up.mean())
+    dur_b = np.array([r["baseline"].duration_s for r in recs])
+    dur_e = np.array([r["ecaaf"].duration_s for r in recs])
+    diff = s["paired_vs_reference"]["ecaaf"]["total_duration_s"]
+    ci = stats.ttest_rel(dur_e, dur_b).confidence_interval(0.95)
+    assert diff["value"] == pytest.approx((dur_e - dur_b).sum())
+    assert (diff["ci_low"], diff["ci_high"]) == (pytest.approx(6 * ci.low), pytest.approx(6 * ci.high))
+    assert "baseline" not in s["paired_vs_reference"]
+    json.dumps(s, allow_nan=False)  # strict JSON
+    text = format_table1(s)
+    assert f"({PAPER_TABLE1['ecaaf']['total_duration_s']:g})" in text and "Paired difference" in text

@@ -1,0 +1,113 @@
+"""Mission metrics against hand-computed traces."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ecaaf.errors import InputError
+from ecaaf.sim.energy import propulsion_power_w
+from ecaaf.sim.metrics import MissionMetrics, compute_metrics
+from ecaaf.sim.trace import MissionResult, Trace, TraceRecorder
+from ecaaf.world.city import City, rasterize_boxes
+
+
+def _straight(
+    times: list[float],
+    xs: list[float],
+    nlos_rows: set[int],
+    local_rows: set[int] = frozenset(),
+    z: float = 30.0,
+    fallback_rows: set[int] = frozenset(),
+) -> Trace:
+    rec = TraceRecorder()
+    for k, (t, x) in enumerate(zip(times, xs, strict=True)):
+        nlos = k in nlos_rows
+        rec.append(
+            t_s=t,
+            x_m=x,
+            y_m=5.0,
+            z_m=z,
+            vx_mps=10.0,
+            vy_mps=0.0,
+            vz_mps=0.0,
+            serving_bs=0,
+            true_state=2 if nlos else 0,
+            predicted_state=0,
+            uplink_bps=10e6 if nlos else 20e6,
+            downlink_bps=1e7,
+            downlink_sinr_db=0.0,
+            mode=1 if k in local_rows else 0,
+            update_rate_hz=5.0,
+            speed_limit_mps=10.0,
+            coverage=0.0,
+            solver_status=0,
+            fallback=k in fallback_rows,
+        )
+    return rec.freeze()
+
+
+def test_straight_flight_with_known_nlos_segment() -> None:
+    # 0..100 m at 10 m/s, 1 s steps; rows 3-6 NLoS -> steps [30, 70) m NLoS = 40 m of 100 m.
+    times = [float(k) for k in range(11)]
+    tr = _straight(
+        times, [10.0 * k for k in range(11)], {3, 4, 5, 6}, local_rows={0, 1}, fallback_rows={2, 9}
+    )
+    m = compute_metrics(MissionResult("ecaaf", tr, "arrived"))
+    assert m.distance_m == pytest.approx(100.0)
+    assert m.duration_s == pytest.approx(10.0)
+    assert m.nlos_distance_ratio_pct == pytest.approx(40.0)
+    assert m.nlos_duration_s == pytest.approx(4.0)
+    assert m.mean_uplink_mbps == pytest.approx((6 * 20 + 4 * 10) / 10)
+    assert m.local_mode_share_pct == pytest.approx(20.0)
+    assert m.fallbacks == 2 and m.collisions == 0 and m.arrived
+    assert m.energy_j == pytest.approx(10.0 * float(propulsion_power_w(10.0)))
+
+
+def test_last_row_state_does_not_count() -> None:
+    tr = _straight([0.0, 1.0, 2.0], [0.0, 10.0, 20.0], {2})
+    assert compute_metrics(MissionResult("b", tr, "arrived")).nlos_distance_ratio_pct == 0.0
+
+
+def test_uneven_steps_weight_by_time_and_length() -> None:
+    # Step 0: 1 s, 10 m LoS; step 1: 3 s, 10 m NLoS (slow); distance ratio 50 %, time-mean uplink.
+    tr = _straight([0.0, 1.0, 4.0], [0.0, 10.0, 20.0], {1})
+    m = compute_metrics(MissionResult("b", tr, "time_limit"))
+    assert m.nlos_distance_ratio_pct == pytest.approx(50.0)
+    assert m.mean_uplink_mbps == pytest.approx((1 * 20 + 3 * 10) / 4)
+    assert not m.arrived and m.end_reason == "time_limit"
+
+
+def test_single_row_and_hover() -> None:
+    tr = _straight([0.0], [3.0], {0})
+    m = compute_metrics(MissionResult("b", tr, "unreachable"))
+    assert m.distance_m == 0.0 and m.nlos_distance_ratio_pct == 0.0 and m.mean_uplink_mbps == 10.0
+
+
+def test_collisions_counted_against_city() -> None:
+    heights = rasterize_boxes(np.array([[40.0, 0.0, 60.0, 20.0, 35.0]]), (100, 20), 1.0)
+    city = City(1.0, heights, np.array([[40.0, 0.0, 60.0, 20.0, 35.0]]))
+    xs = [10.0 * k for k in range(10)]
+    tr = _straight([float(k) for k in range(10)], xs, set(), z=30.0)  # rows at x = 40, 50 inside
+    assert compute_metrics(MissionResult("b", tr, "arrived"), city).collisions == 2
+    high = _straight([float(k) for k in range(10)], xs, set(), z=40.0)
+    assert compute_metrics(MissionResult("b", high, "arrived"), city).collisions == 0
+    assert compute_metrics(MissionResult("b", high, "collision"), city).collisions == 1
+
+
+def test_bad_traces_rejected() -> None:
+    with pytest.raises(InputError, match="empty"):
+        compute_metrics(MissionResult("b", TraceRecorder().freeze(), "arrived"))
+    with pytest.raises(InputError, match="increasing"):
+        compute_metrics(MissionResult("b", _straight([0.0, 0.0], [0.0, 1.0], set()), "arrived"))
+
+
+def test_dict_round_trip_is_json_exact() -> None:
+    tr = _straight([0.0, 0.1, 0.2], [0.0, 1.0 / 3, 2.0 / 3], {1})
+    m = compute_metrics(MissionResult("globemap", tr, "arrived"))
+    back = MissionMetrics.from_dict(json.loads(json.dumps(m.to_dict())))
+    assert back == m
+    with pytest.raises(InputError):
+        MissionMetrics.from_dict({**m.to_dict(), "extra": 1})
