@@ -76,3 +76,8 @@ def test_summary_totals_and_paired_differences() -> None:
     json.dumps(s, allow_nan=False)  # strict JSON
     text = format_table1(s)
     assert f"({PAPER_TABLE1['ecaaf']['total_duration_s']:g})" in text and "Paired difference" in text
+    assert "WARNING" not in text and s["table1"]["ecaaf"]["missions_with_collisions"] == 0
+    recs[2]["ecaaf"] = MissionMetrics("ecaaf", "collision", False, 10.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0, 1, 1.0)
+    s2 = build_summary(recs, ["baseline", "ecaaf"])
+    assert s2["table1"]["ecaaf"]["arrived"] == 5
+    assert "WARNING: ecaaf: 1 of 6 missions collided" in format_table1(s2)

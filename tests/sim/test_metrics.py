@@ -111,3 +111,23 @@ def test_dict_round_trip_is_json_exact() -> None:
     assert back == m
     with pytest.raises(InputError):
         MissionMetrics.from_dict({**m.to_dict(), "extra": 1})
+
+
+def test_to_dict_coerces_numpy_scalars() -> None:
+    m = MissionMetrics(
+        "b",
+        "arrived",
+        np.bool_(True),
+        np.float64(1.0),
+        2.0,
+        3.0,
+        4.0,
+        5.0,
+        6.0,
+        np.int64(2),
+        np.int64(0),
+        7.0,
+    )  # type: ignore[arg-type]
+    d = m.to_dict()
+    assert type(d["fallbacks"]) is int and type(d["arrived"]) is bool and type(d["distance_m"]) is float
+    json.dumps(d)

@@ -197,7 +197,7 @@ def _check_out_dir(out_dir: Path) -> None:
 
 def _pool_results(tasks: list[tuple[str, int, str]], workers: int) -> Iterable[tuple[int, Any]]:
     """(index, record or exception) as tests finish, on a local process pool (in-process for 1)."""
-    if workers == 1:
+    if workers == 1 or len(tasks) <= 1:
         for t in tasks:
             try:
                 yield t[1], run_one_test(*t)
@@ -205,7 +205,9 @@ def _pool_results(tasks: list[tuple[str, int, str]], workers: int) -> Iterable[t
                 yield t[1], err
         return
     # spawn: no fork of a parent that holds threads (tqdm, Dask); same start method as Dask.
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(
+        min(workers, len(tasks)), mp_context=multiprocessing.get_context("spawn")
+    ) as pool:
         futures = {pool.submit(run_one_test, *t): t[1] for t in tasks}
         try:
             for f in as_completed(futures):
@@ -229,7 +231,10 @@ def connect_dask(address: str, workers: int, timeout_s: float) -> Any:
         return Client(cluster)
     try:
         return Client(address, timeout=timeout_s)
-    except (OSError, TimeoutError, ValueError) as err:
+    except ValueError as err:
+        raise InputError(f"invalid Dask scheduler address {address!r}: {_first_line(err)}") from None
+    # Anything else means no usable scheduler there (a non-Dask peer can even answer garbage).
+    except Exception as err:
         raise InputError(
             f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s ({type(err).__name__})"
         ) from None

@@ -127,6 +127,7 @@ def build_summary(
             for col, f, how, k in TABLE1_COLUMNS
         }
         table[s]["arrived"] = int(sum(bool(r[s].arrived) for r in records))
+        table[s]["missions_with_collisions"] = int(sum(r[s].collisions > 0 for r in records))
         means[s] = {f: mean_interval(_column(records, s, f), confidence).to_dict() for f in NUMERIC_METRICS}
         if reference in strategies and s != reference:
             paired[s] = {}
@@ -179,6 +180,10 @@ def format_table1(summary: dict[str, Any]) -> str:
                 txt += f" ({paper:g})"
             cells.append(f"{txt:>{width}s}")
         lines.append(f"{s:10s} " + " ".join(cells) + f"  {row['arrived']}/{summary['tests']}")
+    for s in summary["strategies"]:
+        hit = summary["table1"][s]["missions_with_collisions"]
+        if hit:
+            lines.append(f"WARNING: {s}: {hit} of {summary['tests']} missions collided with a building")
     ref = summary["reference"]
     if summary["paired_vs_reference"]:
         lines.append(f"Paired difference vs {ref} (mean over tests, totals x n) [{pct}% CI]")

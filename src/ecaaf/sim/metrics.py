@@ -12,7 +12,7 @@ those of row k. The last row closes the mission and starts no step.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -61,7 +61,12 @@ class MissionMetrics:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values (floats stay exact: ``json`` writes their round-trip repr)."""
-        return asdict(self)
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            # Coerce numpy scalars a runner may have passed in: json cannot write np.int64.
+            out[f.name] = v if isinstance(v, str) else _PY_TYPES[f.name](v)
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MissionMetrics:
@@ -72,6 +77,25 @@ class MissionMetrics:
         if m.end_reason not in END_REASONS:
             raise InputError(f"metrics record has unknown end_reason {m.end_reason!r}")
         return m
+
+
+_PY_TYPES: dict[str, type] = {
+    "arrived": bool,
+    "fallbacks": int,
+    "collisions": int,
+    **{
+        name: float
+        for name in (
+            "distance_m",
+            "duration_s",
+            "mean_uplink_mbps",
+            "nlos_distance_ratio_pct",
+            "nlos_duration_s",
+            "local_mode_share_pct",
+            "energy_j",
+        )
+    },
+}
 
 
 def compute_metrics(
