@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -42,10 +43,25 @@ def test_run_then_unreachable_dask(
     monkeypatch.setattr(campaign_mod, "DEFAULT_RUNNER", "straight_runner:run_straight_test")
     out = tmp_path / "c"
     rc, text, _ = _run(
-        ["campaign", "--tests", "2", "--seed", "5", "--workers", "1", "--out", str(out), "--no-progress"],
+        [
+            "campaign",
+            "--tests",
+            "2",
+            "--seed",
+            "5",
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--bootstrap",
+            "200",
+        ],
         capsys,
     )
     assert rc == 0 and "Table 1 over 2 tests" in text and "(971)" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["seed"] == 5 and summary["table1_bootstrap"]["resamples"] == 200
     before = {p.name: p.read_bytes() for p in (out / "tests").iterdir()}
     rc, _, err = _run(
         [

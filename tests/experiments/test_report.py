@@ -81,3 +81,27 @@ def test_summary_totals_and_paired_differences() -> None:
     s2 = build_summary(recs, ["baseline", "ecaaf"])
     assert s2["table1"]["ecaaf"]["arrived"] == 5
     assert "WARNING: ecaaf: 1 of 6 missions collided" in format_table1(s2)
+
+
+def test_bootstrap_interval_matches_scipy_and_is_deterministic() -> None:
+    from ecaaf.experiments.report import bootstrap_interval
+
+    est = bootstrap_interval(DATA, np.random.default_rng(5), resamples=2000)
+    ref = stats.bootstrap(
+        (DATA,), np.mean, n_resamples=2000, method="percentile", rng=np.random.default_rng(5)
+    ).confidence_interval
+    assert (est.ci_low, est.ci_high) == (ref.low, ref.high)
+    t = mean_interval(DATA)
+    assert abs(est.ci_low - t.ci_low) < 0.5 and abs(est.ci_high - t.ci_high) < 0.5  # same ballpark
+    const = bootstrap_interval([2.0, 2.0, 2.0], np.random.default_rng(0))
+    assert (const.ci_low, const.ci_high) == (2.0, 2.0)
+
+
+def test_summary_bootstrap_block() -> None:
+    recs = [{"baseline": _m("baseline", 100.0 + i, 10.0 * i, 14.0, 40.0 + i)} for i in range(5)]
+    s1 = build_summary(recs, ["baseline"], bootstrap_resamples=500, rng=np.random.default_rng(1))
+    s2 = build_summary(recs, ["baseline"], bootstrap_resamples=500, rng=np.random.default_rng(1))
+    assert s1 == s2 and s1["table1_bootstrap"]["resamples"] == 500
+    tot = s1["table1_bootstrap"]["baseline"]["total_distance_km"]
+    assert tot["value"] == pytest.approx(0.51) and tot["ci_low"] < 0.51 < tot["ci_high"]
+    assert "table1_bootstrap" not in build_summary(recs, ["baseline"])

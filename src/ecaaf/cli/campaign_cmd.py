@@ -36,6 +36,9 @@ def campaign(
         float, typer.Option(min=0.1, help="Seconds to wait for the Dask scheduler.")
     ] = 5.0,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+    bootstrap: Annotated[
+        int, typer.Option(min=0, help="Also give percentile-bootstrap CIs with this many resamples.")
+    ] = 0,
 ) -> None:
     """Run (or resume) the Monte Carlo campaign; print Table 1 beside the paper's numbers."""
     from ecaaf.experiments.campaign import DEFAULT_RUNNER, run_campaign
@@ -55,6 +58,7 @@ def campaign(
         dask=dask,
         dask_timeout_s=dask_timeout_s,
         progress=progress,
+        bootstrap_resamples=bootstrap,
     )
     typer.echo(outcome.table_text)
     typer.echo(

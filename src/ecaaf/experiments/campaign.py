@@ -260,11 +260,18 @@ def run_campaign(
     dask: str | None = None,
     dask_timeout_s: float = 5.0,
     progress: bool = True,
+    bootstrap_resamples: int = 0,
 ) -> CampaignOutcome:
-    """Run (or resume) ``scenario.campaign.tests`` tests and write the outputs above."""
+    """Run (or resume) ``scenario.campaign.tests`` tests and write the outputs above.
+
+    ``bootstrap_resamples > 0`` adds percentile-bootstrap CIs to the summary, drawn from
+    ``scenario.rng("campaign", "bootstrap")`` (reporting only: test records are unaffected).
+    """
     out = Path(out_dir)
     if workers < 1:
         raise InputError(f"workers must be >= 1, got {workers}")
+    if bootstrap_resamples < 0:
+        raise InputError(f"bootstrap_resamples must be >= 0, got {bootstrap_resamples}")
     _check_out_dir(out)
     ref = runner_reference(runner)
     resolve_runner(ref)  # fail here, with one line, before any work
@@ -328,7 +335,7 @@ def run_campaign(
             f"{len(failures)} of {n} tests failed (first: test {first}: {type(exc).__name__}: {_first_line(exc)}); "
             f"{len(records)} finished tests are saved in {out / 'tests'}, rerun to resume"
         )
-    return _finish(out, scenario, records, tuple(pending), skipped)
+    return _finish(out, scenario, records, tuple(pending), skipped, bootstrap_resamples)
 
 
 def _finish(
@@ -337,12 +344,18 @@ def _finish(
     records: dict[int, dict[str, Any]],
     ran: tuple[int, ...],
     skipped: tuple[int, ...],
+    bootstrap_resamples: int = 0,
 ) -> CampaignOutcome:
     strategies = list(scenario.mission.strategies)
     ordered = [records[i] for i in sorted(records)]
     atomic_write_text(out / "per_test.csv", tidy_csv(ordered, strategies))
     metrics = [{s: MissionMetrics.from_dict(r["metrics"][s]) for s in strategies} for r in ordered]
-    summary = build_summary(metrics, strategies)
+    summary = build_summary(
+        metrics,
+        strategies,
+        bootstrap_resamples=bootstrap_resamples,
+        rng=scenario.rng("campaign", "bootstrap") if bootstrap_resamples > 0 else None,
+    )
     summary["config_hash"] = ordered[0]["config_hash"]
     summary["seed"] = scenario.seed
     atomic_write_text(out / "summary.json", dumps(summary))

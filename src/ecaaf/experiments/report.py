@@ -10,6 +10,7 @@ Per strategy, over the campaign's tests:
 Paired differences against the reference strategy (Baseline) use the per-test differences
 (same city, same endpoints), t-based, scaled by n for totals. All tests are included, arrived
 or not; the arrival count is reported beside the table. A CI needs n >= 2 (else ``None``).
+Optionally, percentile-bootstrap CIs of the Table 1 columns are added (``table1_bootstrap``).
 """
 
 from __future__ import annotations
@@ -100,6 +101,28 @@ def paired_difference(
     return mean_interval(a_ - b_, confidence)
 
 
+def bootstrap_interval(
+    samples: Sequence[float] | np.ndarray,
+    rng: np.random.Generator,
+    resamples: int = 9999,
+    confidence: float = 0.95,
+) -> Estimate:
+    """Sample mean with a percentile-bootstrap CI (``scipy.stats.bootstrap``), drawn from ``rng``.
+
+    Percentile rather than BCa: BCa's jackknife fails on constant samples, which small
+    campaigns produce (e.g. the same distance for two strategies).
+    """
+    x = np.asarray(samples, dtype=np.float64)
+    mean = float(np.mean(x))
+    if x.size < 2 or np.ptp(x) == 0:
+        return Estimate(mean, None if x.size < 2 else mean, None if x.size < 2 else mean, int(x.size))
+    res = stats.bootstrap(
+        (x,), np.mean, n_resamples=resamples, confidence_level=confidence, method="percentile", rng=rng
+    )
+    ci = res.confidence_interval
+    return Estimate(mean, float(ci.low), float(ci.high), int(x.size))
+
+
 def _column(records: Sequence[dict[str, MissionMetrics]], strategy: str, field: str) -> np.ndarray:
     return np.array([float(getattr(r[strategy], field)) for r in records], dtype=np.float64)
 
@@ -114,8 +137,14 @@ def build_summary(
     strategies: Sequence[str],
     reference: str = "baseline",
     confidence: float = 0.95,
+    bootstrap_resamples: int = 0,
+    rng: np.random.Generator | None = None,
 ) -> dict[str, Any]:
-    """Table 1, paired differences and all per-metric means; ``records[i]`` = test i's metrics."""
+    """Table 1, paired differences and all per-metric means; ``records[i]`` = test i's metrics.
+
+    With ``bootstrap_resamples > 0`` (and ``rng``), a ``table1_bootstrap`` block adds
+    percentile-bootstrap CIs of the Table 1 columns, drawn in a fixed order from ``rng``.
+    """
     if not records:
         raise ValueError("build_summary needs at least one test")
     table: dict[str, Any] = {}
@@ -134,7 +163,16 @@ def build_summary(
             for col, f, how, k in TABLE1_COLUMNS:
                 diff = paired_difference(_column(records, s, f), _column(records, reference, f), confidence)
                 paired[s][col] = diff.scaled(k * (len(records) if how == "sum" else 1.0)).to_dict()
-    return {
+    boot: dict[str, Any] = {}
+    if bootstrap_resamples > 0:
+        if rng is None:
+            raise ValueError("bootstrap needs an rng (e.g. scenario.rng('campaign', 'bootstrap'))")
+        for s in strategies:
+            boot[s] = {}
+            for col, f, how, k in TABLE1_COLUMNS:
+                est = bootstrap_interval(_column(records, s, f), rng, bootstrap_resamples, confidence)
+                boot[s][col] = est.scaled(k * (len(records) if how == "sum" else 1.0)).to_dict()
+    out: dict[str, Any] = {
         "confidence": confidence,
         "tests": len(records),
         "strategies": list(strategies),
@@ -144,6 +182,9 @@ def build_summary(
         "metric_means": means,
         "paper": {"tests": PAPER_TESTS, "table1": PAPER_TABLE1},
     }
+    if boot:
+        out["table1_bootstrap"] = {"resamples": bootstrap_resamples, "method": "percentile", **boot}
+    return out
 
 
 def _ci(e: dict[str, Any], digits: int) -> str:
