@@ -187,11 +187,15 @@ def build_summary(
     return out
 
 
+def _num(x: float, digits: int) -> str:
+    return f"{round(x, digits) + 0.0:.{digits}f}"  # + 0.0 turns a rounded -0.0 into 0.0
+
+
 def _ci(e: dict[str, Any], digits: int) -> str:
-    v = f"{e['value']:.{digits}f}"
+    v = _num(e["value"], digits)
     if e["ci_low"] is None:
         return v
-    return f"{v} [{e['ci_low']:.{digits}f}, {e['ci_high']:.{digits}f}]"
+    return f"{v} [{_num(e['ci_low'], digits)}, {_num(e['ci_high'], digits)}]"
 
 
 _LABELS = {
