@@ -10,11 +10,6 @@ import sys
 
 import typer
 
-try:  # typer >= 0.20 vendors click
-    from typer._click.exceptions import ClickException
-except ImportError:  # pragma: no cover - older typer on real click
-    from click import ClickException  # type: ignore[assignment]
-
 from ecaaf.errors import EcaafError
 
 app = typer.Typer(
@@ -27,11 +22,12 @@ app = typer.Typer(
 
 
 def _register() -> None:
-    from ecaaf.cli import bench_cmd, city_cmd, config_cmd
+    from ecaaf.cli import bench_cmd, campaign_cmd, city_cmd, config_cmd
 
     app.add_typer(config_cmd.app, name="config")
     app.command("city")(city_cmd.city)
     app.command("bench")(bench_cmd.bench)
+    app.command("campaign")(campaign_cmd.campaign)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,8 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Abort:
         print("error: aborted", file=sys.stderr)
         return 130
-    except ClickException as err:
-        message = err.format_message()
+    except typer.TyperException as err:  # typer vendors click: usage errors derive from this
+        message = err.format_message() if hasattr(err, "format_message") else str(err)
         if message:  # empty for "no arguments: help was shown"
             print(f"error: {message}", file=sys.stderr)
         return 2
