@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +45,22 @@ QUALITY_EDGE = 2
 QUALITY_TRUTH = 3
 
 Cells = tuple[NDArray[np.intp], NDArray[np.intp]]
+
+
+class SlamFeaturesLike(Protocol):
+    """What :meth:`ExploredMap.merge` reads (``ecaaf.vision.slam.SlamFeatures`` provides it)."""
+
+    ix: NDArray[np.intp]
+    iy: NDArray[np.intp]
+    heights_m: NDArray[np.float64]
+    lower_ix: NDArray[np.intp]
+    lower_iy: NDArray[np.intp]
+    lower_m: NDArray[np.float64]
+    free_ix: NDArray[np.intp]
+    free_iy: NDArray[np.intp]
+    free_upper_m: NDArray[np.float64]
+    quality: int
+    map_shape: tuple[int, int]
 
 
 @dataclass(eq=False)
@@ -112,20 +129,71 @@ class ExploredMap:
     ) -> Cells:
         """Cells whose roof (or ground, 0) was measured; within one call the highest reading wins."""
         flat, h = self._reduce(ix, iy, heights_m, highest=True)
-        allowed = self.quality.ravel()[flat] <= quality
-        flat, h = flat[allowed], h[allowed]
-        lo, up, q = self.lower_m.ravel(), self.upper_m.ravel(), self.quality.ravel()
-        changed = (lo[flat] != h) | (up[flat] != h)
-        lo[flat] = h
-        up[flat] = h
-        q[flat] = quality
-        return self._cells(flat[changed])
+        return self._cells(self._apply_exact(flat, h, quality))
 
     def observe_lower(
         self, ix: NDArray[np.intp], iy: NDArray[np.intp], heights_m: NDArray[np.float64]
     ) -> Cells:
         """Wall hits: the roof is at least this high. A hit above ``upper_m`` lifts it too."""
         flat, h = self._reduce(ix, iy, heights_m, highest=True)
+        return self._cells(self._apply_lower(flat, h))
+
+    def observe_upper(
+        self, ix: NDArray[np.intp], iy: NDArray[np.intp], heights_m: NDArray[np.float64]
+    ) -> Cells:
+        """Free-space passes: the roof is at most this high (never below the proven lower bound)."""
+        flat, h = self._reduce(ix, iy, heights_m, highest=False)
+        return self._cells(self._apply_upper(flat, h))
+
+    def merge(self, features: SlamFeaturesLike) -> Cells:
+        """Fuse one frame's SLAM features (paper Sec. IV-A: "merges new map features into the local map").
+
+        Same rules as calling :meth:`observe_exact` (at the features' quality), then
+        :meth:`observe_lower`, then :meth:`observe_upper`: exact readings first, so that within
+        one frame a measurement of matter is never undone by a free-space pass. Features hold
+        each cell at most once per kind (SLAM reduces them), so no sort is needed. Returns the
+        union of the cells whose interval changed, sorted by flat index.
+        """
+        nx, ny = self.shape
+        if tuple(features.map_shape) != (nx, ny):
+            raise InputError(
+                f"merge: features are on a {tuple(features.map_shape)} grid, the map is {(nx, ny)}"
+            )
+        parts = (
+            (features.ix, features.iy, features.heights_m),
+            (features.lower_ix, features.lower_iy, features.lower_m),
+            (features.free_ix, features.free_iy, features.free_upper_m),
+        )
+        flats = []
+        for ix, iy, h in parts:
+            ix = np.asarray(ix, dtype=np.intp)
+            iy = np.asarray(iy, dtype=np.intp)
+            h = np.asarray(h, dtype=np.float64)
+            if not (ix.shape == iy.shape == h.shape):
+                raise InputError("merge: feature index and height arrays differ in length")
+            if ix.size and (ix.min() < 0 or iy.min() < 0 or ix.max() >= nx or iy.max() >= ny):
+                raise InputError("merge: feature cell index outside the map")
+            if h.size and (not np.all(np.isfinite(h)) or h.min() < 0):
+                raise InputError("merge: feature heights must be finite and non-negative")
+            flats.append((ix * ny + iy, h))
+        changed = np.zeros(nx * ny, dtype=bool)
+        changed[self._apply_exact(*flats[0], int(features.quality))] = True
+        changed[self._apply_lower(*flats[1])] = True
+        changed[self._apply_upper(*flats[2])] = True
+        return self._cells(np.flatnonzero(changed))
+
+    # rules on unique flat indices; each returns the flat indices that changed
+    def _apply_exact(self, flat: NDArray[np.intp], h: NDArray[np.float64], quality: int) -> NDArray[np.intp]:
+        lo, up, q = self.lower_m.ravel(), self.upper_m.ravel(), self.quality.ravel()
+        allowed = q[flat] <= quality
+        flat, h = flat[allowed], h[allowed]
+        changed = (lo[flat] != h) | (up[flat] != h)
+        lo[flat] = h
+        up[flat] = h
+        q[flat] = quality
+        return flat[changed]
+
+    def _apply_lower(self, flat: NDArray[np.intp], h: NDArray[np.float64]) -> NDArray[np.intp]:
         lo, up = self.lower_m.ravel(), self.upper_m.ravel()
         exact = self.quality.ravel()[flat] > QUALITY_NONE
         flat, h = flat[~exact], h[~exact]  # an exact height is not revised by a bound
@@ -134,20 +202,16 @@ class ExploredMap:
         changed = (new_lo != lo[flat]) | (new_up != up[flat])
         lo[flat] = new_lo
         up[flat] = new_up
-        return self._cells(flat[changed])
+        return flat[changed]
 
-    def observe_upper(
-        self, ix: NDArray[np.intp], iy: NDArray[np.intp], heights_m: NDArray[np.float64]
-    ) -> Cells:
-        """Free-space passes: the roof is at most this high (never below the proven lower bound)."""
-        flat, h = self._reduce(ix, iy, heights_m, highest=False)
+    def _apply_upper(self, flat: NDArray[np.intp], h: NDArray[np.float64]) -> NDArray[np.intp]:
         lo, up = self.lower_m.ravel(), self.upper_m.ravel()
         exact = self.quality.ravel()[flat] > QUALITY_NONE
         flat, h = flat[~exact], h[~exact]
         new_up = np.maximum(np.minimum(up[flat], h), lo[flat])
         changed = new_up != up[flat]
         up[flat] = new_up
-        return self._cells(flat[changed])
+        return flat[changed]
 
     def _reduce(
         self, ix: NDArray[np.intp], iy: NDArray[np.intp], h: NDArray[np.float64], highest: bool
