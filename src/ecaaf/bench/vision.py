@@ -1,0 +1,65 @@
+"""Vision benchmark: one depth frame rendered and fused into the explored map (issue 4 target <= 5 ms)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ecaaf.bench.harness import BenchResult, compare, register
+from ecaaf.config import Scenario
+
+
+def _setup() -> tuple[Any, Any, Any, Any, Any, np.ndarray]:
+    from ecaaf.mapping.explored import ExploredMap
+    from ecaaf.offload.edge import default_processors
+    from ecaaf.vision.camera import DepthCamera
+    from ecaaf.world.city import generate_manhattan
+
+    s = Scenario()
+    city = generate_manhattan(s)
+    cam = DepthCamera(s.vision)
+    edge, onboard = default_processors(s)
+    street = np.argwhere(city.heights_m == 0)
+    k = int(np.argmin(np.hypot(street[:, 0] - city.shape[0] / 2, street[:, 1] - city.shape[1] / 2)))
+    pos = np.array([(street[k, 0] + 0.37) * city.cell_m, (street[k, 1] + 0.61) * city.cell_m, 30.0])
+    em = ExploredMap.empty(city.shape, city.cell_m, s.city.height_max_m)
+    return city, cam, edge, onboard, em, pos
+
+
+@register("vision", "depth frame (120 x 60 deg, 160 x 80 rays, 150 m) rendered and fused, case-study city")
+def bench_vision(repeats: int) -> BenchResult:
+    city, cam, edge, onboard, em, pos = _setup()
+    yaws = [2 * math.pi * i / 8 + 0.1 for i in range(8)]
+    state = {"i": 0}
+
+    def next_yaw() -> float:
+        state["i"] += 1
+        return yaws[state["i"] % len(yaws)]
+
+    def render_fuse(proc: Any) -> Callable[[], Any]:
+        return lambda: em.merge(proc.process(cam.render(city, pos, next_yaw())))
+
+    cases = compare(
+        {
+            "render + edge SLAM + fuse": render_fuse(edge),
+            "render only": lambda: cam.render(city, pos, next_yaw()),
+            "render + onboard SLAM (noisy) + fuse": render_fuse(onboard),
+        },
+        repeats=repeats,
+    )
+    # per-frame work, averaged over the yaw cycle
+    visited = [cam.render(city, pos, y).trace.cells_visited for y in yaws]
+    rays = cam.cfg.width_px * cam.cfg.height_px
+    for c in cases:
+        c.extra["rays_per_s"] = rays / c.median_s
+        c.extra["cells_visited_per_s"] = float(np.mean(visited)) / c.median_s
+    notes = {
+        "rays_per_frame": rays,
+        "cells_visited_per_frame": float(np.mean(visited)),
+        "target_median_ms": 5.0,
+        "target_met": cases[0].median_s <= 5e-3,
+    }
+    return BenchResult("vision", "depth frame render + SLAM features + explored-map fusion", cases, notes)

@@ -1,0 +1,224 @@
+"""Offloading model: map-update rate and latency of edge vs onboard SLAM, and the speed they allow.
+
+Paper Sec. IV-B (flying speed adjustment) and Sec. V (local vs. cloud processing). Capacities
+and SINR come in as plain numbers (bit/s, dB) from ``ecaaf.comm``; nothing here models the
+channel.
+
+Edge (remote) mode, per frame of ``F = frame_bits`` and a feature message of ``B`` bit:
+
+- uplink transfer ``T_up = F / C_up``, edge processing ``T_p`` (``edge_processing_s``, paper:
+  ignored, 0), downlink transfer ``T_dn = B / C_dn``; latency ``L = T_up + T_p + T_dn``;
+- frame rate: *serial* (default; the paper's "additional delay ... will lower the map update
+  rate": the next frame is offloaded once the previous result is back) ``f = 1 / L``; or
+  *pipelined* (uplink, processing and downlink of successive frames overlap)
+  ``f = 1 / max(T_up, T_p, T_dn)``. With ``T_p = T_dn = 0`` both give the paper's ``C_up / F``;
+- a feature message is lost when the downlink SINR is below ``downlink_sinr_threshold_db``
+  (interference from non-serving BSs). Given SINR samples over the frames of a step (one value
+  = every frame sees it), the loss probability ``p`` is the fraction below the threshold;
+- **map-update rate** = successfully received feature messages per second = ``f (1 - p)``.
+
+Local (onboard) mode: ``f = local_frame_rate_hz``, no loss, latency ``1 / f`` (a frame is
+processed in one frame period).
+
+Mode selection (paper Sec. V): the mode with the *higher* map-update rate wins; on a tie the
+UAV stays local (it then does not depend on the link). The crossover uplink capacity, above
+which the edge wins, is :func:`crossover_uplink_bps`.
+
+Speed limit (paper Sec. IV-B): ``v_max = min(v_uav, update_rate / frames_per_m)``; the paper's
+example: 10 Mbit/s / 1 Mbit = 10 frames/s, / 2 frames/m = 5 m/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ecaaf.config import OffloadConfig, UavConfig, VisionConfig
+from ecaaf.errors import InputError
+
+ModeName = Literal["edge", "local"]
+
+
+@dataclass(frozen=True)
+class OffloadTiming:
+    """Rates and delays of one processing mode (times in s, rates in 1/s)."""
+
+    mode: ModeName
+    uplink_s: float
+    processing_s: float
+    downlink_s: float
+    latency_s: float  # capture -> features usable onboard, one frame
+    frame_rate_hz: float  # frames processed per second, before losses
+    loss_probability: float  # fraction of feature messages lost on the downlink
+    update_rate_hz: float  # successful map updates per second = frame_rate * (1 - loss)
+
+
+@dataclass(frozen=True)
+class ModeDecision:
+    mode: ModeName
+    update_rate_hz: float
+    speed_limit_mps: float
+    edge: OffloadTiming
+    local: OffloadTiming
+
+
+def _nonneg(name: str, value: float) -> float:
+    v = float(value)
+    if math.isnan(v) or v < 0:
+        raise InputError(f"{name} must be a non-negative number (got {value})")
+    return v
+
+
+def _positive(name: str, value: float) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise InputError(f"{name} must be a positive finite number (got {value})")
+    return v
+
+
+def loss_probability(downlink_sinr_db: ArrayLike, threshold_db: float) -> float:
+    """Fraction of feature messages lost: SINR samples strictly below the threshold."""
+    s = np.asarray(downlink_sinr_db, dtype=np.float64).ravel()
+    if s.size == 0 or np.any(np.isnan(s)):
+        raise InputError("downlink_sinr_db must hold at least one number and no NaN")
+    return float(np.mean(s < threshold_db))
+
+
+def downlink_delivered(downlink_sinr_db: ArrayLike, threshold_db: float) -> NDArray[np.bool_]:
+    """Per message: delivered when its downlink SINR reaches the threshold."""
+    s = np.asarray(downlink_sinr_db, dtype=np.float64)
+    if np.any(np.isnan(s)):
+        raise InputError("downlink_sinr_db must not contain NaN")
+    delivered: NDArray[np.bool_] = s >= threshold_db
+    return delivered
+
+
+def offload_timing(
+    uplink_bps: float,
+    downlink_bps: float,
+    downlink_sinr_db: ArrayLike,
+    feature_bits: float,
+    vision: VisionConfig,
+    offload: OffloadConfig,
+    *,
+    pipelined: bool = False,
+) -> OffloadTiming:
+    """Edge-mode timing for the *actual* link (module doc: equations)."""
+    c_up = _nonneg("uplink_bps", uplink_bps)
+    c_dn = _nonneg("downlink_bps", downlink_bps)
+    b = _nonneg("feature_bits", feature_bits)
+    f_bits = _positive("vision.frame_bits", vision.frame_bits)
+    t_p = _nonneg("offload.edge_processing_s", offload.edge_processing_s)
+    t_up = f_bits / c_up if c_up > 0 else math.inf
+    t_dn = (b / c_dn if c_dn > 0 else math.inf) if b > 0 else 0.0
+    latency = t_up + t_p + t_dn
+    bottleneck = max(t_up, t_p, t_dn) if pipelined else latency
+    rate = 1.0 / bottleneck if bottleneck > 0 else math.inf
+    p = loss_probability(downlink_sinr_db, offload.downlink_sinr_threshold_db)
+    return OffloadTiming("edge", t_up, t_p, t_dn, latency, rate, p, rate * (1.0 - p))
+
+
+def local_timing(offload: OffloadConfig) -> OffloadTiming:
+    """Onboard-mode timing: the onboard frame rate, no transfers, no loss."""
+    f = _positive("offload.local_frame_rate_hz", offload.local_frame_rate_hz)
+    return OffloadTiming("local", 0.0, 1.0 / f, 0.0, 1.0 / f, f, 0.0, f)
+
+
+def select_mode(edge: OffloadTiming, local: OffloadTiming) -> tuple[ModeName, float]:
+    """The mode with the strictly higher map-update rate, local on a tie (paper Sec. V)."""
+    if edge.update_rate_hz > local.update_rate_hz:
+        return "edge", edge.update_rate_hz
+    return "local", local.update_rate_hz
+
+
+def crossover_uplink_bps(
+    local_rate_hz: float,
+    frame_bits: float,
+    *,
+    feature_bits: float = 0.0,
+    downlink_bps: float = math.inf,
+    processing_s: float = 0.0,
+    loss: float = 0.0,
+    pipelined: bool = False,
+) -> float:
+    """Uplink capacity at which the edge's update rate equals ``local_rate_hz``; ``inf`` if never.
+
+    Serial: ``(1-p) / (F/C + T_p + T_dn) = r_L``  =>  ``C* = F / ((1-p)/r_L - T_p - T_dn)``.
+    Pipelined: ``(1-p) / max(F/C, T_p, T_dn) = r_L``  =>  ``C* = F r_L / (1-p)`` provided
+    ``max(T_p, T_dn) < (1-p)/r_L``. The edge wins for uplink capacities strictly above ``C*``.
+    """
+    r_l = _positive("local_rate_hz", local_rate_hz)
+    f_bits = _positive("frame_bits", frame_bits)
+    b = _nonneg("feature_bits", feature_bits)
+    c_dn = _nonneg("downlink_bps", downlink_bps)
+    t_p = _nonneg("processing_s", processing_s)
+    p = float(loss)
+    if not 0.0 <= p <= 1.0:
+        raise InputError(f"loss must lie in [0, 1] (got {loss})")
+    if p >= 1.0:
+        return math.inf
+    t_dn = (b / c_dn if c_dn > 0 else math.inf) if b > 0 else 0.0
+    budget = (1.0 - p) / r_l  # the longest frame period that still beats local
+    if pipelined:
+        return f_bits / budget if max(t_p, t_dn) < budget else math.inf
+    slack = budget - t_p - t_dn
+    return f_bits / slack if slack > 0 else math.inf
+
+
+def speed_limit_mps(update_rate_hz: float, frames_per_m: float, max_speed_mps: float) -> float:
+    """``v_max = min(max_speed, update_rate / frames_per_m)`` (paper Sec. IV-B)."""
+    r = _nonneg("update_rate_hz", update_rate_hz)
+    fpm = _positive("vision.frames_per_m", frames_per_m)
+    vmax = _positive("uav.max_speed_mps", max_speed_mps)
+    return min(vmax, r / fpm)
+
+
+class OffloadModel:
+    """The configured model; :meth:`decide` is what the mission loop calls at every step."""
+
+    def __init__(
+        self, vision: VisionConfig, offload: OffloadConfig, uav: UavConfig, *, pipelined: bool = False
+    ) -> None:
+        _positive("vision.frame_bits", vision.frame_bits)
+        self.vision, self.offload, self.uav = vision, offload, uav
+        self.pipelined = pipelined
+        self.local = local_timing(offload)
+
+    def edge(
+        self, uplink_bps: float, downlink_bps: float, downlink_sinr_db: ArrayLike, feature_bits: float
+    ) -> OffloadTiming:
+        return offload_timing(
+            uplink_bps,
+            downlink_bps,
+            downlink_sinr_db,
+            feature_bits,
+            self.vision,
+            self.offload,
+            pipelined=self.pipelined,
+        )
+
+    def decide(
+        self, uplink_bps: float, downlink_bps: float, downlink_sinr_db: ArrayLike, feature_bits: float
+    ) -> ModeDecision:
+        """Mode with the higher map-update rate, its rate and the speed limit it allows."""
+        edge = self.edge(uplink_bps, downlink_bps, downlink_sinr_db, feature_bits)
+        mode, rate = select_mode(edge, self.local)
+        v = speed_limit_mps(rate, self.vision.frames_per_m, self.uav.max_speed_mps)
+        return ModeDecision(mode, rate, v, edge, self.local)
+
+    def crossover_uplink_bps(
+        self, downlink_bps: float, feature_bits: float, loss: float = 0.0
+    ) -> float:
+        return crossover_uplink_bps(
+            self.local.update_rate_hz,
+            self.vision.frame_bits,
+            feature_bits=feature_bits,
+            downlink_bps=downlink_bps,
+            processing_s=self.offload.edge_processing_s,
+            loss=loss,
+            pipelined=self.pipelined,
+        )
