@@ -87,7 +87,9 @@ def test_mode_switches_at_the_crossover_capacity() -> None:
     assert m.decide(c_half * 0.999, 20e6, sinr, 2e5).mode == "local"
     assert m.decide(c_half * 1.001, 20e6, sinr, 2e5).mode == "edge"
     # pipelined: C* = F r_L / (1 - p)
-    assert crossover_uplink_bps(6.0, 1e6, feature_bits=2e5, downlink_bps=20e6, pipelined=True) == pytest.approx(6e6)
+    assert crossover_uplink_bps(
+        6.0, 1e6, feature_bits=2e5, downlink_bps=20e6, pipelined=True
+    ) == pytest.approx(6e6)
 
 
 def test_crossover_is_infinite_when_edge_can_never_win() -> None:

@@ -6,13 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from vision_bruteforce import brute_force_rays
 
 from ecaaf.config import Scenario, VisionConfig, scenario_from_dict
 from ecaaf.errors import ConfigError, InputError
 from ecaaf.geometry.raycast import KIND_EXIT, KIND_GROUND, KIND_NONE, KIND_ROOF, KIND_WALL
 from ecaaf.vision.camera import DepthCamera
-
-from vision_bruteforce import brute_force_rays
 
 
 def cam(**kw: object) -> DepthCamera:
@@ -61,7 +60,9 @@ def test_roof_hit_from_above(one_building) -> None:
     t = 20.0 / math.sin(math.radians(40.0))
     assert f.kind[0, 0] == KIND_ROOF
     assert f.range_m[0, 0] == pytest.approx(t, abs=1e-9)
-    np.testing.assert_allclose(f.hit_m[0, 0], [50.5, 20.25 + t * math.cos(math.radians(40.0)), 20.0], atol=1e-9)
+    np.testing.assert_allclose(
+        f.hit_m[0, 0], [50.5, 20.25 + t * math.cos(math.radians(40.0)), 20.0], atol=1e-9
+    )
 
 
 def test_maximum_range(one_building) -> None:

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from vision_bruteforce import brute_force_rays
 
 from ecaaf.config import VisionConfig
 from ecaaf.errors import InputError
@@ -19,7 +20,6 @@ from ecaaf.vision.slam import (
     SlamProcessor,
     feature_message_bits,
 )
-from vision_bruteforce import brute_force_rays
 
 TOL = HEIGHT_QUANTUM_M / 2 + 1e-9
 
@@ -72,7 +72,7 @@ def test_known_cells_equal_an_independent_brute_force_visibility_check(case_city
     em, frames, cfg = loop_run
     seen = np.zeros(case_city.shape, dtype=bool)
     for f in frames:
-        r, kind, pts = brute_force_rays(
+        _r, kind, pts = brute_force_rays(
             case_city.boxes, case_city.size_m, f.position_m, f.directions, cfg.max_range_m
         )
         top = (kind == KIND_ROOF) | (kind == KIND_GROUND)
@@ -135,7 +135,9 @@ def test_pose_noise_shifts_every_feature_by_the_same_error(one_building) -> None
     assert np.all(inside[roof])
     hits = f.hit_m[(f.kind == KIND_ROOF)]
     sh = np.floor(hits[:, :2] + e[:2]).astype(int)
-    assert set(map(tuple, sh.tolist())) == set(zip(feats.ix[roof].tolist(), feats.iy[roof].tolist(), strict=True))
+    assert set(map(tuple, sh.tolist())) == set(
+        zip(feats.ix[roof].tolist(), feats.iy[roof].tolist(), strict=True)
+    )
 
 
 def test_onboard_slam_is_inferior(case_city) -> None:

@@ -61,7 +61,7 @@ class TraceScratch:
 
 
 @njit(cache=True)
-def _touch(flat: int, scratch_stamp, touched, n_touched: int) -> int:  # type: ignore[no-untyped-def]
+def _touch(flat: int, scratch_stamp, touched, n_touched: int) -> int:
     if scratch_stamp[flat] == 0:
         scratch_stamp[flat] = 1
         touched[n_touched] = flat
@@ -70,7 +70,7 @@ def _touch(flat: int, scratch_stamp, touched, n_touched: int) -> int:  # type: i
 
 
 @njit(cache=True)
-def _trace_kernel(  # type: ignore[no-untyped-def]
+def _trace_kernel(
     heights,
     use_city,
     cell_m,

@@ -210,9 +210,7 @@ class OffloadModel:
         v = speed_limit_mps(rate, self.vision.frames_per_m, self.uav.max_speed_mps)
         return ModeDecision(mode, rate, v, edge, self.local)
 
-    def crossover_uplink_bps(
-        self, downlink_bps: float, feature_bits: float, loss: float = 0.0
-    ) -> float:
+    def crossover_uplink_bps(self, downlink_bps: float, feature_bits: float, loss: float = 0.0) -> float:
         return crossover_uplink_bps(
             self.local.update_rate_hz,
             self.vision.frame_bits,

@@ -136,9 +136,7 @@ class DepthCamera:
         roof = float(city.height_at(pos[:2]))
         if not pos[2] > roof:
             what = "inside a building" if roof > 0 else "at or below the ground"
-            raise InputError(
-                f"position_m z = {pos[2]:.3f} m is {what} (roof under it at {roof:.3f} m)"
-            )
+            raise InputError(f"position_m z = {pos[2]:.3f} m is {what} (roof under it at {roof:.3f} m)")
         yaw = _heading(yaw_rad, velocity_mps)
         if self._scratch is None or self._scratch.shape != city.shape:
             self._scratch = TraceScratch(city.shape)
