@@ -146,3 +146,41 @@ def test_unvalidated_config_is_still_rejected(field: str, value: float) -> None:
     cfg = VisionConfig.model_construct(**{**Scenario().vision.model_dump(), field: value})
     with pytest.raises(InputError, match=rf"vision\.{field}"):
         DepthCamera(cfg)
+
+
+def test_per_ray_kernel_matches_brute_force_for_arbitrary_rays(case_city) -> None:
+    from ecaaf.geometry.raycast import cast_rays
+
+    rng = np.random.default_rng(11)
+    street = np.argwhere(case_city.heights_m == 0)
+    for _ in range(3):
+        ix, iy = street[rng.integers(len(street))]
+        pos = np.array([ix + rng.random(), iy + rng.random(), rng.uniform(12.0, 50.0)])
+        d = rng.normal(size=(3000, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        tr = cast_rays(case_city.heights_m, case_city.cell_m, pos, d, 150.0)
+        r_bf, k_bf, _ = brute_force_rays(case_city.boxes, case_city.size_m, pos, d, 150.0)
+        np.testing.assert_array_equal(tr.kind, k_bf)
+        hit = np.isfinite(r_bf)
+        np.testing.assert_allclose(tr.length_m[hit], r_bf[hit], rtol=0, atol=1e-9)
+
+
+def test_column_caster_equals_per_ray_caster_evidence(case_city) -> None:
+    from ecaaf.geometry.raycast import cast_rays
+
+    c = DepthCamera(VisionConfig(width_px=48, height_px=24, pitch_deg=-15.0))
+    street = np.argwhere(case_city.heights_m == 0)[7000]
+    pos = np.array([street[0] + 0.3, street[1] + 0.8, 27.0])
+    f = c.render(case_city, pos, 2.1)
+    tr = cast_rays(case_city.heights_m, 1.0, pos, f.directions.reshape(-1, 3), c.cfg.max_range_m)
+    np.testing.assert_array_equal(f.trace.kind, tr.kind)
+    np.testing.assert_array_equal(f.trace.hit_ix, tr.hit_ix)
+    a, b = np.argsort(f.trace.cells), np.argsort(tr.cells)
+    np.testing.assert_array_equal(f.trace.cells[a], tr.cells[b])
+    for name in ("exact_m", "lower_m", "upper_m"):
+        np.testing.assert_allclose(getattr(f.trace, name)[a], getattr(tr, name)[b], rtol=0, atol=1e-9)
+
+
+def test_pitch_beyond_vertical_is_rejected() -> None:
+    with pytest.raises(InputError, match="vision.pitch_deg"):
+        DepthCamera(VisionConfig(pitch_deg=-70.0, fov_v_deg=60.0))

@@ -10,6 +10,7 @@ import numpy as np
 
 from ecaaf.bench.harness import BenchResult, compare, register
 from ecaaf.config import Scenario
+from ecaaf.geometry.raycast import cast_rays
 
 
 def _setup() -> tuple[Any, Any, Any, Any, Any, np.ndarray]:
@@ -42,23 +43,40 @@ def bench_vision(repeats: int) -> BenchResult:
     def render_fuse(proc: Any) -> Callable[[], Any]:
         return lambda: em.merge(proc.process(cam.render(city, pos, next_yaw())))
 
+    def per_ray_dda() -> Any:
+        dirs = cam.ray_directions(next_yaw()).reshape(-1, 3)
+        return cast_rays(city.heights_m, city.cell_m, pos, dirs, cam.cfg.max_range_m, cam._scratch)
+
     cases = compare(
         {
             "render + edge SLAM + fuse": render_fuse(edge),
-            "render only": lambda: cam.render(city, pos, next_yaw()),
+            "render only (column-coherent DDA)": lambda: cam.render(city, pos, next_yaw()),
+            "render only, per-ray 3D DDA kernel": per_ray_dda,
             "render + onboard SLAM (noisy) + fuse": render_fuse(onboard),
         },
         repeats=repeats,
     )
-    # per-frame work, averaged over the yaw cycle
-    visited = [cam.render(city, pos, y).trace.cells_visited for y in yaws]
+    # per-frame work, averaged over the yaw cycle: the columns' 2D cell steps, and the ray-cell
+    # crossings a per-ray walk makes (the unit of the LoS engine's cell-visit rate)
+    steps = float(np.mean([cam.render(city, pos, y).trace.cells_visited for y in yaws]))
+    crossings = float(
+        np.mean(
+            [
+                cast_rays(
+                    city.heights_m, city.cell_m, pos, cam.ray_directions(y).reshape(-1, 3), 150.0
+                ).cells_visited
+                for y in yaws
+            ]
+        )
+    )
     rays = cam.cfg.width_px * cam.cfg.height_px
     for c in cases:
         c.extra["rays_per_s"] = rays / c.median_s
-        c.extra["cells_visited_per_s"] = float(np.mean(visited)) / c.median_s
+        c.extra["ray_cell_crossings_per_s"] = crossings / c.median_s
     notes = {
         "rays_per_frame": rays,
-        "cells_visited_per_frame": float(np.mean(visited)),
+        "column_cell_steps_per_frame": steps,
+        "ray_cell_crossings_per_frame": crossings,
         "target_median_ms": 5.0,
         "target_met": cases[0].median_s <= 5e-3,
     }

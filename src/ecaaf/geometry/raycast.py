@@ -20,7 +20,9 @@ crossed and the lowest ray height in each"): for every touched cell the highest 
 the highest wall-hit lower bound and the lowest free-space pass. A frame of 12,800 rays
 touches a few thousand cells, while the ray-cell crossings number in the hundreds of thousands.
 
-The same walk runs in *carve* mode (``use_city=False``): segments of given length and end kind
+The depth camera's ray grid uses the column-coherent variant of this walk
+(:mod:`ecaaf.geometry.raycast_columns`), which gives the same result; this per-ray walk serves
+arbitrary ray sets and the carve mode. The same walk runs in *carve* mode (``use_city=False``): segments of given length and end kind
 from an estimated pose, ignoring the city. SLAM with pose noise uses it to re-bin the same rays
 in its own (shifted) frame.
 """
@@ -58,15 +60,52 @@ class TraceScratch:
         self.upper = np.full(n, np.inf)
         self.stamp = np.zeros(n, dtype=np.uint8)
         self.touched = np.empty(n, dtype=np.int64)
+        self._empty: NDArray[np.float64] | None = None
+
+    @property
+    def empty_raster(self) -> NDArray[np.float64]:
+        """An all-ground raster of this shape (carve mode never reads heights; kept to avoid reallocation)."""
+        if self._empty is None:
+            self._empty = np.zeros(self.shape, dtype=np.float64)
+        return self._empty
 
 
 @njit(cache=True)
-def _touch(flat: int, scratch_stamp, touched, n_touched: int) -> int:
+def touch_cell(flat: int, scratch_stamp, touched, n_touched: int) -> int:
     if scratch_stamp[flat] == 0:
         scratch_stamp[flat] = 1
         touched[n_touched] = flat
         return n_touched + 1
     return n_touched
+
+
+@njit(cache=True)
+def gather_evidence(s_exact, s_lower, s_upper, s_stamp, s_touched, n_touched):
+    """Collect the touched cells' evidence and reset the scratch for the next call.
+
+    Free-space passes are not stamped (that would cost a check per cell step): one scan of the
+    raster finds them.
+    """
+    for f in range(s_upper.size):
+        if s_upper[f] < np.inf and s_stamp[f] == 0:
+            s_stamp[f] = 1
+            s_touched[n_touched] = f
+            n_touched += 1
+    cells = np.empty(n_touched, dtype=np.int64)
+    ex = np.empty(n_touched)
+    lo = np.empty(n_touched)
+    up = np.empty(n_touched)
+    for k in range(n_touched):
+        f = s_touched[k]
+        cells[k] = f
+        ex[k] = s_exact[f]
+        lo[k] = s_lower[f]
+        up[k] = s_upper[f]
+        s_exact[f] = -np.inf
+        s_lower[f] = -np.inf
+        s_upper[f] = np.inf
+        s_stamp[f] = 0
+    return cells, ex, lo, up
 
 
 @njit(cache=True)
@@ -135,7 +174,7 @@ def _trace_kernel(
                 if z0 < h:  # entered the column below its roof
                     kind = KIND_WALL
                     t_end = t0
-                    n_touched = _touch(flat, s_stamp, s_touched, n_touched)
+                    n_touched = touch_cell(flat, s_stamp, s_touched, n_touched)
                     s_lower[flat] = max(s_lower[flat], z0)
                     hx, hy = ix, iy
                     break
@@ -145,7 +184,7 @@ def _trace_kernel(
                     t_hit = (h - oz) / dz
                     kind = KIND_GROUND if h == 0.0 else KIND_ROOF
                     t_end = t_hit
-                    n_touched = _touch(flat, s_stamp, s_touched, n_touched)
+                    n_touched = touch_cell(flat, s_stamp, s_touched, n_touched)
                     s_exact[flat] = max(s_exact[flat], max(oz + t_hit * dz, 0.0))
                     hx, hy = ix, iy
                     break
@@ -156,11 +195,12 @@ def _trace_kernel(
                     break
             else:
                 is_hit = kind == KIND_GROUND or kind == KIND_ROOF or kind == KIND_WALL
-                # a wall point lies on the face it entered: it belongs to the cell beyond it
-                ends_here = (length < t1) if kind == KIND_WALL else (length <= t1)
+                # a wall point lies on the face it entered: it belongs to the cell beyond it,
+                # also when rounding puts it a hair before the face
+                ends_here = (length < t1 - 1e-9 * cell_m) if kind == KIND_WALL else (length <= t1)
                 if ends_here and is_hit:
                     z_hit = max(oz + length * dz, 0.0)
-                    n_touched = _touch(flat, s_stamp, s_touched, n_touched)
+                    n_touched = touch_cell(flat, s_stamp, s_touched, n_touched)
                     if kind == KIND_WALL:
                         s_lower[flat] = max(s_lower[flat], z_hit)
                     else:
@@ -187,27 +227,7 @@ def _trace_kernel(
         out_kind[r] = kind
         out_ix[r] = hx
         out_iy[r] = hy
-    # gather the touched cells and reset the scratch for the next call. Free-space passes are
-    # not stamped (that would cost a check per cell step): one scan of the raster finds them.
-    for f in range(s_upper.size):
-        if s_upper[f] < np.inf and s_stamp[f] == 0:
-            s_stamp[f] = 1
-            s_touched[n_touched] = f
-            n_touched += 1
-    cells = np.empty(n_touched, dtype=np.int64)
-    ex = np.empty(n_touched)
-    lo = np.empty(n_touched)
-    up = np.empty(n_touched)
-    for k in range(n_touched):
-        f = s_touched[k]
-        cells[k] = f
-        ex[k] = s_exact[f]
-        lo[k] = s_lower[f]
-        up[k] = s_upper[f]
-        s_exact[f] = -np.inf
-        s_lower[f] = -np.inf
-        s_upper[f] = np.inf
-        s_stamp[f] = 0
+    cells, ex, lo, up = gather_evidence(s_exact, s_lower, s_upper, s_stamp, s_touched, n_touched)
     return cells, ex, lo, up, visited
 
 
@@ -336,5 +356,6 @@ def carve_segments(
     its end point (for a wall: the cell beyond the face). Used to re-bin measured rays in an
     estimated (noisy) frame; the origin must lie inside the map.
     """
-    empty = np.zeros(shape, dtype=np.float64)
-    return _run(empty, False, cell_m, origin_m, dirs, lengths_m, end_kinds, scratch)
+    if scratch is None or scratch.shape != tuple(shape):
+        scratch = TraceScratch(shape)
+    return _run(scratch.empty_raster, False, cell_m, origin_m, dirs, lengths_m, end_kinds, scratch)

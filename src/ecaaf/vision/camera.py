@@ -1,17 +1,18 @@
 """The UAV's depth camera: a frame rendered from the *true* city by exact ray casting.
 
 Paper Sec. III-B (i) "an onboard visual sensor to capture video" and Sec. V-A (FOV 120 deg).
-The camera is an equiangular ray grid (a depth sensor abstraction, like a range camera's
-per-pixel rays): ``width_px`` columns span the horizontal FOV and ``height_px`` rows the
-vertical FOV, *inclusively*: column 0 looks ``+fov_h/2`` to the left of the optical axis,
-the last column ``fov_h/2`` to the right, row 0 ``fov_v/2`` above it, the last row ``fov_v/2``
-below (a single column or row looks along the axis). The axis is pitched by ``pitch_deg``
-(negative = down) and yawed by the heading, by default the direction of the velocity.
+The camera is a gimbal-stabilised azimuth/elevation ray grid (a depth-sensor abstraction,
+like a scanning range camera): ``width_px`` columns span the horizontal FOV and ``height_px``
+rows the vertical FOV, *inclusively*: column 0 looks ``fov_h/2`` left of the heading, the last
+column ``fov_h/2`` right of it, row 0 ``fov_v/2`` above the pitched axis, the last row
+``fov_v/2`` below it (a single column or row looks along the axis). The heading is, by default,
+the direction of the velocity; ``pitch_deg`` (negative = down) tilts the axis.
 
-Ray directions in the world frame (x east, y north, z up), for azimuth a (left positive) and
-elevation e in the camera frame, pitch p and yaw psi:
-``d = Rz(psi) Ry(p) (cos e cos a, cos e sin a, sin e)``.
-Each ray is cast exactly against the 2.5D raster (:mod:`ecaaf.geometry.raycast`).
+Ray of row i, column j in the world frame (x east, y north, z up), with azimuth
+``az_j = yaw + a_j`` (a left positive) and elevation ``el_i = pitch + e_i``:
+``d = (cos el cos az, cos el sin az, sin el)``. Every ray stays inside (-90, 90) deg of elevation
+(``|pitch| + fov_v/2 < 90``). Columns share an azimuth, which the exact caster exploits
+(:mod:`ecaaf.geometry.raycast_columns`; per-ray walk in :mod:`ecaaf.geometry.raycast`).
 """
 
 from __future__ import annotations
@@ -24,14 +25,8 @@ from numpy.typing import NDArray
 
 from ecaaf.config import VisionConfig
 from ecaaf.errors import InputError
-from ecaaf.geometry.raycast import (
-    KIND_GROUND,
-    KIND_ROOF,
-    KIND_WALL,
-    TraceResult,
-    TraceScratch,
-    cast_rays,
-)
+from ecaaf.geometry.raycast import KIND_GROUND, KIND_ROOF, KIND_WALL, TraceResult, TraceScratch
+from ecaaf.geometry.raycast_columns import cast_grid
 from ecaaf.world.city import City
 
 
@@ -89,27 +84,24 @@ class DepthCamera:
             raise InputError(f"vision.max_range_m must be positive (got {cfg.max_range_m})")
         if not cfg.frame_bits > 0:
             raise InputError(f"vision.frame_bits must be positive (got {cfg.frame_bits})")
+        if abs(cfg.pitch_deg) + cfg.fov_v_deg / 2.0 >= 90.0:
+            raise InputError(
+                f"vision.pitch_deg ({cfg.pitch_deg}) +- fov_v_deg/2 ({cfg.fov_v_deg / 2}) must stay inside"
+                " (-90, 90) deg of elevation"
+            )
         self.cfg = cfg
         self._scratch: TraceScratch | None = None
-        self._local = self._local_directions()
-
-    def _local_directions(self) -> NDArray[np.float64]:
-        """Unit rays in the un-pitched, un-yawed camera frame, (H, W, 3)."""
-        c = self.cfg
-        az = np.deg2rad(_span(c.fov_h_deg, c.width_px))  # + left
-        el = np.deg2rad(_span(c.fov_v_deg, c.height_px))  # + up
-        e, a = np.meshgrid(el, az, indexing="ij")
-        return np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], axis=-1)
+        self._az_offsets_rad = np.deg2rad(_span(cfg.fov_h_deg, cfg.width_px))  # + left
+        self._elevations_rad = np.deg2rad(cfg.pitch_deg + _span(cfg.fov_v_deg, cfg.height_px))
 
     def ray_directions(self, yaw_rad: float) -> NDArray[np.float64]:
         """World-frame unit rays (H, W, 3) for heading ``yaw_rad`` (from +x, counter-clockwise)."""
-        p = math.radians(self.cfg.pitch_deg)
-        cp, sp = math.cos(p), math.sin(p)
-        cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
-        # Ry(p) with positive p tilting the axis up: x' = x cos p - z sin p, z' = x sin p + z cos p
-        ry = np.array([[cp, 0.0, -sp], [0.0, 1.0, 0.0], [sp, 0.0, cp]])
-        rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-        d: NDArray[np.float64] = self._local @ (rz @ ry).T
+        az = yaw_rad + self._az_offsets_rad
+        el = self._elevations_rad[:, None]
+        d = np.empty((el.shape[0], az.shape[0], 3))
+        d[..., 0] = np.cos(el) * np.cos(az)
+        d[..., 1] = np.cos(el) * np.sin(az)
+        d[..., 2] = np.sin(el)
         return d
 
     def render(
@@ -142,7 +134,15 @@ class DepthCamera:
             self._scratch = TraceScratch(city.shape)
         dirs = self.ray_directions(yaw)
         flat_dirs = dirs.reshape(-1, 3)
-        tr = cast_rays(city.heights_m, city.cell_m, pos, flat_dirs, self.cfg.max_range_m, self._scratch)
+        tr = cast_grid(
+            city.heights_m,
+            city.cell_m,
+            pos,
+            yaw + self._az_offsets_rad,
+            self._elevations_rad,
+            self.cfg.max_range_m,
+            self._scratch,
+        )
         hit = (tr.kind == KIND_GROUND) | (tr.kind == KIND_ROOF) | (tr.kind == KIND_WALL)
         rng = np.where(hit, tr.length_m, np.inf)
         pts = np.where(hit[:, None], pos + tr.length_m[:, None] * flat_dirs, np.nan)
