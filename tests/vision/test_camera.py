@@ -182,5 +182,16 @@ def test_column_caster_equals_per_ray_caster_evidence(case_city) -> None:
 
 
 def test_pitch_beyond_vertical_is_rejected() -> None:
-    with pytest.raises(InputError, match="vision.pitch_deg"):
+    with pytest.raises(InputError, match=r"vision\.pitch_deg"):
         DepthCamera(VisionConfig(pitch_deg=-70.0, fov_v_deg=60.0))
+
+
+def test_ray_grid_geometry() -> None:
+    c = DepthCamera(VisionConfig(width_px=3, height_px=3, pitch_deg=-20.0, fov_h_deg=120.0, fov_v_deg=60.0))
+    yaw = 0.4
+    d = c.ray_directions(yaw)
+    el = np.degrees(np.arcsin(d[..., 2]))
+    az = np.degrees(np.arctan2(d[..., 1], d[..., 0]))
+    np.testing.assert_allclose(el[:, 1], [10.0, -20.0, -50.0], atol=1e-9)  # rows: top to bottom
+    np.testing.assert_allclose(az[1], np.degrees(yaw) + np.array([60.0, 0.0, -60.0]), atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=-1), 1.0, atol=1e-12)

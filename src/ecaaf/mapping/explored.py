@@ -17,8 +17,9 @@ roof height: ``lower_m <= true height <= upper_m``.
 anything else is *assumed LoS* (paper: unknown space is assumed LoS until CSI says otherwise).
 
 The map never holds a cell that was not observed: bounds move only through the ``observe_*``
-methods, each of which returns exactly the cells whose interval changed so that the radio map
-can update incrementally.
+methods and :meth:`ExploredMap.merge` (one frame's SLAM features, ``ecaaf.vision.slam``: exact,
+then lower, then upper evidence), each of which returns exactly the cells whose interval
+changed so that the radio map can update incrementally.
 
 Conflict rule (noisy poses can give contradicting evidence): intervals only shrink; hits
 (exact heights and wall hits) are direct measurements of matter and win over free-space
