@@ -90,11 +90,12 @@ def test_yaw_follows_the_velocity(one_building) -> None:
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_dda_matches_brute_force_on_the_case_study_city(case_city, seed: int) -> None:
     rng = np.random.default_rng(seed)
-    street = np.argwhere(case_city.heights_m == 0)
     c = DepthCamera(VisionConfig(width_px=64, height_px=32, pitch_deg=-25.0))
     for _ in range(4):
-        ix, iy = street[rng.integers(len(street))]
-        pos = np.array([ix + rng.random(), iy + rng.random(), rng.uniform(12.0, 50.0)])
+        # anywhere: over streets and over roofs, a little to 25 m above what is below
+        ix, iy = rng.integers(case_city.shape[0]), rng.integers(case_city.shape[1])
+        z = case_city.heights_m[ix, iy] + rng.uniform(0.5, 25.0)
+        pos = np.array([ix + rng.random(), iy + rng.random(), z])
         yaw = rng.uniform(-math.pi, math.pi)
         f = c.render(case_city, pos, yaw)
         r_bf, k_bf, p_bf = brute_force_rays(
