@@ -51,17 +51,38 @@ Cells = tuple[NDArray[np.intp], NDArray[np.intp]]
 class SlamFeaturesLike(Protocol):
     """What :meth:`ExploredMap.merge` reads (``ecaaf.vision.slam.SlamFeatures`` provides it)."""
 
-    ix: NDArray[np.intp]
-    iy: NDArray[np.intp]
-    heights_m: NDArray[np.float64]
-    lower_ix: NDArray[np.intp]
-    lower_iy: NDArray[np.intp]
-    lower_m: NDArray[np.float64]
-    free_ix: NDArray[np.intp]
-    free_iy: NDArray[np.intp]
-    free_upper_m: NDArray[np.float64]
-    quality: int
-    map_shape: tuple[int, int]
+    @property
+    def ix(self) -> NDArray[np.intp]: ...
+
+    @property
+    def iy(self) -> NDArray[np.intp]: ...
+
+    @property
+    def heights_m(self) -> NDArray[np.float64]: ...
+
+    @property
+    def lower_ix(self) -> NDArray[np.intp]: ...
+
+    @property
+    def lower_iy(self) -> NDArray[np.intp]: ...
+
+    @property
+    def lower_m(self) -> NDArray[np.float64]: ...
+
+    @property
+    def free_ix(self) -> NDArray[np.intp]: ...
+
+    @property
+    def free_iy(self) -> NDArray[np.intp]: ...
+
+    @property
+    def free_upper_m(self) -> NDArray[np.float64]: ...
+
+    @property
+    def quality(self) -> int: ...
+
+    @property
+    def map_shape(self) -> tuple[int, int]: ...
 
 
 @dataclass(eq=False)
