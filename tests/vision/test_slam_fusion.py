@@ -18,6 +18,7 @@ from ecaaf.vision.slam import (
     HEIGHT_BITS,
     HEIGHT_QUANTUM_M,
     SlamProcessor,
+    elias_gamma_bits,
     feature_message_bits,
 )
 
@@ -108,12 +109,27 @@ def test_features_match_the_camera_cells_and_message_size(case_city) -> None:
     cells = set(zip(f.hit_ix[top].tolist(), f.hit_iy[top].tolist(), strict=True))
     assert cells == set(zip(feats.ix.tolist(), feats.iy.tolist(), strict=True))
     np.testing.assert_allclose(feats.heights_m, case_city.heights_m[feats.ix, feats.iy], atol=TOL)
-    # hand count: 400 x 400 cells -> 18-bit index, + 18-bit height per record
-    assert feats.size_bits == HEADER_BITS + 36 * feats.records
-    assert feature_message_bits(10, 5, 1, (400, 400)) == 224 + 36 * 16
-    assert feature_message_bits(1, 0, 0, (2, 2)) == 224 + 2 + HEIGHT_BITS
+    # size from the records themselves: gap-coded indices + 18-bit heights, never above fixed 18-bit indices
+    flat = [
+        feats.ix * 400 + feats.iy,
+        feats.lower_ix * 400 + feats.lower_iy,
+        feats.free_ix * 400 + feats.free_iy,
+    ]
+    assert feats.size_bits == feature_message_bits(*flat)
+    assert HEADER_BITS + 18 * feats.records < feats.size_bits < HEADER_BITS + (2 * 18 + 1) * feats.records
     assert feats.quality == QUALITY_EDGE
     np.testing.assert_array_equal(feats.pose_m, f.position_m)
+
+
+def test_message_size_by_hand() -> None:
+    e = np.empty(0, dtype=np.int64)
+    assert elias_gamma_bits(np.array([1, 2, 3, 4, 7, 8, 1023, 1024])) == 1 + 3 + 3 + 5 + 5 + 7 + 19 + 21
+    # cells 0, 1, 2 -> gaps 1, 1, 1 -> 3 bit of index + 3 x 18 bit of height
+    assert feature_message_bits(np.array([2, 0, 1]), e, e) == 224 + 3 + 54
+    # one cell 159999 in each section: gap 160000 = 2^17.29 -> 2 x 17 + 1 = 35 bit
+    one = np.array([159999])
+    assert feature_message_bits(one, one, one) == 224 + 3 * (35 + HEIGHT_BITS)
+    assert feature_message_bits(e, e, e) == HEADER_BITS
 
 
 def test_pose_noise_shifts_every_feature_by_the_same_error(one_building) -> None:

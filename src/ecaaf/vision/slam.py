@@ -16,18 +16,20 @@ onboard SLAM "is simpler and has inferior map quality". SLAM itself is not re-im
 - **inferior onboard quality**: every ``local_decimation``-th ray per image axis, hits beyond
   ``local_max_range_m`` unseen (the ray is free only up to that range), more pose noise.
 
-**Feature-message encoding** (it travels on the downlink; :func:`feature_message_bits`):
-a header of ``HEADER_BITS`` = 224 bit (pose estimate 3 x float32, frame id uint32, three
-record counts uint32), then one record per cell and evidence kind: the cell's flat raster index
-in ``ceil(log2(nx*ny))`` bit (18 bit for 400 x 400) plus the height quantised to
-``HEIGHT_QUANTUM_M`` = 1 cm in ``HEIGHT_BITS`` = 18 bit (0 ... 2621.43 m). Quantisation is
-applied to the values themselves: exact heights round to nearest (error <= 0.5 cm), lower
+**Feature-message encoding** (it travels on the downlink; :func:`feature_message_bits`): a
+header of ``HEADER_BITS`` = 224 bit (pose estimate 3 x float32, frame id uint32, three record
+counts uint32), then three sections (exact, lower, upper). A section lists its cells in
+increasing flat raster index ``ix*ny + iy``; the index is sent as the gap to the previous one
+(the first as index + 1), Elias-gamma coded (``2 floor(log2 g) + 1`` bit: neighbouring cells
+cost 1-5 bit instead of a fixed 18 bit for 400 x 400), followed by the height quantised to
+``HEIGHT_QUANTUM_M`` = 1 cm in ``HEIGHT_BITS`` = 18 bit (0 ... 2621.43 m). The code is
+lossless for the indices and decodable; the size is that of the actual records. Quantisation
+is applied to the values themselves: exact heights round to nearest (error <= 0.5 cm), lower
 bounds round down and upper bounds round up, so the bounds stay valid.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -85,11 +87,34 @@ class SlamFeatures:
         return int(self.ix.size + self.lower_ix.size + self.free_ix.size)
 
 
-def feature_message_bits(n_exact: int, n_lower: int, n_free: int, map_shape: tuple[int, int]) -> int:
-    """Size of a feature message, bit: header + (index + height) bits per record (module doc)."""
-    cells = int(map_shape[0]) * int(map_shape[1])
-    index_bits = max(1, math.ceil(math.log2(cells))) if cells > 1 else 1
-    return HEADER_BITS + (index_bits + HEIGHT_BITS) * (int(n_exact) + int(n_lower) + int(n_free))
+def elias_gamma_bits(gaps: NDArray[np.int64]) -> int:
+    """Total Elias-gamma code length of positive integers: sum of ``2 floor(log2 g) + 1``."""
+    g = np.asarray(gaps, dtype=np.int64)
+    if g.size == 0:
+        return 0
+    if g.min() < 1:
+        raise InputError("Elias-gamma codes need positive integers")
+    # floor(log2 g) exactly: frexp gives g = m 2^e with m in [0.5, 1) (exact for g < 2^53)
+    nbits = np.frexp(g.astype(np.float64))[1].astype(np.int64) - 1
+    return int(np.sum(2 * nbits + 1))
+
+
+def section_bits(flat_sorted: NDArray[np.int64]) -> int:
+    """Bits of one section: gap-coded increasing flat indices plus an 18-bit height each."""
+    f = np.asarray(flat_sorted, dtype=np.int64)
+    if f.size == 0:
+        return 0
+    gaps = np.diff(f, prepend=-1)
+    return elias_gamma_bits(gaps) + HEIGHT_BITS * int(f.size)
+
+
+def feature_message_bits(
+    exact_flat: NDArray[np.int64], lower_flat: NDArray[np.int64], free_flat: NDArray[np.int64]
+) -> int:
+    """Size of a feature message, bit (module doc): header + three gap-coded sections."""
+    return HEADER_BITS + sum(
+        section_bits(np.sort(np.asarray(f, dtype=np.int64))) for f in (exact_flat, lower_flat, free_flat)
+    )
 
 
 def quantise_nearest(h_m: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -180,7 +205,7 @@ class SlamProcessor:
         up = quantise_up(tr.upper_m)
         has_free = np.isfinite(up)
         ex_cells, lo_cells, fr_cells = cells[has_exact], cells[has_lower], cells[has_free]
-        size = feature_message_bits(ex_cells.size, lo_cells.size, fr_cells.size, frame.map_shape)
+        size = feature_message_bits(ex_cells, lo_cells, fr_cells)
         return SlamFeatures(
             ix=(ex_cells // ny).astype(np.intp),
             iy=(ex_cells % ny).astype(np.intp),
