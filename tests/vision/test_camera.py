@@ -196,3 +196,21 @@ def test_ray_grid_geometry() -> None:
     np.testing.assert_allclose(el[:, 1], [10.0, -20.0, -50.0], atol=1e-9)  # rows: top to bottom
     np.testing.assert_allclose(az[1], np.degrees(yaw) + np.array([60.0, 0.0, -60.0]), atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(d, axis=-1), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("cell_m", [2.5, 4.0])
+def test_dda_matches_brute_force_on_coarser_rasters(cell_m: float) -> None:
+    from ecaaf.world.city import generate_manhattan
+
+    city = generate_manhattan(Scenario.model_validate({"seed": 4, "area": {"cell_m": cell_m}}))
+    rng = np.random.default_rng(4)
+    c = DepthCamera(VisionConfig(width_px=64, height_px=32, pitch_deg=-30.0))
+    for _ in range(3):
+        ix, iy = rng.integers(city.shape[0]), rng.integers(city.shape[1])
+        pos = np.array(
+            [(ix + rng.random()) * cell_m, (iy + rng.random()) * cell_m, city.heights_m[ix, iy] + 7.0]
+        )
+        f = c.render(city, pos, rng.uniform(-math.pi, math.pi))
+        r_bf, k_bf, _ = brute_force_rays(city.boxes, city.size_m, pos, f.directions, c.cfg.max_range_m)
+        np.testing.assert_array_equal(f.kind.ravel(), k_bf)
+        np.testing.assert_allclose(f.range_m.ravel(), r_bf, rtol=0, atol=1e-9)
