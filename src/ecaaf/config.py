@@ -309,6 +309,16 @@ class VisionConfig(_Section):
         description="Onboard SLAM keeps every n-th ray per axis (assumed, inferior).",
     )
 
+    @model_validator(mode="after")
+    def _elevations_inside_vertical(self) -> VisionConfig:
+        # the az/el ray grid (ecaaf.vision.camera) needs every ray strictly inside (-90, 90) deg
+        if abs(self.pitch_deg) + self.fov_v_deg / 2.0 >= 90.0:
+            raise ValueError(
+                f"|pitch_deg| + fov_v_deg/2 = {abs(self.pitch_deg) + self.fov_v_deg / 2.0} deg must stay"
+                " below 90 deg (rays beyond the vertical are not supported)"
+            )
+        return self
+
 
 class OffloadConfig(_Section):
     edge_processing_s: float = Field(

@@ -184,7 +184,7 @@ def test_column_caster_equals_per_ray_caster_evidence(case_city) -> None:
 
 def test_pitch_beyond_vertical_is_rejected() -> None:
     with pytest.raises(InputError, match=r"vision\.pitch_deg"):
-        DepthCamera(VisionConfig(pitch_deg=-70.0, fov_v_deg=60.0))
+        DepthCamera(VisionConfig.model_construct(**{**VisionConfig().model_dump(), "pitch_deg": -70.0}))
 
 
 def test_ray_grid_geometry() -> None:
@@ -214,3 +214,8 @@ def test_dda_matches_brute_force_on_coarser_rasters(cell_m: float) -> None:
         r_bf, k_bf, _ = brute_force_rays(city.boxes, city.size_m, pos, f.directions, c.cfg.max_range_m)
         np.testing.assert_array_equal(f.kind.ravel(), k_bf)
         np.testing.assert_allclose(f.range_m.ravel(), r_bf, rtol=0, atol=1e-9)
+
+
+def test_pitch_beyond_vertical_is_a_config_error() -> None:
+    with pytest.raises(ConfigError, match=r"^vision: .*pitch_deg"):
+        scenario_from_dict({"vision": {"pitch_deg": -70.0, "fov_v_deg": 60.0}})
