@@ -238,7 +238,7 @@ class TraceResult:
     map edge (``EXIT``). ``hit_ix/hit_iy``: the cell of the hit, -1 otherwise. Evidence, one
     entry per touched cell (flat index ``ix*ny + iy``): ``exact_m`` (highest roof/ground reading,
     -inf if none), ``lower_m`` (highest wall-hit height, -inf if none), ``upper_m`` (lowest
-    free-space pass, +inf if none). ``cells_visited``: ray-cell steps walked.
+    free-space pass, +inf if none). ``cells_visited``: ray-cell steps walked (per-ray walk) or column cell steps (column walk).
     """
 
     __slots__ = (
