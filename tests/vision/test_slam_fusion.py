@@ -230,3 +230,17 @@ def test_bounds_are_the_analytic_ray_heights(one_building) -> None:
     em.merge(g)
     assert em.lower_m[40, 50] == 10.0 and em.upper_m[40, 50] == 150.0
     assert em.upper_m[20, 50] == 10.0 and em.lower_m[20, 50] == 0.0
+
+
+def test_noisy_evidence_keeps_the_map_consistent(case_city) -> None:
+    # contradicting evidence from noisy poses must never produce lower > upper or negative bounds
+    cfg = VisionConfig(width_px=40, height_px=20, pose_noise_m=2.0, local_pose_noise_m=4.0)
+    camera = DepthCamera(cfg)
+    edge = SlamProcessor(cfg, "edge", np.random.default_rng(3))
+    local = SlamProcessor(cfg, "local", np.random.default_rng(4))
+    em = ExploredMap.empty(case_city.shape, case_city.cell_m, 150.0)
+    for k, (p, v) in enumerate(loop_poses(case_city, 3)):
+        em.merge((edge if k % 2 else local).process(camera.render(case_city, p, velocity_mps=v)))
+        assert np.all(em.lower_m <= em.upper_m)
+        assert np.all(em.lower_m >= 0)
+    assert em.known.any() and (em.quality == QUALITY_LOCAL).any() and (em.quality == QUALITY_EDGE).any()
