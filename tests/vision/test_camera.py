@@ -219,3 +219,18 @@ def test_dda_matches_brute_force_on_coarser_rasters(cell_m: float) -> None:
 def test_pitch_beyond_vertical_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match=r"^vision: .*pitch_deg"):
         scenario_from_dict({"vision": {"pitch_deg": -70.0, "fov_v_deg": 60.0}})
+
+
+def test_upward_rays_end_at_maximum_range_before_a_tall_wall() -> None:
+    from ecaaf.world.city import City, rasterize_boxes
+
+    boxes = np.array([[40.0, 40.0, 60.0, 60.0, 40.0]])
+    tall = City(1.0, rasterize_boxes(boxes, (100, 100), 1.0), boxes)
+    # rows look 30, 20, 10 deg up; the wall x = 40 is 29.75 m ahead (horizontally)
+    c = DepthCamera(VisionConfig(width_px=1, height_px=3, pitch_deg=20.0, fov_v_deg=20.0, max_range_m=31.0))
+    f = c.render(tall, np.array([10.25, 50.5, 10.0]), 0.0)
+    ranges = 29.75 / np.cos(np.radians([30.0, 20.0, 10.0]))  # 34.4, 31.7, 30.2 m
+    assert ranges[1] > 31.0 > ranges[2]
+    assert f.kind[:, 0].tolist() == [KIND_NONE, KIND_NONE, KIND_WALL]
+    assert f.range_m[2, 0] == pytest.approx(ranges[2], abs=1e-9)
+    assert np.isinf(f.range_m[:2, 0]).all()
