@@ -244,3 +244,18 @@ def test_noisy_evidence_keeps_the_map_consistent(case_city) -> None:
         assert np.all(em.lower_m <= em.upper_m)
         assert np.all(em.lower_m >= 0)
     assert em.known.any() and (em.quality == QUALITY_LOCAL).any() and (em.quality == QUALITY_EDGE).any()
+
+
+def test_carving_from_the_true_pose_reproduces_the_camera_evidence(case_city) -> None:
+    # the noisy path re-bins rays in the estimated frame; with zero error it must give back
+    # exactly what the camera's own reduction found
+    cfg = VisionConfig(width_px=60, height_px=30)
+    p, v = loop_poses(case_city)[5]
+    f = DepthCamera(cfg).render(case_city, p, velocity_mps=v)
+    slam = SlamProcessor(cfg, "edge", np.random.default_rng(0))
+    tr, pose = slam._retrace(f, np.zeros(3))
+    np.testing.assert_array_equal(pose, p)
+    a, b = np.argsort(f.trace.cells), np.argsort(tr.cells)
+    np.testing.assert_array_equal(f.trace.cells[a], tr.cells[b])
+    for name in ("exact_m", "lower_m", "upper_m"):
+        np.testing.assert_allclose(getattr(f.trace, name)[a], getattr(tr, name)[b], rtol=0, atol=1e-9)

@@ -209,7 +209,7 @@ def _trace_kernel(
                     break
                 tc = min(t1, length)
                 s_upper[flat] = min(s_upper[flat], max(min(z0, oz + tc * dz), 0.0))
-                if t1 >= length:
+                if ends_here:  # a free segment's end (a wall end walks on into the next cell)
                     break
             # branch-free step (the x/y choice is unpredictable; selects avoid mispredictions)
             step_x = tx <= ty
