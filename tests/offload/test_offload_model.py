@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from ecaaf.config import OffloadConfig, UavConfig, VisionConfig, scenario_from_dict
@@ -139,3 +140,22 @@ def test_bad_input_names_the_field(call, field: str) -> None:  # type: ignore[no
 def test_bad_config_names_the_field(section: str, field: str, value: float) -> None:
     with pytest.raises(ConfigError, match=rf"^{section}\.{field}:"):
         scenario_from_dict({section: {field: value}})
+
+
+def test_predicted_speed_field_equals_scalar_decisions() -> None:
+    from ecaaf.config import Scenario
+    from ecaaf.offload.model import OffloadModel, predicted_speed_limit_mps
+
+    s = Scenario()
+    rng = np.random.default_rng(0)
+    up = rng.uniform(0, 40e6, 200)
+    dn = rng.uniform(1e5, 50e6, 200)
+    sinr = rng.uniform(-15, 20, 200)
+    for pipelined in (False, True):
+        m = OffloadModel(s.vision, s.offload, s.uav, pipelined=pipelined)
+        field = predicted_speed_limit_mps(m, up, downlink_bps=dn, downlink_sinr_db=sinr, feature_bits=3e5)
+        scalar = [m.decide(u, d, q, 3e5).speed_limit_mps for u, d, q in zip(up, dn, sinr, strict=True)]
+        assert np.allclose(field, scalar, rtol=1e-12, atol=0)
+    # the paper's example as a field: 10 Mbit/s -> 5 m/s
+    m = OffloadModel(s.vision, s.offload, s.uav)
+    assert predicted_speed_limit_mps(m, np.array([10e6]))[0] == 5.0

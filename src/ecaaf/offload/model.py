@@ -220,3 +220,39 @@ class OffloadModel:
             loss=loss,
             pipelined=self.pipelined,
         )
+
+
+def predicted_speed_limit_mps(
+    model: OffloadModel,
+    uplink_bps: ArrayLike,
+    *,
+    downlink_bps: ArrayLike | None = None,
+    downlink_sinr_db: ArrayLike | None = None,
+    feature_bits: float = 0.0,
+) -> NDArray[np.float64]:
+    """The speed limit the offloading model would allow at *predicted* link capacities.
+
+    Vectorised form of :meth:`OffloadModel.decide` for the planner's speed field: the same
+    serial/pipelined edge rate, downlink loss (SINR below the threshold) and local fall-back,
+    elementwise. ``downlink_bps=None`` means the downlink transfer is not predicted (zero time)
+    and ``downlink_sinr_db=None`` means no loss is predicted: what a UAV that does not know the
+    other BSs can assume (paper Sec. V-B).
+    """
+    c_up = np.asarray(uplink_bps, dtype=np.float64)
+    if np.any(np.isnan(c_up)) or np.any(c_up < 0):
+        raise InputError("uplink_bps must be non-negative numbers")
+    f_bits, t_p = model.vision.frame_bits, model.offload.edge_processing_s
+    with np.errstate(divide="ignore"):
+        t_up = np.where(c_up > 0, f_bits / np.maximum(c_up, 1e-300), np.inf)
+        if downlink_bps is None or feature_bits <= 0:
+            t_dn = np.zeros_like(c_up)
+        else:
+            c_dn = np.asarray(downlink_bps, dtype=np.float64)
+            t_dn = np.where(c_dn > 0, feature_bits / np.maximum(c_dn, 1e-300), np.inf)
+        period = np.maximum(np.maximum(t_up, t_p), t_dn) if model.pipelined else t_up + t_p + t_dn
+        edge_rate = np.where(period > 0, 1.0 / period, np.inf)
+    if downlink_sinr_db is not None:
+        lost = np.asarray(downlink_sinr_db, dtype=np.float64) < model.offload.downlink_sinr_threshold_db
+        edge_rate = np.where(lost, 0.0, edge_rate)
+    rate = np.maximum(edge_rate, model.local.update_rate_hz)
+    return np.minimum(model.uav.max_speed_mps, rate / model.vision.frames_per_m)
