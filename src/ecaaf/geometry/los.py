@@ -1,0 +1,310 @@
+"""Exact tri-state line of sight through a 2.5D interval height raster (paper Sec. IV-A).
+
+The world is the raster convention of :mod:`ecaaf.world.city`: cell ``(ix, iy)`` covers
+``[ix*c, (ix+1)*c) x [iy*c, (iy+1)*c)`` and its building is the closed box of that square from
+the ground up to the roof ``h``. Beyond the raster there is only ground (height 0).
+
+**Blocking rule (the tie rule).** A segment is *blocked* by a height field ``H`` iff it passes
+through the *interior* of the solid ``{(x, y, z): z <= H(x, y)}``; touching its surface is
+clear. Concretely, a point ``(x, y, z)`` of the segment blocks iff ``z < H_low(x, y)`` where
+``H_low`` is the minimum roof height over every cell whose *closed* square contains ``(x, y)``:
+
+- inside a cell: that cell's roof — a segment exactly at roof height grazes it (clear);
+- on an edge between two cells: the lower of the two roofs (a segment running exactly along a
+  cell edge, e.g. a building's wall face, is clear unless it is below *both* roofs);
+- on a corner: the lowest of the four roofs (passing exactly through a corner never blocks
+  more than the cells it actually enters);
+- an endpoint on a wall or roof face is clear unless the segment then enters the building;
+- endpoints outside the raster are allowed: the part outside sees bare ground, which blocks
+  nothing because endpoints below ground (z < 0) are rejected.
+
+**Exact evaluation.** Amanatides–Woo traversal of the cells whose *open* square the segment's
+horizontal projection crosses with positive length. On such a crossing ``(t_a, t_b)`` of the
+segment parameter, the segment is straight, so it goes below the roof ``h`` somewhere in the
+open interval iff ``min(z(t_a), z(t_b)) < h``. Isolated crossing points (edges and corners hit
+transversally) never add blocking, since their ``H_low`` is at most the roofs on either side;
+they are skipped (a diagonal through a corner steps both indices at once). Segments whose
+projection runs along a grid line (or is a single point) use ``H_low`` of the neighbour pair
+(or of the up-to-four cells around the point). Ties are decided on the float64 values: a
+crossing parameter or height that is equal in float64 is a tie.
+
+**Tri-state.** With the explored map's interval ``lower_m <= h <= upper_m`` per cell:
+``NLOS`` if the segment is blocked by ``lower_m`` (blocked whatever the true heights are),
+``LOS`` if it is not blocked by ``upper_m`` (clear whatever they are), else ``ASSUMED_LOS``
+(the paper's "map-missing parts are assumed LoS"). With ``lower_m == upper_m == truth`` the
+result is the true LoS state.
+
+The same traversal, in *clearance mode*, gives the minimum clear altitude used by
+:mod:`ecaaf.geometry.clearance`, so both share one tie rule by construction.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.errors import InputError
+
+if TYPE_CHECKING:
+    from ecaaf.world.city import City
+
+LOS = 0
+ASSUMED_LOS = 1
+NLOS = 2
+
+_MODE_SEGMENT = 0
+_MODE_CLEARANCE = 1
+
+
+@numba.njit(cache=True, inline="always")
+def _h(H: NDArray[np.float64], i: int, j: int) -> float:
+    """Roof height of cell (i, j); bare ground outside the raster."""
+    if i < 0 or j < 0 or i >= H.shape[0] or j >= H.shape[1]:
+        return 0.0
+    return H[i, j]
+
+
+@numba.njit(cache=True, inline="always")
+def _h_low(H: NDArray[np.float64], i: int, j: int, wx: int, wy: int) -> float:
+    """Lowest roof of cells i-wx..i x j-wy..j (wx/wy = 1 when the point lies on a grid line)."""
+    h = _h(H, i, j)
+    if wx:
+        h = min(h, _h(H, i - 1, j))
+    if wy:
+        h = min(h, _h(H, i, j - 1))
+    if wx and wy:
+        h = min(h, _h(H, i - 1, j - 1))
+    return h
+
+
+@numba.njit(cache=True, inline="always")
+def _z_at(z0: float, z1: float, t: float) -> float:
+    """Height at parameter t, exact at both ends and for level segments (ties stay ties)."""
+    if t <= 0.5:
+        return z0 + t * (z1 - z0)
+    return z1 - (1.0 - t) * (z1 - z0)
+
+
+@numba.njit(cache=True, inline="always")
+def _clear_above(h: float, z0: float, ta: float, tb: float) -> float:
+    """Lowest far-end altitude z keeping z(t) = z0 + t (z - z0) >= h at t = ta and t = tb.
+
+    For h > z0 the entry point binds (z0 + (h - z0)/ta; +inf when ta = 0, i.e. the near end
+    is inside the box); for h <= z0 the exit point binds (z0 + (h - z0)/tb).
+    """
+    if h > z0:
+        if ta <= 0.0:
+            return math.inf
+        return z0 + (h - z0) / ta
+    return z0 + (h - z0) / tb
+
+
+@numba.njit(cache=True)
+def _scan(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    x0: float,
+    y0: float,
+    z0: float,
+    x1: float,
+    y1: float,
+    z1: float,
+    mode: int,
+    z_ceil: float,
+) -> tuple[int, float, float]:
+    """Traverse the cells under segment p0 -> p1.
+
+    Segment mode: returns (state, nan, nan). Clearance mode (p0 = BS, z1 unused): returns
+    (0, z_lower, z_upper), the minimum far-end altitudes clear of ``lower`` / ``upper``; the
+    scan stops early once z_lower > z_ceil (then both are reported as +inf).
+    """
+    nx, ny = lower.shape
+    dx = x1 - x0
+    dy = y1 - y0
+    t0 = 0.0
+    t1 = 1.0
+    # Clip to the raster: outside it there is only ground, which blocks nothing (z >= 0).
+    if dx == 0.0:
+        if x0 < 0.0 or x0 > nx * c:
+            t1 = -1.0
+    else:
+        ta = (0.0 - x0) / dx
+        tb = (nx * c - x0) / dx
+        t0 = max(t0, min(ta, tb))
+        t1 = min(t1, max(ta, tb))
+    if dy == 0.0:
+        if y0 < 0.0 or y0 > ny * c:
+            t1 = -1.0
+    else:
+        ta = (0.0 - y0) / dy
+        tb = (ny * c - y0) / dy
+        t0 = max(t0, min(ta, tb))
+        t1 = min(t1, max(ta, tb))
+    zl = -math.inf
+    zu = -math.inf
+    if t0 > t1:
+        return LOS, zl, zu
+
+    xs = x0 + t0 * dx
+    ys = y0 + t0 * dy
+    wx = 0
+    wy = 0
+    if dx > 0.0:
+        i = min(max(int(math.floor(xs / c)), 0), nx - 1)
+        sx = 1
+    elif dx < 0.0:
+        i = min(max(int(math.ceil(xs / c)) - 1, 0), nx - 1)
+        sx = -1
+    else:
+        f = xs / c
+        i = int(math.floor(f))
+        wx = 1 if i == f else 0  # on a grid line: both neighbour columns count
+        sx = 0
+    if dy > 0.0:
+        j = min(max(int(math.floor(ys / c)), 0), ny - 1)
+        sy = 1
+    elif dy < 0.0:
+        j = min(max(int(math.ceil(ys / c)) - 1, 0), ny - 1)
+        sy = -1
+    else:
+        f = ys / c
+        j = int(math.floor(f))
+        wy = 1 if j == f else 0
+        sy = 0
+
+    assumed = False
+    if sx == 0 and sy == 0:  # vertical segment (or a point): one closure neighbourhood
+        hl = _h_low(lower, i, j, wx, wy)
+        hu = _h_low(upper, i, j, wx, wy)
+        if mode == _MODE_SEGMENT:
+            zm = min(z0, z1)
+            if zm < hl:
+                return NLOS, math.nan, math.nan
+            return (ASSUMED_LOS if zm < hu else LOS), math.nan, math.nan
+        return 0, _clear_above(hl, z0, 0.0, 1.0), _clear_above(hu, z0, 0.0, 1.0)
+
+    tx = math.inf
+    ty = math.inf
+    if sx > 0:
+        tx = ((i + 1) * c - x0) / dx
+    elif sx < 0:
+        tx = (i * c - x0) / dx
+    if sy > 0:
+        ty = ((j + 1) * c - y0) / dy
+    elif sy < 0:
+        ty = (j * c - y0) / dy
+
+    ta = t0
+    while True:
+        tn = min(tx, ty, t1)
+        if tn > ta:  # a crossing of positive length through the open cell (or along an edge)
+            hl = _h_low(lower, i, j, wx, wy)
+            hu = _h_low(upper, i, j, wx, wy)
+            if mode == _MODE_SEGMENT:
+                zm = min(_z_at(z0, z1, ta), _z_at(z0, z1, tn))
+                if zm < hl:
+                    return NLOS, math.nan, math.nan
+                if zm < hu:
+                    assumed = True
+            else:
+                zl = max(zl, _clear_above(hl, z0, ta, tn))
+                zu = max(zu, _clear_above(hu, z0, ta, tn))
+                if zl > z_ceil:
+                    return 0, math.inf, math.inf
+        if tn >= t1:
+            break
+        if tx == ty:  # exactly through a corner: the diagonal cell is only touched
+            i += sx
+            j += sy
+        elif tx < ty:
+            i += sx
+        else:
+            j += sy
+        if (sx != 0 and (i < 0 or i >= nx)) or (sy != 0 and (j < 0 or j >= ny)):
+            break
+        if sx > 0:
+            tx = ((i + 1) * c - x0) / dx
+        elif sx < 0:
+            tx = (i * c - x0) / dx
+        if sy > 0:
+            ty = ((j + 1) * c - y0) / dy
+        elif sy < 0:
+            ty = (j * c - y0) / dy
+        ta = tn
+    if mode == _MODE_SEGMENT:
+        return (ASSUMED_LOS if assumed else LOS), math.nan, math.nan
+    return 0, zl, zu
+
+
+@numba.njit(cache=True, parallel=True)
+def _segment_states_kernel(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    p0: NDArray[np.float64],
+    p1: NDArray[np.float64],
+    out: NDArray[np.int8],
+) -> None:
+    for k in numba.prange(p0.shape[0]):
+        s, _a, _b = _scan(
+            lower, upper, c, p0[k, 0], p0[k, 1], p0[k, 2], p1[k, 0], p1[k, 1], p1[k, 2], _MODE_SEGMENT, 0.0
+        )
+        out[k] = s
+
+
+def check_bounds(
+    lower_m: NDArray[np.float64], upper_m: NDArray[np.float64], cell_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Validate an interval raster; return C-contiguous float64 views."""
+    lo = np.ascontiguousarray(lower_m, dtype=np.float64)
+    up = np.ascontiguousarray(upper_m, dtype=np.float64)
+    if lo.ndim != 2 or lo.shape != up.shape or lo.size == 0:
+        raise InputError(f"lower_m and upper_m must be non-empty 2-D arrays of one shape, got {lo.shape}, {up.shape}")
+    if not (math.isfinite(cell_m) and cell_m > 0):
+        raise InputError(f"cell_m must be positive and finite, got {cell_m}")
+    return lo, up
+
+
+def _points(p: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+    a = np.asarray(p, dtype=np.float64)
+    if a.shape[-1:] != (3,):
+        raise InputError(f"{name} must have shape (..., 3), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{name} contains NaN or infinity")
+    if a.size and float(a[..., 2].min()) < 0.0:
+        raise InputError(f"{name} has a point below ground (z < 0)")
+    return a
+
+
+def segment_states(
+    lower_m: NDArray[np.float64],
+    upper_m: NDArray[np.float64],
+    cell_m: float,
+    p0: NDArray[np.float64],
+    p1: NDArray[np.float64],
+) -> NDArray[np.int8]:
+    """Tri-state LoS (``LOS``/``ASSUMED_LOS``/``NLOS``, int8) of segments p0 -> p1, shape (...,).
+
+    ``p0`` and ``p1`` broadcast against each other, (..., 3) m. Exact per the module's rule;
+    parallel over segments with numba's thread pool.
+    """
+    lo, up = check_bounds(lower_m, upper_m, cell_m)
+    a, b = np.broadcast_arrays(_points(p0, "p0"), _points(p1, "p1"))
+    shape = a.shape[:-1]
+    a2 = np.ascontiguousarray(a.reshape(-1, 3))
+    b2 = np.ascontiguousarray(b.reshape(-1, 3))
+    out = np.empty(a2.shape[0], dtype=np.int8)
+    if out.size:
+        _segment_states_kernel(lo, up, float(cell_m), a2, b2, out)
+    return out.reshape(shape)
+
+
+def true_los(city: City, p0: NDArray[np.float64], p1: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """True line of sight between points of the true city (both bounds = the true heights)."""
+    s = segment_states(city.heights_m, city.heights_m, city.cell_m, p0, p1)
+    return np.asarray(s == LOS)
