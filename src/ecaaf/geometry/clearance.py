@@ -1,0 +1,176 @@
+"""Whole-grid LoS from one base station via the minimum clear altitude (paper Sec. IV-A).
+
+For a BS at ``b = (x_b, y_b, z_b)`` and a UAV at ``(x, y, z)``, the segment's height at
+parameter t is ``z(t) = z_b + t (z - z_b)``, increasing in z for every t > 0: raising the UAV
+never creates a blockage, so the LoS state is monotone in altitude. Per horizontal point
+``(x, y)`` one *minimum clear altitude* per bound describes the whole vertical line exactly:
+
+    z* = max over cells crossed (t_a, t_b) of  z_b + (h - z_b)/t_a   if h > z_b   (entry binds)
+                                              z_b + (h - z_b)/t_b   if h <= z_b  (exit binds)
+
+i.e. ``z* = z_b + D * max (h - z_b)/d_entry`` over cells higher than the BS (D, d = horizontal
+distances), with the exit point binding for cells below it. A segment is blocked by the field
+iff ``z < z*`` (grazing at exactly ``z*`` is clear, the tie rule of :mod:`ecaaf.geometry.los`).
+Against ``lower_m`` this gives ``z_lower`` (below: surely NLoS), against ``upper_m``
+``z_upper`` (at or above: surely LoS); in between the link is assumed LoS. ``z_lower <=
+z_upper`` because both formulas increase with h.
+
+The cells and crossing parameters come from the very traversal that
+:func:`ecaaf.geometry.los.segment_states` uses (clearance mode of ``_scan``), so both share
+one tie rule. Per layer the state is read off ``z*``; a layer within ``TIE_TOL_M`` of ``z*``
+(where the two float64 formulas could round differently) is decided by the segment kernel
+itself, so the layered field equals per-point segment queries exactly.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.errors import InputError
+from ecaaf.geometry.los import (
+    _MODE_CLEARANCE,
+    _MODE_SEGMENT,
+    ASSUMED_LOS,
+    LOS,
+    NLOS,
+    _scan,
+    check_bounds,
+)
+
+#: Layers closer than this to z* are decided by the exact segment kernel, m.
+TIE_TOL_M = 1e-6
+
+
+@numba.njit(cache=True, parallel=True)
+def _clearance_kernel(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    bs: NDArray[np.float64],
+    gx: NDArray[np.float64],
+    gy: NDArray[np.float64],
+    z_lower: NDArray[np.float64],
+    z_upper: NDArray[np.float64],
+) -> None:
+    n = gx.shape[0] * gy.shape[0]
+    for k in numba.prange(n):
+        i = k // gy.shape[0]
+        j = k % gy.shape[0]
+        _s, zl, zu = _scan(
+            lower, upper, c, bs[0], bs[1], bs[2], gx[i], gy[j], 0.0, _MODE_CLEARANCE, math.inf
+        )
+        z_lower[i, j] = zl
+        z_upper[i, j] = zu
+
+
+@numba.njit(cache=True, inline="always")
+def column_states(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    bs: NDArray[np.float64],
+    x: float,
+    y: float,
+    z_layers: NDArray[np.float64],
+    out: NDArray[np.int8],
+) -> tuple[float, float]:
+    """States of one vertical grid column (x, y, z_layers) from BS ``bs``; returns (z_lower, z_upper).
+
+    z* above the top layer is reported as +inf (the scan stops there: every layer is NLoS).
+    """
+    z_top = z_layers[z_layers.shape[0] - 1] + TIE_TOL_M
+    _s, zl, zu = _scan(lower, upper, c, bs[0], bs[1], bs[2], x, y, 0.0, _MODE_CLEARANCE, z_top)
+    if zu > z_top:
+        zu = math.inf
+    for k in range(z_layers.shape[0]):
+        z = z_layers[k]
+        if abs(z - zl) <= TIE_TOL_M or abs(z - zu) <= TIE_TOL_M:
+            s, _a, _b = _scan(lower, upper, c, bs[0], bs[1], bs[2], x, y, z, _MODE_SEGMENT, 0.0)
+            out[k] = s
+        elif z < zl:
+            out[k] = NLOS
+        elif z < zu:
+            out[k] = ASSUMED_LOS
+        else:
+            out[k] = LOS
+    return zl, zu
+
+
+@numba.njit(cache=True, parallel=True)
+def _layer_states_kernel(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    bs: NDArray[np.float64],
+    gx: NDArray[np.float64],
+    gy: NDArray[np.float64],
+    gz: NDArray[np.float64],
+    out: NDArray[np.int8],
+) -> None:
+    n = gx.shape[0] * gy.shape[0]
+    for k in numba.prange(n):
+        i = k // gy.shape[0]
+        j = k % gy.shape[0]
+        column_states(lower, upper, c, bs, gx[i], gy[j], gz, out[i, j])
+
+
+def _axis(a: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+    v = np.ascontiguousarray(a, dtype=np.float64)
+    if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)):
+        raise InputError(f"{name} must be a non-empty 1-D array of finite values")
+    return v
+
+
+def _bs(bs_xyz: NDArray[np.float64]) -> NDArray[np.float64]:
+    b = np.ascontiguousarray(bs_xyz, dtype=np.float64)
+    if b.shape != (3,) or not np.all(np.isfinite(b)) or b[2] < 0:
+        raise InputError(f"bs_xyz must be a finite (x, y, z >= 0) position, got {bs_xyz!r}")
+    return b
+
+
+def min_clear_altitude(
+    lower_m: NDArray[np.float64],
+    upper_m: NDArray[np.float64],
+    cell_m: float,
+    bs_xyz: NDArray[np.float64],
+    grid_x_m: NDArray[np.float64],
+    grid_y_m: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Exact minimum clear altitudes (z_lower, z_upper), each (len(grid_x_m), len(grid_y_m)), m.
+
+    A UAV at (x, y, z) is NLoS if z < z_lower, LoS if z >= z_upper, else assumed LoS. Values
+    may be negative or -inf (clear at any height) or +inf (never clear: the BS end is inside a
+    box of that bound). See the module docstring for the equation.
+    """
+    lo, up = check_bounds(lower_m, upper_m, cell_m)
+    gx, gy, b = _axis(grid_x_m, "grid_x_m"), _axis(grid_y_m, "grid_y_m"), _bs(bs_xyz)
+    zl = np.empty((gx.size, gy.size))
+    zu = np.empty((gx.size, gy.size))
+    _clearance_kernel(lo, up, float(cell_m), b, gx, gy, zl, zu)
+    return zl, zu
+
+
+def layer_states(
+    lower_m: NDArray[np.float64],
+    upper_m: NDArray[np.float64],
+    cell_m: float,
+    bs_xyz: NDArray[np.float64],
+    grid_x_m: NDArray[np.float64],
+    grid_y_m: NDArray[np.float64],
+    grid_z_m: NDArray[np.float64],
+) -> NDArray[np.int8]:
+    """Tri-state LoS of every grid point from one BS, int8 (nx, ny, nz); equals segment queries."""
+    lo, up = check_bounds(lower_m, upper_m, cell_m)
+    gx, gy, gz = _axis(grid_x_m, "grid_x_m"), _axis(grid_y_m, "grid_y_m"), _axis(grid_z_m, "grid_z_m")
+    if np.any(np.diff(gz) <= 0):
+        raise InputError("grid_z_m must be strictly increasing")
+    out = np.empty((gx.size, gy.size, gz.size), dtype=np.int8)
+    _layer_states_kernel(lo, up, float(cell_m), _bs(bs_xyz), gx, gy, gz, out)
+    return out
+
+
+__all__ = ["ASSUMED_LOS", "LOS", "NLOS", "TIE_TOL_M", "column_states", "layer_states", "min_clear_altitude"]

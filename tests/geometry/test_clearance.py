@@ -1,0 +1,71 @@
+"""Minimum clear altitude and layered states == per-point exact segment queries."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ecaaf.errors import InputError
+from ecaaf.geometry.clearance import layer_states, min_clear_altitude
+from ecaaf.geometry.los import ASSUMED_LOS, LOS, NLOS, segment_states
+from geometry.test_los import random_bounds
+
+
+def grid_queries(lower, upper, c, bs, gx, gy, gz):
+    pts = np.stack(np.meshgrid(gx, gy, gz, indexing="ij"), axis=-1)
+    return segment_states(lower, upper, c, np.broadcast_to(bs, pts.shape), pts)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_layers_equal_segment_queries_on_tie_heavy_grids(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n, c = 24, 1.0
+    lower, upper = random_bounds(rng, n, c)
+    # Integer grid points lie on cell edges/corners, layers at integer heights tie with roofs.
+    gx = gy = np.arange(0.0, n + 0.5, 1.0)
+    gz = np.arange(0.0, 36.0, 1.0)
+    free = np.argwhere(upper == 0)
+    i, j = free[rng.integers(len(free))]
+    for bs in (np.array([i + 0.5, j + 0.5, 12.0]), np.array([float(i), float(j), 20.0])):
+        want = grid_queries(lower, upper, c, bs, gx, gy, gz)
+        got = layer_states(lower, upper, c, bs, gx, gy, gz)
+        np.testing.assert_array_equal(got, want)
+        assert {LOS, ASSUMED_LOS, NLOS} <= set(np.unique(got).tolist())
+        zl, zu = min_clear_altitude(lower, upper, c, bs, gx, gy)
+        ties = (np.abs(gz - zl[..., None]) < 1e-6) | (np.abs(gz - zu[..., None]) < 1e-6)
+        assert ties.sum() > 50  # the exact tie path is exercised, not only the threshold
+
+
+def test_min_clear_altitude_is_the_threshold() -> None:
+    rng = np.random.default_rng(11)
+    n, c = 30, 2.0
+    lower, upper = random_bounds(rng, n, c)
+    lower[10, 10] = upper[10, 10] = 0.0
+    bs = np.array([21.0, 21.0, 15.0])
+    gx = rng.uniform(0, n * c, 40)
+    gy = rng.uniform(0, n * c, 50)
+    zl, zu = min_clear_altitude(lower, upper, c, bs, gx, gy)
+    assert np.all(zl <= zu)
+    X, Y = np.meshgrid(gx, gy, indexing="ij")
+    for z_star, want_below, bound in ((zl, NLOS, "lower"), (zu, ASSUMED_LOS, "upper")):
+        finite = np.isfinite(z_star) & (z_star > 1e-3)
+        for dz, expect_blocked in ((-1e-3, True), (1e-3, False)):
+            z = np.where(finite, z_star + dz, 0.0)
+            p = np.stack([X, Y, z], axis=-1)[finite]
+            s = segment_states(lower, upper, c, np.broadcast_to(bs, p.shape), p)
+            blocked = s == NLOS if bound == "lower" else s != LOS
+            assert np.all(blocked == expect_blocked), (bound, dz)
+        del want_below
+    # The closed form z* = z_b + D max (h - z_b)/d_entry for one building higher than the BS.
+    H = np.zeros((50, 10))
+    H[20, :] = 40.0  # a wall of 1 m cells at x in [20, 21]
+    zl, _ = min_clear_altitude(H, H, 1.0, np.array([10.5, 5.5, 25.0]), np.array([40.5]), np.array([5.5]))
+    assert zl[0, 0] == pytest.approx(25.0 + 30.0 * (40.0 - 25.0) / 9.5)
+
+
+def test_bad_input() -> None:
+    H = np.zeros((4, 4))
+    with pytest.raises(InputError, match="bs_xyz"):
+        min_clear_altitude(H, H, 1.0, np.array([np.nan, 1, 1]), np.arange(3.0), np.arange(3.0))
+    with pytest.raises(InputError, match="grid_z_m"):
+        layer_states(H, H, 1.0, np.array([1.0, 1, 1]), np.arange(3.0), np.arange(3.0), np.array([2.0, 1.0]))
