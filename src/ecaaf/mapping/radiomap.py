@@ -1,0 +1,355 @@
+"""The radio map: per-BS 3D tables of link state, channel gain and uplink capacity (Sec. IV-A).
+
+**Grid.** Axes ``x_m`` (nx,), ``y_m`` (ny,) span the whole area at ``radiomap.xy_step_m``
+(0, 2, ..., 400 m by default; the far edge is appended if the step does not divide it),
+``z_m`` (nz,) from ``z_min_m`` to ``z_max_m`` at ``z_step_m`` (10, 15, ..., 50 m). All BSs share
+these axes; BS b's table in *BS-centred coordinates* is the same table with axes
+``x_m - x_b, y_m - y_b, z_m - z_b`` (:meth:`RadioMap.bs_centred_axes`) — a pure translation,
+so no resampling error. The CSI bins are BS-centred (azimuth, elevation) directions.
+
+**Tables** (per BS b, index ``[b, ix, iy, iz]``): ``map_state`` (int8, exact tri-state LoS of
+the segment BS -> grid point through the explored map, :mod:`ecaaf.geometry.clearance`),
+``state`` (``map_state`` after sticky CSI-NLoS directions), ``gain_db`` and ``capacity_bps``
+(float32: the link model at the point with the LoS channel for LOS/ASSUMED_LOS and the NLoS
+channel for NLOS). ``z_lower_m``/``z_upper_m`` [b, ix, iy] hold the minimum clear altitudes
+(+inf when above the top layer).
+
+**Query** at arbitrary points: the state is exact (segment query against the map's bounds,
+then the point's own CSI bin), not interpolated; gain and capacity are trilinear
+interpolations of the LoS or NLoS table, chosen by that state, so an interpolated value never
+mixes a LoS and an NLoS cell.
+
+**Incremental update.** Only columns whose BS ray can touch a changed cell are recomputed
+(:mod:`ecaaf.geometry.wedge`), by the same kernel as the build: the result equals a rebuild.
+
+**CSI correction.** ``apply_csi`` takes the BS's CSI-based verdicts at UAV positions. A NLoS
+verdict marks the point's (azimuth, elevation) bin for that BS as NLoS for good; every
+*assumed-LoS* grid point in a marked bin becomes NLoS, now and after later updates, with no
+further estimation. Map proofs win: a proven-LoS point stays LoS, and a NLoS verdict at a point
+whose segment the map proves clear is ignored (counted) as an estimator error.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.config import Scenario
+from ecaaf.errors import InputError
+from ecaaf.geometry.los import ASSUMED_LOS, LOS, NLOS, segment_states
+from ecaaf.geometry.wedge import ColumnIndex
+from ecaaf.mapping.explored import ExploredMap
+from ecaaf.mapping.linkmodel import LinkModel
+from ecaaf.mapping.radiomap_kernel import recompute_columns
+from ecaaf.world.stations import BaseStation
+
+
+def comm_link_model(scenario: Scenario) -> LinkModel:
+    """ADAPTER to the real channel: ``ecaaf.comm.link.channel_gain_db`` / ``uplink_capacity_bps``.
+
+    This is the one place where the radio map meets ``ecaaf.comm`` (imported lazily).
+    """
+    try:
+        from ecaaf.comm import link
+    except ImportError:
+        raise InputError(
+            "ecaaf.comm.link is not available in this build; pass a link model (e.g. FreeSpaceLinkModel)"
+        ) from None
+
+    class _CommLink:
+        def gain_db(
+            self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64], los: NDArray[np.bool_]
+        ) -> NDArray[np.float64]:
+            return np.asarray(link.channel_gain_db(bs_xyz, uav_xyz, los, scenario), dtype=np.float64)
+
+        def capacity_bps(self, gain_db: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.asarray(link.uplink_capacity_bps(gain_db, scenario), dtype=np.float64)
+
+    return _CommLink()
+
+
+@dataclass(frozen=True)
+class RadioQuery:
+    state: NDArray[np.int8]
+    gain_db: NDArray[np.float64]
+    capacity_bps: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CsiCorrection:
+    bins_marked: int  # directions newly marked NLoS by this call
+    points_corrected: int  # grid points turned from assumed LoS to NLoS
+    reports_ignored: int  # NLoS verdicts at points the map proves LoS (estimator errors)
+
+
+def grid_axis(lo_m: float, hi_m: float, step_m: float) -> NDArray[np.float64]:
+    """lo, lo + step, ... up to hi (hi appended when the step does not divide the span)."""
+    n = math.floor((hi_m - lo_m) / step_m + 1e-9)
+    ax = lo_m + np.arange(n + 1, dtype=np.float64) * step_m
+    if hi_m - ax[-1] > 1e-9:
+        ax = np.append(ax, hi_m)
+    return ax
+
+
+def direction_bins(
+    bs_xyz: NDArray[np.float64], xyz: NDArray[np.float64], az_bin_deg: float, el_bin_deg: float
+) -> NDArray[np.int32]:
+    """Flat (azimuth, elevation) bin of each point seen from the BS: ia * n_el + ie."""
+    d = np.asarray(xyz, dtype=np.float64) - bs_xyz
+    az = np.degrees(np.arctan2(d[..., 1], d[..., 0])) % 360.0
+    el = np.degrees(np.arctan2(d[..., 2], np.hypot(d[..., 0], d[..., 1])))
+    n_az, n_el = math.ceil(360.0 / az_bin_deg), math.ceil(180.0 / el_bin_deg)
+    ia = np.minimum(np.floor(az / az_bin_deg), n_az - 1).astype(np.int32)
+    ie = np.minimum(np.floor((el + 90.0) / el_bin_deg), n_el - 1).astype(np.int32)
+    return (ia * n_el + ie).astype(np.int32)
+
+
+class RadioMap:
+    """Per-BS radio-map tables on a shared grid; build with :meth:`build`."""
+
+    def __init__(
+        self,
+        explored: ExploredMap,
+        bs_xyz_m: NDArray[np.float64],
+        x_m: NDArray[np.float64],
+        y_m: NDArray[np.float64],
+        z_m: NDArray[np.float64],
+        link: LinkModel,
+        az_bin_deg: float,
+        el_bin_deg: float,
+    ) -> None:
+        self.cell_m = float(explored.cell_m)
+        self.shape_cells = explored.shape
+        self._lower = np.ascontiguousarray(explored.lower_m, dtype=np.float64).copy()
+        self._upper = np.ascontiguousarray(explored.upper_m, dtype=np.float64).copy()
+        self.bs_xyz_m = np.ascontiguousarray(bs_xyz_m, dtype=np.float64).reshape(-1, 3)
+        self.x_m, self.y_m, self.z_m = x_m, y_m, z_m
+        self.link = link
+        self.az_bin_deg, self.el_bin_deg = float(az_bin_deg), float(el_bin_deg)
+        nb, shape = self.bs_xyz_m.shape[0], (x_m.size, y_m.size, z_m.size)
+        pts = np.stack(np.meshgrid(x_m, y_m, z_m, indexing="ij"), axis=-1)
+        f32 = np.float32
+        self.gain_los_db = np.empty((nb, *shape), f32)
+        self.gain_nlos_db = np.empty((nb, *shape), f32)
+        self.capacity_los_bps = np.empty((nb, *shape), f32)
+        self.capacity_nlos_bps = np.empty((nb, *shape), f32)
+        self.bins = np.empty((nb, *shape), np.int32)
+        n_bins = math.ceil(360.0 / az_bin_deg) * math.ceil(180.0 / el_bin_deg)
+        self.sticky_nlos = np.zeros((nb, n_bins), dtype=np.bool_)
+        self._columns: list[ColumnIndex] = []
+        for b in range(nb):
+            bs = self.bs_xyz_m[b]
+            for los, g, cap in ((True, self.gain_los_db, self.capacity_los_bps),
+                                (False, self.gain_nlos_db, self.capacity_nlos_bps)):  # fmt: skip
+                gain = link.gain_db(bs, pts, np.full(shape, los))
+                g[b] = gain
+                cap[b] = link.capacity_bps(gain)
+            self.bins[b] = direction_bins(bs, pts, az_bin_deg, el_bin_deg)
+            self._columns.append(ColumnIndex(bs, x_m, y_m))
+        self.map_state = np.empty((nb, *shape), np.int8)
+        self.state = np.empty((nb, *shape), np.int8)
+        self.gain_db = np.empty((nb, *shape), f32)
+        self.capacity_bps = np.empty((nb, *shape), f32)
+        self.z_lower_m = np.empty((nb, x_m.size, y_m.size))
+        self.z_upper_m = np.empty((nb, x_m.size, y_m.size))
+        all_cols = np.arange(x_m.size * y_m.size, dtype=np.int64)
+        for b in range(nb):
+            self._recompute(b, all_cols)
+
+    # -- construction ---------------------------------------------------------------------------
+    @classmethod
+    def build(
+        cls,
+        explored: ExploredMap,
+        stations: Sequence[BaseStation],
+        scenario: Scenario,
+        link: LinkModel | None = None,
+    ) -> RadioMap:
+        """Radio map of ``explored`` for ``stations`` on the scenario's grid.
+
+        ``link`` defaults to the real channel (:func:`comm_link_model`). Raises
+        :class:`InputError` for a BS inside a building of the explored map's lower bound, a map
+        that does not match the scenario's area, or no stations.
+        """
+        if len(stations) == 0:
+            raise InputError("radio map needs at least one base station")
+        area, rc = scenario.area, scenario.radiomap
+        want = (round(area.size_x_m / area.cell_m), round(area.size_y_m / area.cell_m))
+        if explored.shape != want or abs(explored.cell_m - area.cell_m) > 1e-9:
+            raise InputError(
+                f"explored map is {explored.shape} cells of {explored.cell_m} m, the area is {want} of {area.cell_m} m"
+            )
+        bs = np.array([s.position_m for s in stations], dtype=np.float64)
+        if not np.all(np.isfinite(bs)):
+            raise InputError("base-station position contains NaN or infinity")
+        inside = segment_states(explored.lower_m, explored.lower_m, explored.cell_m, bs, bs) == NLOS
+        if inside.any():
+            k = int(np.argmax(inside))
+            raise InputError(f"base station {stations[k].index} at {tuple(bs[k])} is inside a building")
+        return cls(
+            explored,
+            bs,
+            grid_axis(0.0, area.size_x_m, rc.xy_step_m),
+            grid_axis(0.0, area.size_y_m, rc.xy_step_m),
+            grid_axis(rc.z_min_m, rc.z_max_m, rc.z_step_m),
+            link if link is not None else comm_link_model(scenario),
+            rc.nlos_azimuth_bin_deg,
+            rc.nlos_elevation_bin_deg,
+        )
+
+    def _recompute(self, b: int, cols: NDArray[np.int64]) -> None:
+        recompute_columns(
+            self._lower,
+            self._upper,
+            self.cell_m,
+            self.bs_xyz_m[b],
+            self.x_m,
+            self.y_m,
+            self.z_m,
+            cols,
+            self.sticky_nlos[b],
+            self.bins[b],
+            self.gain_los_db[b],
+            self.gain_nlos_db[b],
+            self.capacity_los_bps[b],
+            self.capacity_nlos_bps[b],
+            self.map_state[b],
+            self.state[b],
+            self.gain_db[b],
+            self.capacity_bps[b],
+            self.z_lower_m[b],
+            self.z_upper_m[b],
+        )
+
+    # -- views ----------------------------------------------------------------------------------
+    @property
+    def n_bs(self) -> int:
+        return int(self.bs_xyz_m.shape[0])
+
+    def bs_centred_axes(self, b: int) -> tuple[NDArray[np.float64], ...]:
+        """Axes of BS b's table in BS-centred coordinates (x - x_b, y - y_b, z - z_b), m."""
+        bx, by, bz = self._bs(b)
+        return self.x_m - bx, self.y_m - by, self.z_m - bz
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the map's arrays, bytes."""
+        arrays: list[Any] = [v for v in vars(self).values() if isinstance(v, np.ndarray)]
+        return int(sum(a.nbytes for a in arrays) + sum(c.nbytes for c in self._columns))
+
+    def _bs(self, b: int) -> NDArray[np.float64]:
+        if not (isinstance(b, int | np.integer) and 0 <= b < self.n_bs):
+            raise InputError(f"base-station index {b!r} out of range 0..{self.n_bs - 1}")
+        return self.bs_xyz_m[int(b)]
+
+    def _check_points(self, xyz: NDArray[np.float64], name: str, z_any: bool = False) -> NDArray[np.float64]:
+        p = np.asarray(xyz, dtype=np.float64)
+        if p.shape[-1:] != (3,):
+            raise InputError(f"{name} must have shape (..., 3), got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise InputError(f"{name} contains NaN or infinity")
+        x, y, z = p[..., 0], p[..., 1], p[..., 2]
+        zlo, zhi = (0.0, math.inf) if z_any else (self.z_m[0], self.z_m[-1])
+        if (
+            np.any(x < self.x_m[0]) or np.any(x > self.x_m[-1]) or np.any(y < self.y_m[0])
+            or np.any(y > self.y_m[-1]) or np.any(z < zlo) or np.any(z > zhi)
+        ):  # fmt: skip
+            raise InputError(
+                f"{name} outside the radio map [{self.x_m[0]}, {self.x_m[-1]}] x [{self.y_m[0]}, {self.y_m[-1]}]"
+                f" x [{zlo}, {zhi}] m"
+            )
+        return p
+
+    # -- queries --------------------------------------------------------------------------------
+    def exact_state(self, b: int, xyz: NDArray[np.float64]) -> NDArray[np.int8]:
+        """Map-based state at arbitrary points plus the points' own sticky CSI bins."""
+        bs = self._bs(b)
+        p = self._check_points(xyz, "xyz")
+        s = segment_states(self._lower, self._upper, self.cell_m, np.broadcast_to(bs, p.shape), p)
+        sticky = self.sticky_nlos[b][direction_bins(bs, p, self.az_bin_deg, self.el_bin_deg)]
+        return np.where((s == ASSUMED_LOS) & sticky, np.int8(NLOS), s).astype(np.int8)
+
+    def query(self, b: int, xyz: NDArray[np.float64]) -> RadioQuery:
+        """State (exact), gain and capacity (trilinear in the state's table) at points (..., 3)."""
+        state = self.exact_state(b, xyz)
+        p = np.asarray(xyz, dtype=np.float64)
+        nlos = state == NLOS
+        gain = np.where(nlos, _trilinear(self, self.gain_nlos_db[b], p), _trilinear(self, self.gain_los_db[b], p))
+        cap = np.where(
+            nlos, _trilinear(self, self.capacity_nlos_bps[b], p), _trilinear(self, self.capacity_los_bps[b], p)
+        )
+        return RadioQuery(state, gain, cap)
+
+    # -- updates --------------------------------------------------------------------------------
+    def update(self, explored: ExploredMap, changed_ix: NDArray[np.intp], changed_iy: NDArray[np.intp]) -> int:
+        """Take the changed cells' bounds from ``explored`` and recompute affected columns.
+
+        Returns the number of (BS, column) pairs recomputed. Cells not listed are not read.
+        """
+        if explored.shape != self.shape_cells or abs(explored.cell_m - self.cell_m) > 1e-9:
+            raise InputError(f"explored map is {explored.shape} x {explored.cell_m} m, the radio map's is "
+                             f"{self.shape_cells} x {self.cell_m} m")  # fmt: skip
+        ix = np.asarray(changed_ix, dtype=np.int64).ravel()
+        iy = np.asarray(changed_iy, dtype=np.int64).ravel()
+        if ix.shape != iy.shape:
+            raise InputError("changed_ix and changed_iy must have the same length")
+        if ix.size == 0:
+            return 0
+        nx, ny = self.shape_cells
+        if ix.min() < 0 or iy.min() < 0 or ix.max() >= nx or iy.max() >= ny:
+            raise InputError("changed cell index outside the map")
+        self._lower[ix, iy] = explored.lower_m[ix, iy]
+        self._upper[ix, iy] = explored.upper_m[ix, iy]
+        total = 0
+        for b in range(self.n_bs):
+            cols = self._columns[b].affected(self.cell_m, ix, iy)
+            if cols.size:
+                self._recompute(b, cols)
+            total += int(cols.size)
+        return total
+
+    def apply_csi(
+        self, b: int, uav_xyz: NDArray[np.float64], inferred_los: NDArray[np.bool_]
+    ) -> CsiCorrection:
+        """Apply the BS's CSI verdicts (True = LoS) at UAV positions (..., 3); see module docstring."""
+        bs = self._bs(b)
+        p = self._check_points(uav_xyz, "uav_xyz", z_any=True)
+        verdict = np.asarray(inferred_los)
+        if verdict.dtype != np.bool_ or verdict.shape != p.shape[:-1]:
+            raise InputError(f"inferred_los must be a bool array of shape {p.shape[:-1]}")
+        p_nlos = p[~verdict]
+        if p_nlos.size == 0:
+            return CsiCorrection(0, 0, 0)
+        s = segment_states(self._lower, self._upper, self.cell_m, np.broadcast_to(bs, p_nlos.shape), p_nlos)
+        ignored = int(np.count_nonzero(s == LOS))
+        bins = np.unique(direction_bins(bs, p_nlos[s != LOS], self.az_bin_deg, self.el_bin_deg))
+        new = bins[~self.sticky_nlos[b][bins]]
+        if new.size == 0:
+            return CsiCorrection(0, 0, ignored)
+        self.sticky_nlos[b][new] = True
+        hit = np.isin(self.bins[b], new) & (self.map_state[b] == ASSUMED_LOS)
+        self.state[b][hit] = NLOS
+        self.gain_db[b][hit] = self.gain_nlos_db[b][hit]
+        self.capacity_bps[b][hit] = self.capacity_nlos_bps[b][hit]
+        return CsiCorrection(int(new.size), int(np.count_nonzero(hit)), ignored)
+
+
+def _trilinear(rm: RadioMap, table: NDArray[np.float32], p: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Trilinear interpolation of one (nx, ny, nz) table at points (..., 3) inside the grid."""
+    idx, w = [], []
+    for axis, v in zip((rm.x_m, rm.y_m, rm.z_m), (p[..., 0], p[..., 1], p[..., 2]), strict=True):
+        i = np.clip(np.searchsorted(axis, v, side="right") - 1, 0, axis.size - 2)
+        idx.append(i)
+        w.append((v - axis[i]) / (axis[i + 1] - axis[i]))
+    out = np.zeros(p.shape[:-1])
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                wt = (w[0] if dx else 1 - w[0]) * (w[1] if dy else 1 - w[1]) * (w[2] if dz else 1 - w[2])
+                out = out + wt * table[idx[0] + dx, idx[1] + dy, idx[2] + dz]
+    return out

@@ -1,0 +1,62 @@
+"""Compiled recompute of radio-map columns: layered states, CSI stickiness, gain selection.
+
+One kernel serves both the full build and the incremental update, so an update recomputing a
+superset of the affected columns equals a rebuild bit for bit.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.geometry.clearance import column_states
+from ecaaf.geometry.los import ASSUMED_LOS, NLOS
+
+
+@numba.njit(cache=True, parallel=True)
+def recompute_columns(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    bs: NDArray[np.float64],
+    gx: NDArray[np.float64],
+    gy: NDArray[np.float64],
+    gz: NDArray[np.float64],
+    cols: NDArray[np.int64],
+    sticky: NDArray[np.bool_],
+    bins: NDArray[np.int32],
+    gain_los: NDArray[np.float32],
+    gain_nlos: NDArray[np.float32],
+    cap_los: NDArray[np.float32],
+    cap_nlos: NDArray[np.float32],
+    map_state: NDArray[np.int8],
+    state: NDArray[np.int8],
+    gain: NDArray[np.float32],
+    cap: NDArray[np.float32],
+    z_lower: NDArray[np.float64],
+    z_upper: NDArray[np.float64],
+) -> None:
+    """Recompute columns ``cols`` (flat i * ny + j) of one BS's tables in place.
+
+    map_state = exact map-based state; state = map_state with assumed-LoS points in a sticky
+    CSI-NLoS bin turned NLoS; gain/capacity = the LoS table unless the state is NLoS.
+    """
+    ny = gy.shape[0]
+    for n in numba.prange(cols.shape[0]):
+        i = cols[n] // ny
+        j = cols[n] % ny
+        zl, zu = column_states(lower, upper, c, bs, gx[i], gy[j], gz, map_state[i, j])
+        z_lower[i, j] = zl
+        z_upper[i, j] = zu
+        for k in range(gz.shape[0]):
+            s = map_state[i, j, k]
+            if s == ASSUMED_LOS and sticky[bins[i, j, k]]:
+                s = NLOS
+            state[i, j, k] = s
+            if s == NLOS:
+                gain[i, j, k] = gain_nlos[i, j, k]
+                cap[i, j, k] = cap_nlos[i, j, k]
+            else:
+                gain[i, j, k] = gain_los[i, j, k]
+                cap[i, j, k] = cap_los[i, j, k]

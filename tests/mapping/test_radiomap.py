@@ -1,0 +1,169 @@
+"""Radio map: ground truth, empty map, incremental == rebuild, queries, CSI stickiness, memory."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ecaaf.config import Scenario
+from ecaaf.errors import InputError
+from ecaaf.geometry.los import ASSUMED_LOS, LOS, NLOS, segment_states, true_los
+from ecaaf.mapping.explored import ExploredMap
+from ecaaf.mapping.linkmodel import FreeSpaceLinkModel
+from ecaaf.mapping.radiomap import CsiCorrection, RadioMap
+from ecaaf.world.city import City, generate_manhattan
+from ecaaf.world.stations import BaseStation
+
+TABLES = ("map_state", "state", "gain_db", "capacity_bps", "z_lower_m", "z_upper_m")
+
+
+def small() -> tuple[Scenario, City]:
+    sc = Scenario.model_validate({"seed": 5, "area": {"size_x_m": 120, "size_y_m": 100}})
+    return sc, generate_manhattan(sc)
+
+
+def build(explored: ExploredMap, sc: Scenario, city: City) -> RadioMap:
+    return RadioMap.build(explored, city.stations, sc, link=FreeSpaceLinkModel.from_scenario(sc))
+
+
+def grid_points(rm: RadioMap) -> np.ndarray:
+    return np.stack(np.meshgrid(rm.x_m, rm.y_m, rm.z_m, indexing="ij"), axis=-1)
+
+
+def test_known_map_gives_ground_truth_and_empty_map_assumed() -> None:
+    sc, city = small()
+    rm = build(ExploredMap.from_truth(city.heights_m, city.cell_m), sc, city)
+    pts = grid_points(rm)
+    for b, bs in enumerate(city.stations):
+        truth = true_los(city, np.broadcast_to(bs.position_m, pts.shape), pts)
+        np.testing.assert_array_equal(rm.state[b] == LOS, truth)
+        assert set(np.unique(rm.state[b]).tolist()) == {LOS, NLOS}
+        link = FreeSpaceLinkModel.from_scenario(sc)
+        g = link.gain_db(bs.position_m, pts, truth).astype(np.float32)
+        np.testing.assert_array_equal(rm.gain_db[b], g)
+    empty = build(ExploredMap.empty(city.shape, city.cell_m, 150.0), sc, city)
+    assert np.all(empty.state == ASSUMED_LOS)
+    low = build(ExploredMap.empty(city.shape, city.cell_m, 5.0), sc, city)
+    assert np.all(low.state[:, :, :, low.z_m > 25.0] == LOS)  # above a 5 m prior and the 25 m BSs
+
+
+def explore_frames(rng: np.random.Generator, city: City, explored: ExploredMap, n: int):
+    """Camera-like patches: exact heights, wall hits (lower) and free passes (upper).
+
+    The first patches are the BS sites (known to the network), then random ones.
+    """
+    sites = [(int(s.x_m), int(s.y_m)) for s in city.stations]
+    for f in range(n):
+        cx, cy = sites[f] if f < len(sites) else (rng.integers(0, city.shape[0]), rng.integers(0, city.shape[1]))
+        ix, iy = np.meshgrid(np.arange(cx - 15, cx + 15), np.arange(cy - 12, cy + 12), indexing="ij")
+        ok = (ix >= 0) & (iy >= 0) & (ix < city.shape[0]) & (iy < city.shape[1])
+        ix, iy = ix[ok], iy[ok]
+        h = city.heights_m[ix, iy]
+        kind = rng.integers(0, 3, ix.size)
+        ch = [explored.observe_exact(ix[kind == 0], iy[kind == 0], h[kind == 0])]
+        ch.append(explored.observe_lower(ix[kind == 1], iy[kind == 1], 0.5 * h[kind == 1]))
+        ch.append(explored.observe_upper(ix[kind == 2], iy[kind == 2], h[kind == 2] + 7.0))
+        yield np.concatenate([c[0] for c in ch]), np.concatenate([c[1] for c in ch])
+
+
+def test_incremental_update_equals_rebuild() -> None:
+    sc, city = small()
+    rng = np.random.default_rng(2)
+    explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
+    rm = build(explored, sc, city)
+    n_cols = rm.x_m.size * rm.y_m.size * rm.n_bs
+    recomputed = []
+    for k, (ix, iy) in enumerate(explore_frames(rng, city, explored, 12)):
+        recomputed.append(rm.update(explored, ix, iy))
+        if k % 4 == 3:
+            ref = build(explored, sc, city)
+            for name in TABLES:
+                np.testing.assert_array_equal(getattr(rm, name), getattr(ref, name), err_msg=name)
+    assert min(recomputed) < n_cols  # genuinely partial
+    assert set(np.unique(rm.state).tolist()) == {LOS, ASSUMED_LOS, NLOS}
+    assert rm.update(explored, np.array([], int), np.array([], int)) == 0
+    with pytest.raises(InputError, match="outside"):
+        rm.update(explored, np.array([10_000]), np.array([0]))
+    with pytest.raises(InputError, match="explored map"):
+        rm.update(ExploredMap.empty((3, 3), 1.0, 10.0), np.array([0]), np.array([0]))
+
+
+def test_query_exact_state_and_interpolation() -> None:
+    sc, city = small()
+    explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
+    for _ in explore_frames(np.random.default_rng(4), city, explored, 15):
+        pass
+    rm = build(explored, sc, city)
+    pts = grid_points(rm)
+    q = rm.query(1, pts)
+    np.testing.assert_array_equal(q.state, rm.state[1])
+    np.testing.assert_allclose(q.gain_db, rm.gain_db[1], rtol=0, atol=1e-4)
+    np.testing.assert_allclose(q.capacity_bps, rm.capacity_bps[1], rtol=1e-6)
+    rng = np.random.default_rng(0)
+    p = np.column_stack([rng.uniform(0, 120, 300), rng.uniform(0, 100, 300), rng.uniform(10, 50, 300)])
+    q = rm.query(1, p)
+    bs = city.stations[1].position_m
+    np.testing.assert_array_equal(q.state, segment_states(explored.lower_m, explored.upper_m, 1.0, bs, p))
+    los_gain = FreeSpaceLinkModel.from_scenario(sc).gain_db(bs, p, np.ones(300, bool))
+    assert np.all(np.abs(q.gain_db[q.state != NLOS] - los_gain[q.state != NLOS]) < 1.0)  # smooth field
+    for bad, msg in (([np.nan, 1, 20], "NaN"), ([-1, 1, 20], "outside"), ([1, 1, 60], "outside")):
+        with pytest.raises(InputError, match=msg):
+            rm.query(0, np.array(bad, dtype=float))
+    with pytest.raises(InputError, match="index"):
+        rm.query(7, p)
+
+
+def test_csi_nlos_directions_are_sticky() -> None:
+    sc, city = small()
+    explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
+    frames = list(explore_frames(np.random.default_rng(9), city, explored, 20))
+    rm = build(explored, sc, city)
+    b = 0
+    assumed = np.argwhere(rm.map_state[b] == ASSUMED_LOS)
+    i, j, k = assumed[len(assumed) // 2]
+    uav = np.array([rm.x_m[i], rm.y_m[j], rm.z_m[k]])
+    bin_id = rm.bins[b, i, j, k]
+    in_bin = rm.bins[b] == bin_id
+    before = rm.state[b].copy()
+    assert rm.apply_csi(b, uav, np.array(True)) == CsiCorrection(0, 0, 0)
+    np.testing.assert_array_equal(rm.state[b], before)  # a LoS verdict changes nothing
+    corr = rm.apply_csi(b, uav, np.array(False))
+    assert corr.bins_marked == 1
+    assert corr.points_corrected == int(np.count_nonzero(in_bin & (before == ASSUMED_LOS)))
+    assert np.all(rm.state[b][in_bin & (before == ASSUMED_LOS)] == NLOS)
+    np.testing.assert_array_equal(rm.state[b][~in_bin], before[~in_bin])
+    np.testing.assert_array_equal(rm.state[b][before == LOS], LOS)  # map proofs win
+    assert np.all(rm.gain_db[b][in_bin & (before == ASSUMED_LOS)] == rm.gain_nlos_db[b][in_bin & (before == ASSUMED_LOS)])
+    assert rm.apply_csi(b, uav, np.array(False)).bins_marked == 0  # no further estimation
+    assert rm.query(b, uav).state == NLOS
+    ix, iy = frames[0]
+    rm.update(explored, ix, iy)  # stickiness survives recomputation
+    assert np.all(rm.state[b][in_bin & (rm.map_state[b] == ASSUMED_LOS)] == NLOS)
+    assert np.all(rm.state[1] == build(explored, sc, city).state[1])  # other BSs untouched
+    proven = np.argwhere(rm.map_state[b] == LOS)[0]
+    p_los = np.array([rm.x_m[proven[0]], rm.y_m[proven[1]], rm.z_m[proven[2]]])
+    assert rm.apply_csi(b, p_los, np.array(False)).reports_ignored == 1
+
+
+def test_bs_inside_building_and_grid_mismatch() -> None:
+    sc, city = small()
+    truth = ExploredMap.from_truth(city.heights_m, city.cell_m)
+    ix, iy = np.argwhere(city.heights_m > 30)[0]
+    inside = BaseStation(0, ix + 0.5, iy + 0.5, 25.0)
+    with pytest.raises(InputError, match="inside a building"):
+        RadioMap.build(truth, (inside,), sc, link=FreeSpaceLinkModel())
+    with pytest.raises(InputError, match="explored map"):
+        RadioMap.build(ExploredMap.empty((5, 5), 1.0, 10.0), city.stations, sc, link=FreeSpaceLinkModel())
+
+
+def test_default_map_memory_under_100_mb() -> None:
+    sc = Scenario()
+    city = generate_manhattan(sc)
+    rm = RadioMap.build(ExploredMap.from_truth(city.heights_m, city.cell_m), city.stations, sc,
+                        link=FreeSpaceLinkModel.from_scenario(sc))  # fmt: skip
+    assert rm.state.shape == (3, 201, 201, 9)
+    assert rm.nbytes <= 100e6
+    ix = np.random.default_rng(1).integers(0, 201, (200, 3))
+    p = np.column_stack([rm.x_m[ix[:, 0]], rm.y_m[ix[:, 1]], rm.z_m[ix[:, 2] % 9]])
+    bs = city.stations[2].position_m
+    np.testing.assert_array_equal(rm.state[2][ix[:, 0], ix[:, 1], ix[:, 2] % 9] == LOS, true_los(city, bs, p))
