@@ -12,7 +12,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 
-def h_low(H: NDArray[np.float64], c: float, x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+def h_low(
+    H: NDArray[np.float64], c: float, x: NDArray[np.float64], y: NDArray[np.float64]
+) -> NDArray[np.float64]:
     nx, ny = H.shape
     fx, fy = x / c, y / c
     ix, iy = np.floor(fx).astype(np.int64), np.floor(fy).astype(np.int64)
@@ -32,7 +34,9 @@ def h_low(H: NDArray[np.float64], c: float, x: NDArray[np.float64], y: NDArray[n
     return out
 
 
-def blocked(H: NDArray[np.float64], c: float, p0: NDArray[np.float64], p1: NDArray[np.float64], n: int) -> NDArray[np.bool_]:
+def blocked(
+    H: NDArray[np.float64], c: float, p0: NDArray[np.float64], p1: NDArray[np.float64], n: int
+) -> NDArray[np.bool_]:
     """Per segment: does any of n midpoint samples (plus both endpoints) lie below H_low?"""
     p0 = np.asarray(p0, dtype=float).reshape(-1, 3)
     p1 = np.asarray(p1, dtype=float).reshape(-1, 3)
@@ -51,7 +55,14 @@ def blocked(H: NDArray[np.float64], c: float, p0: NDArray[np.float64], p1: NDArr
     return out
 
 
-def states(lower: NDArray[np.float64], upper: NDArray[np.float64], c: float, p0: NDArray[np.float64], p1: NDArray[np.float64], n: int) -> NDArray[np.int8]:
+def states(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    p0: NDArray[np.float64],
+    p1: NDArray[np.float64],
+    n: int,
+) -> NDArray[np.int8]:
     bl = blocked(lower, c, p0, p1, n)
     bu = blocked(upper, c, p0, p1, n)
     return np.where(bl, 2, np.where(bu, 1, 0)).astype(np.int8)

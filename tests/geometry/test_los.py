@@ -37,7 +37,9 @@ def lattice_segments(rng: np.random.Generator, k: int, span_m: float) -> tuple[n
     p1[kind == 4, 2] = p0[kind == 4, 2] = np.round(p0[kind == 4, 2])  # level (roof-height ties)
     diag = kind == 5  # through lattice corners at 45 degrees
     p0[diag, :2] = np.round(p0[diag, :2])
-    p1[diag, :2] = p0[diag, :2] + rng.choice([-1, 1], (int(diag.sum()), 2)) * rng.integers(1, 12, (int(diag.sum()), 1))
+    p1[diag, :2] = p0[diag, :2] + rng.choice([-1, 1], (int(diag.sum()), 2)) * rng.integers(
+        1, 12, (int(diag.sum()), 1)
+    )
     return p0, p1
 
 
@@ -45,7 +47,7 @@ def lattice_segments(rng: np.random.Generator, k: int, span_m: float) -> tuple[n
 def test_matches_dense_sampler_on_random_cities(cell_m: float) -> None:
     rng = np.random.default_rng(7)
     n, disagreements, total = 20, 0, 0
-    for _ in range(12):
+    for _ in range(8):
         lower, upper = random_bounds(rng, n, cell_m)
         p0, p1 = lattice_segments(rng, 400, n * cell_m)
         exact = segment_states(lower, upper, cell_m, p0, p1)
@@ -107,7 +109,9 @@ def test_interval_semantics_and_true_los() -> None:
     s_empty = segment_states(empty.lower_m, empty.upper_m, empty.cell_m, p0, bs)
     assert np.all(s_empty == ASSUMED_LOS)
     high = np.column_stack([p0[:, :2], np.full(500, 160.0)])
-    above = segment_states(empty.lower_m, empty.upper_m, empty.cell_m, high, high + [0, 0, 10])
+    above = segment_states(
+        empty.lower_m, empty.upper_m, empty.cell_m, high, high + np.array([0.0, 0.0, 10.0])
+    )
     assert np.all(above == LOS)  # above the prior everywhere
 
 

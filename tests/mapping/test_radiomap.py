@@ -54,7 +54,9 @@ def explore_frames(rng: np.random.Generator, city: City, explored: ExploredMap, 
     """
     sites = [(int(s.x_m), int(s.y_m)) for s in city.stations]
     for f in range(n):
-        cx, cy = sites[f] if f < len(sites) else (rng.integers(0, city.shape[0]), rng.integers(0, city.shape[1]))
+        cx, cy = (
+            sites[f] if f < len(sites) else (rng.integers(0, city.shape[0]), rng.integers(0, city.shape[1]))
+        )
         ix, iy = np.meshgrid(np.arange(cx - 15, cx + 15), np.arange(cy - 12, cy + 12), indexing="ij")
         ok = (ix >= 0) & (iy >= 0) & (ix < city.shape[0]) & (iy < city.shape[1])
         ix, iy = ix[ok], iy[ok]
@@ -133,7 +135,10 @@ def test_csi_nlos_directions_are_sticky() -> None:
     assert np.all(rm.state[b][in_bin & (before == ASSUMED_LOS)] == NLOS)
     np.testing.assert_array_equal(rm.state[b][~in_bin], before[~in_bin])
     np.testing.assert_array_equal(rm.state[b][before == LOS], LOS)  # map proofs win
-    assert np.all(rm.gain_db[b][in_bin & (before == ASSUMED_LOS)] == rm.gain_nlos_db[b][in_bin & (before == ASSUMED_LOS)])
+    assert np.all(
+        rm.gain_db[b][in_bin & (before == ASSUMED_LOS)]
+        == rm.gain_nlos_db[b][in_bin & (before == ASSUMED_LOS)]
+    )
     assert rm.apply_csi(b, uav, np.array(False)).bins_marked == 0  # no further estimation
     assert rm.query(b, uav).state == NLOS
     ix, iy = frames[0]

@@ -23,11 +23,12 @@ app = typer.Typer(
 
 
 def _register() -> None:
-    from ecaaf.cli import bench_cmd, city_cmd, config_cmd
+    from ecaaf.cli import bench_cmd, city_cmd, config_cmd, radiomap_cmd
 
     app.add_typer(config_cmd.app, name="config")
     app.command("city")(city_cmd.city)
     app.command("bench")(bench_cmd.bench)
+    app.command("radiomap")(radiomap_cmd.radiomap)
 
 
 def main(argv: list[str] | None = None) -> int:

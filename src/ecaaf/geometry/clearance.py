@@ -60,9 +60,7 @@ def _clearance_kernel(
     for k in numba.prange(n):
         i = k // gy.shape[0]
         j = k % gy.shape[0]
-        _s, zl, zu = _scan(
-            lower, upper, c, bs[0], bs[1], bs[2], gx[i], gy[j], 0.0, _MODE_CLEARANCE, math.inf
-        )
+        _s, zl, zu = _scan(lower, upper, c, bs[0], bs[1], bs[2], gx[i], gy[j], 0.0, _MODE_CLEARANCE, math.inf)
         z_lower[i, j] = zl
         z_upper[i, j] = zu
 

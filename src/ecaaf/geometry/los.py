@@ -155,25 +155,25 @@ def _scan(
     wx = 0
     wy = 0
     if dx > 0.0:
-        i = min(max(int(math.floor(xs / c)), 0), nx - 1)
+        i = min(max(math.floor(xs / c), 0), nx - 1)
         sx = 1
     elif dx < 0.0:
-        i = min(max(int(math.ceil(xs / c)) - 1, 0), nx - 1)
+        i = min(max(math.ceil(xs / c) - 1, 0), nx - 1)
         sx = -1
     else:
         f = xs / c
-        i = int(math.floor(f))
+        i = math.floor(f)
         wx = 1 if i == f else 0  # on a grid line: both neighbour columns count
         sx = 0
     if dy > 0.0:
-        j = min(max(int(math.floor(ys / c)), 0), ny - 1)
+        j = min(max(math.floor(ys / c), 0), ny - 1)
         sy = 1
     elif dy < 0.0:
-        j = min(max(int(math.ceil(ys / c)) - 1, 0), ny - 1)
+        j = min(max(math.ceil(ys / c) - 1, 0), ny - 1)
         sy = -1
     else:
         f = ys / c
-        j = int(math.floor(f))
+        j = math.floor(f)
         wy = 1 if j == f else 0
         sy = 0
 
@@ -264,7 +264,9 @@ def check_bounds(
     lo = np.ascontiguousarray(lower_m, dtype=np.float64)
     up = np.ascontiguousarray(upper_m, dtype=np.float64)
     if lo.ndim != 2 or lo.shape != up.shape or lo.size == 0:
-        raise InputError(f"lower_m and upper_m must be non-empty 2-D arrays of one shape, got {lo.shape}, {up.shape}")
+        raise InputError(
+            f"lower_m and upper_m must be non-empty 2-D arrays of one shape, got {lo.shape}, {up.shape}"
+        )
     if not (math.isfinite(cell_m) and cell_m > 0):
         raise InputError(f"cell_m must be positive and finite, got {cell_m}")
     return lo, up

@@ -53,7 +53,9 @@ class FreeSpaceLinkModel:
             + r.bs_noise_figure_db
             + r.uplink_interference_margin_db
         )
-        return cls(r.carrier_ghz, nlos_excess_db, scenario.uav.tx_power_dbm, r.uplink_bandwidth_hz, float(noise))
+        return cls(
+            r.carrier_ghz, nlos_excess_db, scenario.uav.tx_power_dbm, r.uplink_bandwidth_hz, float(noise)
+        )
 
     def gain_db(
         self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64], los: NDArray[np.bool_]

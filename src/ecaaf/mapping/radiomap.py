@@ -55,10 +55,10 @@ def comm_link_model(scenario: Scenario) -> LinkModel:
     This is the one place where the radio map meets ``ecaaf.comm`` (imported lazily).
     """
     try:
-        from ecaaf.comm import link
+        from ecaaf.comm import link  # type: ignore[attr-defined,unused-ignore]
     except ImportError:
         raise InputError(
-            "ecaaf.comm.link is not available in this build; pass a link model (e.g. FreeSpaceLinkModel)"
+            "ecaaf.comm.link is not available in this build; use the free-space stand-in link model (geometry only)"
         ) from None
 
     class _CommLink:
@@ -279,14 +279,20 @@ class RadioMap:
         state = self.exact_state(b, xyz)
         p = np.asarray(xyz, dtype=np.float64)
         nlos = state == NLOS
-        gain = np.where(nlos, _trilinear(self, self.gain_nlos_db[b], p), _trilinear(self, self.gain_los_db[b], p))
+        gain = np.where(
+            nlos, _trilinear(self, self.gain_nlos_db[b], p), _trilinear(self, self.gain_los_db[b], p)
+        )
         cap = np.where(
-            nlos, _trilinear(self, self.capacity_nlos_bps[b], p), _trilinear(self, self.capacity_los_bps[b], p)
+            nlos,
+            _trilinear(self, self.capacity_nlos_bps[b], p),
+            _trilinear(self, self.capacity_los_bps[b], p),
         )
         return RadioQuery(state, gain, cap)
 
     # -- updates --------------------------------------------------------------------------------
-    def update(self, explored: ExploredMap, changed_ix: NDArray[np.intp], changed_iy: NDArray[np.intp]) -> int:
+    def update(
+        self, explored: ExploredMap, changed_ix: NDArray[np.intp], changed_iy: NDArray[np.intp]
+    ) -> int:
         """Take the changed cells' bounds from ``explored`` and recompute affected columns.
 
         Returns the number of (BS, column) pairs recomputed. Cells not listed are not read.
