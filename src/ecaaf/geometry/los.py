@@ -199,14 +199,25 @@ def _scan(
     elif sy < 0:
         ty = (j * c - y0) / dy
 
+    edge = wx != 0 or wy != 0  # running along a grid line: read the neighbour pair
     ta = t0
+    za = _z_at(z0, z1, ta)
     while True:
-        tn = min(tx, ty, t1)
+        tn = tx if tx < ty else ty
+        last = tn >= t1
+        if last:
+            tn = t1
         if tn > ta:  # a crossing of positive length through the open cell (or along an edge)
-            hl = _h_low(lower, i, j, wx, wy)
-            hu = _h_low(upper, i, j, wx, wy)
+            if edge:
+                hl = _h_low(lower, i, j, wx, wy)
+                hu = _h_low(upper, i, j, wx, wy)
+            else:  # i, j are inside the raster here (clipped, checked on every step)
+                hl = lower[i, j]
+                hu = upper[i, j]
             if mode == _MODE_SEGMENT:
-                zm = min(_z_at(z0, z1, ta), _z_at(z0, z1, tn))
+                zb = _z_at(z0, z1, tn)
+                zm = za if za < zb else zb
+                za = zb
                 if zm < hl:
                     return NLOS, math.nan, math.nan
                 if zm < hu:
@@ -216,25 +227,27 @@ def _scan(
                 zu = max(zu, _clear_above(hu, z0, ta, tn))
                 if zl > z_ceil:
                     return 0, math.inf, math.inf
-        if tn >= t1:
+        if last:
             break
+        # Boundaries are recomputed from the index (no accumulated drift), so a corner crossed
+        # exactly gives tx == ty and both indices step at once.
         if tx == ty:  # exactly through a corner: the diagonal cell is only touched
             i += sx
             j += sy
+            if i < 0 or i >= nx or j < 0 or j >= ny:
+                break
+            tx = (((i + 1) if sx > 0 else i) * c - x0) / dx
+            ty = (((j + 1) if sy > 0 else j) * c - y0) / dy
         elif tx < ty:
             i += sx
+            if i < 0 or i >= nx:
+                break
+            tx = (((i + 1) if sx > 0 else i) * c - x0) / dx
         else:
             j += sy
-        if (sx != 0 and (i < 0 or i >= nx)) or (sy != 0 and (j < 0 or j >= ny)):
-            break
-        if sx > 0:
-            tx = ((i + 1) * c - x0) / dx
-        elif sx < 0:
-            tx = (i * c - x0) / dx
-        if sy > 0:
-            ty = ((j + 1) * c - y0) / dy
-        elif sy < 0:
-            ty = (j * c - y0) / dy
+            if j < 0 or j >= ny:
+                break
+            ty = (((j + 1) if sy > 0 else j) * c - y0) / dy
         ta = tn
     if mode == _MODE_SEGMENT:
         return (ASSUMED_LOS if assumed else LOS), math.nan, math.nan
