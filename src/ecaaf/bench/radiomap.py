@@ -1,0 +1,217 @@
+"""Benchmarks of the LoS engine and the radio map (issue 3), peers side by side.
+
+- ``los_segments``: 1.2 M UAV-point -> BS segments on the default city (truth), ecaaf's exact
+  traversal vs Open3D's Embree ``RaycastingScene.test_occlusions`` on the same building boxes
+  as triangles (tfar = 1 with unnormalised directions), same thread count; agreement counts.
+- ``radiomap_grid``: LoS + gain tables for 3 BSs on the default grid (201 x 201 x 9) vs GDAL's
+  ``gdal_viewshed -om DEM`` (the minimum visible elevation per raster cell, i.e. every altitude
+  layer in one run) on the same 1 m raster, one run per BS; agreement of the per-layer states at
+  the raster's cell centres (GDAL samples heights at cell centres, an approximation).
+- ``radiomap_update``: incremental update after one camera frame's worth of new cells (a
+  120 deg x 150 m sector minus the sector seen 0.5 m earlier, i.e. 2 frames/m).
+
+Peers that are not installed are skipped with a note. The link model is ``ecaaf.comm`` when
+available, else the free-space stand-in (noted).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.bench.harness import BenchResult, CaseResult, compare, register
+from ecaaf.config import Scenario
+from ecaaf.geometry.clearance import min_clear_altitude
+from ecaaf.geometry.los import LOS, segment_states
+from ecaaf.mapping.explored import ExploredMap
+from ecaaf.mapping.linkmodel import FreeSpaceLinkModel, LinkModel
+from ecaaf.mapping.radiomap import RadioMap, comm_link_model
+from ecaaf.world.city import City, generate_manhattan
+
+
+def _setup() -> tuple[Scenario, City, LinkModel, str]:
+    sc = Scenario()
+    city = generate_manhattan(sc)
+    try:
+        return sc, city, comm_link_model(sc), "ecaaf.comm"
+    except Exception:
+        return sc, city, FreeSpaceLinkModel.from_scenario(sc), "free-space stand-in (ecaaf.comm missing)"
+
+
+def box_mesh(boxes: NDArray[np.float64]) -> tuple[NDArray[np.float32], NDArray[np.uint32]]:
+    """Roof + four walls of each (x0, y0, x1, y1, h) box as triangles (the ground is not needed)."""
+    v, t = [], []
+    for k, (x0, y0, x1, y1, h) in enumerate(boxes):
+        v += [(x0, y0, 0), (x1, y0, 0), (x1, y1, 0), (x0, y1, 0), (x0, y0, h), (x1, y0, h), (x1, y1, h), (x0, y1, h)]
+        o = 8 * k
+        faces = [(4, 5, 6), (4, 6, 7)]  # roof
+        for a, b in ((0, 1), (1, 2), (2, 3), (3, 0)):
+            faces += [(a, b, b + 4), (a, b + 4, a + 4)]
+        t += [(o + i, o + j, o + m) for i, j, m in faces]
+    return np.asarray(v, np.float32), np.asarray(t, np.uint32)
+
+
+@register("los_segments", "1.2 M exact segment LoS queries vs Open3D Embree occlusion rays")
+def bench_segments(repeats: int) -> BenchResult:
+    sc, city, _link, _ = _setup()
+    rng = sc.rng("bench", "los_segments")
+    n = 1_200_000
+    uav = np.column_stack([rng.uniform(0, 400, (n, 2)), rng.uniform(10, 50, n)])
+    bs = np.array([s.position_m for s in city.stations])[rng.integers(0, len(city.stations), n)]
+    H = city.heights_m
+    threads = numba.get_num_threads()
+    ours = segment_states(H, H, city.cell_m, uav, bs) == LOS
+    cases: dict[str, Any] = {"ecaaf segment_states": lambda: segment_states(H, H, city.cell_m, uav, bs)}
+    notes: dict[str, Any] = {"segments": n, "threads": threads, "buildings": len(city.boxes)}
+    try:
+        import open3d as o3d
+    except Exception as err:  # ImportError, or a missing system library
+        notes["open3d"] = f"skipped: {type(err).__name__}: {err}"
+        o3d = None
+    if o3d is not None:
+        verts, tris = box_mesh(city.boxes)
+        scene = o3d.t.geometry.RaycastingScene(nthreads=threads)
+        scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))
+        rays = o3d.core.Tensor(np.hstack([uav, bs - uav]).astype(np.float32))
+
+        def embree() -> Any:
+            return scene.test_occlusions(rays, tnear=0.0, tfar=1.0, nthreads=threads).numpy()
+
+        theirs = ~embree()
+        cases["open3d RaycastingScene.test_occlusions"] = embree
+        notes.update(
+            open3d_version=o3d.__version__,
+            triangles=len(tris),
+            agree=int(np.count_nonzero(ours == theirs)),
+            ecaaf_los_open3d_blocked=int(np.count_nonzero(ours & ~theirs)),
+            ecaaf_nlos_open3d_clear=int(np.count_nonzero(~ours & theirs)),
+        )
+    res = compare(cases, repeats=repeats)
+    for c in res:
+        c.extra["Mqueries_per_s"] = n / c.median_s / 1e6
+    if len(res) > 1:
+        notes["speedup_vs_open3d"] = res[1].median_s / res[0].median_s
+    return BenchResult("los_segments", "segment LoS, default city, truth", res, notes)
+
+
+def _gdal_layers(city: City, bs_xy: NDArray[np.float64], bs_h_m: float, work: Path, k: int) -> NDArray[np.float64]:
+    """gdal_viewshed -om DEM: minimum visible elevation per cell, as [ix, iy]."""
+    nx, ny = city.shape
+    dst = work / f"vs{k}.img"
+    subprocess.run(
+        ["gdal_viewshed", "-q", "-ox", str(bs_xy[0]), "-oy", str(bs_xy[1]), "-oz", str(bs_h_m),
+         "-om", "DEM", "-cc", "0", "-of", "ENVI", str(work / "dem.asc"), str(dst)],
+        check=True,
+    )  # fmt: skip
+    return np.fromfile(dst, dtype="<f8").reshape(ny, nx)[::-1].T
+
+
+@register("radiomap_grid", "whole-grid LoS + gain for 3 BSs vs gdal_viewshed")
+def bench_grid(repeats: int) -> BenchResult:
+    sc, city, link, link_name = _setup()
+    truth = ExploredMap.from_truth(city.heights_m, city.cell_m)
+    rm = RadioMap.build(truth, city.stations, sc, link=link)
+    cols = np.arange(rm.x_m.size * rm.y_m.size, dtype=np.int64)
+
+    def states_and_gain() -> None:
+        for b in range(rm.n_bs):
+            rm._recompute(b, cols)
+
+    cases: dict[str, Any] = {
+        "ecaaf LoS + gain selection (3 BS)": states_and_gain,
+        "ecaaf RadioMap.build incl. gain tables": lambda: RadioMap.build(truth, city.stations, sc, link=link),
+    }
+    notes: dict[str, Any] = {
+        "grid_points": int(rm.state.size),
+        "link_model": link_name,
+        "threads": numba.get_num_threads(),
+        "nbytes_MB": rm.nbytes / 1e6,
+    }
+    exe = shutil.which("gdal_viewshed")
+    tmp = tempfile.TemporaryDirectory(prefix="ecaaf-viewshed-")
+    work = Path(tmp.name)
+    if exe is None:
+        notes["gdal_viewshed"] = "skipped: not installed (Debian package gdal-bin)"
+    else:
+        nx, ny = city.shape
+        header = f"ncols {nx}\nnrows {ny}\nxllcorner 0\nyllcorner 0\ncellsize {city.cell_m}\n"
+        with open(work / "dem.asc", "w") as fh:
+            fh.write(header)
+            np.savetxt(fh, city.heights_m.T[::-1], fmt="%.6f")
+
+        def gdal() -> list[NDArray[np.float64]]:
+            return [
+                _gdal_layers(city, s.position_m[:2], s.z_m - float(city.height_at(s.position_m[:2])), work, k)
+                for k, s in enumerate(city.stations)
+            ]
+
+        cases["gdal_viewshed -om DEM (3 BS)"] = gdal
+        gz = gdal()
+        centres = (np.arange(nx) + 0.5) * city.cell_m, (np.arange(ny) + 0.5) * city.cell_m
+        agree = total = 0
+        for k, s in enumerate(city.stations):
+            zl, _ = min_clear_altitude(city.heights_m, city.heights_m, city.cell_m, s.position_m, *centres)
+            g_abs = np.maximum(gz[k], city.heights_m)  # 0 means "visible at the surface"
+            for z in rm.z_m:
+                ours_nlos, gdal_nlos = z < zl, z < g_abs
+                agree += int(np.count_nonzero(ours_nlos == gdal_nlos))
+                total += ours_nlos.size
+        notes.update(gdal_version=_gdal_version(), gdal_layer_agreement=agree / total, gdal_compared=total)
+        notes["gdal_note"] = "GDAL computes all 400x400 cells (ours: 201x201 columns x 9 layers); timing includes process start"
+    res = compare(cases, repeats=repeats)
+    tmp.cleanup()
+    if "gdal_viewshed -om DEM (3 BS)" in cases:
+        notes["speedup_vs_gdal"] = res[2].median_s / res[0].median_s
+    return BenchResult("radiomap_grid", "radio map, 3 BSs, default grid, truth", res, notes)
+
+
+def _gdal_version() -> str:
+    out = subprocess.run(["gdalinfo", "--version"], capture_output=True, text=True, check=False)
+    return out.stdout.strip()
+
+
+def _sector(city: City, pos: NDArray[np.float64], yaw_rad: float, fov_rad: float, range_m: float) -> NDArray[np.bool_]:
+    c = city.cell_m
+    X, Y = np.meshgrid((np.arange(city.shape[0]) + 0.5) * c, (np.arange(city.shape[1]) + 0.5) * c, indexing="ij")
+    d = np.hypot(X - pos[0], Y - pos[1])
+    ang = np.angle(np.exp(1j * (np.arctan2(Y - pos[1], X - pos[0]) - yaw_rad)))
+    return (d <= range_m) & (np.abs(ang) <= fov_rad / 2)
+
+
+@register("radiomap_update", "incremental radio-map update after one camera frame")
+def bench_update(repeats: int) -> BenchResult:
+    sc, city, link, link_name = _setup()
+    v = sc.vision
+    explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
+    start = np.array([200.0, 60.0])
+    step_m = 1.0 / v.frames_per_m
+    seen = np.zeros(city.shape, dtype=bool)
+    for s in np.arange(0.0, 20.0, step_m):  # the frames before: 20 m of flight northwards
+        seen |= _sector(city, start + [0, s], math.pi / 2, math.radians(v.fov_h_deg), v.max_range_m)
+    ix, iy = np.nonzero(seen)
+    explored.observe_exact(ix, iy, city.heights_m[ix, iy])
+    rm = RadioMap.build(explored, city.stations, sc, link=link)
+    frame = _sector(city, start + [0, 20.0], math.pi / 2, math.radians(v.fov_h_deg), v.max_range_m) & ~seen
+    fx, fy = np.nonzero(frame)
+    cx, cy = explored.observe_exact(fx, fy, city.heights_m[fx, fy])
+    recomputed = rm.update(explored, cx, cy)
+    res = compare({"ecaaf RadioMap.update (3 BS)": lambda: rm.update(explored, cx, cy)}, repeats=repeats)
+    notes = {
+        "new_cells": len(cx),
+        "columns_recomputed": recomputed,
+        "columns_total": rm.n_bs * rm.x_m.size * rm.y_m.size,
+        "link_model": link_name,
+        "threads": numba.get_num_threads(),
+    }
+    return BenchResult("radiomap_update", "one frame of new cells", res, notes)
+
+
+__all__ = ["CaseResult", "bench_grid", "bench_segments", "bench_update", "box_mesh"]
