@@ -69,3 +69,31 @@ def test_bad_input() -> None:
         min_clear_altitude(H, H, 1.0, np.array([np.nan, 1, 1]), np.arange(3.0), np.arange(3.0))
     with pytest.raises(InputError, match="grid_z_m"):
         layer_states(H, H, 1.0, np.array([1.0, 1, 1]), np.arange(3.0), np.arange(3.0), np.array([2.0, 1.0]))
+
+
+@pytest.mark.parametrize("block_cells", [1, 3, 8])
+def test_block_jumps_change_nothing(block_cells: int) -> None:
+    """The block-maxima jumps are a pure speed-up: identical to plain cell-by-cell traversal."""
+    from geometry.test_los import lattice_segments
+
+    rng = np.random.default_rng(100 + block_cells)
+    n = 40
+    lower, upper = random_bounds(rng, n, 1.0)
+    lower[:20, :20] = upper[:20, :20] = 0.0  # open ground and blocks of equal roofs: jumps happen
+    lower[25:35, 5:30] = upper[25:35, 5:30] = 18.0
+    p0, p1 = lattice_segments(rng, 3000, float(n))
+    np.testing.assert_array_equal(
+        segment_states(lower, upper, 1.0, p0, p1, block_cells=block_cells),
+        segment_states(lower, upper, 1.0, p0, p1, block_cells=0),
+    )
+    g = np.arange(0.0, n + 0.5, 1.0)
+    gz = np.arange(0.0, 30.0, 1.0)
+    bs = np.array([10.5, 10.5, 12.0])
+    np.testing.assert_array_equal(
+        layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=block_cells),
+        layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=0),
+    )
+    a = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=block_cells)
+    b = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=0)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])

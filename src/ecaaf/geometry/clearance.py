@@ -35,9 +35,11 @@ from ecaaf.geometry.los import (
     _MODE_CLEARANCE,
     _MODE_SEGMENT,
     ASSUMED_LOS,
+    BLOCK_CELLS,
     LOS,
     NLOS,
     _scan,
+    block_maxima,
     check_bounds,
 )
 
@@ -55,12 +57,17 @@ def _clearance_kernel(
     gy: NDArray[np.float64],
     z_lower: NDArray[np.float64],
     z_upper: NDArray[np.float64],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
 ) -> None:
     n = gx.shape[0] * gy.shape[0]
     for k in numba.prange(n):
         i = k // gy.shape[0]
         j = k % gy.shape[0]
-        _s, zl, zu = _scan(lower, upper, c, bs[0], bs[1], bs[2], gx[i], gy[j], 0.0, _MODE_CLEARANCE, math.inf)
+        _s, zl, zu = _scan(
+            lower, upper, c, bs[0], bs[1], bs[2], gx[i], gy[j], 0.0, _MODE_CLEARANCE, math.inf, bmax_l, bmax_u, bsz
+        )
         z_lower[i, j] = zl
         z_upper[i, j] = zu
 
@@ -75,19 +82,26 @@ def column_states(
     y: float,
     z_layers: NDArray[np.float64],
     out: NDArray[np.int8],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
 ) -> tuple[float, float]:
     """States of one vertical grid column (x, y, z_layers) from BS ``bs``; returns (z_lower, z_upper).
 
     z* above the top layer is reported as +inf (the scan stops there: every layer is NLoS).
     """
     z_top = z_layers[z_layers.shape[0] - 1] + TIE_TOL_M
-    _s, zl, zu = _scan(lower, upper, c, bs[0], bs[1], bs[2], x, y, 0.0, _MODE_CLEARANCE, z_top)
+    _s, zl, zu = _scan(
+        lower, upper, c, bs[0], bs[1], bs[2], x, y, 0.0, _MODE_CLEARANCE, z_top, bmax_l, bmax_u, bsz
+    )
     if zu > z_top:
         zu = math.inf
     for k in range(z_layers.shape[0]):
         z = z_layers[k]
         if abs(z - zl) <= TIE_TOL_M or abs(z - zu) <= TIE_TOL_M:
-            s, _a, _b = _scan(lower, upper, c, bs[0], bs[1], bs[2], x, y, z, _MODE_SEGMENT, 0.0)
+            s, _a, _b = _scan(
+                lower, upper, c, bs[0], bs[1], bs[2], x, y, z, _MODE_SEGMENT, 0.0, bmax_l, bmax_u, bsz
+            )
             out[k] = s
         elif z < zl:
             out[k] = NLOS
@@ -108,12 +122,15 @@ def _layer_states_kernel(
     gy: NDArray[np.float64],
     gz: NDArray[np.float64],
     out: NDArray[np.int8],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
 ) -> None:
     n = gx.shape[0] * gy.shape[0]
     for k in numba.prange(n):
         i = k // gy.shape[0]
         j = k % gy.shape[0]
-        column_states(lower, upper, c, bs, gx[i], gy[j], gz, out[i, j])
+        column_states(lower, upper, c, bs, gx[i], gy[j], gz, out[i, j], bmax_l, bmax_u, bsz)
 
 
 def _axis(a: NDArray[np.float64], name: str) -> NDArray[np.float64]:
@@ -137,6 +154,7 @@ def min_clear_altitude(
     bs_xyz: NDArray[np.float64],
     grid_x_m: NDArray[np.float64],
     grid_y_m: NDArray[np.float64],
+    block_cells: int = BLOCK_CELLS,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Exact minimum clear altitudes (z_lower, z_upper), each (len(grid_x_m), len(grid_y_m)), m.
 
@@ -148,7 +166,7 @@ def min_clear_altitude(
     gx, gy, b = _axis(grid_x_m, "grid_x_m"), _axis(grid_y_m, "grid_y_m"), _bs(bs_xyz)
     zl = np.empty((gx.size, gy.size))
     zu = np.empty((gx.size, gy.size))
-    _clearance_kernel(lo, up, float(cell_m), b, gx, gy, zl, zu)
+    _clearance_kernel(lo, up, float(cell_m), b, gx, gy, zl, zu, *block_maxima(lo, up, block_cells), block_cells)
     return zl, zu
 
 
@@ -160,6 +178,7 @@ def layer_states(
     grid_x_m: NDArray[np.float64],
     grid_y_m: NDArray[np.float64],
     grid_z_m: NDArray[np.float64],
+    block_cells: int = BLOCK_CELLS,
 ) -> NDArray[np.int8]:
     """Tri-state LoS of every grid point from one BS, int8 (nx, ny, nz); equals segment queries."""
     lo, up = check_bounds(lower_m, upper_m, cell_m)
@@ -167,8 +186,9 @@ def layer_states(
     if np.any(np.diff(gz) <= 0):
         raise InputError("grid_z_m must be strictly increasing")
     out = np.empty((gx.size, gy.size, gz.size), dtype=np.int8)
-    _layer_states_kernel(lo, up, float(cell_m), _bs(bs_xyz), gx, gy, gz, out)
+    bl, bu = block_maxima(lo, up, block_cells)
+    _layer_states_kernel(lo, up, float(cell_m), _bs(bs_xyz), gx, gy, gz, out, bl, bu, block_cells)
     return out
 
 
-__all__ = ["ASSUMED_LOS", "LOS", "NLOS", "TIE_TOL_M", "column_states", "layer_states", "min_clear_altitude"]
+__all__ = ["ASSUMED_LOS", "BLOCK_CELLS", "LOS", "NLOS", "TIE_TOL_M", "column_states", "layer_states", "min_clear_altitude"]

@@ -59,6 +59,9 @@ NLOS = 2
 _MODE_SEGMENT = 0
 _MODE_CLEARANCE = 1
 
+#: Cells per side of the blocks whose bound maxima let the traversal jump (0 = off).
+BLOCK_CELLS = 8
+
 
 @numba.njit(cache=True, inline="always")
 def _h(H: NDArray[np.float64], i: int, j: int) -> float:
@@ -103,6 +106,17 @@ def _clear_above(h: float, z0: float, ta: float, tb: float) -> float:
     return z0 + (h - z0) / tb
 
 
+@numba.njit(cache=True, inline="always")
+def _first_after(o: float, d: float, c: float, s: int, guess: int, t: float) -> int:
+    """First cell index k (walking in direction s from ``guess``) whose exit boundary is after t."""
+    k = guess
+    while (((k + 1) if s > 0 else k) * c - o) / d <= t:
+        k += s
+    while (((k - s + 1) if s > 0 else k - s) * c - o) / d > t:
+        k -= s
+    return k
+
+
 @numba.njit(cache=True)
 def _scan(
     lower: NDArray[np.float64],
@@ -116,8 +130,18 @@ def _scan(
     z1: float,
     mode: int,
     z_ceil: float,
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
 ) -> tuple[int, float, float]:
     """Traverse the cells under segment p0 -> p1.
+
+    ``bmax_l``/``bmax_u`` are the bounds' maxima over blocks of ``bsz`` x ``bsz`` cells
+    (:func:`block_maxima`; ``bsz = 0`` disables them). A block whose maxima provably cannot
+    change the result (a margin of ~1e-9 relative keeps float rounding on the safe side) is
+    jumped over: the traversal state after the jump — every cell boundary at or before the
+    block exit stepped over — is the state the cell-by-cell traversal would reach, so the
+    result is identical, only faster.
 
     Segment mode: returns (state, nan, nan). Clearance mode (p0 = BS, z1 unused): returns
     (0, z_lower, z_upper), the minimum far-end altitudes clear of ``lower`` / ``upper``; the
@@ -200,9 +224,47 @@ def _scan(
         ty = (j * c - y0) / dy
 
     edge = wx != 0 or wy != 0  # running along a grid line: read the neighbour pair
+    use_blocks = bsz > 0 and not edge
+    pbi = -1
+    pbj = -1
     ta = t0
     za = _z_at(z0, z1, ta)
     while True:
+        if use_blocks and (i // bsz != pbi or j // bsz != pbj):
+            pbi = i // bsz
+            pbj = j // bsz
+            tbx = math.inf
+            tby = math.inf
+            if sx != 0:
+                tbx = (((pbi + 1) * bsz if sx > 0 else pbi * bsz) * c - x0) / dx
+            if sy != 0:
+                tby = (((pbj + 1) * bsz if sy > 0 else pbj * bsz) * c - y0) / dy
+            tb_ = min(tbx, tby, t1)
+            zb_ = _z_at(z0, z1, tb_)
+            if mode == _MODE_SEGMENT:
+                zmin = min(za, zb_) - 1e-9 * (1.0 + abs(za) + abs(zb_))
+                skip = zmin > bmax_u[pbi, pbj] or (assumed and zmin > bmax_l[pbi, pbj])
+            else:
+                bl = _clear_above(bmax_l[pbi, pbj], z0, ta, tb_)
+                bu = _clear_above(bmax_u[pbi, pbj], z0, ta, tb_)
+                skip = bl + 1e-9 * (1.0 + abs(bl)) < zl and bu + 1e-9 * (1.0 + abs(bu)) < zu
+            if skip:
+                if tb_ >= t1:
+                    break
+                # Step over every cell boundary at or before the block exit tb_.
+                if sx != 0:
+                    i = _first_after(x0, dx, c, sx, math.floor((x0 + tb_ * dx) / c) - sx, tb_)
+                    if i < 0 or i >= nx:
+                        break
+                    tx = (((i + 1) if sx > 0 else i) * c - x0) / dx
+                if sy != 0:
+                    j = _first_after(y0, dy, c, sy, math.floor((y0 + tb_ * dy) / c) - sy, tb_)
+                    if j < 0 or j >= ny:
+                        break
+                    ty = (((j + 1) if sy > 0 else j) * c - y0) / dy
+                ta = tb_
+                za = zb_
+                continue
         tn = tx if tx < ty else ty
         last = tn >= t1
         if last:
@@ -262,10 +324,26 @@ def _segment_states_kernel(
     p0: NDArray[np.float64],
     p1: NDArray[np.float64],
     out: NDArray[np.int8],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
 ) -> None:
     for k in numba.prange(p0.shape[0]):
         s, _a, _b = _scan(
-            lower, upper, c, p0[k, 0], p0[k, 1], p0[k, 2], p1[k, 0], p1[k, 1], p1[k, 2], _MODE_SEGMENT, 0.0
+            lower,
+            upper,
+            c,
+            p0[k, 0],
+            p0[k, 1],
+            p0[k, 2],
+            p1[k, 0],
+            p1[k, 1],
+            p1[k, 2],
+            _MODE_SEGMENT,
+            0.0,
+            bmax_l,
+            bmax_u,
+            bsz,
         )
         out[k] = s
 
@@ -285,6 +363,23 @@ def check_bounds(
     return lo, up
 
 
+def block_maxima(
+    lower_m: NDArray[np.float64], upper_m: NDArray[np.float64], bsz: int = BLOCK_CELLS
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Maxima of both bounds over ``bsz`` x ``bsz`` cell blocks (edge blocks: their cells only)."""
+    if bsz <= 0:
+        z = np.zeros((1, 1))
+        return z, z
+    nx, ny = lower_m.shape
+    bx, by = -(-nx // bsz), -(-ny // bsz)
+    out = []
+    for a in (lower_m, upper_m):
+        pad = np.full((bx * bsz, by * bsz), -np.inf)
+        pad[:nx, :ny] = a
+        out.append(np.ascontiguousarray(pad.reshape(bx, bsz, by, bsz).max(axis=(1, 3))))
+    return out[0], out[1]
+
+
 def _points(p: NDArray[np.float64], name: str) -> NDArray[np.float64]:
     a = np.asarray(p, dtype=np.float64)
     if a.shape[-1:] != (3,):
@@ -302,20 +397,37 @@ def segment_states(
     cell_m: float,
     p0: NDArray[np.float64],
     p1: NDArray[np.float64],
+    block_cells: int = BLOCK_CELLS,
 ) -> NDArray[np.int8]:
     """Tri-state LoS (``LOS``/``ASSUMED_LOS``/``NLOS``, int8) of segments p0 -> p1, shape (...,).
 
     ``p0`` and ``p1`` broadcast against each other, (..., 3) m. Exact per the module's rule;
-    parallel over segments with numba's thread pool.
+    parallel over segments with numba's thread pool. ``block_cells`` only changes the speed
+    (0 = plain cell-by-cell traversal, used by the tests to check that).
     """
     lo, up = check_bounds(lower_m, upper_m, cell_m)
+    bl, bu = block_maxima(lo, up, block_cells)
+    return segment_states_prepared(lo, up, cell_m, p0, p1, bl, bu, block_cells)
+
+
+def segment_states_prepared(
+    lo: NDArray[np.float64],
+    up: NDArray[np.float64],
+    cell_m: float,
+    p0: NDArray[np.float64],
+    p1: NDArray[np.float64],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    block_cells: int,
+) -> NDArray[np.int8]:
+    """:func:`segment_states` with checked bounds and their :func:`block_maxima` given."""
     a, b = np.broadcast_arrays(_points(p0, "p0"), _points(p1, "p1"))
     shape = a.shape[:-1]
     a2 = np.ascontiguousarray(a.reshape(-1, 3))
     b2 = np.ascontiguousarray(b.reshape(-1, 3))
     out = np.empty(a2.shape[0], dtype=np.int8)
     if out.size:
-        _segment_states_kernel(lo, up, float(cell_m), a2, b2, out)
+        _segment_states_kernel(lo, up, float(cell_m), a2, b2, out, bmax_l, bmax_u, block_cells)
     return out.reshape(shape)
 
 

@@ -41,7 +41,15 @@ from numpy.typing import NDArray
 
 from ecaaf.config import Scenario
 from ecaaf.errors import InputError
-from ecaaf.geometry.los import ASSUMED_LOS, LOS, NLOS, segment_states
+from ecaaf.geometry.los import (
+    ASSUMED_LOS,
+    BLOCK_CELLS,
+    LOS,
+    NLOS,
+    block_maxima,
+    segment_states,
+    segment_states_prepared,
+)
 from ecaaf.geometry.wedge import ColumnIndex
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.linkmodel import LinkModel
@@ -127,6 +135,7 @@ class RadioMap:
         self.shape_cells = explored.shape
         self._lower = np.ascontiguousarray(explored.lower_m, dtype=np.float64).copy()
         self._upper = np.ascontiguousarray(explored.upper_m, dtype=np.float64).copy()
+        self._bmax_l, self._bmax_u = block_maxima(self._lower, self._upper, BLOCK_CELLS)
         self.bs_xyz_m = np.ascontiguousarray(bs_xyz_m, dtype=np.float64).reshape(-1, 3)
         self.x_m, self.y_m, self.z_m = x_m, y_m, z_m
         self.link = link
@@ -202,6 +211,13 @@ class RadioMap:
             rc.nlos_elevation_bin_deg,
         )
 
+    def _refresh_blocks(self, ix: NDArray[np.int64], iy: NDArray[np.int64]) -> None:
+        """Recompute the block maxima of the blocks holding changed cells."""
+        n = BLOCK_CELLS
+        for bi, bj in set(zip((ix // n).tolist(), (iy // n).tolist(), strict=True)):
+            self._bmax_l[bi, bj] = self._lower[bi * n : (bi + 1) * n, bj * n : (bj + 1) * n].max()
+            self._bmax_u[bi, bj] = self._upper[bi * n : (bi + 1) * n, bj * n : (bj + 1) * n].max()
+
     def _recompute(self, b: int, cols: NDArray[np.int64]) -> None:
         recompute_columns(
             self._lower,
@@ -224,6 +240,9 @@ class RadioMap:
             self.capacity_bps[b],
             self.z_lower_m[b],
             self.z_upper_m[b],
+            self._bmax_l,
+            self._bmax_u,
+            BLOCK_CELLS,
         )
 
     # -- views ----------------------------------------------------------------------------------
@@ -265,12 +284,17 @@ class RadioMap:
             )
         return p
 
+    def _segments(self, p0: NDArray[np.float64], p1: NDArray[np.float64]) -> NDArray[np.int8]:
+        return segment_states_prepared(
+            self._lower, self._upper, self.cell_m, p0, p1, self._bmax_l, self._bmax_u, BLOCK_CELLS
+        )
+
     # -- queries --------------------------------------------------------------------------------
     def exact_state(self, b: int, xyz: NDArray[np.float64]) -> NDArray[np.int8]:
         """Map-based state at arbitrary points plus the points' own sticky CSI bins."""
         bs = self._bs(b)
         p = self._check_points(xyz, "xyz")
-        s = segment_states(self._lower, self._upper, self.cell_m, np.broadcast_to(bs, p.shape), p)
+        s = self._segments(np.broadcast_to(bs, p.shape), p)
         sticky = self.sticky_nlos[b][direction_bins(bs, p, self.az_bin_deg, self.el_bin_deg)]
         return np.where((s == ASSUMED_LOS) & sticky, np.int8(NLOS), s).astype(np.int8)
 
@@ -311,6 +335,7 @@ class RadioMap:
             raise InputError("changed cell index outside the map")
         self._lower[ix, iy] = explored.lower_m[ix, iy]
         self._upper[ix, iy] = explored.upper_m[ix, iy]
+        self._refresh_blocks(ix, iy)
         total = 0
         for b in range(self.n_bs):
             cols = self._columns[b].affected(self.cell_m, ix, iy)
@@ -331,7 +356,7 @@ class RadioMap:
         p_nlos = p[~verdict]
         if p_nlos.size == 0:
             return CsiCorrection(0, 0, 0)
-        s = segment_states(self._lower, self._upper, self.cell_m, np.broadcast_to(bs, p_nlos.shape), p_nlos)
+        s = self._segments(np.broadcast_to(bs, p_nlos.shape), p_nlos)
         ignored = int(np.count_nonzero(s == LOS))
         bins = np.unique(direction_bins(bs, p_nlos[s != LOS], self.az_bin_deg, self.el_bin_deg))
         new = bins[~self.sticky_nlos[b][bins]]

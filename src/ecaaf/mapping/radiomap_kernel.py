@@ -36,6 +36,9 @@ def recompute_columns(
     cap: NDArray[np.float32],
     z_lower: NDArray[np.float64],
     z_upper: NDArray[np.float64],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
 ) -> None:
     """Recompute columns ``cols`` (flat i * ny + j) of one BS's tables in place.
 
@@ -46,7 +49,7 @@ def recompute_columns(
     for n in numba.prange(cols.shape[0]):
         i = cols[n] // ny
         j = cols[n] % ny
-        zl, zu = column_states(lower, upper, c, bs, gx[i], gy[j], gz, map_state[i, j])
+        zl, zu = column_states(lower, upper, c, bs, gx[i], gy[j], gz, map_state[i, j], bmax_l, bmax_u, bsz)
         z_lower[i, j] = zl
         z_upper[i, j] = zu
         for k in range(gz.shape[0]):
