@@ -50,7 +50,16 @@ def box_mesh(boxes: NDArray[np.float64]) -> tuple[NDArray[np.float32], NDArray[n
     """Roof + four walls of each (x0, y0, x1, y1, h) box as triangles (the ground is not needed)."""
     v, t = [], []
     for k, (x0, y0, x1, y1, h) in enumerate(boxes):
-        v += [(x0, y0, 0), (x1, y0, 0), (x1, y1, 0), (x0, y1, 0), (x0, y0, h), (x1, y0, h), (x1, y1, h), (x0, y1, h)]
+        v += [
+            (x0, y0, 0),
+            (x1, y0, 0),
+            (x1, y1, 0),
+            (x0, y1, 0),
+            (x0, y0, h),
+            (x1, y0, h),
+            (x1, y1, h),
+            (x0, y1, h),
+        ]
         o = 8 * k
         faces = [(4, 5, 6), (4, 6, 7)]  # roof
         for a, b in ((0, 1), (1, 2), (2, 3), (3, 0)):
@@ -102,7 +111,9 @@ def bench_segments(repeats: int) -> BenchResult:
     return BenchResult("los_segments", "segment LoS, default city, truth", res, notes)
 
 
-def _gdal_layers(city: City, bs_xy: NDArray[np.float64], bs_h_m: float, work: Path, k: int) -> NDArray[np.float64]:
+def _gdal_layers(
+    city: City, bs_xy: NDArray[np.float64], bs_h_m: float, work: Path, k: int
+) -> NDArray[np.float64]:
     """gdal_viewshed -om DEM: minimum visible elevation per cell, as [ix, iy]."""
     nx, ny = city.shape
     dst = work / f"vs{k}.img"
@@ -165,7 +176,9 @@ def bench_grid(repeats: int) -> BenchResult:
                 agree += int(np.count_nonzero(ours_nlos == gdal_nlos))
                 total += ours_nlos.size
         notes.update(gdal_version=_gdal_version(), gdal_layer_agreement=agree / total, gdal_compared=total)
-        notes["gdal_note"] = "GDAL computes all 400x400 cells (ours: 201x201 columns x 9 layers); timing includes process start"
+        notes["gdal_note"] = (
+            "GDAL computes all 400x400 cells (ours: 201x201 columns x 9 layers); timing includes process start"
+        )
     res = compare(cases, repeats=repeats)
     tmp.cleanup()
     if "gdal_viewshed -om DEM (3 BS)" in cases:
@@ -178,9 +191,13 @@ def _gdal_version() -> str:
     return out.stdout.strip()
 
 
-def _sector(city: City, pos: NDArray[np.float64], yaw_rad: float, fov_rad: float, range_m: float) -> NDArray[np.bool_]:
+def _sector(
+    city: City, pos: NDArray[np.float64], yaw_rad: float, fov_rad: float, range_m: float
+) -> NDArray[np.bool_]:
     c = city.cell_m
-    X, Y = np.meshgrid((np.arange(city.shape[0]) + 0.5) * c, (np.arange(city.shape[1]) + 0.5) * c, indexing="ij")
+    X, Y = np.meshgrid(
+        (np.arange(city.shape[0]) + 0.5) * c, (np.arange(city.shape[1]) + 0.5) * c, indexing="ij"
+    )
     d = np.hypot(X - pos[0], Y - pos[1])
     ang = np.angle(np.exp(1j * (np.arctan2(Y - pos[1], X - pos[0]) - yaw_rad)))
     return (d <= range_m) & (np.abs(ang) <= fov_rad / 2)

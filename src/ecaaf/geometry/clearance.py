@@ -47,7 +47,7 @@ from ecaaf.geometry.los import (
 TIE_TOL_M = 1e-6
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def _clearance_kernel(
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
@@ -66,13 +66,26 @@ def _clearance_kernel(
         i = k // gy.shape[0]
         j = k % gy.shape[0]
         _s, zl, zu = _scan(
-            lower, upper, c, bs[0], bs[1], bs[2], gx[i], gy[j], 0.0, _MODE_CLEARANCE, math.inf, bmax_l, bmax_u, bsz
+            lower,
+            upper,
+            c,
+            bs[0],
+            bs[1],
+            bs[2],
+            gx[i],
+            gy[j],
+            0.0,
+            _MODE_CLEARANCE,
+            math.inf,
+            bmax_l,
+            bmax_u,
+            bsz,
         )
         z_lower[i, j] = zl
         z_upper[i, j] = zu
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def column_states(
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
@@ -112,7 +125,7 @@ def column_states(
     return zl, zu
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def _layer_states_kernel(
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
@@ -166,7 +179,9 @@ def min_clear_altitude(
     gx, gy, b = _axis(grid_x_m, "grid_x_m"), _axis(grid_y_m, "grid_y_m"), _bs(bs_xyz)
     zl = np.empty((gx.size, gy.size))
     zu = np.empty((gx.size, gy.size))
-    _clearance_kernel(lo, up, float(cell_m), b, gx, gy, zl, zu, *block_maxima(lo, up, block_cells), block_cells)
+    _clearance_kernel(
+        lo, up, float(cell_m), b, gx, gy, zl, zu, *block_maxima(lo, up, block_cells), block_cells
+    )
     return zl, zu
 
 
@@ -191,4 +206,13 @@ def layer_states(
     return out
 
 
-__all__ = ["ASSUMED_LOS", "BLOCK_CELLS", "LOS", "NLOS", "TIE_TOL_M", "column_states", "layer_states", "min_clear_altitude"]
+__all__ = [
+    "ASSUMED_LOS",
+    "BLOCK_CELLS",
+    "LOS",
+    "NLOS",
+    "TIE_TOL_M",
+    "column_states",
+    "layer_states",
+    "min_clear_altitude",
+]

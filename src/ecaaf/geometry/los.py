@@ -26,7 +26,10 @@ transversally) never add blocking, since their ``H_low`` is at most the roofs on
 they are skipped (a diagonal through a corner steps both indices at once). Segments whose
 projection runs along a grid line (or is a single point) use ``H_low`` of the neighbour pair
 (or of the up-to-four cells around the point). Ties are decided on the float64 values: a
-crossing parameter or height that is equal in float64 is a tie.
+crossing parameter or height that is equal in float64 is a tie. Crossing parameters are
+``(boundary - x0) / dx``, correctly rounded, so inputs on a fine lattice (e.g. multiples of
+1/4 m) give exact ties. Kernels use numba's ``error_model="numpy"`` (no zero-division checks;
+no division by zero reaches a used value) and never ``fastmath``, which would break ties.
 
 **Tri-state.** With the explored map's interval ``lower_m <= h <= upper_m`` per cell:
 ``NLOS`` if the segment is blocked by ``lower_m`` (blocked whatever the true heights are),
@@ -63,7 +66,7 @@ _MODE_CLEARANCE = 1
 BLOCK_CELLS = 8
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _h(H: NDArray[np.float64], i: int, j: int) -> float:
     """Roof height of cell (i, j); bare ground outside the raster."""
     if i < 0 or j < 0 or i >= H.shape[0] or j >= H.shape[1]:
@@ -71,7 +74,7 @@ def _h(H: NDArray[np.float64], i: int, j: int) -> float:
     return H[i, j]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _h_low(H: NDArray[np.float64], i: int, j: int, wx: int, wy: int) -> float:
     """Lowest roof of cells i-wx..i x j-wy..j (wx/wy = 1 when the point lies on a grid line)."""
     h = _h(H, i, j)
@@ -84,7 +87,7 @@ def _h_low(H: NDArray[np.float64], i: int, j: int, wx: int, wy: int) -> float:
     return h
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _z_at(z0: float, z1: float, t: float) -> float:
     """Height at parameter t, exact at both ends and for level segments (ties stay ties)."""
     if t <= 0.5:
@@ -92,7 +95,7 @@ def _z_at(z0: float, z1: float, t: float) -> float:
     return z1 - (1.0 - t) * (z1 - z0)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _clear_above(h: float, z0: float, ta: float, tb: float) -> float:
     """Lowest far-end altitude z keeping z(t) = z0 + t (z - z0) >= h at t = ta and t = tb.
 
@@ -106,7 +109,7 @@ def _clear_above(h: float, z0: float, ta: float, tb: float) -> float:
     return z0 + (h - z0) / tb
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _first_after(o: float, d: float, c: float, s: int, guess: int, t: float) -> int:
     """First cell index k (walking in direction s from ``guess``) whose exit boundary is after t."""
     k = guess
@@ -117,7 +120,7 @@ def _first_after(o: float, d: float, c: float, s: int, guess: int, t: float) -> 
     return k
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _scan(
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
@@ -137,9 +140,9 @@ def _scan(
     """Traverse the cells under segment p0 -> p1.
 
     ``bmax_l``/``bmax_u`` are the bounds' maxima over blocks of ``bsz`` x ``bsz`` cells
-    (:func:`block_maxima`; ``bsz = 0`` disables them). A block whose maxima provably cannot
-    change the result (a margin of ~1e-9 relative keeps float rounding on the safe side) is
-    jumped over: the traversal state after the jump — every cell boundary at or before the
+    (:func:`block_maxima`; ``bsz = 0`` disables them). In segment mode a block whose maxima
+    provably cannot change the result (a margin of ~1e-9 relative keeps float rounding on the
+    safe side) is jumped over: the traversal state after the jump — every cell boundary at or before the
     block exit stepped over — is the state the cell-by-cell traversal would reach, so the
     result is identical, only faster.
 
@@ -224,7 +227,8 @@ def _scan(
         ty = (j * c - y0) / dy
 
     edge = wx != 0 or wy != 0  # running along a grid line: read the neighbour pair
-    use_blocks = bsz > 0 and not edge
+    # Jumps pay off for segment queries only (measured: clearance scans rarely skip a block).
+    use_blocks = bsz > 0 and not edge and mode == _MODE_SEGMENT
     pbi = -1
     pbj = -1
     ta = t0
@@ -241,14 +245,10 @@ def _scan(
                 tby = (((pbj + 1) * bsz if sy > 0 else pbj * bsz) * c - y0) / dy
             tb_ = min(tbx, tby, t1)
             zb_ = _z_at(z0, z1, tb_)
-            if mode == _MODE_SEGMENT:
-                zmin = min(za, zb_) - 1e-9 * (1.0 + abs(za) + abs(zb_))
-                skip = zmin > bmax_u[pbi, pbj] or (assumed and zmin > bmax_l[pbi, pbj])
-            else:
-                bl = _clear_above(bmax_l[pbi, pbj], z0, ta, tb_)
-                bu = _clear_above(bmax_u[pbi, pbj], z0, ta, tb_)
-                skip = bl + 1e-9 * (1.0 + abs(bl)) < zl and bu + 1e-9 * (1.0 + abs(bu)) < zu
-            if skip:
+            # Nothing in the block can block or add doubt: its lowest segment point (less a
+            # margin far above float rounding) clears the block's highest possible roof.
+            zmin = min(za, zb_) - 1e-9 * (1.0 + abs(za) + abs(zb_))
+            if zmin > bmax_u[pbi, pbj] or (assumed and zmin > bmax_l[pbi, pbj]):
                 if tb_ >= t1:
                     break
                 # Step over every cell boundary at or before the block exit tb_.
@@ -291,32 +291,26 @@ def _scan(
                     return 0, math.inf, math.inf
         if last:
             break
-        # Boundaries are recomputed from the index (no accumulated drift), so a corner crossed
-        # exactly gives tx == ty and both indices step at once.
-        if tx == ty:  # exactly through a corner: the diagonal cell is only touched
-            i += sx
-            j += sy
-            if i < 0 or i >= nx or j < 0 or j >= ny:
-                break
-            tx = (((i + 1) if sx > 0 else i) * c - x0) / dx
-            ty = (((j + 1) if sy > 0 else j) * c - y0) / dy
-        elif tx < ty:
-            i += sx
-            if i < 0 or i >= nx:
-                break
-            tx = (((i + 1) if sx > 0 else i) * c - x0) / dx
-        else:
-            j += sy
-            if j < 0 or j >= ny:
-                break
-            ty = (((j + 1) if sy > 0 else j) * c - y0) / dy
+        # Step every axis whose boundary is at tn (both at an exact corner: the diagonal cell is
+        # only touched). Branch-free, since the x/y choice is unpredictable; boundaries are
+        # recomputed from the index (no accumulated drift), so exact ties stay exact.
+        stx = tx <= ty
+        sty = ty <= tx
+        i += sx * stx
+        j += sy * sty
+        if (stx and (i < 0 or i >= nx)) or (sty and (j < 0 or j >= ny)):
+            break
+        ntx = (((i + 1) if sx > 0 else i) * c - x0) / dx  # unused (inf/nan) on a fixed axis
+        nty = (((j + 1) if sy > 0 else j) * c - y0) / dy
+        tx = ntx if stx else tx
+        ty = nty if sty else ty
         ta = tn
     if mode == _MODE_SEGMENT:
         return (ASSUMED_LOS if assumed else LOS), math.nan, math.nan
     return 0, zl, zu
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def _segment_states_kernel(
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],

@@ -14,7 +14,7 @@ from ecaaf.geometry.clearance import column_states
 from ecaaf.geometry.los import ASSUMED_LOS, NLOS
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def recompute_columns(
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
