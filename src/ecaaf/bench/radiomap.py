@@ -16,6 +16,7 @@ available, else the free-space stand-in (noted).
 
 from __future__ import annotations
 
+import importlib
 import math
 import shutil
 import subprocess
@@ -80,11 +81,11 @@ def bench_segments(repeats: int) -> BenchResult:
     ours = segment_states(H, H, city.cell_m, uav, bs) == LOS
     cases: dict[str, Any] = {"ecaaf segment_states": lambda: segment_states(H, H, city.cell_m, uav, bs)}
     notes: dict[str, Any] = {"segments": n, "threads": threads, "buildings": len(city.boxes)}
+    o3d: Any = None
     try:
-        import open3d as o3d
-    except Exception as err:  # ImportError, or a missing system library
+        o3d = importlib.import_module("open3d")
+    except Exception as err:  # ImportError, or a missing system library (e.g. libusb)
         notes["open3d"] = f"skipped: {type(err).__name__}: {err}"
-        o3d = None
     if o3d is not None:
         verts, tris = box_mesh(city.boxes)
         scene = o3d.t.geometry.RaycastingScene(nthreads=threads)
@@ -166,10 +167,11 @@ def bench_grid(repeats: int) -> BenchResult:
 
         cases["gdal_viewshed -om DEM (3 BS)"] = gdal
         gz = gdal()
-        centres = (np.arange(nx) + 0.5) * city.cell_m, (np.arange(ny) + 0.5) * city.cell_m
+        cx = (np.arange(nx, dtype=np.float64) + 0.5) * city.cell_m
+        cy = (np.arange(ny, dtype=np.float64) + 0.5) * city.cell_m
         agree = total = 0
         for k, s in enumerate(city.stations):
-            zl, _ = min_clear_altitude(city.heights_m, city.heights_m, city.cell_m, s.position_m, *centres)
+            zl, _ = min_clear_altitude(city.heights_m, city.heights_m, city.cell_m, s.position_m, cx, cy)
             g_abs = np.maximum(gz[k], city.heights_m)  # 0 means "visible at the surface"
             for z in rm.z_m:
                 ours_nlos, gdal_nlos = z < zl, z < g_abs
@@ -212,11 +214,16 @@ def bench_update(repeats: int) -> BenchResult:
     step_m = 1.0 / v.frames_per_m
     seen = np.zeros(city.shape, dtype=bool)
     for s in np.arange(0.0, 20.0, step_m):  # the frames before: 20 m of flight northwards
-        seen |= _sector(city, start + [0, s], math.pi / 2, math.radians(v.fov_h_deg), v.max_range_m)
+        seen |= _sector(
+            city, start + np.array([0.0, s]), math.pi / 2, math.radians(v.fov_h_deg), v.max_range_m
+        )
     ix, iy = np.nonzero(seen)
     explored.observe_exact(ix, iy, city.heights_m[ix, iy])
     rm = RadioMap.build(explored, city.stations, sc, link=link)
-    frame = _sector(city, start + [0, 20.0], math.pi / 2, math.radians(v.fov_h_deg), v.max_range_m) & ~seen
+    frame = (
+        _sector(city, start + np.array([0.0, 20.0]), math.pi / 2, math.radians(v.fov_h_deg), v.max_range_m)
+        & ~seen
+    )
     fx, fy = np.nonzero(frame)
     cx, cy = explored.observe_exact(fx, fy, city.heights_m[fx, fy])
     recomputed = rm.update(explored, cx, cy)
