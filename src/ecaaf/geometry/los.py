@@ -110,6 +110,21 @@ def _clear_above(h: float, z0: float, ta: float, tb: float) -> float:
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
+def _may_raise(h: float, z0: float, ta: float, tb: float, z_cur: float) -> bool:
+    """Could :func:`_clear_above` exceed z_cur? Division-free: c > z_cur <=> (h - z0) > (z_cur - z0) t.
+
+    The slack (1e-9 relative, far above rounding) only lets through contributions that then
+    lose the max, so the running maximum is bit-identical to evaluating every cell.
+    """
+    t = ta if h > z0 else tb
+    if h > z0 and ta <= 0.0:
+        return True
+    lhs = h - z0
+    rhs = (z_cur - z0) * t
+    return lhs - rhs > -1e-9 * (1.0 + abs(lhs) + abs(rhs))
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _first_after(o: float, d: float, c: float, s: int, guess: int, t: float) -> int:
     """First cell index k (walking in direction s from ``guess``) whose exit boundary is after t."""
     k = guess
@@ -285,10 +300,12 @@ def _scan(
                 if zm < hu:
                     assumed = True
             else:
-                zl = max(zl, _clear_above(hl, z0, ta, tn))
-                zu = max(zu, _clear_above(hu, z0, ta, tn))
-                if zl > z_ceil:
-                    return 0, math.inf, math.inf
+                if _may_raise(hl, z0, ta, tn, zl):
+                    zl = max(zl, _clear_above(hl, z0, ta, tn))
+                    if zl > z_ceil:
+                        return 0, math.inf, math.inf
+                if _may_raise(hu, z0, ta, tn, zu):
+                    zu = max(zu, _clear_above(hu, z0, ta, tn))
         if last:
             break
         # Step every axis whose boundary is at tn (both at an exact corner: the diagonal cell is
