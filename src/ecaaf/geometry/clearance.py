@@ -31,7 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.errors import InputError
-from ecaaf.geometry.los import (
+from ecaaf.geometry.los import block_maxima, check_bounds
+from ecaaf.geometry.traversal import (
     _MODE_CLEARANCE,
     _MODE_SEGMENT,
     ASSUMED_LOS,
@@ -39,8 +40,6 @@ from ecaaf.geometry.los import (
     LOS,
     NLOS,
     _scan,
-    block_maxima,
-    check_bounds,
 )
 
 #: Layers closer than this to z* are decided by the exact segment kernel, m.

@@ -1,0 +1,328 @@
+"""The compiled cell traversal behind :mod:`ecaaf.geometry.los` and :mod:`ecaaf.geometry.clearance`.
+
+The blocking (tie) rule is stated in :mod:`ecaaf.geometry.los`.
+
+**Exact evaluation.** Amanatides–Woo traversal of the cells whose *open* square the segment's
+horizontal projection crosses with positive length. On such a crossing ``(t_a, t_b)`` of the
+segment parameter, the segment is straight, so it goes below the roof ``h`` somewhere in the
+open interval iff ``min(z(t_a), z(t_b)) < h``. Isolated crossing points (edges and corners hit
+transversally) never add blocking, since their ``H_low`` is at most the roofs on either side;
+they are skipped (a diagonal through a corner steps both indices at once). Segments whose
+projection runs along a grid line (or is a single point) use ``H_low`` of the neighbour pair
+(or of the up-to-four cells around the point). Ties are decided on the float64 values: a
+crossing parameter or height that is equal in float64 is a tie. Crossing parameters are
+``(boundary - x0) / dx``, correctly rounded, so inputs on a fine lattice (e.g. multiples of
+1/4 m) give exact ties. Kernels use numba's ``error_model="numpy"`` (no zero-division checks;
+no division by zero reaches a used value) and never ``fastmath``, which would break ties.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+LOS = 0
+ASSUMED_LOS = 1
+NLOS = 2
+
+_MODE_SEGMENT = 0
+_MODE_CLEARANCE = 1
+
+#: Cells per side of the blocks whose bound maxima let the traversal jump (0 = off).
+BLOCK_CELLS = 8
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _h(H: NDArray[np.float64], i: int, j: int) -> float:
+    """Roof height of cell (i, j); bare ground outside the raster."""
+    if i < 0 or j < 0 or i >= H.shape[0] or j >= H.shape[1]:
+        return 0.0
+    return H[i, j]
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _h_low(H: NDArray[np.float64], i: int, j: int, wx: int, wy: int) -> float:
+    """Lowest roof of cells i-wx..i x j-wy..j (wx/wy = 1 when the point lies on a grid line)."""
+    h = _h(H, i, j)
+    if wx:
+        h = min(h, _h(H, i - 1, j))
+    if wy:
+        h = min(h, _h(H, i, j - 1))
+    if wx and wy:
+        h = min(h, _h(H, i - 1, j - 1))
+    return h
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _z_at(z0: float, z1: float, t: float) -> float:
+    """Height at parameter t, exact at both ends and for level segments (ties stay ties)."""
+    if t <= 0.5:
+        return z0 + t * (z1 - z0)
+    return z1 - (1.0 - t) * (z1 - z0)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _clear_above(h: float, z0: float, ta: float, tb: float) -> float:
+    """Lowest far-end altitude z keeping z(t) = z0 + t (z - z0) >= h at t = ta and t = tb.
+
+    For h > z0 the entry point binds (z0 + (h - z0)/ta; +inf when ta = 0, i.e. the near end
+    is inside the box); for h <= z0 the exit point binds (z0 + (h - z0)/tb).
+    """
+    if h > z0:
+        if ta <= 0.0:
+            return math.inf
+        return z0 + (h - z0) / ta
+    return z0 + (h - z0) / tb
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _may_raise(h: float, z0: float, ta: float, tb: float, z_cur: float) -> bool:
+    """Could :func:`_clear_above` exceed z_cur? Division-free: c > z_cur <=> (h - z0) > (z_cur - z0) t.
+
+    The slack (1e-9 relative, far above rounding) only lets through contributions that then
+    lose the max, so the running maximum is bit-identical to evaluating every cell.
+    """
+    t = ta if h > z0 else tb
+    if h > z0 and ta <= 0.0:
+        return True
+    lhs = h - z0
+    rhs = (z_cur - z0) * t
+    return lhs - rhs > -1e-9 * (1.0 + abs(lhs) + abs(rhs))
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _first_after(o: float, d: float, c: float, s: int, guess: int, t: float) -> int:
+    """First cell index k (walking in direction s from ``guess``) whose exit boundary is after t."""
+    k = guess
+    while (((k + 1) if s > 0 else k) * c - o) / d <= t:
+        k += s
+    while (((k - s + 1) if s > 0 else k - s) * c - o) / d > t:
+        k -= s
+    return k
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _scan(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    x0: float,
+    y0: float,
+    z0: float,
+    x1: float,
+    y1: float,
+    z1: float,
+    mode: int,
+    z_ceil: float,
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
+) -> tuple[int, float, float]:
+    """Traverse the cells under segment p0 -> p1.
+
+    ``bmax_l``/``bmax_u`` are the bounds' maxima over blocks of ``bsz`` x ``bsz`` cells
+    (:func:`block_maxima`; ``bsz = 0`` disables them). In segment mode a block whose maxima
+    provably cannot change the result (a margin of ~1e-9 relative keeps float rounding on the
+    safe side) is jumped over: the traversal state after the jump — every cell boundary at or before the
+    block exit stepped over — is the state the cell-by-cell traversal would reach, so the
+    result is identical, only faster.
+
+    Segment mode: returns (state, nan, nan). Clearance mode (p0 = BS, z1 unused): returns
+    (0, z_lower, z_upper), the minimum far-end altitudes clear of ``lower`` / ``upper``; the
+    scan stops early once z_lower > z_ceil (then both are reported as +inf).
+    """
+    nx, ny = lower.shape
+    dx = x1 - x0
+    dy = y1 - y0
+    t0 = 0.0
+    t1 = 1.0
+    # Clip to the raster: outside it there is only ground, which blocks nothing (z >= 0).
+    if dx == 0.0:
+        if x0 < 0.0 or x0 > nx * c:
+            t1 = -1.0
+    else:
+        ta = (0.0 - x0) / dx
+        tb = (nx * c - x0) / dx
+        t0 = max(t0, min(ta, tb))
+        t1 = min(t1, max(ta, tb))
+    if dy == 0.0:
+        if y0 < 0.0 or y0 > ny * c:
+            t1 = -1.0
+    else:
+        ta = (0.0 - y0) / dy
+        tb = (ny * c - y0) / dy
+        t0 = max(t0, min(ta, tb))
+        t1 = min(t1, max(ta, tb))
+    zl = -math.inf
+    zu = -math.inf
+    if t0 > t1:
+        return LOS, zl, zu
+
+    xs = x0 + t0 * dx
+    ys = y0 + t0 * dy
+    wx = 0
+    wy = 0
+    if dx > 0.0:
+        i = min(max(math.floor(xs / c), 0), nx - 1)
+        sx = 1
+    elif dx < 0.0:
+        i = min(max(math.ceil(xs / c) - 1, 0), nx - 1)
+        sx = -1
+    else:
+        f = xs / c
+        i = math.floor(f)
+        wx = 1 if i == f else 0  # on a grid line: both neighbour columns count
+        sx = 0
+    if dy > 0.0:
+        j = min(max(math.floor(ys / c), 0), ny - 1)
+        sy = 1
+    elif dy < 0.0:
+        j = min(max(math.ceil(ys / c) - 1, 0), ny - 1)
+        sy = -1
+    else:
+        f = ys / c
+        j = math.floor(f)
+        wy = 1 if j == f else 0
+        sy = 0
+
+    assumed = False
+    if sx == 0 and sy == 0:  # vertical segment (or a point): one closure neighbourhood
+        hl = _h_low(lower, i, j, wx, wy)
+        hu = _h_low(upper, i, j, wx, wy)
+        if mode == _MODE_SEGMENT:
+            zm = min(z0, z1)
+            if zm < hl:
+                return NLOS, math.nan, math.nan
+            return (ASSUMED_LOS if zm < hu else LOS), math.nan, math.nan
+        return 0, _clear_above(hl, z0, 0.0, 1.0), _clear_above(hu, z0, 0.0, 1.0)
+
+    tx = math.inf
+    ty = math.inf
+    if sx > 0:
+        tx = ((i + 1) * c - x0) / dx
+    elif sx < 0:
+        tx = (i * c - x0) / dx
+    if sy > 0:
+        ty = ((j + 1) * c - y0) / dy
+    elif sy < 0:
+        ty = (j * c - y0) / dy
+
+    edge = wx != 0 or wy != 0  # running along a grid line: read the neighbour pair
+    # Jumps pay off for segment queries only (measured: clearance scans rarely skip a block).
+    use_blocks = bsz > 0 and not edge and mode == _MODE_SEGMENT
+    pbi = -1
+    pbj = -1
+    ta = t0
+    za = _z_at(z0, z1, ta)
+    while True:
+        if use_blocks and (i // bsz != pbi or j // bsz != pbj):
+            pbi = i // bsz
+            pbj = j // bsz
+            tbx = math.inf
+            tby = math.inf
+            if sx != 0:
+                tbx = (((pbi + 1) * bsz if sx > 0 else pbi * bsz) * c - x0) / dx
+            if sy != 0:
+                tby = (((pbj + 1) * bsz if sy > 0 else pbj * bsz) * c - y0) / dy
+            tb_ = min(tbx, tby, t1)
+            zb_ = _z_at(z0, z1, tb_)
+            # Nothing in the block can block or add doubt: its lowest segment point (less a
+            # margin far above float rounding) clears the block's highest possible roof.
+            zmin = min(za, zb_) - 1e-9 * (1.0 + abs(za) + abs(zb_))
+            if zmin > bmax_u[pbi, pbj] or (assumed and zmin > bmax_l[pbi, pbj]):
+                if tb_ >= t1:
+                    break
+                # Step over every cell boundary at or before the block exit tb_.
+                if sx != 0:
+                    i = _first_after(x0, dx, c, sx, math.floor((x0 + tb_ * dx) / c) - sx, tb_)
+                    if i < 0 or i >= nx:
+                        break
+                    tx = (((i + 1) if sx > 0 else i) * c - x0) / dx
+                if sy != 0:
+                    j = _first_after(y0, dy, c, sy, math.floor((y0 + tb_ * dy) / c) - sy, tb_)
+                    if j < 0 or j >= ny:
+                        break
+                    ty = (((j + 1) if sy > 0 else j) * c - y0) / dy
+                ta = tb_
+                za = zb_
+                continue
+        tn = tx if tx < ty else ty
+        last = tn >= t1
+        if last:
+            tn = t1
+        if tn > ta:  # a crossing of positive length through the open cell (or along an edge)
+            if edge:
+                hl = _h_low(lower, i, j, wx, wy)
+                hu = _h_low(upper, i, j, wx, wy)
+            else:  # i, j are inside the raster here (clipped, checked on every step)
+                hl = lower[i, j]
+                hu = upper[i, j]
+            if mode == _MODE_SEGMENT:
+                zb = _z_at(z0, z1, tn)
+                zm = za if za < zb else zb
+                za = zb
+                if zm < hl:
+                    return NLOS, math.nan, math.nan
+                if zm < hu:
+                    assumed = True
+            else:
+                if _may_raise(hl, z0, ta, tn, zl):
+                    zl = max(zl, _clear_above(hl, z0, ta, tn))
+                    if zl > z_ceil:
+                        return 0, math.inf, math.inf
+                if _may_raise(hu, z0, ta, tn, zu):
+                    zu = max(zu, _clear_above(hu, z0, ta, tn))
+        if last:
+            break
+        # Step every axis whose boundary is at tn (both at an exact corner: the diagonal cell is
+        # only touched). Branch-free, since the x/y choice is unpredictable; boundaries are
+        # recomputed from the index (no accumulated drift), so exact ties stay exact.
+        stx = tx <= ty
+        sty = ty <= tx
+        i += sx * stx
+        j += sy * sty
+        if (stx and (i < 0 or i >= nx)) or (sty and (j < 0 or j >= ny)):
+            break
+        ntx = (((i + 1) if sx > 0 else i) * c - x0) / dx  # unused (inf/nan) on a fixed axis
+        nty = (((j + 1) if sy > 0 else j) * c - y0) / dy
+        tx = ntx if stx else tx
+        ty = nty if sty else ty
+        ta = tn
+    if mode == _MODE_SEGMENT:
+        return (ASSUMED_LOS if assumed else LOS), math.nan, math.nan
+    return 0, zl, zu
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def _segment_states_kernel(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    p0: NDArray[np.float64],
+    p1: NDArray[np.float64],
+    out: NDArray[np.int8],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
+) -> None:
+    for k in numba.prange(p0.shape[0]):
+        s, _a, _b = _scan(
+            lower,
+            upper,
+            c,
+            p0[k, 0],
+            p0[k, 1],
+            p0[k, 2],
+            p1[k, 0],
+            p1[k, 1],
+            p1[k, 2],
+            _MODE_SEGMENT,
+            0.0,
+            bmax_l,
+            bmax_u,
+            bsz,
+        )
+        out[k] = s
