@@ -75,6 +75,7 @@ def _clearance_kernel(
             gy[j],
             0.0,
             _MODE_CLEARANCE,
+            -math.inf,
             math.inf,
             bmax_l,
             bmax_u,
@@ -100,19 +101,25 @@ def column_states(
 ) -> tuple[float, float]:
     """States of one vertical grid column (x, y, z_layers) from BS ``bs``; returns (z_lower, z_upper).
 
-    z* above the top layer is reported as +inf (the scan stops there: every layer is NLoS).
+    z* above the top layer is reported as +inf (the scan stops there: every layer is blocked),
+    z* below the lowest layer as -inf (every layer is clear of that bound).
     """
     z_top = z_layers[z_layers.shape[0] - 1] + TIE_TOL_M
+    z_floor = z_layers[0] - 2.0 * TIE_TOL_M
     _s, zl, zu = _scan(
-        lower, upper, c, bs[0], bs[1], bs[2], x, y, 0.0, _MODE_CLEARANCE, z_top, bmax_l, bmax_u, bsz
+        lower, upper, c, bs[0], bs[1], bs[2], x, y, 0.0, _MODE_CLEARANCE, z_floor, z_top, bmax_l, bmax_u, bsz
     )
+    if zl <= z_floor:
+        zl = -math.inf
+    if zu <= z_floor:
+        zu = -math.inf
     if zu > z_top:
         zu = math.inf
     for k in range(z_layers.shape[0]):
         z = z_layers[k]
         if abs(z - zl) <= TIE_TOL_M or abs(z - zu) <= TIE_TOL_M:
             s, _a, _b = _scan(
-                lower, upper, c, bs[0], bs[1], bs[2], x, y, z, _MODE_SEGMENT, 0.0, bmax_l, bmax_u, bsz
+                lower, upper, c, bs[0], bs[1], bs[2], x, y, z, _MODE_SEGMENT, 0.0, 0.0, bmax_l, bmax_u, bsz
             )
             out[k] = s
         elif z < zl:

@@ -116,6 +116,7 @@ def _scan(
     y1: float,
     z1: float,
     mode: int,
+    z_floor: float,
     z_ceil: float,
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
@@ -124,15 +125,16 @@ def _scan(
     """Traverse the cells under segment p0 -> p1.
 
     ``bmax_l``/``bmax_u`` are the bounds' maxima over blocks of ``bsz`` x ``bsz`` cells
-    (:func:`block_maxima`; ``bsz = 0`` disables them). In segment mode a block whose maxima
+    (:func:`block_maxima`; ``bsz = 0`` disables them). A block whose maxima
     provably cannot change the result (a margin of ~1e-9 relative keeps float rounding on the
     safe side) is jumped over: the traversal state after the jump — every cell boundary at or before the
     block exit stepped over — is the state the cell-by-cell traversal would reach, so the
     result is identical, only faster.
 
     Segment mode: returns (state, nan, nan). Clearance mode (p0 = BS, z1 unused): returns
-    (0, z_lower, z_upper), the minimum far-end altitudes clear of ``lower`` / ``upper``; the
-    scan stops early once z_lower > z_ceil (then both are reported as +inf).
+    (0, z_lower, z_upper), the minimum far-end altitudes clear of ``lower`` / ``upper``,
+    clamped below at z_floor (pass -inf for exact values); a value above z_ceil is reported
+    as +inf (the scan stops once z_lower is).
     """
     nx, ny = lower.shape
     dx = x1 - x0
@@ -156,8 +158,10 @@ def _scan(
         tb = (ny * c - y0) / dy
         t0 = max(t0, min(ta, tb))
         t1 = min(t1, max(ta, tb))
-    zl = -math.inf
-    zu = -math.inf
+    # Running maxima start at the floor: contributions below it are not needed (the caller
+    # reports such values as -inf), and ground cells then never cost a division or stop a jump.
+    zl = z_floor
+    zu = z_floor
     if t0 > t1:
         return LOS, zl, zu
 
@@ -211,8 +215,7 @@ def _scan(
         ty = (j * c - y0) / dy
 
     edge = wx != 0 or wy != 0  # running along a grid line: read the neighbour pair
-    # Jumps pay off for segment queries only (measured: clearance scans rarely skip a block).
-    use_blocks = bsz > 0 and not edge and mode == _MODE_SEGMENT
+    use_blocks = bsz > 0 and not edge
     pbi = -1
     pbj = -1
     ta = t0
@@ -231,8 +234,14 @@ def _scan(
             zb_ = _z_at(z0, z1, tb_)
             # Nothing in the block can block or add doubt: its lowest segment point (less a
             # margin far above float rounding) clears the block's highest possible roof.
-            zmin = min(za, zb_) - 1e-9 * (1.0 + abs(za) + abs(zb_))
-            if zmin > bmax_u[pbi, pbj] or (assumed and zmin > bmax_l[pbi, pbj]):
+            if mode == _MODE_SEGMENT:
+                zmin = min(za, zb_) - 1e-9 * (1.0 + abs(za) + abs(zb_))
+                skip = zmin > bmax_u[pbi, pbj] or (assumed and zmin > bmax_l[pbi, pbj])
+            else:  # no cell of the block can raise either running maximum
+                skip = not _may_raise(bmax_l[pbi, pbj], z0, ta, tb_, zl) and not _may_raise(
+                    bmax_u[pbi, pbj], z0, ta, tb_, zu
+                )
+            if skip:
                 if tb_ >= t1:
                     break
                 # Step over every cell boundary at or before the block exit tb_.
@@ -275,6 +284,8 @@ def _scan(
                         return 0, math.inf, math.inf
                 if _may_raise(hu, z0, ta, tn, zu):
                     zu = max(zu, _clear_above(hu, z0, ta, tn))
+                    if zu > z_ceil:
+                        zu = math.inf  # above the ceiling its exact value is not needed
         if last:
             break
         # Step every axis whose boundary is at tn (both at an exact corner: the diagonal cell is
@@ -320,6 +331,7 @@ def _segment_states_kernel(
             p1[k, 1],
             p1[k, 2],
             _MODE_SEGMENT,
+            0.0,
             0.0,
             bmax_l,
             bmax_u,
