@@ -68,9 +68,10 @@ def explore_frames(rng: np.random.Generator, city: City, explored: ExploredMap, 
         yield np.concatenate([c[0] for c in ch]), np.concatenate([c[1] for c in ch])
 
 
-def test_incremental_update_equals_rebuild() -> None:
+@pytest.mark.parametrize("seed", [2, 3, 4])
+def test_incremental_update_equals_rebuild(seed: int) -> None:
     sc, city = small()
-    rng = np.random.default_rng(2)
+    rng = np.random.default_rng(seed)
     explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
     rm = build(explored, sc, city)
     n_cols = rm.x_m.size * rm.y_m.size * rm.n_bs
@@ -81,6 +82,16 @@ def test_incremental_update_equals_rebuild() -> None:
             ref = build(explored, sc, city)
             for name in TABLES:
                 np.testing.assert_array_equal(getattr(rm, name), getattr(ref, name), err_msg=name)
+    # Non-shrinking evidence (an exact height overwritten by a different one) moves bounds
+    # both ways: the relevance filter must fall back to the plain wedge.
+    ix, iy = np.nonzero(explored.known)
+    pick = rng.choice(ix.size, 200, replace=False)
+    h = explored.lower_m[ix[pick], iy[pick]]
+    cx, cy = explored.observe_exact(ix[pick], iy[pick], np.where(h > 0, 0.0, 40.0))
+    recomputed.append(rm.update(explored, cx, cy))
+    ref = build(explored, sc, city)
+    for name in TABLES:
+        np.testing.assert_array_equal(getattr(rm, name), getattr(ref, name), err_msg=name)
     assert min(recomputed) < n_cols  # genuinely partial
     assert set(np.unique(rm.state).tolist()) == {LOS, ASSUMED_LOS, NLOS}
     assert rm.update(explored, np.array([], int), np.array([], int)) == 0

@@ -8,7 +8,9 @@
   layer in one run) on the same 1 m raster, one run per BS; agreement of the per-layer states at
   the raster's cell centres (GDAL samples heights at cell centres, an approximation).
 - ``radiomap_update``: incremental update after one camera frame's worth of new cells (a
-  120 deg x 150 m sector minus the sector seen 0.5 m earlier, i.e. 2 frames/m).
+  120 deg x 150 m sector minus the sectors seen over the previous 20 m at 2 frames/m; all
+  observed cells exact, occlusion ignored; the BS sites known within 20 m). Each timed update
+  starts from an untimed copy of the pre-frame map; the result is checked against a rebuild.
 
 Peers that are not installed are skipped with a note. The link model is ``ecaaf.comm`` when
 available, else the free-space stand-in (noted).
@@ -16,11 +18,13 @@ available, else the free-space stand-in (noted).
 
 from __future__ import annotations
 
+import copy
 import importlib
 import math
 import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -219,19 +223,50 @@ def bench_update(repeats: int) -> BenchResult:
         )
     ix, iy = np.nonzero(seen)
     explored.observe_exact(ix, iy, city.heights_m[ix, iy])
-    rm = RadioMap.build(explored, city.stations, sc, link=link)
+    for st in city.stations:  # the BS sites are known to the network (a 20 m site survey)
+        X, Y = np.meshgrid(
+            (np.arange(city.shape[0]) + 0.5) * city.cell_m,
+            (np.arange(city.shape[1]) + 0.5) * city.cell_m,
+            indexing="ij",
+        )
+        near = np.hypot(X - st.x_m, Y - st.y_m) <= 20.0
+        nx_, ny_ = np.nonzero(near)
+        explored.observe_exact(nx_, ny_, city.heights_m[near])
+    rm0 = RadioMap.build(explored, city.stations, sc, link=link)
     frame = (
         _sector(city, start + np.array([0.0, 20.0]), math.pi / 2, math.radians(v.fov_h_deg), v.max_range_m)
         & ~seen
     )
     fx, fy = np.nonzero(frame)
     cx, cy = explored.observe_exact(fx, fy, city.heights_m[fx, fy])
-    recomputed = rm.update(explored, cx, cy)
-    res = compare({"ecaaf RadioMap.update (3 BS)": lambda: rm.update(explored, cx, cy)}, repeats=repeats)
+    # Each timed update starts from a fresh copy of the pre-frame map (the copy is not timed):
+    # repeating an update on an already-updated map would be a no-op.
+    samples, recomputed = [], 0
+    rm = rm0
+    for r in range(repeats + 1):
+        rm = copy.deepcopy(rm0)
+        t0 = time.perf_counter()
+        recomputed = rm.update(explored, cx, cy)
+        if r:  # the first is the warm-up
+            samples.append(time.perf_counter() - t0)
+    ref = RadioMap.build(explored, city.stations, sc, link=link)
+    tables = ("map_state", "state", "gain_db", "capacity_bps", "z_lower_m", "z_upper_m")
+    equal = all(np.array_equal(getattr(rm, k), getattr(ref, k)) for k in tables)
+    arr = np.array(samples)
+    res = [
+        CaseResult(
+            "ecaaf RadioMap.update (3 BS)",
+            repeats,
+            float(np.median(arr)),
+            float(np.percentile(arr, 95)),
+            float(arr.min()),
+        )
+    ]
     notes = {
         "new_cells": len(cx),
         "columns_recomputed": recomputed,
         "columns_total": rm.n_bs * rm.x_m.size * rm.y_m.size,
+        "equals_rebuild": equal,
         "link_model": link_name,
         "threads": numba.get_num_threads(),
     }

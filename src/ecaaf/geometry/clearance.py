@@ -98,17 +98,20 @@ def column_states(
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
     bsz: int,
-) -> tuple[float, float]:
-    """States of one vertical grid column (x, y, z_layers) from BS ``bs``; returns (z_lower, z_upper).
+) -> tuple[float, float, float, float]:
+    """States of one vertical grid column (x, y, z_layers) from BS ``bs``.
 
-    z* above the top layer is reported as +inf (the scan stops there: every layer is blocked),
-    z* below the lowest layer as -inf (every layer is clear of that bound).
+    Returns (z_lower, z_upper, raw_lower, raw_upper): z* above the top layer is reported as
+    +inf (every layer is blocked), below the lowest layer as -inf (every layer is clear of that
+    bound); the raw values are the scan's running maxima (floored just below the lowest layer;
+    raw_upper only a lower bound when raw_lower is +inf), used by incremental updates.
     """
     z_top = z_layers[z_layers.shape[0] - 1] + TIE_TOL_M
     z_floor = z_layers[0] - 2.0 * TIE_TOL_M
     _s, zl, zu = _scan(
         lower, upper, c, bs[0], bs[1], bs[2], x, y, 0.0, _MODE_CLEARANCE, z_floor, z_top, bmax_l, bmax_u, bsz
     )
+    raw_l, raw_u = zl, zu
     if zl <= z_floor:
         zl = -math.inf
     if zu <= z_floor:
@@ -128,7 +131,7 @@ def column_states(
             out[k] = ASSUMED_LOS
         else:
             out[k] = LOS
-    return zl, zu
+    return zl, zu, raw_l, raw_u
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")

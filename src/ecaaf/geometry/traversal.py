@@ -133,8 +133,8 @@ def _scan(
 
     Segment mode: returns (state, nan, nan). Clearance mode (p0 = BS, z1 unused): returns
     (0, z_lower, z_upper), the minimum far-end altitudes clear of ``lower`` / ``upper``,
-    clamped below at z_floor (pass -inf for exact values); a value above z_ceil is reported
-    as +inf (the scan stops once z_lower is).
+    clamped below at z_floor (pass -inf for exact values). The scan stops once z_lower exceeds
+    z_ceil: z_lower is then +inf and z_upper the running maximum so far (a lower bound).
     """
     nx, ny = lower.shape
     dx = x1 - x0
@@ -281,11 +281,9 @@ def _scan(
                 if _may_raise(hl, z0, ta, tn, zl):
                     zl = max(zl, _clear_above(hl, z0, ta, tn))
                     if zl > z_ceil:
-                        return 0, math.inf, math.inf
+                        return 0, math.inf, zu  # zu: a lower bound of the true value
                 if _may_raise(hu, z0, ta, tn, zu):
                     zu = max(zu, _clear_above(hu, z0, ta, tn))
-                    if zu > z_ceil:
-                        zu = math.inf  # above the ceiling its exact value is not needed
         if last:
             break
         # Step every axis whose boundary is at tn (both at an exact corner: the diagonal cell is

@@ -10,6 +10,17 @@ rebuild's result. If b lies in a changed square, every column is affected.
 
 Columns are kept sorted by azimuth, so each changed cell costs a binary search plus the columns
 inside its wedge.
+
+**Relevance filter** (:meth:`ColumnIndex.relevant`). Explored-map evidence normally only
+shrinks a cell's interval (lower up, upper down). A column's z* is a running maximum of cell
+contributions ``z_b + (h - z_b)/t`` (:mod:`ecaaf.geometry.clearance`); with ``t`` bounded by
+the cell's nearest/farthest distance over the column's distance, a raised lower bound that
+cannot reach the column's current ``z_lower`` and a lowered upper bound whose *old*
+contribution was below the current ``z_upper`` leave both maxima bit-identical, so the column
+is skipped. The tests use the scan's raw running maxima (floored just below the lowest layer,
+and for the upper bound a lower bound of the true maximum after an early stop — enough to know
+that the cell's old contribution was not the maximum). Margins of 1e-9 relative keep rounding on the safe side; non-shrinking changes always
+recompute the whole wedge.
 """
 
 from __future__ import annotations
@@ -54,6 +65,117 @@ class ColumnIndex:
             mark,
         )
         return np.flatnonzero(mark).astype(np.int64)
+
+    def relevant(
+        self,
+        cell_m: float,
+        ix: NDArray[np.int64],
+        iy: NDArray[np.int64],
+        old_lu: tuple[NDArray[np.float64], NDArray[np.float64]],
+        new_lu: tuple[NDArray[np.float64], NDArray[np.float64]],
+        z_bs_m: float,
+        raw_lower_m: NDArray[np.float64],
+        raw_upper_m: NDArray[np.float64],
+    ) -> NDArray[np.int64]:
+        """Columns in the changed cells' wedges whose z_lower / z_upper the change can move.
+
+        ``raw_*`` are the columns' running maxima (:func:`ecaaf.geometry.clearance.column_states`).
+        """
+        mark = np.zeros(self.dist_m.size, dtype=np.uint8)
+        _mark_relevant(
+            float(self.bs_xy_m[0]),
+            float(self.bs_xy_m[1]),
+            float(cell_m),
+            self.theta_sorted,
+            self.order,
+            self.dist_m,
+            np.ascontiguousarray(ix, dtype=np.int64),
+            np.ascontiguousarray(iy, dtype=np.int64),
+            mark,
+            np.ascontiguousarray(old_lu[0], dtype=np.float64),
+            np.ascontiguousarray(old_lu[1], dtype=np.float64),
+            np.ascontiguousarray(new_lu[0], dtype=np.float64),
+            np.ascontiguousarray(new_lu[1], dtype=np.float64),
+            float(z_bs_m),
+            np.ascontiguousarray(raw_lower_m).ravel(),
+            np.ascontiguousarray(raw_upper_m).ravel(),
+        )
+        return np.flatnonzero(mark).astype(np.int64)
+
+
+@numba.njit(cache=True, inline="always")
+def _bound(h: float, z0: float, t_min: float, t_max: float) -> float:
+    """Largest contribution z0 + (h - z0)/t of a cell whose crossing lies within [t_min, t_max]."""
+    if h > z0:
+        return math.inf if t_min <= 0.0 else z0 + (h - z0) / t_min
+    return z0 + (h - z0) / t_max
+
+
+@numba.njit(cache=True, inline="always")
+def _reaches(c: float, z: float) -> bool:
+    """Could a contribution c (an upper bound) reach the running maximum z? Infinities exact."""
+    if c == math.inf or z == -math.inf:
+        return True
+    if z == math.inf or c == -math.inf:
+        return False
+    return c >= z - 1e-9 * (1.0 + abs(c) + abs(z))
+
+
+@numba.njit(cache=True)
+def _mark_relevant(
+    bx: float,
+    by: float,
+    c: float,
+    theta: NDArray[np.float64],
+    order: NDArray[np.int64],
+    dist: NDArray[np.float64],
+    ix: NDArray[np.int64],
+    iy: NDArray[np.int64],
+    mark: NDArray[np.uint8],
+    lo_old: NDArray[np.float64],
+    up_old: NDArray[np.float64],
+    lo_new: NDArray[np.float64],
+    up_new: NDArray[np.float64],
+    z0: float,
+    zl_col: NDArray[np.float64],
+    zu_col: NDArray[np.float64],
+) -> None:
+    cand = np.zeros(mark.size, dtype=np.uint8)
+    for n in range(ix.shape[0]):
+        if lo_new[n] < lo_old[n] or up_new[n] > up_old[n]:  # not a shrink: plain wedge
+            _mark_wedges(bx, by, c, theta, order, dist, ix[n : n + 1], iy[n : n + 1], mark)
+            continue
+        if lo_new[n] == lo_old[n] and up_new[n] == up_old[n]:
+            continue
+        cand[:] = 0
+        _mark_wedges(bx, by, c, theta, order, dist, ix[n : n + 1], iy[n : n + 1], cand)
+        x0 = ix[n] * c
+        y0 = iy[n] * c
+        r_min = math.hypot(min(max(bx, x0), x0 + c) - bx, min(max(by, y0), y0 + c) - by)
+        r_max = math.hypot(max(abs(x0 - bx), abs(x0 + c - bx)), max(abs(y0 - by), abs(y0 + c - by)))
+        if r_min <= _PAD:  # the BS touches the cell: every ray starts in it
+            mark[:] = 1
+            return
+        for col in np.flatnonzero(cand):
+            if mark[col]:
+                continue
+            d = dist[col]
+            if d <= 0.0:
+                mark[col] = 1
+                continue
+            t_min = (r_min - _PAD) / d
+            t_max = min(1.0, (r_max + _PAD) / d)
+            zl = zl_col[col]
+            zu = zu_col[col]
+            # A raised lower bound matters only if its contribution can reach the running
+            # maximum (+inf: the column is blocked above the top layer and stays so).
+            if lo_new[n] > lo_old[n] and zl != math.inf and _reaches(_bound(lo_new[n], z0, t_min, t_max), zl):
+                mark[col] = 1
+                continue
+            # A lowered upper bound matters only if its old contribution could have been the
+            # maximum (raw upper is exact, or a lower bound of it after an early stop).
+            if up_new[n] < up_old[n] and _reaches(_bound(up_old[n], z0, t_min, t_max), zu):
+                mark[col] = 1
 
 
 @numba.njit(cache=True)

@@ -19,8 +19,9 @@ then the point's own CSI bin), not interpolated; gain and capacity are trilinear
 interpolations of the LoS or NLoS table, chosen by that state, so an interpolated value never
 mixes a LoS and an NLoS cell.
 
-**Incremental update.** Only columns whose BS ray can touch a changed cell are recomputed
-(:mod:`ecaaf.geometry.wedge`), by the same kernel as the build: the result equals a rebuild.
+**Incremental update.** Only columns whose BS ray can touch a changed cell *and* whose
+minimum clear altitudes the change can move are recomputed (:mod:`ecaaf.geometry.wedge`), by
+the same kernel as the build: the result equals a rebuild bit for bit.
 
 **CSI correction.** ``apply_csi`` takes the BS's CSI-based verdicts at UAV positions. A NLoS
 verdict marks the point's (azimuth, elevation) bin for that BS as NLoS for good; every
@@ -166,6 +167,8 @@ class RadioMap:
         self.capacity_bps = np.empty((nb, *shape), f32)
         self.z_lower_m = np.empty((nb, x_m.size, y_m.size))
         self.z_upper_m = np.empty((nb, x_m.size, y_m.size))
+        self._raw_lower = np.empty((nb, x_m.size, y_m.size))  # running maxima, see column_states
+        self._raw_upper = np.empty((nb, x_m.size, y_m.size))
         all_cols = np.arange(x_m.size * y_m.size, dtype=np.int64)
         for b in range(nb):
             self._recompute(b, all_cols)
@@ -240,6 +243,8 @@ class RadioMap:
             self.capacity_bps[b],
             self.z_lower_m[b],
             self.z_upper_m[b],
+            self._raw_lower[b],
+            self._raw_upper[b],
             self._bmax_l,
             self._bmax_u,
             BLOCK_CELLS,
@@ -333,12 +338,23 @@ class RadioMap:
         nx, ny = self.shape_cells
         if ix.min() < 0 or iy.min() < 0 or ix.max() >= nx or iy.max() >= ny:
             raise InputError("changed cell index outside the map")
+        old = (self._lower[ix, iy].copy(), self._upper[ix, iy].copy())
         self._lower[ix, iy] = explored.lower_m[ix, iy]
         self._upper[ix, iy] = explored.upper_m[ix, iy]
+        new = (self._lower[ix, iy], self._upper[ix, iy])
         self._refresh_blocks(ix, iy)
         total = 0
         for b in range(self.n_bs):
-            cols = self._columns[b].affected(self.cell_m, ix, iy)
+            cols = self._columns[b].relevant(
+                self.cell_m,
+                ix,
+                iy,
+                old,
+                new,
+                self.bs_xyz_m[b, 2],
+                self._raw_lower[b],
+                self._raw_upper[b],
+            )
             if cols.size:
                 self._recompute(b, cols)
             total += int(cols.size)

@@ -36,6 +36,8 @@ def recompute_columns(
     cap: NDArray[np.float32],
     z_lower: NDArray[np.float64],
     z_upper: NDArray[np.float64],
+    raw_lower: NDArray[np.float64],
+    raw_upper: NDArray[np.float64],
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
     bsz: int,
@@ -49,9 +51,13 @@ def recompute_columns(
     for n in numba.prange(cols.shape[0]):
         i = cols[n] // ny
         j = cols[n] % ny
-        zl, zu = column_states(lower, upper, c, bs, gx[i], gy[j], gz, map_state[i, j], bmax_l, bmax_u, bsz)
+        zl, zu, rl, ru = column_states(
+            lower, upper, c, bs, gx[i], gy[j], gz, map_state[i, j], bmax_l, bmax_u, bsz
+        )
         z_lower[i, j] = zl
         z_upper[i, j] = zu
+        raw_lower[i, j] = rl
+        raw_upper[i, j] = ru
         for k in range(gz.shape[0]):
             s = map_state[i, j, k]
             if s == ASSUMED_LOS and sticky[bins[i, j, k]]:
