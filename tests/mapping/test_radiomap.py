@@ -87,7 +87,7 @@ def test_incremental_update_equals_rebuild(seed: int) -> None:
     ix, iy = np.nonzero(explored.known)
     pick = rng.choice(ix.size, 200, replace=False)
     h = explored.lower_m[ix[pick], iy[pick]]
-    cx, cy = explored.observe_exact(ix[pick], iy[pick], np.where(h > 0, 0.0, 40.0))
+    cx, cy = explored.observe_exact(ix[pick], iy[pick], np.where(h > 0, 0.0, 20.0))  # 20 m: below the BSs
     recomputed.append(rm.update(explored, cx, cy))
     ref = build(explored, sc, city)
     for name in TABLES:
