@@ -140,60 +140,13 @@ def _mark_relevant(
     zl_col: NDArray[np.float64],
     zu_col: NDArray[np.float64],
 ) -> None:
-    cand = np.zeros(mark.size, dtype=np.uint8)
     for n in range(ix.shape[0]):
-        if lo_new[n] < lo_old[n] or up_new[n] > up_old[n]:  # not a shrink: plain wedge
-            _mark_wedges(bx, by, c, theta, order, dist, ix[n : n + 1], iy[n : n + 1], mark)
-            continue
         if lo_new[n] == lo_old[n] and up_new[n] == up_old[n]:
             continue
-        cand[:] = 0
-        _mark_wedges(bx, by, c, theta, order, dist, ix[n : n + 1], iy[n : n + 1], cand)
-        x0 = ix[n] * c
-        y0 = iy[n] * c
-        r_min = math.hypot(min(max(bx, x0), x0 + c) - bx, min(max(by, y0), y0 + c) - by)
-        r_max = math.hypot(max(abs(x0 - bx), abs(x0 + c - bx)), max(abs(y0 - by), abs(y0 + c - by)))
-        if r_min <= _PAD:  # the BS touches the cell: every ray starts in it
-            mark[:] = 1
+        shrink = lo_new[n] >= lo_old[n] and up_new[n] <= up_old[n]  # else: the plain wedge
+        if _mark_cell(bx, by, c, theta, order, dist, ix[n], iy[n], mark, shrink,
+                      lo_old[n], up_old[n], lo_new[n], up_new[n], z0, zl_col, zu_col):  # fmt: skip
             return
-        for col in np.flatnonzero(cand):
-            if mark[col]:
-                continue
-            d = dist[col]
-            if d <= 0.0:
-                mark[col] = 1
-                continue
-            t_min = (r_min - _PAD) / d
-            t_max = min(1.0, (r_max + _PAD) / d)
-            zl = zl_col[col]
-            zu = zu_col[col]
-            # A raised lower bound matters only if its contribution can reach the running
-            # maximum (+inf: the column is blocked above the top layer and stays so).
-            if lo_new[n] > lo_old[n] and zl != math.inf and _reaches(_bound(lo_new[n], z0, t_min, t_max), zl):
-                mark[col] = 1
-                continue
-            # A lowered upper bound matters only if its old contribution could have been the
-            # maximum (raw upper is exact, or a lower bound of it after an early stop).
-            if up_new[n] < up_old[n] and _reaches(_bound(up_old[n], z0, t_min, t_max), zu):
-                mark[col] = 1
-
-
-@numba.njit(cache=True)
-def _mark_range(
-    lo: float,
-    hi: float,
-    r_min: float,
-    theta: NDArray[np.float64],
-    order: NDArray[np.int64],
-    dist: NDArray[np.float64],
-    mark: NDArray[np.uint8],
-) -> None:
-    k0 = np.searchsorted(theta, lo, side="left")
-    k1 = np.searchsorted(theta, hi, side="right")
-    for k in range(k0, k1):
-        col = order[k]
-        if dist[col] >= r_min:
-            mark[col] = 1
 
 
 @numba.njit(cache=True)
@@ -208,33 +161,105 @@ def _mark_wedges(
     iy: NDArray[np.int64],
     mark: NDArray[np.uint8],
 ) -> None:
+    none = np.empty(0)
     for n in range(ix.shape[0]):
-        x0 = ix[n] * c
-        y0 = iy[n] * c
-        x1 = x0 + c
-        y1 = y0 + c
-        if x0 - _PAD <= bx <= x1 + _PAD and y0 - _PAD <= by <= y1 + _PAD:
-            mark[:] = 1  # the BS touches a changed cell: every ray starts there
+        if _mark_cell(
+            bx, by, c, theta, order, dist, ix[n], iy[n], mark, False, 0.0, 0.0, 0.0, 0.0, 0.0, none, none
+        ):
             return
-        tc = math.atan2(0.5 * (y0 + y1) - by, 0.5 * (x0 + x1) - bx)
-        lo = math.inf
-        hi = -math.inf
-        for cx, cy in ((x0, y0), (x1, y0), (x0, y1), (x1, y1)):
-            a = math.atan2(cy - by, cx - bx) - tc
-            if a > math.pi:
-                a -= 2 * math.pi
-            elif a <= -math.pi:
-                a += 2 * math.pi
-            lo = min(lo, a)
-            hi = max(hi, a)
-        lo = tc + lo - _PAD
-        hi = tc + hi + _PAD
-        r_min = math.hypot(min(max(bx, x0), x1) - bx, min(max(by, y0), y1) - by) - _PAD
-        if lo < -math.pi:
-            _mark_range(lo + 2 * math.pi, math.pi, r_min, theta, order, dist, mark)
-            _mark_range(-math.pi, hi, r_min, theta, order, dist, mark)
-        elif hi > math.pi:
-            _mark_range(lo, math.pi, r_min, theta, order, dist, mark)
-            _mark_range(-math.pi, hi - 2 * math.pi, r_min, theta, order, dist, mark)
-        else:
-            _mark_range(lo, hi, r_min, theta, order, dist, mark)
+
+
+@numba.njit(cache=True)
+def _mark_cell(
+    bx: float,
+    by: float,
+    c: float,
+    theta: NDArray[np.float64],
+    order: NDArray[np.int64],
+    dist: NDArray[np.float64],
+    i: int,
+    j: int,
+    mark: NDArray[np.uint8],
+    test: bool,
+    lo_o: float,
+    up_o: float,
+    lo_n: float,
+    up_n: float,
+    z0: float,
+    zl_col: NDArray[np.float64],
+    zu_col: NDArray[np.float64],
+) -> bool:
+    """Mark the columns behind cell (i, j) (only the relevant ones if ``test``); True = all marked."""
+    x0 = i * c
+    y0 = j * c
+    x1 = x0 + c
+    y1 = y0 + c
+    if x0 - _PAD <= bx <= x1 + _PAD and y0 - _PAD <= by <= y1 + _PAD:
+        mark[:] = 1  # the BS touches the cell: every ray starts there
+        return True
+    tc = math.atan2(0.5 * (y0 + y1) - by, 0.5 * (x0 + x1) - bx)
+    lo = math.inf
+    hi = -math.inf
+    for cx, cy in ((x0, y0), (x1, y0), (x0, y1), (x1, y1)):
+        a = math.atan2(cy - by, cx - bx) - tc
+        if a > math.pi:
+            a -= 2 * math.pi
+        elif a <= -math.pi:
+            a += 2 * math.pi
+        lo = min(lo, a)
+        hi = max(hi, a)
+    lo = tc + lo - _PAD
+    hi = tc + hi + _PAD
+    r_min = math.hypot(min(max(bx, x0), x1) - bx, min(max(by, y0), y1) - by)
+    r_max = math.hypot(max(abs(x0 - bx), abs(x1 - bx)), max(abs(y0 - by), abs(y1 - by)))
+    args = (r_min, r_max, theta, order, dist, mark, test, lo_o, up_o, lo_n, up_n, z0, zl_col, zu_col)
+    if lo < -math.pi:
+        _mark_range(lo + 2 * math.pi, math.pi, *args)
+        _mark_range(-math.pi, hi, *args)
+    elif hi > math.pi:
+        _mark_range(lo, math.pi, *args)
+        _mark_range(-math.pi, hi - 2 * math.pi, *args)
+    else:
+        _mark_range(lo, hi, *args)
+    return False
+
+
+@numba.njit(cache=True)
+def _mark_range(
+    lo: float,
+    hi: float,
+    r_min: float,
+    r_max: float,
+    theta: NDArray[np.float64],
+    order: NDArray[np.int64],
+    dist: NDArray[np.float64],
+    mark: NDArray[np.uint8],
+    test: bool,
+    lo_o: float,
+    up_o: float,
+    lo_n: float,
+    up_n: float,
+    z0: float,
+    zl_col: NDArray[np.float64],
+    zu_col: NDArray[np.float64],
+) -> None:
+    k0 = np.searchsorted(theta, lo, side="left")
+    k1 = np.searchsorted(theta, hi, side="right")
+    for k in range(k0, k1):
+        col = order[k]
+        d = dist[col]
+        if mark[col] or d < r_min - _PAD:
+            continue
+        if not test or d <= 0.0:
+            mark[col] = 1
+            continue
+        t_min = (r_min - _PAD) / d
+        t_max = min(1.0, (r_max + _PAD) / d)
+        # A raised lower bound matters only if its contribution can reach the running maximum
+        # (+inf: the column is blocked above the top layer and stays so).
+        if lo_n > lo_o and zl_col[col] != math.inf and _reaches(_bound(lo_n, z0, t_min, t_max), zl_col[col]):
+            mark[col] = 1
+        # A lowered upper bound matters only if its old contribution could have been the maximum
+        # (the raw upper value is exact, or a lower bound of it after an early stop).
+        elif up_n < up_o and _reaches(_bound(up_o, z0, t_min, t_max), zu_col[col]):
+            mark[col] = 1
