@@ -32,7 +32,7 @@ _MODE_SEGMENT = 0
 _MODE_CLEARANCE = 1
 
 #: Cells per side of the blocks whose bound maxima let the traversal jump (0 = off).
-BLOCK_CELLS = 8
+BLOCK_CELLS = 16
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
