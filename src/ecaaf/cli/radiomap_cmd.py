@@ -17,9 +17,9 @@ state              (n_bs, nx, ny, nz)      int8     0 LOS, 1 ASSUMED_LOS, 2 NLOS
 gain_db            (n_bs, nx, ny, nz)      float32  channel gain -PL + G_bs + G_uav, dB
 capacity_bps       (n_bs, nx, ny, nz)      float32  uplink capacity, bit/s
 z_lower_m          (n_bs, nx, ny)          float64  min clear altitude vs proven heights (below:
-                                                    NLoS); +inf above the top layer
+                                                    NLoS); +inf above the top, -inf below
 z_upper_m          (n_bs, nx, ny)          float64  min clear altitude vs possible heights (at or
-                                                    above: LoS); +inf above the top layer
+                                                    above: LoS); +inf above the top, -inf below
 state_names        (3,)                    str      names of the state codes
 link_model         ()                      str      "comm" or "free-space" (stand-in)
 =================  ======================  =======  ===========================================

@@ -12,7 +12,7 @@ the segment BS -> grid point through the explored map, :mod:`ecaaf.geometry.clea
 ``state`` (``map_state`` after sticky CSI-NLoS directions), ``gain_db`` and ``capacity_bps``
 (float32: the link model at the point with the LoS channel for LOS/ASSUMED_LOS and the NLoS
 channel for NLOS). ``z_lower_m``/``z_upper_m`` [b, ix, iy] hold the minimum clear altitudes
-(+inf when above the top layer).
+(+inf above the top layer: every layer blocked; -inf below the lowest: every layer clear).
 
 **Query** at arbitrary points: the state is exact (segment query against the map's bounds,
 then the point's own CSI bin), not interpolated; gain and capacity are trilinear
