@@ -1,0 +1,147 @@
+"""Exact tri-state line of sight through a 2.5D interval height raster (paper Sec. IV-A).
+
+The world is the raster convention of :mod:`ecaaf.world.city`: cell ``(ix, iy)`` covers
+``[ix*c, (ix+1)*c) x [iy*c, (iy+1)*c)`` and its building is the closed box of that square from
+the ground up to the roof ``h``. Beyond the raster there is only ground (height 0).
+
+**Blocking rule (the tie rule).** A segment is *blocked* by a height field ``H`` iff it passes
+through the *interior* of the solid ``{(x, y, z): z <= H(x, y)}``; touching its surface is
+clear. Concretely, a point ``(x, y, z)`` of the segment blocks iff ``z < H_low(x, y)`` where
+``H_low`` is the minimum roof height over every cell whose *closed* square contains ``(x, y)``:
+
+- inside a cell: that cell's roof — a segment exactly at roof height grazes it (clear);
+- on an edge between two cells: the lower of the two roofs (a segment running exactly along a
+  cell edge, e.g. a building's wall face, is clear unless it is below *both* roofs);
+- on a corner: the lowest of the four roofs (passing exactly through a corner never blocks
+  more than the cells it actually enters);
+- an endpoint on a wall or roof face is clear unless the segment then enters the building;
+- endpoints outside the raster are allowed: the part outside sees bare ground, which blocks
+  nothing because endpoints below ground (z < 0) are rejected.
+
+**Exact evaluation** (:mod:`ecaaf.geometry.traversal`): an Amanatides–Woo cell traversal
+using the segment's height where it enters and leaves each cell, not sampling.
+
+**Tri-state.** With the explored map's interval ``lower_m <= h <= upper_m`` per cell:
+``NLOS`` if the segment is blocked by ``lower_m`` (blocked whatever the true heights are),
+``LOS`` if it is not blocked by ``upper_m`` (clear whatever they are), else ``ASSUMED_LOS``
+(the paper's "map-missing parts are assumed LoS"). With ``lower_m == upper_m == truth`` the
+result is the true LoS state.
+
+The same traversal, in *clearance mode*, gives the minimum clear altitude used by
+:mod:`ecaaf.geometry.clearance`, so both share one tie rule by construction.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.errors import InputError
+from ecaaf.geometry.traversal import ASSUMED_LOS, BLOCK_CELLS, LOS, NLOS, _segment_states_kernel
+
+if TYPE_CHECKING:
+    from ecaaf.world.city import City
+
+__all__ = [
+    "ASSUMED_LOS",
+    "BLOCK_CELLS",
+    "LOS",
+    "NLOS",
+    "block_maxima",
+    "check_bounds",
+    "segment_states",
+    "segment_states_prepared",
+    "true_los",
+]
+
+
+def check_bounds(
+    lower_m: NDArray[np.float64], upper_m: NDArray[np.float64], cell_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Validate an interval raster; return C-contiguous float64 views."""
+    lo = np.ascontiguousarray(lower_m, dtype=np.float64)
+    up = np.ascontiguousarray(upper_m, dtype=np.float64)
+    if lo.ndim != 2 or lo.shape != up.shape or lo.size == 0:
+        raise InputError(
+            f"lower_m and upper_m must be non-empty 2-D arrays of one shape, got {lo.shape}, {up.shape}"
+        )
+    if not (math.isfinite(cell_m) and cell_m > 0):
+        raise InputError(f"cell_m must be positive and finite, got {cell_m}")
+    return lo, up
+
+
+def block_maxima(
+    lower_m: NDArray[np.float64], upper_m: NDArray[np.float64], bsz: int = BLOCK_CELLS
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Maxima of both bounds over ``bsz`` x ``bsz`` cell blocks (edge blocks: their cells only)."""
+    if bsz <= 0:
+        z = np.zeros((1, 1))
+        return z, z
+    nx, ny = lower_m.shape
+    bx, by = -(-nx // bsz), -(-ny // bsz)
+    out = []
+    for a in (lower_m, upper_m):
+        pad = np.full((bx * bsz, by * bsz), -np.inf)
+        pad[:nx, :ny] = a
+        out.append(np.ascontiguousarray(pad.reshape(bx, bsz, by, bsz).max(axis=(1, 3))))
+    return out[0], out[1]
+
+
+def _points(p: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+    a = np.asarray(p, dtype=np.float64)
+    if a.shape[-1:] != (3,):
+        raise InputError(f"{name} must have shape (..., 3), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{name} contains NaN or infinity")
+    if a.size and float(a[..., 2].min()) < 0.0:
+        raise InputError(f"{name} has a point below ground (z < 0)")
+    return a
+
+
+def segment_states(
+    lower_m: NDArray[np.float64],
+    upper_m: NDArray[np.float64],
+    cell_m: float,
+    p0: NDArray[np.float64],
+    p1: NDArray[np.float64],
+    block_cells: int = BLOCK_CELLS,
+) -> NDArray[np.int8]:
+    """Tri-state LoS (``LOS``/``ASSUMED_LOS``/``NLOS``, int8) of segments p0 -> p1, shape (...,).
+
+    ``p0`` and ``p1`` broadcast against each other, (..., 3) m. Exact per the module's rule;
+    parallel over segments with numba's thread pool. ``block_cells`` only changes the speed
+    (0 = plain cell-by-cell traversal, used by the tests to check that).
+    """
+    lo, up = check_bounds(lower_m, upper_m, cell_m)
+    bl, bu = block_maxima(lo, up, block_cells)
+    return segment_states_prepared(lo, up, cell_m, p0, p1, bl, bu, block_cells)
+
+
+def segment_states_prepared(
+    lo: NDArray[np.float64],
+    up: NDArray[np.float64],
+    cell_m: float,
+    p0: NDArray[np.float64],
+    p1: NDArray[np.float64],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    block_cells: int,
+) -> NDArray[np.int8]:
+    """:func:`segment_states` with checked bounds and their :func:`block_maxima` given."""
+    a, b = np.broadcast_arrays(_points(p0, "p0"), _points(p1, "p1"))
+    shape = a.shape[:-1]
+    a2 = np.ascontiguousarray(a.reshape(-1, 3))
+    b2 = np.ascontiguousarray(b.reshape(-1, 3))
+    out = np.empty(a2.shape[0], dtype=np.int8)
+    if out.size:
+        _segment_states_kernel(lo, up, float(cell_m), a2, b2, out, bmax_l, bmax_u, block_cells)
+    return out.reshape(shape)
+
+
+def true_los(city: City, p0: NDArray[np.float64], p1: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """True line of sight between points of the true city (both bounds = the true heights)."""
+    s = segment_states(city.heights_m, city.heights_m, city.cell_m, p0, p1)
+    return np.asarray(s == LOS)

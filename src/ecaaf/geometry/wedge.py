@@ -1,0 +1,265 @@
+"""Which grid columns can see a change: the angular wedge behind changed raster cells.
+
+The LoS state of grid column g (BS ray b -> g in the horizontal plane) depends only on the
+cells whose *closed* square that ray touches (the traversal of :mod:`ecaaf.geometry.los` reads
+a cell's own height, or its neighbours' when the ray runs along a shared edge). A ray from b
+reaches the closed square S only if its azimuth lies in S's angular span seen from b and its
+length is at least ``dist(b, S)``. Columns passing both tests (with a 1e-9 pad) are a superset
+of those affected; recomputing a superset with the same deterministic kernel gives exactly the
+rebuild's result. If b lies in a changed square, every column is affected.
+
+Columns are kept sorted by azimuth, so each changed cell costs a binary search plus the columns
+inside its wedge.
+
+**Relevance filter** (:meth:`ColumnIndex.relevant`). Explored-map evidence normally only
+shrinks a cell's interval (lower up, upper down). A column's z* is a running maximum of cell
+contributions ``z_b + (h - z_b)/t`` (:mod:`ecaaf.geometry.clearance`); with ``t`` bounded by
+the cell's nearest/farthest distance over the column's distance, a raised lower bound that
+cannot reach the column's current ``z_lower`` and a lowered upper bound whose *old*
+contribution was below the current ``z_upper`` leave both maxima bit-identical, so the column
+is skipped. The tests use the scan's raw running maxima (floored just below the lowest layer,
+and for the upper bound a lower bound of the true maximum after an early stop — enough to know
+that the cell's old contribution was not the maximum). Margins of 1e-9 relative keep rounding on the safe side; non-shrinking changes always
+recompute the whole wedge.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+_PAD = 1e-9
+
+
+class ColumnIndex:
+    """Azimuth-sorted grid columns (x_m[i], y_m[j]) around one BS, for wedge look-ups."""
+
+    def __init__(self, bs_xy_m: NDArray[np.float64], x_m: NDArray[np.float64], y_m: NDArray[np.float64]):
+        dx = x_m[:, None] - bs_xy_m[0]
+        dy = y_m[None, :] - bs_xy_m[1]
+        theta = np.arctan2(dy, dx).ravel()
+        self.order = np.argsort(theta, kind="stable").astype(np.int64)
+        self.theta_sorted = np.ascontiguousarray(theta[self.order])
+        self.dist_m = np.ascontiguousarray(np.hypot(dx, dy).ravel())
+        self.bs_xy_m = np.asarray(bs_xy_m[:2], dtype=np.float64)
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.order.nbytes + self.theta_sorted.nbytes + self.dist_m.nbytes)
+
+    def affected(self, cell_m: float, ix: NDArray[np.intp], iy: NDArray[np.intp]) -> NDArray[np.int64]:
+        """Flat column indices (i * ny + j) whose BS ray may touch any of the given cells."""
+        mark = np.zeros(self.dist_m.size, dtype=np.uint8)
+        _mark_wedges(
+            float(self.bs_xy_m[0]),
+            float(self.bs_xy_m[1]),
+            float(cell_m),
+            self.theta_sorted,
+            self.order,
+            self.dist_m,
+            np.ascontiguousarray(ix, dtype=np.int64),
+            np.ascontiguousarray(iy, dtype=np.int64),
+            mark,
+        )
+        return np.flatnonzero(mark).astype(np.int64)
+
+    def relevant(
+        self,
+        cell_m: float,
+        ix: NDArray[np.int64],
+        iy: NDArray[np.int64],
+        old_lu: tuple[NDArray[np.float64], NDArray[np.float64]],
+        new_lu: tuple[NDArray[np.float64], NDArray[np.float64]],
+        z_bs_m: float,
+        raw_lower_m: NDArray[np.float64],
+        raw_upper_m: NDArray[np.float64],
+    ) -> NDArray[np.int64]:
+        """Columns in the changed cells' wedges whose z_lower / z_upper the change can move.
+
+        ``raw_*`` are the columns' running maxima (:func:`ecaaf.geometry.clearance.column_states`).
+        """
+        mark = np.zeros(self.dist_m.size, dtype=np.uint8)
+        _mark_relevant(
+            float(self.bs_xy_m[0]),
+            float(self.bs_xy_m[1]),
+            float(cell_m),
+            self.theta_sorted,
+            self.order,
+            self.dist_m,
+            np.ascontiguousarray(ix, dtype=np.int64),
+            np.ascontiguousarray(iy, dtype=np.int64),
+            mark,
+            np.ascontiguousarray(old_lu[0], dtype=np.float64),
+            np.ascontiguousarray(old_lu[1], dtype=np.float64),
+            np.ascontiguousarray(new_lu[0], dtype=np.float64),
+            np.ascontiguousarray(new_lu[1], dtype=np.float64),
+            float(z_bs_m),
+            np.ascontiguousarray(raw_lower_m).ravel(),
+            np.ascontiguousarray(raw_upper_m).ravel(),
+        )
+        return np.flatnonzero(mark).astype(np.int64)
+
+
+@numba.njit(cache=True, inline="always")
+def _bound(h: float, z0: float, t_min: float, t_max: float) -> float:
+    """Largest contribution z0 + (h - z0)/t of a cell whose crossing lies within [t_min, t_max]."""
+    if h > z0:
+        return math.inf if t_min <= 0.0 else z0 + (h - z0) / t_min
+    return z0 + (h - z0) / t_max
+
+
+@numba.njit(cache=True, inline="always")
+def _reaches(c: float, z: float) -> bool:
+    """Could a contribution c (an upper bound) reach the running maximum z? Infinities exact."""
+    if c == math.inf or z == -math.inf:
+        return True
+    if z == math.inf or c == -math.inf:
+        return False
+    return c >= z - 1e-9 * (1.0 + abs(c) + abs(z))
+
+
+@numba.njit(cache=True)
+def _mark_relevant(
+    bx: float,
+    by: float,
+    c: float,
+    theta: NDArray[np.float64],
+    order: NDArray[np.int64],
+    dist: NDArray[np.float64],
+    ix: NDArray[np.int64],
+    iy: NDArray[np.int64],
+    mark: NDArray[np.uint8],
+    lo_old: NDArray[np.float64],
+    up_old: NDArray[np.float64],
+    lo_new: NDArray[np.float64],
+    up_new: NDArray[np.float64],
+    z0: float,
+    zl_col: NDArray[np.float64],
+    zu_col: NDArray[np.float64],
+) -> None:
+    for n in range(ix.shape[0]):
+        if lo_new[n] == lo_old[n] and up_new[n] == up_old[n]:
+            continue
+        shrink = lo_new[n] >= lo_old[n] and up_new[n] <= up_old[n]  # else: the plain wedge
+        if _mark_cell(bx, by, c, theta, order, dist, ix[n], iy[n], mark, shrink,
+                      lo_old[n], up_old[n], lo_new[n], up_new[n], z0, zl_col, zu_col):  # fmt: skip
+            return
+
+
+@numba.njit(cache=True)
+def _mark_wedges(
+    bx: float,
+    by: float,
+    c: float,
+    theta: NDArray[np.float64],
+    order: NDArray[np.int64],
+    dist: NDArray[np.float64],
+    ix: NDArray[np.int64],
+    iy: NDArray[np.int64],
+    mark: NDArray[np.uint8],
+) -> None:
+    none = np.empty(0)
+    for n in range(ix.shape[0]):
+        if _mark_cell(
+            bx, by, c, theta, order, dist, ix[n], iy[n], mark, False, 0.0, 0.0, 0.0, 0.0, 0.0, none, none
+        ):
+            return
+
+
+@numba.njit(cache=True)
+def _mark_cell(
+    bx: float,
+    by: float,
+    c: float,
+    theta: NDArray[np.float64],
+    order: NDArray[np.int64],
+    dist: NDArray[np.float64],
+    i: int,
+    j: int,
+    mark: NDArray[np.uint8],
+    test: bool,
+    lo_o: float,
+    up_o: float,
+    lo_n: float,
+    up_n: float,
+    z0: float,
+    zl_col: NDArray[np.float64],
+    zu_col: NDArray[np.float64],
+) -> bool:
+    """Mark the columns behind cell (i, j) (only the relevant ones if ``test``); True = all marked."""
+    x0 = i * c
+    y0 = j * c
+    x1 = x0 + c
+    y1 = y0 + c
+    if x0 - _PAD <= bx <= x1 + _PAD and y0 - _PAD <= by <= y1 + _PAD:
+        mark[:] = 1  # the BS touches the cell: every ray starts there
+        return True
+    tc = math.atan2(0.5 * (y0 + y1) - by, 0.5 * (x0 + x1) - bx)
+    lo = math.inf
+    hi = -math.inf
+    for cx, cy in ((x0, y0), (x1, y0), (x0, y1), (x1, y1)):
+        a = math.atan2(cy - by, cx - bx) - tc
+        if a > math.pi:
+            a -= 2 * math.pi
+        elif a <= -math.pi:
+            a += 2 * math.pi
+        lo = min(lo, a)
+        hi = max(hi, a)
+    lo = tc + lo - _PAD
+    hi = tc + hi + _PAD
+    r_min = math.hypot(min(max(bx, x0), x1) - bx, min(max(by, y0), y1) - by)
+    r_max = math.hypot(max(abs(x0 - bx), abs(x1 - bx)), max(abs(y0 - by), abs(y1 - by)))
+    args = (r_min, r_max, theta, order, dist, mark, test, lo_o, up_o, lo_n, up_n, z0, zl_col, zu_col)
+    if lo < -math.pi:
+        _mark_range(lo + 2 * math.pi, math.pi, *args)
+        _mark_range(-math.pi, hi, *args)
+    elif hi > math.pi:
+        _mark_range(lo, math.pi, *args)
+        _mark_range(-math.pi, hi - 2 * math.pi, *args)
+    else:
+        _mark_range(lo, hi, *args)
+    return False
+
+
+@numba.njit(cache=True)
+def _mark_range(
+    lo: float,
+    hi: float,
+    r_min: float,
+    r_max: float,
+    theta: NDArray[np.float64],
+    order: NDArray[np.int64],
+    dist: NDArray[np.float64],
+    mark: NDArray[np.uint8],
+    test: bool,
+    lo_o: float,
+    up_o: float,
+    lo_n: float,
+    up_n: float,
+    z0: float,
+    zl_col: NDArray[np.float64],
+    zu_col: NDArray[np.float64],
+) -> None:
+    k0 = np.searchsorted(theta, lo, side="left")
+    k1 = np.searchsorted(theta, hi, side="right")
+    for k in range(k0, k1):
+        col = order[k]
+        d = dist[col]
+        if mark[col] or d < r_min - _PAD:
+            continue
+        if not test or d <= 0.0:
+            mark[col] = 1
+            continue
+        t_min = (r_min - _PAD) / d
+        t_max = min(1.0, (r_max + _PAD) / d)
+        # A raised lower bound matters only if its contribution can reach the running maximum
+        # (+inf: the column is blocked above the top layer and stays so).
+        if lo_n > lo_o and zl_col[col] != math.inf and _reaches(_bound(lo_n, z0, t_min, t_max), zl_col[col]):
+            mark[col] = 1
+        # A lowered upper bound matters only if its old contribution could have been the maximum
+        # (the raw upper value is exact, or a lower bound of it after an early stop).
+        elif up_n < up_o and _reaches(_bound(up_o, z0, t_min, t_max), zu_col[col]):
+            mark[col] = 1
