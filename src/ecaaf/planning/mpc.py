@@ -1,0 +1,271 @@
+"""LoS-aware minimum-time MPC (paper Sec. IV-C), built once per mission with CasADi.
+
+Decision variables: states ``x_k = (p_k, v_k)`` (k = 0..N) and accelerations ``a_k``
+(k = 0..N-1), stage length ``dt``, horizon ``N dt`` (``PlanningConfig.horizon_s``).
+
+    minimise   T_N(p_N) + (rho / N) sum_{k=1..N} T_k(p_k)              flight time: terminal
+                                                                        time-to-go + stage progress
+             + w_nlos sum_{k=1..N} dt f_k nlos_k(p_k)                   predicted NLoS time
+             + eps sum_k dt |a_k|^2                                     (regulariser)
+    s.t.       p_{k+1} = p_k + v_k dt + a_k dt^2 / 2,  v_{k+1} = v_k + a_k dt    (exact double integrator)
+               x_0 = measured state
+               |a_k|^2 <= a_max^2,  |v_k|^2 <= vlim_k^2                 (speed limit of the belief)
+               0 <= x_k <= Lx, 0 <= y_k <= Ly, z_min <= z_k <= z_max
+               d_b(p) >= m_k  for the B nearest boxes b, at every p_k and every stage midpoint
+
+Local models (parameters, recomputed from the warm start at every solve, so the NLP is built
+once and is pure SX: no grid lookup inside the solver):
+
+- ``T_k(p) = T(a_k) + sqrt(|p - a_k|^2 + eps^2) / s_k``: a cone towards the "carrot" ``a_k``
+  found by following ``-grad T`` for ``carrot_lookahead_m`` from the warm-start point
+  (:meth:`TimeToGoField.carrots`); at the goal ``a_k`` is the goal. Convex and smooth. A first
+  implementation used trilinear grid interpolants of ``T`` with parametric values: the kinks
+  kept IPOPT at its 60-iteration cap (0.2-0.5 s per solve), see the report in issue 5.
+- ``nlos_k(p) = n_k + g_k . d exp(-|d|^2 / (2 rho^2))``, ``d = p - pbar_k``: the belief's NLoS
+  value and (central-difference) gradient at the warm-start point, its first-order effect
+  bounded to a neighbourhood ``rho`` so that a linear model cannot reward running off.
+
+Per-stage data computed by the caller from the warm start (see :mod:`ecaaf.planning.planner`):
+``vlim_k`` = predicted speed limit at the warm-start position, floored by what braking allows
+(``max(|v_0| - a_max k dt, 0)``, so a sudden drop never makes the NLP infeasible); ``f_k``
+fades the NLoS weight to 0 near the goal (otherwise the UAV parks in LoS short of an NLoS goal);
+``m_k`` = safety margin + the distance a point can travel between checked samples.
+
+Collision: a box ``(x0, y0, x1, y1, h)`` is cleared with margin ``m`` when the largest face
+distance ``s = max(x0 - x, x - x1, y0 - y, y - y1, z - h)`` is at least ``m`` (the L-infinity
+inflation the safety check uses). The smooth version
+``d_b = logsumexp(kappa s) / kappa - log(5) / kappa <= max(s)`` is a lower bound of the true
+face distance, so the smooth constraint is conservative by at most ``log(5) / kappa``.
+
+Solver: IPOPT (MUMPS), exact Hessian, warm-started primal and dual; options below. Every
+solution is returned with its statistics; whether it may be flown is decided by the planner's
+exact raster check, never by the solver's status alone.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ecaaf.planning.belief import FloatArray
+
+#: IPOPT return statuses accepted as a converged solution.
+IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: A box that never constrains (unused building slots).
+FAR_BOX = (-1.0e4, -1.0e4, -0.9e4, -0.9e4, 1.0)
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """Algorithm constants of the MPC (design choices, documented in the module docstring)."""
+
+    max_buildings: int = 8
+    lse_sharpness_per_m: float = 4.0
+    progress_weight: float = 1.0
+    accel_weight: float = 1.0e-3
+    nlos_fade_radius_m: float = 30.0
+    nlos_radius_m: float = 10.0
+    cone_smoothing_m: float = 1.0
+    carrot_lookahead_m: float = 30.0
+    max_iter: int = 40
+    tol: float = 1.0e-3
+    mu_init: float = 1.0e-1
+    warm_start_duals: bool = False
+    jit: bool = False
+
+
+@dataclass(frozen=True)
+class SolveStats:
+    solver: str
+    status: str
+    success: bool
+    iterations: int
+    wall_s: float
+    objective: float
+
+
+@dataclass(frozen=True)
+class MpcSolution:
+    position_m: FloatArray  # (N+1, 3)
+    velocity_mps: FloatArray  # (N+1, 3)
+    accel_mps2: FloatArray  # (N, 3)
+    stats: SolveStats
+
+
+@dataclass(frozen=True)
+class StageData:
+    """Per-solve parameters of the NLP (all numpy, shapes for N stages and B boxes)."""
+
+    x0: FloatArray  # (6,) measured position and velocity
+    speed_limit_mps: FloatArray  # (N,) for stages 1..N
+    margin_m: FloatArray  # (N,) collision margin of stage k's segment and end point
+    nlos_fade: FloatArray  # (N,) in [0, 1]
+    boxes: FloatArray  # (B, 5) x0, y0, x1, y1, h
+    carrot_m: FloatArray  # (N, 3) cone apex of T_k
+    carrot_time_s: FloatArray  # (N,) T at the apex
+    carrot_speed_mps: FloatArray  # (N,) cone speed s_k
+    nlos_ref: FloatArray  # (N,) predicted NLoS at the warm-start points
+    nlos_grad_per_m: FloatArray  # (N, 3) its gradient
+    nlos_at_m: FloatArray  # (N, 3) the warm-start points
+
+
+class MpcProblem:
+    """The NLP above for fixed N, dt and bounds; :meth:`solve` runs one warm-started solve."""
+
+    def __init__(
+        self,
+        stages: int,
+        dt_s: float,
+        area_m: tuple[float, float],
+        altitude_m: tuple[float, float],
+        max_speed_mps: float,
+        max_accel_mps2: float,
+        nlos_weight: float,
+        time_budget_s: float,
+        settings: MpcSettings = MpcSettings(),
+    ) -> None:
+        self.N, self.dt = int(stages), float(dt_s)
+        self.settings, self.B = settings, settings.max_buildings
+        self.max_speed, self.max_accel = float(max_speed_mps), float(max_accel_mps2)
+        N, B, dt = self.N, self.B, self.dt
+        X = ca.SX.sym("X", 6, N + 1)
+        U = ca.SX.sym("U", 3, N)
+        x0 = ca.SX.sym("x0", 6)
+        vlim, marg, fade = ca.SX.sym("vlim", N), ca.SX.sym("marg", N), ca.SX.sym("fade", N)
+        boxes = ca.SX.sym("boxes", 5, B)
+        carrot, carrot_t, carrot_s = ca.SX.sym("carrot", 3, N), ca.SX.sym("carrot_t", N), ca.SX.sym("carrot_s", N)
+        n_ref, n_grad, n_at = ca.SX.sym("n_ref", N), ca.SX.sym("n_grad", 3, N), ca.SX.sym("n_at", 3, N)
+        kappa, rho2 = settings.lse_sharpness_per_m, settings.nlos_radius_m**2
+
+        def clearance(p: Any) -> Any:
+            s = ca.vertcat(
+                boxes[0, :] - p[0], p[0] - boxes[2, :], boxes[1, :] - p[1], p[1] - boxes[3, :], p[2] - boxes[4, :]
+            )  # (5, B)
+            return ca.vertcat(*[ca.logsumexp(kappa * s[:, b]) / kappa for b in range(B)]) - math.log(5) / kappa
+
+        def time_to_go(p: Any, k: int) -> Any:
+            d2 = ca.sumsqr(p - carrot[:, k]) + settings.cone_smoothing_m**2
+            return carrot_t[k] + ca.sqrt(d2) / carrot_s[k]
+
+        g, lbg, ubg = [], [], []
+        cost = 0
+        for k in range(N):
+            p, v, a = X[:3, k], X[3:, k], U[:, k]
+            nxt = ca.vertcat(p + v * dt + a * (dt**2 / 2), v + a * dt)
+            g.append(X[:, k + 1] - nxt)
+            lbg += [0.0] * 6
+            ubg += [0.0] * 6
+            g.append(ca.sumsqr(a))
+            lbg.append(-ca.inf)
+            ubg.append(self.max_accel**2)
+            g.append(ca.sumsqr(X[3:, k + 1]) - vlim[k] ** 2)
+            lbg.append(-ca.inf)
+            ubg.append(0.0)
+            mid = p + v * (dt / 2) + a * (dt**2 / 8)
+            for q in (mid, X[:3, k + 1]):
+                g.append(clearance(q) - marg[k])
+                lbg += [0.0] * B
+                ubg += [ca.inf] * B
+            pk = X[:3, k + 1]
+            d = pk - n_at[:, k]
+            nlos = n_ref[k] + ca.dot(n_grad[:, k], d) * ca.exp(-ca.sumsqr(d) / (2 * rho2))
+            cost += settings.progress_weight / N * time_to_go(pk, k)
+            cost += nlos_weight * dt * fade[k] * nlos
+            cost += settings.accel_weight * dt * ca.sumsqr(a)
+        cost += time_to_go(X[:3, N], N - 1)
+
+        w = ca.vertcat(ca.vec(X), ca.vec(U))
+        par = ca.vertcat(
+            x0, vlim, marg, fade, ca.vec(boxes), ca.vec(carrot), carrot_t, carrot_s, n_ref, ca.vec(n_grad), ca.vec(n_at)
+        )
+        opts: dict[str, Any] = {
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": settings.max_iter,
+            "ipopt.tol": settings.tol,
+            "ipopt.acceptable_tol": 1e-2,
+            "ipopt.acceptable_iter": 3,
+            "ipopt.max_wall_time": float(time_budget_s),
+            "ipopt.mu_init": settings.mu_init,
+        }
+        if settings.warm_start_duals:
+            opts.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.warm_start_bound_push": 1e-6,
+                    "ipopt.warm_start_mult_bound_push": 1e-6,
+                }
+            )
+        if settings.jit:
+            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]}})
+        nlp = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*g)}
+        self._solver = ca.nlpsol("ecaaf_mpc", "ipopt", nlp, opts)
+        self._lbg, self._ubg = np.array(lbg), np.array(ubg)
+        # Variable bounds: area, altitude, speed box; x_0 is pinned per solve.
+        lo = np.tile([0.0, 0.0, altitude_m[0], -max_speed_mps, -max_speed_mps, -max_speed_mps], (N + 1, 1))
+        hi = np.tile([area_m[0], area_m[1], altitude_m[1], max_speed_mps, max_speed_mps, max_speed_mps], (N + 1, 1))
+        a_lo = np.full((N, 3), -max_accel_mps2)
+        self._lbx_base = np.concatenate([lo.ravel(), a_lo.ravel()])
+        self._ubx_base = np.concatenate([hi.ravel(), -a_lo.ravel()])
+        self._lam_x: FloatArray | None = None
+        self._lam_g: FloatArray | None = None
+
+    def solve(
+        self, data: StageData, warm_position_m: FloatArray, warm_velocity_mps: FloatArray, warm_accel_mps2: FloatArray
+    ) -> MpcSolution:
+        """One solve from a warm start (states (N+1, 3) x2, accelerations (N, 3))."""
+        N = self.N
+        boxes = np.array(data.boxes, dtype=float).reshape(-1, 5)[: self.B]
+        if boxes.shape[0] < self.B:
+            boxes = np.vstack([boxes, np.tile(FAR_BOX, (self.B - boxes.shape[0], 1))])
+        par = np.concatenate(
+            [
+                data.x0,
+                data.speed_limit_mps,
+                data.margin_m,
+                data.nlos_fade,
+                boxes.ravel(),
+                data.carrot_m.ravel(),
+                data.carrot_time_s,
+                data.carrot_speed_mps,
+                data.nlos_ref,
+                data.nlos_grad_per_m.ravel(),
+                data.nlos_at_m.ravel(),
+            ]
+        )
+        lbx, ubx = self._lbx_base.copy(), self._ubx_base.copy()
+        lbx[:6] = ubx[:6] = data.x0
+        states = np.hstack([warm_position_m, warm_velocity_mps])
+        w0 = np.concatenate([states.ravel(), np.asarray(warm_accel_mps2).ravel()])
+        w0 = np.clip(w0, lbx, ubx)
+        args: dict[str, Any] = {"x0": w0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": self._lbg, "ubg": self._ubg}
+        if self._lam_x is not None and self.settings.warm_start_duals:
+            args["lam_x0"], args["lam_g0"] = self._lam_x, self._lam_g
+        t0 = time.perf_counter()
+        try:
+            out = self._solver(**args)
+            st = self._solver.stats()
+            status, iters = str(st.get("return_status", "unknown")), int(st.get("iter_count", -1))
+        except RuntimeError as err:  # CasADi raises on evaluation errors (NaN in the model...)
+            out, status, iters = None, f"exception: {err}".splitlines()[0], -1
+        wall = time.perf_counter() - t0
+        if out is None:
+            nan = np.full((N + 1, 3), np.nan)
+            stats = SolveStats("ipopt", status, False, iters, wall, math.nan)
+            return MpcSolution(nan, nan.copy(), np.full((N, 3), np.nan), stats)
+        w = np.asarray(out["x"]).ravel()
+        ok = status in IPOPT_OK
+        if ok:
+            self._lam_x, self._lam_g = np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_g"]).ravel()
+        else:
+            self._lam_x = self._lam_g = None
+        states = w[: 6 * (N + 1)].reshape(N + 1, 6)
+        accel = w[6 * (N + 1) :].reshape(N, 3)
+        stats = SolveStats("ipopt", status, ok, iters, wall, float(out["f"]))
+        return MpcSolution(states[:, :3].copy(), states[:, 3:].copy(), accel, stats)

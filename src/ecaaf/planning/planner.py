@@ -1,0 +1,374 @@
+"""The online planner: one replanning step = time-to-go field + warm-started MPC + safety gate.
+
+Each call of :meth:`OnlinePlanner.replan` (every ``PlanningConfig.replan_period_s``):
+
+1. recompute the time-to-go field on the current belief (:mod:`ecaaf.planning.timetogo`);
+   if the UAV cannot reach the destination in the belief, return a clean ``unreachable`` plan
+   (braking to hover) with the reason, so the mission ends instead of hovering silently;
+2. warm start = previous solution shifted by the elapsed stages and re-simulated from the
+   measured state, its tail extended by following ``-grad T`` (first call: that rollout only);
+3. per-stage data from the warm start: speed limit (floored by braking), collision margin
+   (safety margin + distance flown between checked samples), NLoS fade; the 8 nearest boxes;
+4. solve the MPC (:mod:`ecaaf.planning.mpc`);
+5. safety gate: the accelerations are re-simulated exactly from the measured state and the
+   path is checked cell by cell against the inflated obstacle raster (samples <= cell/2 apart),
+   plus the speed, acceleration, altitude and area bounds. A plan that fails, a solver failure
+   or a solve over ``solver_time_budget_s`` triggers the fallback: the shifted previous plan
+   (ending in a brake) if it still passes the same gate, else braking to hover at maximum
+   deceleration. Every fallback is counted in :attr:`OnlinePlanner.fallbacks`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ecaaf.config import PlanningConfig, UavConfig
+from ecaaf.errors import InputError
+from ecaaf.planning.belief import (
+    FloatArray,
+    PlannerBelief,
+    check_point_free,
+    collision_mask,
+    inflated_heights_m,
+    margin_cells,
+    sample_parabolas,
+)
+from ecaaf.planning.mpc import MpcProblem, MpcSettings, SolveStats, StageData
+from ecaaf.planning.obstacles import building_boxes, nearest_boxes, raster_key
+from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, compute_time_to_go
+
+#: Numerical tolerance of the bound checks (IPOPT's constraint tolerance is ~1e-6).
+BOUND_TOL = 1e-3
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A trajectory from ``t0_s``: stage k spans ``[t0 + k dt, t0 + (k+1) dt)`` with ``accel_mps2[k]``."""
+
+    t0_s: float
+    dt_s: float
+    position_m: FloatArray  # (N+1, 3), exact double-integrator states
+    velocity_mps: FloatArray  # (N+1, 3)
+    accel_mps2: FloatArray  # (N, 3)
+    source: str  # "mpc" | "shifted" | "brake"
+    safe: bool  # passed the exact raster/bounds check against the belief
+    reason: str  # why a fallback was used or why the destination is unreachable ("" if none)
+    time_to_go_s: float  # T at the measured position
+    field_wall_s: float  # time spent computing the time-to-go field
+    stats: SolveStats | None  # the MPC solve of this step (None when no solve was attempted)
+    unreachable: bool = False  # the mission should end: the destination cannot be reached
+
+    def accel_at(self, t_s: float) -> FloatArray:
+        """The commanded acceleration at time ``t_s`` (last stage held, then zero)."""
+        k = math.floor((t_s - self.t0_s) / self.dt_s + 1e-9)
+        if k < 0 or k >= self.accel_mps2.shape[0]:
+            return np.zeros(3)
+        return np.asarray(self.accel_mps2[k], dtype=float)
+
+
+def simulate(p0: FloatArray, v0: FloatArray, accel: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+    """Exact double-integrator states (n+1, 3) under piecewise-constant accelerations (n, 3)."""
+    n = accel.shape[0]
+    p, v = np.empty((n + 1, 3)), np.empty((n + 1, 3))
+    p[0], v[0] = p0, v0
+    for k in range(n):
+        p[k + 1] = p[k] + v[k] * dt + 0.5 * accel[k] * dt * dt
+        v[k + 1] = v[k] + accel[k] * dt
+    return p, v
+
+
+def braking_accels(v0: FloatArray, n: int, dt: float, a_max: float) -> FloatArray:
+    """Maximum deceleration to hover: vertical speed first (altitude bounds), then horizontal."""
+    out, v = np.zeros((n, 3)), np.array(v0, dtype=float)
+    for k in range(n):
+        az = -np.sign(v[2]) * min(a_max, abs(v[2]) / dt)
+        budget = math.sqrt(max(a_max**2 - az**2, 0.0))
+        vh = float(np.hypot(v[0], v[1]))
+        ah = min(budget, vh / dt)
+        a = np.array([0.0, 0.0, az])
+        if vh > 0:
+            a[:2] = -v[:2] / vh * ah
+        out[k] = a
+        v = v + a * dt
+    return out
+
+
+@dataclass
+class OnlinePlanner:
+    """LoS-aware online planner for one mission (one destination, one grid, one MPC build)."""
+
+    planning: PlanningConfig
+    uav: UavConfig
+    area_m: tuple[float, float]
+    goal_m: FloatArray
+    xy_step_m: float = 4.0
+    z_step_m: float = 10.0
+    speed_floor_mps: float = 0.5
+    settings: MpcSettings = field(default_factory=MpcSettings)
+    stall_window_s: float = 60.0
+    fallbacks: Counter[str] = field(default_factory=Counter)
+    history: list[SolveStats] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        p = self.planning
+        if not (p.horizon_s > 0 and p.dt_s > 0):
+            raise InputError(f"planning.horizon_s ({p.horizon_s}) and dt_s ({p.dt_s}) must be positive")
+        g = np.asarray(self.goal_m, dtype=float).reshape(-1)
+        if g.size != 3:
+            raise InputError("destination must be (x, y, z) in metres")
+        self.goal_m = g
+        self._check_in_volume("destination", g)
+        self.grid = FieldGrid.for_area(
+            *self.area_m, self.uav.min_altitude_m, self.uav.max_altitude_m, self.xy_step_m, self.z_step_m
+        )
+        self.N, self.dt = p.stages, p.dt_s
+        self.problem = MpcProblem(
+            self.N,
+            self.dt,
+            self.area_m,
+            (self.uav.min_altitude_m, self.uav.max_altitude_m),
+            self.uav.max_speed_mps,
+            self.uav.max_accel_mps2,
+            p.nlos_weight,
+            p.solver_time_budget_s,
+            self.settings,
+        )
+        self._prev: Plan | None = None
+        self._box_cache: tuple[str, FloatArray, FloatArray] | None = None
+        self._best_ttg: tuple[float, float] | None = None  # (best T seen, time it was seen)
+        self.field: TimeToGoField | None = None
+
+    # -- validation ----------------------------------------------------------------------------
+    def _check_in_volume(self, name: str, p: FloatArray) -> None:
+        if not np.all(np.isfinite(p)):
+            raise InputError(f"{name} contains NaN or infinity")
+        sx, sy = self.area_m
+        if not (0 <= p[0] <= sx and 0 <= p[1] <= sy):
+            raise InputError(f"{name} = ({p[0]:.1f}, {p[1]:.1f}) lies outside the area [0, {sx}] x [0, {sy}] m")
+        lo, hi = self.uav.min_altitude_m, self.uav.max_altitude_m
+        if not (lo - BOUND_TOL <= p[2] <= hi + BOUND_TOL):
+            raise InputError(f"{name} altitude {p[2]:.1f} m is outside [min_altitude_m, max_altitude_m] = [{lo}, {hi}] m")
+
+    def _obstacles(self, belief: PlannerBelief) -> tuple[FloatArray, FloatArray]:
+        """(inflated raster, building boxes), cached on the raster's content."""
+        lower = np.asarray(belief.obstacle_heights_m, dtype=float)
+        key = raster_key(lower)
+        if self._box_cache is None or self._box_cache[0] != key:
+            infl = inflated_heights_m(lower, belief.cell_m, self.planning.safety_margin_m)
+            self._box_cache = (key, infl, building_boxes(lower, belief.cell_m))
+        return self._box_cache[1], self._box_cache[2]
+
+    # -- the step ------------------------------------------------------------------------------
+    def replan(self, belief: PlannerBelief, position_m: FloatArray, velocity_mps: FloatArray, t_s: float) -> Plan:
+        """One replanning step from the measured state; see the module docstring."""
+        p0 = np.asarray(position_m, dtype=float).reshape(3)
+        v0 = np.asarray(velocity_mps, dtype=float).reshape(3)
+        if not np.all(np.isfinite(v0)):
+            raise InputError("velocity contains NaN or infinity")
+        self._check_in_volume("position", p0)
+        infl, boxes = self._obstacles(belief)
+        first = self._prev is None
+        if first:
+            check_point_free("start", p0, infl, belief.cell_m)
+            check_point_free("destination", self.goal_m, infl, belief.cell_m)
+        t_field = time.perf_counter()
+        fld = compute_time_to_go(
+            belief, self.goal_m, self.grid, self.planning.safety_margin_m, self.uav.max_speed_mps, self.speed_floor_mps
+        )
+        field_wall = time.perf_counter() - t_field
+        self.field = fld
+        ttg = float(fld.query(p0)[0])
+        reason = ""
+        if collision_mask(self.goal_m[None], infl, belief.cell_m)[0]:
+            reason = "destination lies inside a mapped building (inflated by the safety margin)"
+        elif not fld.is_reachable(p0):
+            reason = "destination unreachable in the current belief: known buildings enclose the UAV or the goal"
+        elif self._stalled(ttg, t_s):
+            reason = f"no progress towards the destination for {self.stall_window_s:.0f} s"
+        if reason:
+            return self._finish(self._brake(p0, v0, t_s, infl, belief, reason, ttg, field_wall, None, True))
+
+        warm_p, warm_v, warm_a = self._warm_start(belief, fld, p0, v0, t_s)
+        data = self._stage_data(belief, fld, p0, v0, warm_p, warm_v, boxes)
+        sol = self.problem.solve(data, warm_p, warm_v, warm_a)
+        self.history.append(sol.stats)
+        why = ""
+        if not sol.stats.success:
+            why = f"solver failed ({sol.stats.status})"
+        elif sol.stats.wall_s > self.planning.solver_time_budget_s:
+            why = f"solve took {sol.stats.wall_s * 1e3:.0f} ms > budget"
+        else:
+            pos, vel = simulate(p0, v0, sol.accel_mps2, self.dt)
+            why = self.violation(pos, vel, sol.accel_mps2, infl, belief.cell_m, data.speed_limit_mps)
+            if not why:
+                plan = Plan(t_s, self.dt, pos, vel, sol.accel_mps2, "mpc", True, "", ttg, field_wall, sol.stats)
+                return self._finish(plan)
+        return self._finish(self._fallback(p0, v0, t_s, infl, belief, why, ttg, field_wall, sol.stats))
+
+    def violation(
+        self,
+        pos: FloatArray,
+        vel: FloatArray,
+        acc: FloatArray,
+        infl: FloatArray,
+        cell_m: float,
+        speed_limit_mps: FloatArray | None = None,
+    ) -> str:
+        """Why a trajectory is unsafe against the belief ("" when it passes every check)."""
+        u = self.uav
+        if np.any(np.linalg.norm(acc, axis=1) > u.max_accel_mps2 + BOUND_TOL):
+            return "acceleration bound violated"
+        speed = np.linalg.norm(vel[1:], axis=1)
+        if np.any(speed > u.max_speed_mps + BOUND_TOL):
+            return "speed bound violated"
+        if speed_limit_mps is not None and np.any(speed > speed_limit_mps + BOUND_TOL):
+            return "predicted speed limit violated"
+        path = sample_parabolas(pos, vel, acc, self.dt, 0.5 * cell_m)
+        if np.any(path[:, 2] < u.min_altitude_m - BOUND_TOL) or np.any(path[:, 2] > u.max_altitude_m + BOUND_TOL):
+            return "altitude bound violated"
+        hit = collision_mask(path, infl, cell_m)
+        if np.any(hit):
+            q = path[int(np.argmax(hit))]
+            return f"path enters an inflated obstacle or leaves the area at ({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f})"
+        return ""
+
+    # -- pieces --------------------------------------------------------------------------------
+    def _stalled(self, ttg: float, t_s: float) -> bool:
+        if self._best_ttg is None or ttg < self._best_ttg[0] - 1.0:
+            self._best_ttg = (ttg, t_s)
+            return False
+        return t_s - self._best_ttg[1] > self.stall_window_s
+
+    def _finish(self, plan: Plan) -> Plan:
+        if plan.source != "mpc":
+            self.fallbacks[plan.source] += 1
+        if not plan.safe:
+            self.fallbacks["unsafe"] += 1
+        self._prev = plan
+        return plan
+
+    def _rollout(
+        self, belief: PlannerBelief, fld: TimeToGoField, p0: FloatArray, v0: FloatArray, n: int
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Follow ``-grad T`` at the predicted speed limit (accelerations saturated), n stages."""
+        u, dt = self.uav, self.dt
+        p, v = np.empty((n + 1, 3)), np.empty((n + 1, 3))
+        acc = np.zeros((n, 3))
+        p[0], v[0] = p0, v0
+        for k in range(n):
+            _, grad = fld.query(p[k])
+            gn = float(np.linalg.norm(grad))
+            vlim = min(u.max_speed_mps, float(belief.predicted_speed_limit_mps(p[k][None])[0]))
+            to_goal = self.goal_m - p[k]
+            vlim = min(vlim, float(np.linalg.norm(to_goal)) / (2 * dt))  # arrive instead of overshooting
+            v_des = -grad / gn * vlim if gn > 1e-9 else np.zeros(3)
+            a = (v_des - v[k]) / dt
+            an = float(np.linalg.norm(a))
+            if an > u.max_accel_mps2:
+                a *= u.max_accel_mps2 / an
+            acc[k] = a
+            p[k + 1] = p[k] + v[k] * dt + 0.5 * a * dt * dt
+            v[k + 1] = v[k] + a * dt
+            p[k + 1, 2] = np.clip(p[k + 1, 2], u.min_altitude_m, u.max_altitude_m)
+        return p, v, acc
+
+    def _shifted_accels(self, t_s: float) -> FloatArray | None:
+        prev = self._prev
+        if prev is None or prev.unreachable:
+            return None
+        shift = round((t_s - prev.t0_s) / self.dt)
+        if shift < 0 or shift >= prev.accel_mps2.shape[0]:
+            return None
+        return np.asarray(prev.accel_mps2[shift:], dtype=float)
+
+    def _warm_start(
+        self, belief: PlannerBelief, fld: TimeToGoField, p0: FloatArray, v0: FloatArray, t_s: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        head = self._shifted_accels(t_s)
+        if head is None or head.shape[0] == 0:
+            return self._rollout(belief, fld, p0, v0, self.N)
+        hp, hv = simulate(p0, v0, head, self.dt)
+        tp, tv, ta = self._rollout(belief, fld, hp[-1], hv[-1], self.N - head.shape[0])
+        return np.vstack([hp, tp[1:]]), np.vstack([hv, tv[1:]]), np.vstack([head, ta])
+
+    def _stage_data(
+        self,
+        belief: PlannerBelief,
+        fld: TimeToGoField,
+        p0: FloatArray,
+        v0: FloatArray,
+        warm_p: FloatArray,
+        warm_v: FloatArray,
+        boxes: FloatArray,
+    ) -> StageData:
+        u, dt, N = self.uav, self.dt, self.N
+        k = np.arange(1, N + 1)
+        predicted = np.asarray(belief.predicted_speed_limit_mps(warm_p[1:]), dtype=float)
+        vlim = np.clip(np.nan_to_num(predicted, nan=0.0), 0.0, u.max_speed_mps)
+        braking_floor = np.maximum(float(np.linalg.norm(v0)) - u.max_accel_mps2 * k * dt, 0.0) + 1e-3
+        vlim = np.maximum(vlim, braking_floor)
+        # Stage k's parabola is within (dt/4) * max(|v_k|, |v_k+1|) of a checked sample.
+        v_start = np.concatenate([[float(np.linalg.norm(v0))], vlim[:-1]])
+        base = margin_cells(self.planning.safety_margin_m, belief.cell_m) * belief.cell_m
+        margin = base + np.maximum(v_start, vlim) * dt / 4 + 0.25
+        d_goal = np.linalg.norm(warm_p[1:] - self.goal_m, axis=1)
+        fade = np.clip(d_goal / self.settings.nlos_fade_radius_m, 0.0, 1.0)
+        carrot, carrot_t, carrot_s = fld.carrots(
+            warm_p[1:], self.settings.carrot_lookahead_m, 0.5 * self.grid.xy_step_m, (self.speed_floor_mps, u.max_speed_mps)
+        )
+        # NLoS value and central-difference gradient (step = one field cell) at the warm start.
+        h = self.grid.xy_step_m
+        offsets = np.vstack([np.zeros(3), h * np.eye(3), -h * np.eye(3)])  # (7, 3)
+        probe = warm_p[1:][None, :, :] + offsets[:, None, :]
+        probe[..., 2] = np.clip(probe[..., 2], u.min_altitude_m, u.max_altitude_m)
+        n = np.clip(np.nan_to_num(np.asarray(belief.predicted_nlos(probe), dtype=float)), 0.0, 1.0)
+        span = probe[1:4, :, :] - probe[4:7, :, :]
+        grad = np.stack([(n[1 + i] - n[4 + i]) / np.maximum(span[i, :, i], 1e-9) for i in range(3)], axis=1)
+        x0 = np.concatenate([p0, v0])
+        near = nearest_boxes(boxes, np.vstack([p0[None], warm_p]), self.problem.B)
+        return StageData(x0, vlim, margin, fade, near, carrot, carrot_t, carrot_s, n[0], grad, warm_p[1:].copy())
+
+    def _fallback(
+        self,
+        p0: FloatArray,
+        v0: FloatArray,
+        t_s: float,
+        infl: FloatArray,
+        belief: PlannerBelief,
+        why: str,
+        ttg: float,
+        field_wall: float,
+        stats: SolveStats | None,
+    ) -> Plan:
+        head = self._shifted_accels(t_s)
+        if head is not None and head.shape[0] > 0:
+            hp, hv = simulate(p0, v0, head, self.dt)
+            acc = np.vstack([head, braking_accels(hv[-1], self.N - head.shape[0], self.dt, self.uav.max_accel_mps2)])
+            pos, vel = simulate(p0, v0, acc, self.dt)
+            if not self.violation(pos, vel, acc, infl, belief.cell_m):
+                return Plan(t_s, self.dt, pos, vel, acc, "shifted", True, why, ttg, field_wall, stats)
+        return self._brake(p0, v0, t_s, infl, belief, why, ttg, field_wall, stats, False)
+
+    def _brake(
+        self,
+        p0: FloatArray,
+        v0: FloatArray,
+        t_s: float,
+        infl: FloatArray,
+        belief: PlannerBelief,
+        why: str,
+        ttg: float,
+        field_wall: float,
+        stats: SolveStats | None,
+        unreachable: bool,
+    ) -> Plan:
+        acc = braking_accels(v0, self.N, self.dt, self.uav.max_accel_mps2)
+        pos, vel = simulate(p0, v0, acc, self.dt)
+        unsafe = self.violation(pos, vel, acc, infl, belief.cell_m)
+        reason = why + (f"; braking path unsafe: {unsafe}" if unsafe else "")
+        return Plan(t_s, self.dt, pos, vel, acc, "brake", not unsafe, reason, ttg, field_wall, stats, unreachable)

@@ -1,0 +1,247 @@
+"""Time-to-go field: minimum time to the destination from every point of the belief (issue 5.1).
+
+Formulation. On the flight volume ``[0, Lx] x [0, Ly] x [z_min, z_max]`` the time-to-go ``T``
+is the viscosity solution of the eikonal equation
+
+    |grad T(p)| * s(p) = 1   outside obstacles,   T = |p - g| / s(g) on the ball |p - g| <= r_g,
+
+with ``s(p)`` the belief's predicted speed limit clipped to ``[speed_floor_mps, v_max]``
+(a zero speed would make a cell a wall; the floor keeps ``T`` finite where the link is lost
+but the local SLAM still allows slow flight). Obstacles are the known buildings (lower bounds)
+inflated by ``PlanningConfig.safety_margin_m`` (see :mod:`ecaaf.planning.belief`); unknown cells
+are free (optimistic; the field is recomputed at every replanning step as the map grows).
+
+Discretisation (the choice, documented). A 3D grid of altitude layers solved by second-order
+fast marching (scikit-fmm ``travel_time``): horizontal step ``xy_step_m`` (default 4 m, 100 x 100
+on the 400 m area), layers every ``z_step_m`` (default 10 m: 10, 20, ..., 50 m) between the UAV's
+altitude bounds. The layers are connected by the eikonal itself: the stencil couples vertical
+neighbours with spacing ``z_step_m``, so climbing over a building costs its true 3D path time.
+A coarse cell is blocked in a layer when any of its fine cells is inflated above the layer's
+altitude (conservative). Cells within ``r_g`` of the goal stay open so that a goal next to a
+wall remains reachable at this resolution. Measured cost: ~25-40 ms per field on the default
+area (``ecaaf bench planning``); 5 m layers cost ~50 ms and are available via ``z_step_m``.
+
+Accuracy (tested): in an empty world with constant speed, ``T`` equals distance / speed within
+2 % beyond two cells of the goal (second-order FMM on an anisotropic grid).
+
+Queries: trilinear interpolation with the point clamped into the grid of cell centres (no
+extrapolation beyond the grid's edge). Blocked cells carry the time of their nearest free cell
+plus the distance to it at the floor speed, so the interpolant rises smoothly into walls instead
+of jumping to infinity; cells that fast marching cannot reach get ``unreachable_time_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import skfmm
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from ecaaf.errors import InputError
+from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m
+
+
+@dataclass(frozen=True)
+class FieldGrid:
+    """Cell-centre axes of the time-to-go grid (fixed for a mission: the MPC is built on it)."""
+
+    x_m: FloatArray
+    y_m: FloatArray
+    z_m: FloatArray
+    xy_step_m: float
+    z_step_m: float
+
+    @classmethod
+    def for_area(
+        cls,
+        size_x_m: float,
+        size_y_m: float,
+        min_altitude_m: float,
+        max_altitude_m: float,
+        xy_step_m: float = 4.0,
+        z_step_m: float = 10.0,
+    ) -> FieldGrid:
+        if xy_step_m <= 0 or z_step_m <= 0:
+            raise InputError("time-to-go grid steps must be positive")
+        nx, ny = math.ceil(size_x_m / xy_step_m - 1e-9), math.ceil(size_y_m / xy_step_m - 1e-9)
+        nz = max(2, math.ceil((max_altitude_m - min_altitude_m) / z_step_m - 1e-9) + 1)
+        z = np.linspace(min_altitude_m, max_altitude_m, nz)
+        return cls(
+            (np.arange(nx) + 0.5) * xy_step_m,
+            (np.arange(ny) + 0.5) * xy_step_m,
+            z,
+            float(xy_step_m),
+            float(z[1] - z[0]),
+        )
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return (self.x_m.size, self.y_m.size, self.z_m.size)
+
+    def centres_m(self) -> FloatArray:
+        """All cell centres, (nx, ny, nz, 3)."""
+        X, Y, Z = np.meshgrid(self.x_m, self.y_m, self.z_m, indexing="ij")
+        return np.stack([X, Y, Z], axis=-1)
+
+    def clamp(self, xyz_m: FloatArray) -> FloatArray:
+        p = np.array(xyz_m, dtype=float)
+        for k, ax in enumerate((self.x_m, self.y_m, self.z_m)):
+            p[..., k] = np.clip(p[..., k], ax[0], ax[-1])
+        return p
+
+
+@dataclass(frozen=True)
+class TimeToGoField:
+    """``T`` on a :class:`FieldGrid`, with the mask of cells fast marching reached."""
+
+    grid: FieldGrid
+    goal_m: FloatArray
+    time_s: FloatArray  # (nx, ny, nz), finite everywhere (blocked/unreachable cells filled)
+    blocked: NDArray[np.bool_]  # (nx, ny, nz) inflated obstacle in that layer
+    reached: NDArray[np.bool_]  # (nx, ny, nz) free and connected to the goal
+    unreachable_time_s: float
+
+    def query(self, xyz_m: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Trilinear ``T`` and its gradient (s, s/m) at points (..., 3), clamped into the grid."""
+        g = self.grid
+        p = g.clamp(xyz_m)
+        idx, frac = [], []
+        for k, ax in enumerate((g.x_m, g.y_m, g.z_m)):
+            step = ax[1] - ax[0]
+            u = (p[..., k] - ax[0]) / step
+            i = np.clip(np.floor(u).astype(np.intp), 0, ax.size - 2)
+            idx.append(i)
+            frac.append(u - i)
+        (i, j, l), (fx, fy, fz) = idx, frac
+        T = self.time_s
+        val = np.zeros(p.shape[:-1])
+        grad = np.zeros(p.shape)
+        steps = (g.x_m[1] - g.x_m[0], g.y_m[1] - g.y_m[0], g.z_m[1] - g.z_m[0])
+        for di in (0, 1):
+            wx, dwx = (fx, 1.0) if di else (1 - fx, -1.0)
+            for dj in (0, 1):
+                wy, dwy = (fy, 1.0) if dj else (1 - fy, -1.0)
+                for dl in (0, 1):
+                    wz, dwz = (fz, 1.0) if dl else (1 - fz, -1.0)
+                    t = T[i + di, j + dj, l + dl]
+                    val += wx * wy * wz * t
+                    grad[..., 0] += dwx / steps[0] * wy * wz * t
+                    grad[..., 1] += wx * dwy / steps[1] * wz * t
+                    grad[..., 2] += wx * wy * dwz / steps[2] * t
+        return val, grad
+
+    def is_reachable(self, xyz_m: FloatArray) -> bool:
+        """True when a free cell connected to the goal lies within one cell of the point."""
+        g = self.grid
+        p = np.asarray(xyz_m, dtype=float).reshape(3)
+        near = (
+            (np.abs(g.x_m - p[0]) <= g.xy_step_m)[:, None, None]
+            & (np.abs(g.y_m - p[1]) <= g.xy_step_m)[None, :, None]
+            & (np.abs(g.z_m - p[2]) <= g.z_step_m)[None, None, :]
+        )
+        return bool(np.any(self.reached & near))
+
+    def carrots(
+        self, points_m: FloatArray, lookahead_m: float, step_m: float, speed_bounds_mps: tuple[float, float]
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Local cone models of ``T`` for the MPC: ``T(p) ~ T(a) + |p - a| / s`` near each point.
+
+        From every point (n, 3) follow ``-grad T`` for ``lookahead_m`` (steps of ``step_m``; stop
+        inside the goal ball, where the carrot is the goal itself). ``a`` = where the descent
+        ends, ``s`` = path length / time saved along it (clipped to ``speed_bounds_mps``). The
+        cone is exact along the descent path of a straight field and convex everywhere, unlike
+        the grid interpolant (piecewise linear: IPOPT stalls on its kinks).
+        """
+        p = self.grid.clamp(np.asarray(points_m, dtype=float).reshape(-1, 3))
+        t_start = self.query(p)[0]
+        length = np.zeros(p.shape[0])
+        done = np.linalg.norm(p - self.goal_m, axis=1) <= step_m
+        for _ in range(max(1, round(lookahead_m / step_m))):
+            _, g = self.query(p)
+            gn = np.linalg.norm(g, axis=1)
+            move = ~done & (gn > 1e-9)
+            d = np.where(move[:, None], -g / np.maximum(gn, 1e-12)[:, None] * step_m, 0.0)
+            p = self.grid.clamp(p + d)
+            length += np.where(move, step_m, 0.0)
+            done |= np.linalg.norm(p - self.goal_m, axis=1) <= step_m
+        at_goal = np.linalg.norm(p - self.goal_m, axis=1) <= step_m
+        p[at_goal] = self.goal_m
+        t_end = np.where(at_goal, 0.0, self.query(p)[0])
+        saved = t_start - t_end
+        lo, hi = speed_bounds_mps
+        s = np.where(saved > 1e-6, length / np.maximum(saved, 1e-6), hi)
+        return p, t_end, np.clip(s, lo, hi)
+
+
+def blocked_layers(
+    lower_m: FloatArray, cell_m: float, margin_m: float, grid: FieldGrid
+) -> NDArray[np.bool_]:
+    """(nx, ny, nz) coarse cells blocked in each layer: any fine cell inflated above the layer."""
+    ratio = grid.xy_step_m / cell_m
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise InputError(
+            f"time-to-go xy_step_m ({grid.xy_step_m}) must be a whole number of raster cells ({cell_m} m)"
+        )
+    q = round(ratio)
+    h = inflated_heights_m(lower_m, cell_m, margin_m)
+    nx, ny = grid.x_m.size, grid.y_m.size
+    pad = np.zeros((nx * q, ny * q))
+    pad[: h.shape[0], : h.shape[1]] = h[: nx * q, : ny * q]
+    top = pad.reshape(nx, q, ny, q).max(axis=(1, 3))
+    return top[:, :, None] > grid.z_m[None, None, :]
+
+
+def compute_time_to_go(
+    belief: PlannerBelief,
+    goal_m: FloatArray,
+    grid: FieldGrid,
+    margin_m: float,
+    max_speed_mps: float,
+    speed_floor_mps: float = 0.5,
+) -> TimeToGoField:
+    """Solve the eikonal equation above on ``grid`` for the belief and the goal."""
+    goal = np.asarray(goal_m, dtype=float).reshape(3)
+    centres = grid.centres_m()
+    blocked = blocked_layers(belief.obstacle_heights_m, belief.cell_m, margin_m, grid)
+    speed = np.asarray(belief.predicted_speed_limit_mps(centres), dtype=float)
+    if speed.shape != blocked.shape:
+        raise InputError(f"predicted_speed_limit_mps returned shape {speed.shape}, expected {blocked.shape}")
+    speed = np.clip(np.nan_to_num(speed, nan=speed_floor_mps), speed_floor_mps, max_speed_mps)
+    # Goal ball radius: large enough that the zero contour is resolved on the coarse grid.
+    r_goal = 0.75 * max(grid.xy_step_m, grid.z_step_m)
+    dist = np.linalg.norm(centres - goal, axis=-1)
+    phi = dist - r_goal
+    inside = phi <= 0
+    if not inside.any():
+        nearest = np.unravel_index(np.argmin(dist), dist.shape)
+        inside[nearest] = True
+        r_goal = float(dist[nearest]) + 1e-6
+        phi = dist - r_goal
+    mask = blocked & ~inside
+    v_goal = float(speed[np.unravel_index(np.argmin(dist), dist.shape)])
+    t = skfmm.travel_time(
+        np.ma.MaskedArray(phi, mask), speed, dx=[grid.xy_step_m, grid.xy_step_m, grid.z_step_m], order=2
+    )
+    tt = np.ma.filled(t, np.inf).astype(float)
+    tt = np.where(inside, dist / v_goal, tt + r_goal / v_goal)
+    reached = np.isfinite(tt) & ~mask
+    finite_max = float(tt[reached].max()) if reached.any() else 0.0
+    unreachable = 2.0 * finite_max + 1000.0
+    # Fill blocked cells from the nearest reached cell (+ distance at the floor speed).
+    if reached.all():
+        filled = tt
+    else:
+        dist_cells, (ii, jj, ll) = ndimage.distance_transform_edt(
+            ~reached, sampling=(grid.xy_step_m, grid.xy_step_m, grid.z_step_m), return_indices=True
+        )
+        filled = np.where(
+            reached, tt, np.minimum(tt[ii, jj, ll] + dist_cells / speed_floor_mps, unreachable)
+        )
+        # Free cells cut off from the goal are unreachable, not near-reachable.
+        filled = np.where(~reached & ~mask, unreachable, filled)
+        if not reached.any():
+            filled = np.full(tt.shape, unreachable)
+    return TimeToGoField(grid, goal, filled, blocked, reached, unreachable)
