@@ -76,6 +76,7 @@ class MpcSettings:
     tol: float = 1.0e-3
     mu_init: float = 1.0e-1
     warm_start_duals: bool = False
+    solver: str = "fatrop"
     jit: bool = False
 
 
@@ -133,14 +134,19 @@ class MpcProblem:
         self.settings, self.B = settings, settings.max_buildings
         self.max_speed, self.max_accel = float(max_speed_mps), float(max_accel_mps2)
         N, B, dt = self.N, self.B, self.dt
-        X = ca.SX.sym("X", 6, N + 1)
-        U = ca.SX.sym("U", 3, N)
+        xs = [ca.SX.sym(f"x{k}", 6) for k in range(N + 1)]
+        us = [ca.SX.sym(f"u{k}", 3) for k in range(N)]
         x0 = ca.SX.sym("x0", 6)
         vlim, marg, fade = ca.SX.sym("vlim", N), ca.SX.sym("marg", N), ca.SX.sym("fade", N)
         boxes = ca.SX.sym("boxes", 5, B)
         carrot, carrot_t, carrot_s = ca.SX.sym("carrot", 3, N), ca.SX.sym("carrot_t", N), ca.SX.sym("carrot_s", N)
         n_ref, n_grad, n_at = ca.SX.sym("n_ref", N), ca.SX.sym("n_grad", 3, N), ca.SX.sym("n_at", 3, N)
         kappa, rho2 = settings.lse_sharpness_per_m, settings.nlos_radius_m**2
+        # Box bounds of a point (area, altitude), tightened by the largest bulge of a stage's
+        # parabola over its sampled end/mid points: a_max (dt/4)^2 / 2.
+        bulge = max_accel_mps2 * (dt / 4) ** 2 / 2 + 1e-3
+        p_lo = [bulge, bulge, altitude_m[0] + bulge]
+        p_hi = [area_m[0] - bulge, area_m[1] - bulge, altitude_m[1] - bulge]
 
         def clearance(p: Any) -> Any:
             s = ca.vertcat(
@@ -152,67 +158,64 @@ class MpcProblem:
             d2 = ca.sumsqr(p - carrot[:, k]) + settings.cone_smoothing_m**2
             return carrot_t[k] + ca.sqrt(d2) / carrot_s[k]
 
-        g, lbg, ubg = [], [], []
-        cost = 0
-        for k in range(N):
-            p, v, a = X[:3, k], X[3:, k], U[:, k]
-            nxt = ca.vertcat(p + v * dt + a * (dt**2 / 2), v + a * dt)
-            g.append(X[:, k + 1] - nxt)
-            lbg += [0.0] * 6
-            ubg += [0.0] * 6
-            g.append(ca.sumsqr(a))
-            lbg.append(-ca.inf)
-            ubg.append(self.max_accel**2)
-            g.append(ca.sumsqr(X[3:, k + 1]) - vlim[k] ** 2)
-            lbg.append(-ca.inf)
-            ubg.append(0.0)
-            mid = p + v * (dt / 2) + a * (dt**2 / 8)
-            for q in (mid, X[:3, k + 1]):
-                g.append(clearance(q) - marg[k])
-                lbg += [0.0] * B
-                ubg += [ca.inf] * B
-            pk = X[:3, k + 1]
-            d = pk - n_at[:, k]
-            nlos = n_ref[k] + ca.dot(n_grad[:, k], d) * ca.exp(-ca.sumsqr(d) / (2 * rho2))
-            cost += settings.progress_weight / N * time_to_go(pk, k)
-            cost += nlos_weight * dt * fade[k] * nlos
-            cost += settings.accel_weight * dt * ca.sumsqr(a)
-        cost += time_to_go(X[:3, N], N - 1)
+        g: list[Any] = []
+        lbg: list[float] = []
+        ubg: list[float] = []
 
-        w = ca.vertcat(ca.vec(X), ca.vec(U))
+        def add(expr: Any, lo: float | list[float], hi: float | list[float]) -> None:
+            n = expr.shape[0]
+            g.append(expr)
+            lbg.extend(lo if isinstance(lo, list) else [lo] * n)
+            ubg.extend(hi if isinstance(hi, list) else [hi] * n)
+
+        # Stage-wise order (gap x_k+1 - f(x_k, u_k) first, then stage k's path constraints): the
+        # structure fatrop's detection expects; IPOPT does not care.
+        cost = 0
+        for k in range(N + 1):
+            p, v = xs[k][:3], xs[k][3:]
+            if k < N:
+                a = us[k]
+                add(xs[k + 1] - ca.vertcat(p + v * dt + a * (dt**2 / 2), v + a * dt), 0.0, 0.0)
+            if k == 0:
+                add(xs[0] - x0, 0.0, 0.0)
+            else:
+                add(p, p_lo, p_hi)
+                add(ca.sumsqr(v) - vlim[k - 1] ** 2, -ca.inf, 0.0)
+                add(clearance(p) - marg[k - 1], 0.0, ca.inf)
+                dn = p - n_at[:, k - 1]
+                nlos = n_ref[k - 1] + ca.dot(n_grad[:, k - 1], dn) * ca.exp(-ca.sumsqr(dn) / (2 * rho2))
+                cost += settings.progress_weight / N * time_to_go(p, k - 1)
+                cost += nlos_weight * dt * fade[k - 1] * nlos
+            if k == N:
+                break
+            add(ca.sumsqr(a), -ca.inf, self.max_accel**2)
+            mid = p + v * (dt / 2) + a * (dt**2 / 8)
+            add(mid, p_lo, p_hi)
+            add(clearance(mid) - marg[k], 0.0, ca.inf)
+            cost += settings.accel_weight * dt * ca.sumsqr(a)
+        cost += time_to_go(xs[N][:3], N - 1)
+
+        w = ca.vertcat(*[z for k in range(N) for z in (xs[k], us[k])], xs[N])
         par = ca.vertcat(
             x0, vlim, marg, fade, ca.vec(boxes), ca.vec(carrot), carrot_t, carrot_s, n_ref, ca.vec(n_grad), ca.vec(n_at)
         )
-        opts: dict[str, Any] = {
-            "ipopt.print_level": 0,
-            "print_time": False,
-            "ipopt.sb": "yes",
-            "ipopt.max_iter": settings.max_iter,
-            "ipopt.tol": settings.tol,
-            "ipopt.acceptable_tol": 1e-2,
-            "ipopt.acceptable_iter": 3,
-            "ipopt.max_wall_time": float(time_budget_s),
-            "ipopt.mu_init": settings.mu_init,
-        }
-        if settings.warm_start_duals:
-            opts.update(
-                {
-                    "ipopt.warm_start_init_point": "yes",
-                    "ipopt.warm_start_bound_push": 1e-6,
-                    "ipopt.warm_start_mult_bound_push": 1e-6,
-                }
-            )
-        if settings.jit:
-            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]}})
         nlp = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*g)}
-        self._solver = ca.nlpsol("ecaaf_mpc", "ipopt", nlp, opts)
+        self.solver_name = settings.solver
+        opts = _solver_options(settings, time_budget_s)
+        if settings.solver == "fatrop":
+            opts["equality"] = [lo == hi for lo, hi in zip(lbg, ubg, strict=True)]
+        self._solver = ca.nlpsol("ecaaf_mpc", settings.solver, nlp, opts)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
-        # Variable bounds: area, altitude, speed box; x_0 is pinned per solve.
-        lo = np.tile([0.0, 0.0, altitude_m[0], -max_speed_mps, -max_speed_mps, -max_speed_mps], (N + 1, 1))
-        hi = np.tile([area_m[0], area_m[1], altitude_m[1], max_speed_mps, max_speed_mps, max_speed_mps], (N + 1, 1))
-        a_lo = np.full((N, 3), -max_accel_mps2)
-        self._lbx_base = np.concatenate([lo.ravel(), a_lo.ravel()])
-        self._ubx_base = np.concatenate([hi.ravel(), -a_lo.ravel()])
+        # Variables: (x_k, u_k) interleaved; speed and acceleration boxes help IPOPT's scaling.
+        self._idx_x = np.array([9 * k + np.arange(6) for k in range(N + 1)])
+        self._idx_u = np.array([9 * k + 6 + np.arange(3) for k in range(N)])
+        n_w = 9 * N + 6
+        self._lbx, self._ubx = np.full(n_w, -np.inf), np.full(n_w, np.inf)
+        if settings.solver == "ipopt":
+            self._lbx[self._idx_u] = -max_accel_mps2
+            self._ubx[self._idx_u] = max_accel_mps2
+            self._lbx[self._idx_x[:, 3:]] = -max_speed_mps
+            self._ubx[self._idx_x[:, 3:]] = max_speed_mps
         self._lam_x: FloatArray | None = None
         self._lam_g: FloatArray | None = None
 
@@ -239,33 +242,85 @@ class MpcProblem:
                 data.nlos_at_m.ravel(),
             ]
         )
-        lbx, ubx = self._lbx_base.copy(), self._ubx_base.copy()
-        lbx[:6] = ubx[:6] = data.x0
-        states = np.hstack([warm_position_m, warm_velocity_mps])
-        w0 = np.concatenate([states.ravel(), np.asarray(warm_accel_mps2).ravel()])
-        w0 = np.clip(w0, lbx, ubx)
-        args: dict[str, Any] = {"x0": w0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": self._lbg, "ubg": self._ubg}
+        w0 = np.empty(self._lbx.size)
+        w0[self._idx_x] = np.hstack([warm_position_m, warm_velocity_mps])
+        w0[self._idx_u] = warm_accel_mps2
+        w0[self._idx_x[0]] = data.x0
+        w0 = np.clip(w0, self._lbx, self._ubx)
+        args: dict[str, Any] = {
+            "x0": w0,
+            "p": par,
+            "lbx": self._lbx,
+            "ubx": self._ubx,
+            "lbg": self._lbg,
+            "ubg": self._ubg,
+        }
         if self._lam_x is not None and self.settings.warm_start_duals:
             args["lam_x0"], args["lam_g0"] = self._lam_x, self._lam_g
         t0 = time.perf_counter()
         try:
             out = self._solver(**args)
             st = self._solver.stats()
-            status, iters = str(st.get("return_status", "unknown")), int(st.get("iter_count", -1))
+            status = str(st.get("return_status", "unknown"))
+            iters = int(st.get("iter_count", -1))
+            ok = status in IPOPT_OK if self.solver_name == "ipopt" else bool(st.get("success", False))
         except RuntimeError as err:  # CasADi raises on evaluation errors (NaN in the model...)
-            out, status, iters = None, f"exception: {err}".splitlines()[0], -1
+            out, status, iters, ok = None, f"exception: {err}".splitlines()[0], -1, False
         wall = time.perf_counter() - t0
         if out is None:
             nan = np.full((N + 1, 3), np.nan)
-            stats = SolveStats("ipopt", status, False, iters, wall, math.nan)
+            stats = SolveStats(self.solver_name, status, False, iters, wall, math.nan)
             return MpcSolution(nan, nan.copy(), np.full((N, 3), np.nan), stats)
         w = np.asarray(out["x"]).ravel()
-        ok = status in IPOPT_OK
+        ok = ok and bool(np.all(np.isfinite(w)))
         if ok:
             self._lam_x, self._lam_g = np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_g"]).ravel()
         else:
             self._lam_x = self._lam_g = None
-        states = w[: 6 * (N + 1)].reshape(N + 1, 6)
-        accel = w[6 * (N + 1) :].reshape(N, 3)
-        stats = SolveStats("ipopt", status, ok, iters, wall, float(out["f"]))
+        states, accel = w[self._idx_x], w[self._idx_u]
+        stats = SolveStats(self.solver_name, status, ok, iters, wall, float(out["f"]))
         return MpcSolution(states[:, :3].copy(), states[:, 3:].copy(), accel, stats)
+
+
+def _solver_options(settings: MpcSettings, time_budget_s: float) -> dict[str, Any]:
+    """Solver options (measured choices; see ``ecaaf bench planning``)."""
+    opts: dict[str, Any] = {"print_time": False}
+    if settings.jit:
+        opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
+    if settings.solver == "ipopt":
+        opts.update(
+            {
+                "ipopt.print_level": 0,
+                "ipopt.sb": "yes",
+                "ipopt.max_iter": settings.max_iter,
+                "ipopt.tol": settings.tol,
+                "ipopt.acceptable_tol": 1e-2,
+                "ipopt.acceptable_iter": 3,
+                "ipopt.max_wall_time": float(time_budget_s),
+                "ipopt.mu_init": settings.mu_init,
+            }
+        )
+        if settings.warm_start_duals:
+            opts.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.warm_start_bound_push": 1e-6,
+                    "ipopt.warm_start_mult_bound_push": 1e-6,
+                }
+            )
+    elif settings.solver == "fatrop":
+        opts.update(
+            {
+                "structure_detection": "auto",
+                "expand": True,
+                "fatrop.print_level": 0,
+                "fatrop.max_iter": settings.max_iter,
+                "fatrop.tol": settings.tol,
+                "fatrop.mu_init": settings.mu_init,
+            }
+        )
+        if settings.warm_start_duals:
+            opts["fatrop.warm_start_init_point"] = True
+    else:
+        raise ValueError(f"unknown MPC solver {settings.solver!r}; use 'ipopt' or 'fatrop'")
+    return opts
