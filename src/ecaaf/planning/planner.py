@@ -62,6 +62,7 @@ class Plan:
     field_wall_s: float  # time spent computing the time-to-go field
     stats: SolveStats | None  # the MPC solve of this step (None when no solve was attempted)
     unreachable: bool = False  # the mission should end: the destination cannot be reached
+    speed_limit_mps: FloatArray | None = None  # (N,) per-stage limits the MPC enforced (mpc plans)
 
     def accel_at(self, t_s: float) -> FloatArray:
         """The commanded acceleration at time ``t_s`` (last stage held, then zero)."""
@@ -111,7 +112,7 @@ class OnlinePlanner:
     speed_floor_mps: float = 0.5
     settings: MpcSettings = field(default_factory=MpcSettings)
     stall_window_s: float = 60.0
-    fallbacks: Counter[str] = field(default_factory=Counter)
+    fallbacks: Counter[str] = field(default_factory=Counter)  # "shifted" | "brake" | "unsafe" | "unreachable"
     history: list[SolveStats] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -204,9 +205,13 @@ class OnlinePlanner:
             why = f"solve took {sol.stats.wall_s * 1e3:.0f} ms > budget"
         else:
             pos, vel = simulate(p0, v0, sol.accel_mps2, self.dt)
-            why = self.violation(pos, vel, sol.accel_mps2, infl, belief.cell_m, data.speed_limit_mps)
+            enforced = data.speed_limit_mps
+            why = self.violation(pos, vel, sol.accel_mps2, infl, belief.cell_m, enforced)
             if not why:
-                plan = Plan(t_s, self.dt, pos, vel, sol.accel_mps2, "mpc", True, "", ttg, field_wall, sol.stats)
+                plan = Plan(
+                    t_s, self.dt, pos, vel, sol.accel_mps2, "mpc", True, "", ttg, field_wall, sol.stats,
+                    speed_limit_mps=enforced,
+                )
                 return self._finish(plan)
         return self._finish(self._fallback(p0, v0, t_s, infl, belief, why, ttg, field_wall, sol.stats))
 
@@ -245,7 +250,9 @@ class OnlinePlanner:
         return t_s - self._best_ttg[1] > self.stall_window_s
 
     def _finish(self, plan: Plan) -> Plan:
-        if plan.source != "mpc":
+        if plan.unreachable:
+            self.fallbacks["unreachable"] += 1
+        elif plan.source != "mpc":
             self.fallbacks[plan.source] += 1
         if not plan.safe:
             self.fallbacks["unsafe"] += 1
@@ -255,7 +262,11 @@ class OnlinePlanner:
     def _rollout(
         self, belief: PlannerBelief, fld: TimeToGoField, p0: FloatArray, v0: FloatArray, n: int
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Follow ``-grad T`` at the predicted speed limit (accelerations saturated), n stages."""
+        """Follow ``-grad T`` at 90 % of the predicted speed limit and of ``a_max``, n stages.
+
+        The 10 % keeps the warm start strictly inside the speed and acceleration constraints:
+        a start on their boundary cost both solvers 40+ iterations from rest.
+        """
         u, dt = self.uav, self.dt
         p, v = np.empty((n + 1, 3)), np.empty((n + 1, 3))
         acc = np.zeros((n, 3))
@@ -266,11 +277,11 @@ class OnlinePlanner:
             vlim = min(u.max_speed_mps, float(belief.predicted_speed_limit_mps(p[k][None])[0]))
             to_goal = self.goal_m - p[k]
             vlim = min(vlim, float(np.linalg.norm(to_goal)) / (2 * dt))  # arrive instead of overshooting
-            v_des = -grad / gn * vlim if gn > 1e-9 else np.zeros(3)
+            v_des = -grad / gn * 0.9 * vlim if gn > 1e-9 else np.zeros(3)
             a = (v_des - v[k]) / dt
             an = float(np.linalg.norm(a))
-            if an > u.max_accel_mps2:
-                a *= u.max_accel_mps2 / an
+            if an > 0.9 * u.max_accel_mps2:
+                a *= 0.9 * u.max_accel_mps2 / an
             acc[k] = a
             p[k + 1] = p[k] + v[k] * dt + 0.5 * a * dt * dt
             v[k + 1] = v[k] + a * dt
@@ -291,7 +302,9 @@ class OnlinePlanner:
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         head = self._shifted_accels(t_s)
         if head is None or head.shape[0] == 0:
-            return self._rollout(belief, fld, p0, v0, self.N)
+            # Cold start: brake to hover. A -grad T rollout as the first guess left fatrop without
+            # convergence (100+ iterations) on the injected-failure scene; from hover it takes ~30.
+            head = braking_accels(v0, self.N, self.dt, self.uav.max_accel_mps2)
         hp, hv = simulate(p0, v0, head, self.dt)
         tp, tv, ta = self._rollout(belief, fld, hp[-1], hv[-1], self.N - head.shape[0])
         return np.vstack([hp, tp[1:]]), np.vstack([hv, tv[1:]]), np.vstack([head, ta])
@@ -308,30 +321,37 @@ class OnlinePlanner:
     ) -> StageData:
         u, dt, N = self.uav, self.dt, self.N
         k = np.arange(1, N + 1)
-        predicted = np.asarray(belief.predicted_speed_limit_mps(warm_p[1:]), dtype=float)
-        vlim = np.clip(np.nan_to_num(predicted, nan=0.0), 0.0, u.max_speed_mps)
-        braking_floor = np.maximum(float(np.linalg.norm(v0)) - u.max_accel_mps2 * k * dt, 0.0) + 1e-3
-        vlim = np.maximum(vlim, braking_floor)
+        warm = warm_p[1:]
+        # NLoS probes: each warm-start point and its 6 neighbours one field cell away.
+        h = self.grid.xy_step_m
+        offsets = np.vstack([np.zeros(3), h * np.eye(3), -h * np.eye(3)])  # (7, 3)
+        probe = warm[None, :, :] + offsets[:, None, :]
+        probe[..., :2] = np.clip(probe[..., :2], 0.0, np.array(self.area_m))
+        probe[..., 2] = np.clip(probe[..., 2], u.min_altitude_m, u.max_altitude_m)
+        span = np.maximum(np.stack([probe[1 + i, :, i] - probe[4 + i, :, i] for i in range(3)], axis=1), 1e-9)
+
+        def central(f: FloatArray) -> FloatArray:
+            return np.stack([(f[1 + i] - f[4 + i]) / span[:, i] for i in range(3)], axis=1)
+
+        # Speed limit per stage: the belief's at the warm-start point (a linearised, clipped
+        # model of it inside the NLP was tried and measured worse: median 58 vs 21 fatrop
+        # iterations and 27 of 56 steps in fallback on the random-city test).
+        sp = np.clip(np.nan_to_num(np.asarray(belief.predicted_speed_limit_mps(warm), dtype=float)), 0, u.max_speed_mps)
+        floor = np.maximum(float(np.linalg.norm(v0)) - u.max_accel_mps2 * k * dt, 0.0) + 1e-3
+        vlim = np.maximum(sp, floor)
         # Stage k's parabola is within (dt/4) * max(|v_k|, |v_k+1|) of a checked sample.
         v_start = np.concatenate([[float(np.linalg.norm(v0))], vlim[:-1]])
         base = margin_cells(self.planning.safety_margin_m, belief.cell_m) * belief.cell_m
         margin = base + np.maximum(v_start, vlim) * dt / 4 + 0.25
-        d_goal = np.linalg.norm(warm_p[1:] - self.goal_m, axis=1)
+        d_goal = np.linalg.norm(warm - self.goal_m, axis=1)
         fade = np.clip(d_goal / self.settings.nlos_fade_radius_m, 0.0, 1.0)
         carrot, carrot_t, carrot_s = fld.carrots(
-            warm_p[1:], self.settings.carrot_lookahead_m, 0.5 * self.grid.xy_step_m, (self.speed_floor_mps, u.max_speed_mps)
+            warm, self.settings.carrot_lookahead_m, 0.5 * self.grid.xy_step_m, (self.speed_floor_mps, u.max_speed_mps)
         )
-        # NLoS value and central-difference gradient (step = one field cell) at the warm start.
-        h = self.grid.xy_step_m
-        offsets = np.vstack([np.zeros(3), h * np.eye(3), -h * np.eye(3)])  # (7, 3)
-        probe = warm_p[1:][None, :, :] + offsets[:, None, :]
-        probe[..., 2] = np.clip(probe[..., 2], u.min_altitude_m, u.max_altitude_m)
         n = np.clip(np.nan_to_num(np.asarray(belief.predicted_nlos(probe), dtype=float)), 0.0, 1.0)
-        span = probe[1:4, :, :] - probe[4:7, :, :]
-        grad = np.stack([(n[1 + i] - n[4 + i]) / np.maximum(span[i, :, i], 1e-9) for i in range(3)], axis=1)
         x0 = np.concatenate([p0, v0])
         near = nearest_boxes(boxes, np.vstack([p0[None], warm_p]), self.problem.B)
-        return StageData(x0, vlim, margin, fade, near, carrot, carrot_t, carrot_s, n[0], grad, warm_p[1:].copy())
+        return StageData(x0, vlim, margin, fade, near, carrot, carrot_t, carrot_s, n[0], central(n), warm.copy())
 
     def _fallback(
         self,

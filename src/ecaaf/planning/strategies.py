@@ -1,0 +1,277 @@
+"""Three strategies, one planner, three beliefs (paper Sec. V-A), and a registry by name.
+
+Every strategy *is* a :class:`~ecaaf.planning.belief.PlannerBelief` (obstacles, speed limit,
+NLoS at points) plus two hooks the mission loop calls: :meth:`observe_map` with the cells the
+explored map just changed, and :meth:`observe_csi` with a CSI-based link-state report. They are
+adapters: the radio map, the link budget, the LoS model and the offloading model are passed in
+as objects/callables, so this module imports none of them.
+
+- **baseline** — obstacles: its own explored map. Link: the Al-Hourani probabilistic LoS model
+  by elevation angle ``theta = atan(|z_uav - z_bs| / d_2d)`` (degrees) of the link to the
+  serving BS; expected capacity ``P_LoS C(LoS) + (1 - P_LoS) C(NLoS)``; NLoS = ``1 - P_LoS``.
+  Ignores CSI (the paper's baseline does not estimate link states).
+- **ecaaf** — obstacles: its explored map; link: the radio map built from that map (serving BS,
+  sticky CSI NLoS corrections), NLoS = the map's state is NLOS (assumed-LoS counts as LoS, as in
+  the paper: unknown space is assumed LoS until CSI says otherwise).
+- **globemap** — obstacles: the true map; link: the true-map radio map for *all* BSs, so the
+  speed also accounts for downlink interference: ``speed(C_up, SINR_dl)`` with the SINR of the
+  serving BS against every other BS (the paper: flying towards a non-serving BS degrades the
+  downlink, delays SLAM feedback and lowers the speed).
+
+The speed model ``speed_model(uplink_capacity_bps, downlink_sinr_db | None) -> m/s`` is the
+offloading model (capacity -> update rate -> speed, ``ecaaf.offload.model``); the baseline and
+ECAAF pass ``None`` for the SINR they cannot predict.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from ecaaf.config import MissionConfig
+from ecaaf.errors import InputError
+from ecaaf.mapping.explored import ExploredMap
+from ecaaf.planning.belief import FloatArray
+
+#: Link-state code of the radio map (``ecaaf.geometry.los.NLOS``).
+NLOS_CODE = 2
+
+SpeedModel = Callable[[FloatArray, FloatArray | None], FloatArray]
+LosProbability = Callable[[FloatArray], FloatArray]  # elevation_deg -> P_LoS
+CapacityModel = Callable[[FloatArray, FloatArray, FloatArray], FloatArray]  # (bs_xyz, uav_xyz, los) -> bps
+SinrModel = Callable[[FloatArray, FloatArray], FloatArray]  # (gain_serving_db, gain_interferers_db) -> dB
+
+
+class RadioMapLike(Protocol):
+    """The part of ``ecaaf.mapping.radiomap.RadioMap`` the strategies use."""
+
+    def query(self, b: int, xyz: FloatArray) -> Any: ...  # .state, .gain_db, .capacity_bps
+
+
+class Strategy(Protocol):
+    """A planner belief with a name and the hooks through which it learns."""
+
+    name: str
+
+    @property
+    def cell_m(self) -> float: ...
+    @property
+    def obstacle_heights_m(self) -> FloatArray: ...
+    def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray: ...
+    def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray: ...
+    def observe_map(self, changed_ix: Any, changed_iy: Any) -> None: ...
+    def observe_csi(self, uav_xyz_m: FloatArray, inferred_los: Any) -> None: ...
+
+
+def _flat(xyz_m: FloatArray) -> tuple[FloatArray, tuple[int, ...]]:
+    p = np.asarray(xyz_m, dtype=float)
+    return p.reshape(-1, 3), p.shape[:-1]
+
+
+@dataclass(eq=False)
+class BaselineStrategy:
+    explored: ExploredMap
+    serving_bs_m: FloatArray
+    los_probability: LosProbability
+    uplink_capacity_bps: CapacityModel
+    speed_model: SpeedModel
+    name: str = "baseline"
+
+    @property
+    def cell_m(self) -> float:
+        return self.explored.cell_m
+
+    @property
+    def obstacle_heights_m(self) -> FloatArray:
+        return self.explored.lower_m
+
+    def los_probability_at(self, xyz_m: FloatArray) -> FloatArray:
+        p, shape = _flat(xyz_m)
+        bs = np.asarray(self.serving_bs_m, dtype=float).reshape(3)
+        d2d = np.hypot(p[:, 0] - bs[0], p[:, 1] - bs[1])
+        elev_deg = np.degrees(np.arctan2(np.abs(p[:, 2] - bs[2]), d2d))
+        return np.clip(np.asarray(self.los_probability(elev_deg), dtype=float), 0.0, 1.0).reshape(shape)
+
+    def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
+        p, shape = _flat(xyz_m)
+        prob = self.los_probability_at(p)
+        bs = np.broadcast_to(np.asarray(self.serving_bs_m, dtype=float), p.shape)
+        c_los = np.asarray(self.uplink_capacity_bps(bs, p, np.ones(len(p), dtype=bool)), dtype=float)
+        c_nlos = np.asarray(self.uplink_capacity_bps(bs, p, np.zeros(len(p), dtype=bool)), dtype=float)
+        expected = prob * c_los + (1 - prob) * c_nlos
+        return np.asarray(self.speed_model(expected, None), dtype=float).reshape(shape)
+
+    def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
+        return 1.0 - self.los_probability_at(xyz_m)
+
+    def observe_map(self, changed_ix: Any, changed_iy: Any) -> None:
+        """Obstacles are read live from the explored map; nothing to update."""
+
+    def observe_csi(self, uav_xyz_m: FloatArray, inferred_los: Any) -> None:
+        """The baseline does not estimate link states (paper Sec. V-A)."""
+
+
+@dataclass(eq=False)
+class EcaafStrategy:
+    explored: ExploredMap
+    radio_map: Any  # RadioMapLike with update(explored, ix, iy) and apply_csi(b, xyz, los)
+    serving_bs: int
+    speed_model: SpeedModel
+    name: str = "ecaaf"
+
+    @property
+    def cell_m(self) -> float:
+        return self.explored.cell_m
+
+    @property
+    def obstacle_heights_m(self) -> FloatArray:
+        return self.explored.lower_m
+
+    def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
+        p, shape = _flat(xyz_m)
+        q = self.radio_map.query(self.serving_bs, p)
+        return np.asarray(self.speed_model(np.asarray(q.capacity_bps, dtype=float), None), dtype=float).reshape(shape)
+
+    def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
+        p, shape = _flat(xyz_m)
+        q = self.radio_map.query(self.serving_bs, p)
+        return (np.asarray(q.state) == NLOS_CODE).astype(float).reshape(shape)
+
+    def observe_map(self, changed_ix: Any, changed_iy: Any) -> None:
+        self.radio_map.update(self.explored, changed_ix, changed_iy)
+
+    def observe_csi(self, uav_xyz_m: FloatArray, inferred_los: Any) -> None:
+        self.radio_map.apply_csi(self.serving_bs, uav_xyz_m, inferred_los)
+
+
+@dataclass(eq=False)
+class GlobeMapStrategy:
+    true_map: ExploredMap
+    radio_map: RadioMapLike  # built on the true map, all BSs
+    serving_bs: int
+    n_stations: int
+    speed_model: SpeedModel
+    downlink_sinr_db: SinrModel
+    name: str = "globemap"
+
+    @property
+    def cell_m(self) -> float:
+        return self.true_map.cell_m
+
+    @property
+    def obstacle_heights_m(self) -> FloatArray:
+        return self.true_map.lower_m
+
+    def downlink_sinr_at(self, xyz_m: FloatArray) -> FloatArray:
+        p, shape = _flat(xyz_m)
+        gains = [np.asarray(self.radio_map.query(b, p).gain_db, dtype=float) for b in range(self.n_stations)]
+        others = [g for b, g in enumerate(gains) if b != self.serving_bs]
+        interferers = np.stack(others) if others else np.full((1, len(p)), -np.inf)
+        return np.asarray(self.downlink_sinr_db(gains[self.serving_bs], interferers), dtype=float).reshape(shape)
+
+    def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
+        p, shape = _flat(xyz_m)
+        cap = np.asarray(self.radio_map.query(self.serving_bs, p).capacity_bps, dtype=float)
+        sinr = self.downlink_sinr_at(p)
+        return np.asarray(self.speed_model(cap, sinr), dtype=float).reshape(shape)
+
+    def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
+        p, shape = _flat(xyz_m)
+        return (np.asarray(self.radio_map.query(self.serving_bs, p).state) == NLOS_CODE).astype(float).reshape(shape)
+
+    def observe_map(self, changed_ix: Any, changed_iy: Any) -> None:
+        """GlobeMap already knows the whole city."""
+
+    def observe_csi(self, uav_xyz_m: FloatArray, inferred_los: Any) -> None:
+        """GlobeMap's link states come from the true map; CSI adds nothing."""
+
+
+# -- registry -------------------------------------------------------------------------------------
+@dataclass
+class StrategyInputs:
+    """Everything a strategy factory may need; each factory checks the fields it uses."""
+
+    speed_model: SpeedModel
+    serving_bs: int
+    bs_positions_m: FloatArray  # (n_bs, 3)
+    explored: ExploredMap | None = None  # this mission's explored map (baseline, ecaaf)
+    true_map: ExploredMap | None = None  # ExploredMap.from_truth(city.heights_m, cell) (globemap)
+    los_probability: LosProbability | None = None  # baseline: P_LoS(elevation_deg)
+    uplink_capacity_bps: CapacityModel | None = None  # baseline: capacity of a LoS/NLoS link
+    explored_radio_map: Any = None  # ecaaf: RadioMap over `explored`, with update/apply_csi
+    true_radio_map: Any = None  # globemap: RadioMap over the true map, all BSs
+    downlink_sinr_db: SinrModel | None = None  # globemap: SINR(serving gain, interferer gains)
+    extra: dict[str, Any] = field(default_factory=dict)  # for user-registered strategies
+
+    def need(self, strategy: str, *names: str) -> list[Any]:
+        values = [getattr(self, n) for n in names]
+        missing = [n for n, v in zip(names, values, strict=True) if v is None]
+        if missing:
+            raise InputError(f"strategy {strategy!r} needs StrategyInputs.{', '.join(missing)}")
+        return values
+
+
+StrategyFactory = Callable[[StrategyInputs], Strategy]
+_REGISTRY: dict[str, StrategyFactory] = {}
+
+
+def register_strategy(name: str) -> Callable[[StrategyFactory], StrategyFactory]:
+    """Decorator: make a factory available to :func:`make_strategy` and ``mission.strategies``."""
+
+    def deco(factory: StrategyFactory) -> StrategyFactory:
+        _REGISTRY[name] = factory
+        return factory
+
+    return deco
+
+
+def known_strategies() -> tuple[str, ...]:
+    return tuple(sorted(_REGISTRY))
+
+
+def make_strategy(name: str, inputs: StrategyInputs) -> Strategy:
+    if name not in _REGISTRY:
+        raise InputError(f"unknown strategy {name!r}; known: {', '.join(known_strategies())}")
+    return _REGISTRY[name](inputs)
+
+
+def make_strategies(mission: MissionConfig, inputs_for: Callable[[str], StrategyInputs]) -> dict[str, Strategy]:
+    """The strategies named in ``mission.strategies``; ``inputs_for(name)`` gives each its inputs
+    (its own explored map and radio map: every strategy flies its own mission)."""
+    unknown = [n for n in mission.strategies if n not in _REGISTRY]
+    if unknown:
+        raise InputError(
+            f"mission.strategies: unknown strategy {unknown[0]!r}; known: {', '.join(known_strategies())}"
+        )
+    return {n: make_strategy(n, inputs_for(n)) for n in mission.strategies}
+
+
+def _serving_xyz(inputs: StrategyInputs) -> FloatArray:
+    bs = np.asarray(inputs.bs_positions_m, dtype=float).reshape(-1, 3)
+    if not 0 <= inputs.serving_bs < len(bs):
+        raise InputError(f"serving_bs {inputs.serving_bs} is not one of the {len(bs)} base stations")
+    return np.asarray(bs[inputs.serving_bs])
+
+
+@register_strategy("baseline")
+def _baseline(inputs: StrategyInputs) -> Strategy:
+    explored, los, cap = inputs.need("baseline", "explored", "los_probability", "uplink_capacity_bps")
+    return BaselineStrategy(explored, _serving_xyz(inputs), los, cap, inputs.speed_model)
+
+
+@register_strategy("ecaaf")
+def _ecaaf(inputs: StrategyInputs) -> Strategy:
+    explored, rm = inputs.need("ecaaf", "explored", "explored_radio_map")
+    _serving_xyz(inputs)
+    return EcaafStrategy(explored, rm, inputs.serving_bs, inputs.speed_model)
+
+
+@register_strategy("globemap")
+def _globemap(inputs: StrategyInputs) -> Strategy:
+    true_map, rm, sinr = inputs.need("globemap", "true_map", "true_radio_map", "downlink_sinr_db")
+    n_bs = len(np.asarray(inputs.bs_positions_m).reshape(-1, 3))
+    _serving_xyz(inputs)
+    return GlobeMapStrategy(true_map, rm, inputs.serving_bs, n_bs, inputs.speed_model, sinr)

@@ -1,0 +1,170 @@
+"""Closed-loop safety on random cities, injected solver failures, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ecaaf.config import PlanningConfig, Scenario, UavConfig, scenario_from_dict
+from ecaaf.errors import ConfigError, InputError
+from ecaaf.planning.belief import FunctionBelief
+from ecaaf.planning.mpc import MpcSolution, SolveStats
+from ecaaf.planning.planner import OnlinePlanner
+from ecaaf.world.city import generate_manhattan
+from ecaaf.world.stations import street_intersections
+
+from ._scenes import assert_plan_safe, const_belief, fly, small_planner
+
+UAV = UavConfig()
+
+
+def _varying_belief(city) -> FunctionBelief:
+    """Truth obstacles, a speed field with 4-15 m/s bands (forces speed changes mid-flight)."""
+
+    def speed(p: np.ndarray) -> np.ndarray:
+        return 9.5 + 5.5 * np.sin(p[..., 0] / 37.0) * np.cos(p[..., 1] / 53.0)
+
+    def nlos(p: np.ndarray) -> np.ndarray:
+        return (np.sin(p[..., 0] / 29.0 + p[..., 1] / 41.0) > 0.3).astype(float)
+
+    return FunctionBelief(city.cell_m, city.heights_m, speed, nlos)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_random_cities_plans_are_safe_and_within_bounds(seed: int) -> None:
+    sc = Scenario(seed=seed)
+    city = generate_manhattan(sc)
+    crossings = street_intersections(city)
+    rng = np.random.default_rng(seed)
+    a, b = crossings[rng.choice(len(crossings), 2, replace=False)]
+    start = np.array([a[0], a[1], rng.uniform(15, 45)])
+    goal = np.array([b[0], b[1], rng.uniform(15, 45)])
+    planner = OnlinePlanner(sc.planning, sc.uav, city.size_m, goal)
+    belief = _varying_belief(city)
+    margin = sc.planning.safety_margin_m
+    checked = []
+
+    def check(plan) -> None:
+        assert plan.safe, plan.reason
+        assert_plan_safe(plan, city.boxes, margin, sc.uav, city.size_m)
+        if plan.source == "mpc":  # the per-stage speed limits hold on the solution itself
+            speed = np.linalg.norm(plan.velocity_mps[1:], axis=1)
+            assert np.all(speed <= plan.speed_limit_mps + 1e-3)
+        checked.append(plan.source)
+
+    path, plans = fly(planner, belief, start, steps=14, on_plan=check)
+    assert len(checked) == len(plans) >= 10
+    assert checked.count("mpc") >= 0.8 * len(checked), planner.fallbacks
+    # It flew (the NLoS term may trade some time-to-go for LoS, so only ask for net progress).
+    assert plans[-1].time_to_go_s < plans[0].time_to_go_s
+    assert np.linalg.norm(path[-1] - path[0]) > 15.0
+
+
+def _failed(n: int) -> MpcSolution:
+    nan = np.full((n + 1, 3), np.nan)
+    return MpcSolution(nan, nan, np.full((n, 3), np.nan), SolveStats("injected", "injected failure", False, 0, 0.0, np.nan))
+
+
+def test_injected_solver_failure_falls_back_and_stays_safe() -> None:
+    area = (200.0, 200.0)
+    heights = np.zeros((200, 200))
+    heights[120:160, 60:140] = 80.0  # a tall block ahead of the UAV
+    boxes = np.array([[120.0, 60.0, 160.0, 140.0, 80.0]])
+    belief = const_belief(heights, 12.0)
+    planner = small_planner(area, np.array([190.0, 100.0, 30.0]))
+    start = np.array([40.0, 100.0, 30.0])
+    p, v, t = start, np.zeros(3), 0.0
+    for _ in range(6):  # fly normally to build up speed towards the block
+        plan = planner.replan(belief, p, v, t)
+        assert plan.source == "mpc"
+        p, v, t = plan.position_m[1], plan.velocity_mps[1], t + 0.5
+    assert np.linalg.norm(v) > 5.0
+    planner.problem.solve = lambda *args, **kw: _failed(planner.N)  # type: ignore[method-assign]
+    sources = []
+    for _ in range(30):
+        plan = planner.replan(belief, p, v, t)
+        sources.append(plan.source)
+        assert plan.safe and "injected failure" in plan.reason
+        assert_plan_safe(plan, boxes, 3.0, UAV, area)
+        p, v, t = plan.position_m[1], plan.velocity_mps[1], t + 0.5
+    assert sources[0] == "shifted"  # the previous plan is reused first
+    assert planner.fallbacks["shifted"] + planner.fallbacks["brake"] == 30
+    assert np.linalg.norm(v) < 1e-6  # it came to a hover, outside the block
+    assert p[0] < 120.0 - 3.0
+
+
+def test_no_previous_plan_and_failure_brakes_to_hover() -> None:
+    planner = small_planner((200.0, 200.0), np.array([190.0, 100.0, 30.0]))
+    planner.problem.solve = lambda *args, **kw: _failed(planner.N)  # type: ignore[method-assign]
+    plan = planner.replan(const_belief(np.zeros((200, 200)), 10.0), np.array([40.0, 100.0, 45.0]), np.array([8.0, 0.0, 4.0]), 0.0)
+    assert plan.source == "brake" and plan.safe
+    assert np.linalg.norm(plan.velocity_mps[-1]) < 1e-9
+    assert plan.position_m[:, 2].max() <= UAV.max_altitude_m
+    assert planner.fallbacks["brake"] == 1
+
+
+def test_over_budget_solve_is_a_fallback() -> None:
+    planner = small_planner((200.0, 200.0), np.array([190.0, 100.0, 30.0]), solver_time_budget_s=1e-6)
+    plan = planner.replan(const_belief(np.zeros((200, 200)), 10.0), np.array([40.0, 100.0, 30.0]), np.zeros(3), 0.0)
+    assert plan.source == "brake" and plan.stats is not None
+    assert planner.fallbacks["brake"] == 1
+
+
+# -- bad input -----------------------------------------------------------------------------------
+def _block_world() -> tuple[np.ndarray, object]:
+    heights = np.zeros((200, 200))
+    heights[80:120, 80:120] = 60.0
+    return heights, const_belief(heights, 8.0)
+
+
+@pytest.mark.parametrize(
+    ("start", "goal", "match"),
+    [
+        ((100.0, 100.0, 30.0), (20.0, 20.0, 30.0), "start .* inside a building"),
+        ((20.0, 20.0, 30.0), (100.0, 100.0, 30.0), "destination .* inside a building"),
+        ((20.0, 20.0, 30.0), (78.5, 100.0, 30.0), "destination .* inside a building"),  # in the margin
+        ((-5.0, 20.0, 30.0), (20.0, 150.0, 30.0), "position .* outside the area"),
+        ((20.0, 20.0, 80.0), (20.0, 150.0, 30.0), "position altitude 80.0 m is outside"),
+    ],
+)
+def test_bad_start_or_destination(start, goal, match) -> None:
+    _, belief = _block_world()
+    planner = small_planner((200.0, 200.0), np.array(goal))
+    with pytest.raises(InputError, match=match) as err:
+        planner.replan(belief, np.array(start), np.zeros(3), 0.0)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(("goal", "match"), [((250.0, 20.0, 30.0), "outside the area"), ((20.0, 20.0, 51.0), "altitude")])
+def test_bad_destination_at_construction(goal, match) -> None:
+    with pytest.raises(InputError, match=match):
+        small_planner((200.0, 200.0), np.array(goal))
+
+
+def test_unreachable_destination_ends_cleanly() -> None:
+    heights = np.zeros((200, 200))
+    heights[60:140, 60:140] = 100.0
+    heights[80:120, 80:120] = 0.0  # courtyard enclosed by walls above the altitude limit
+    planner = small_planner((200.0, 200.0), np.array([100.0, 100.0, 30.0]))
+    plan = planner.replan(const_belief(heights, 8.0), np.array([20.0, 20.0, 30.0]), np.array([3.0, 0.0, 0.0]), 0.0)
+    assert plan.unreachable and plan.source == "brake" and plan.safe
+    assert "unreachable" in plan.reason
+    assert planner.fallbacks["unreachable"] == 1
+
+
+def test_stalled_mission_ends_instead_of_hovering_forever() -> None:
+    planner = small_planner((200.0, 200.0), np.array([180.0, 100.0, 30.0]))
+    planner.stall_window_s = 3.0
+    frozen = FunctionBelief(1.0, np.zeros((200, 200)), lambda p: np.zeros(p.shape[:-1]), lambda p: np.zeros(p.shape[:-1]))
+    path, plans = fly(planner, frozen, np.array([20.0, 100.0, 30.0]), steps=20)
+    assert plans[-1].unreachable and "no progress" in plans[-1].reason
+    assert len(plans) < 20
+
+
+@pytest.mark.parametrize("horizon", [0.0, -1.0])
+def test_non_positive_horizon(horizon: float) -> None:
+    with pytest.raises(ConfigError, match="horizon_s"):
+        scenario_from_dict({"planning": {"horizon_s": horizon}})
+    bad = PlanningConfig.model_construct(**{**PlanningConfig().model_dump(), "horizon_s": horizon})
+    with pytest.raises(InputError, match="horizon_s"):
+        OnlinePlanner(bad, UAV, (200.0, 200.0), np.array([100.0, 100.0, 30.0]))

@@ -1,0 +1,94 @@
+"""Time-to-go field: eikonal accuracy, detours, unreachable goals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ecaaf.planning.timetogo import FieldGrid, compute_time_to_go
+
+from ._scenes import const_belief
+
+MARGIN_M = 3.0
+
+
+def _grid(size: float = 200.0) -> FieldGrid:
+    return FieldGrid.for_area(size, size, 10.0, 50.0, xy_step_m=4.0, z_step_m=10.0)
+
+
+def test_empty_world_is_distance_over_speed() -> None:
+    speed = 7.0
+    grid = _grid()
+    goal = np.array([100.0, 100.0, 30.0])
+    fld = compute_time_to_go(const_belief(np.zeros((200, 200)), speed), goal, grid, MARGIN_M, 15.0)
+    centres = grid.centres_m()
+    dist = np.linalg.norm(centres - goal, axis=-1)
+    err_m = (fld.time_s - dist / speed) * speed  # error as path length
+    # Stated discretisation error (second-order FMM, 4 m x 4 m x 10 m): at most half a layer
+    # spacing of path length anywhere (measured 4.1 m, worst for cells a layer or two off the
+    # goal's altitude), within 4 % in the goal's layer beyond two cells, 2 % beyond 120 m.
+    assert np.abs(err_m).max() <= 0.5 * grid.z_step_m, np.abs(err_m).max()
+    layer = np.isclose(centres[..., 2], goal[2]) & (dist > 2 * grid.xy_step_m)
+    assert np.max(np.abs(err_m[layer]) / dist[layer]) < 0.04
+    far = dist > 120.0
+    assert np.max(np.abs(err_m[far]) / dist[far]) < 0.02
+    assert fld.reached.all()
+    # Gradient of the interpolant: magnitude 1/speed, pointing away from the goal.
+    pts = np.array([[20.0, 30.0, 30.0], [180.0, 150.0, 20.0]])
+    t, g = fld.query(pts)
+    np.testing.assert_allclose(np.linalg.norm(g, axis=1), 1 / speed, rtol=0.05)
+    away = (pts - goal) / np.linalg.norm(pts - goal, axis=1)[:, None]
+    assert np.all(np.sum(away * g, axis=1) / np.linalg.norm(g, axis=1) > 0.98)
+
+
+def test_speed_field_is_used() -> None:
+    grid = _grid()
+    goal = np.array([180.0, 100.0, 30.0])
+    slow = compute_time_to_go(const_belief(np.zeros((200, 200)), 3.0), goal, grid, MARGIN_M, 15.0)
+    fast = compute_time_to_go(const_belief(np.zeros((200, 200)), 12.0), goal, grid, MARGIN_M, 15.0)
+    p = np.array([20.0, 100.0, 30.0])
+    assert slow.query(p)[0] == pytest.approx(4 * fast.query(p)[0], rel=0.01)
+    assert fast.query(p)[0] == pytest.approx(160.0 / 12.0, rel=0.02)
+
+
+def test_routes_around_a_wall_with_the_detour_length() -> None:
+    speed = 10.0
+    heights = np.zeros((200, 200))
+    heights[98:102, 0:150] = 100.0  # wall x in [98, 102), y in [0, 150), taller than any layer
+    grid = _grid()
+    goal = np.array([150.0, 50.0, 30.0])
+    fld = compute_time_to_go(const_belief(heights, speed), goal, grid, MARGIN_M, 15.0)
+    start = np.array([50.0, 50.0, 30.0])
+    t_start = float(fld.query(start)[0])
+    straight = np.linalg.norm(goal - start) / speed
+    # Shortest path: around the inflated wall end (y = 150 + 3 m) at altitude 30 m; the
+    # coarse (4 m) blocking is conservative and moves the corners out to the next coarse
+    # boundary (x in [92, 108), y < 156).
+    def detour(x0: float, x1: float, y: float) -> float:
+        return float(np.hypot(x0 - start[0], y - start[1]) + (x1 - x0) + np.hypot(goal[0] - x1, y - goal[1]))
+
+    assert t_start > 2.0 * straight
+    assert detour(95.0, 105.0, 153.0) / speed <= t_start <= 1.04 * detour(92.0, 108.0, 156.0) / speed
+    assert fld.blocked[24, 10, 2] and not fld.reached[24, 10, 2]
+    # Cells of the wall carry finite, larger-than-neighbour times (smooth interpolant).
+    assert np.isfinite(fld.time_s).all()
+
+
+def test_enclosed_goal_is_unreachable() -> None:
+    heights = np.zeros((200, 200))
+    heights[80:120, 80:120] = 100.0
+    heights[90:110, 90:110] = 0.0  # a courtyard, walls taller than the altitude limit
+    fld = compute_time_to_go(const_belief(heights, 8.0), np.array([100.0, 100.0, 30.0]), _grid(), MARGIN_M, 15.0)
+    assert not fld.is_reachable(np.array([20.0, 20.0, 30.0]))
+    assert fld.is_reachable(np.array([100.0, 96.0, 30.0]))
+    assert fld.query(np.array([20.0, 20.0, 30.0]))[0] >= fld.unreachable_time_s - 1e-9
+
+
+def test_low_building_is_overflown() -> None:
+    heights = np.zeros((200, 200))
+    heights[90:110, :] = 25.0  # a long low block: fly over it at 30 m or more
+    fld = compute_time_to_go(const_belief(heights, 10.0), np.array([150.0, 100.0, 40.0]), _grid(), MARGIN_M, 15.0)
+    t = float(fld.query(np.array([50.0, 100.0, 40.0]))[0])
+    assert fld.is_reachable(np.array([50.0, 100.0, 40.0]))
+    assert t == pytest.approx(10.0, rel=0.03)
+    assert fld.blocked[25, 25, :2].all() and not fld.blocked[25, 25, 3]
