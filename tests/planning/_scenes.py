@@ -46,7 +46,9 @@ def flown_points(plan: Plan, step_s: float = 0.02) -> np.ndarray:
     return np.array(pts)
 
 
-def assert_plan_safe(plan: Plan, boxes: np.ndarray, margin_m: float, uav: UavConfig, area_m: tuple[float, float]) -> None:
+def assert_plan_safe(
+    plan: Plan, boxes: np.ndarray, margin_m: float, uav: UavConfig, area_m: tuple[float, float]
+) -> None:
     acc = np.linalg.norm(plan.accel_mps2, axis=1)
     assert acc.max() <= uav.max_accel_mps2 + 1e-3, acc.max()
     speed = np.linalg.norm(plan.velocity_mps, axis=1)
@@ -97,7 +99,9 @@ class FakeRadioMap:
         los = (p[..., 1] >= self.band[0]) & (p[..., 1] <= self.band[1])
         cap = np.where(los, self.cap_los, self.cap_nlos)
         return SimpleNamespace(
-            state=np.where(los, 0, 2).astype(np.int8), gain_db=np.where(los, -80.0, -100.0) - 5 * b, capacity_bps=cap
+            state=np.where(los, 0, 2).astype(np.int8),
+            gain_db=np.where(los, -80.0, -100.0) - 5 * b,
+            capacity_bps=cap,
         )
 
     def update(self, explored: object, ix: np.ndarray, iy: np.ndarray) -> None:

@@ -62,7 +62,9 @@ def test_random_cities_plans_are_safe_and_within_bounds(seed: int) -> None:
 
 def _failed(n: int) -> MpcSolution:
     nan = np.full((n + 1, 3), np.nan)
-    return MpcSolution(nan, nan, np.full((n, 3), np.nan), SolveStats("injected", "injected failure", False, 0, 0.0, np.nan))
+    return MpcSolution(
+        nan, nan, np.full((n, 3), np.nan), SolveStats("injected", "injected failure", False, 0, 0.0, np.nan)
+    )
 
 
 def test_injected_solver_failure_falls_back_and_stays_safe() -> None:
@@ -96,7 +98,12 @@ def test_injected_solver_failure_falls_back_and_stays_safe() -> None:
 def test_no_previous_plan_and_failure_brakes_to_hover() -> None:
     planner = small_planner((200.0, 200.0), np.array([190.0, 100.0, 30.0]))
     planner.problem.solve = lambda *args, **kw: _failed(planner.N)  # type: ignore[method-assign]
-    plan = planner.replan(const_belief(np.zeros((200, 200)), 10.0), np.array([40.0, 100.0, 45.0]), np.array([8.0, 0.0, 4.0]), 0.0)
+    plan = planner.replan(
+        const_belief(np.zeros((200, 200)), 10.0),
+        np.array([40.0, 100.0, 45.0]),
+        np.array([8.0, 0.0, 4.0]),
+        0.0,
+    )
     assert plan.source == "brake" and plan.safe
     assert np.linalg.norm(plan.velocity_mps[-1]) < 1e-9
     assert plan.position_m[:, 2].max() <= UAV.max_altitude_m
@@ -105,7 +112,9 @@ def test_no_previous_plan_and_failure_brakes_to_hover() -> None:
 
 def test_over_budget_solve_is_a_fallback() -> None:
     planner = small_planner((200.0, 200.0), np.array([190.0, 100.0, 30.0]), solver_time_budget_s=1e-6)
-    plan = planner.replan(const_belief(np.zeros((200, 200)), 10.0), np.array([40.0, 100.0, 30.0]), np.zeros(3), 0.0)
+    plan = planner.replan(
+        const_belief(np.zeros((200, 200)), 10.0), np.array([40.0, 100.0, 30.0]), np.zeros(3), 0.0
+    )
     assert plan.source == "brake" and plan.stats is not None
     assert planner.fallbacks["brake"] == 1
 
@@ -135,7 +144,9 @@ def test_bad_start_or_destination(start, goal, match) -> None:
     assert "\n" not in str(err.value)
 
 
-@pytest.mark.parametrize(("goal", "match"), [((250.0, 20.0, 30.0), "outside the area"), ((20.0, 20.0, 51.0), "altitude")])
+@pytest.mark.parametrize(
+    ("goal", "match"), [((250.0, 20.0, 30.0), "outside the area"), ((20.0, 20.0, 51.0), "altitude")]
+)
 def test_bad_destination_at_construction(goal, match) -> None:
     with pytest.raises(InputError, match=match):
         small_planner((200.0, 200.0), np.array(goal))
@@ -146,7 +157,9 @@ def test_unreachable_destination_ends_cleanly() -> None:
     heights[60:140, 60:140] = 100.0
     heights[80:120, 80:120] = 0.0  # courtyard enclosed by walls above the altitude limit
     planner = small_planner((200.0, 200.0), np.array([100.0, 100.0, 30.0]))
-    plan = planner.replan(const_belief(heights, 8.0), np.array([20.0, 20.0, 30.0]), np.array([3.0, 0.0, 0.0]), 0.0)
+    plan = planner.replan(
+        const_belief(heights, 8.0), np.array([20.0, 20.0, 30.0]), np.array([3.0, 0.0, 0.0]), 0.0
+    )
     assert plan.unreachable and plan.source == "brake" and plan.safe
     assert "unreachable" in plan.reason
     assert planner.fallbacks["unreachable"] == 1
@@ -155,8 +168,10 @@ def test_unreachable_destination_ends_cleanly() -> None:
 def test_stalled_mission_ends_instead_of_hovering_forever() -> None:
     planner = small_planner((200.0, 200.0), np.array([180.0, 100.0, 30.0]))
     planner.stall_window_s = 3.0
-    frozen = FunctionBelief(1.0, np.zeros((200, 200)), lambda p: np.zeros(p.shape[:-1]), lambda p: np.zeros(p.shape[:-1]))
-    path, plans = fly(planner, frozen, np.array([20.0, 100.0, 30.0]), steps=20)
+    frozen = FunctionBelief(
+        1.0, np.zeros((200, 200)), lambda p: np.zeros(p.shape[:-1]), lambda p: np.zeros(p.shape[:-1])
+    )
+    _, plans = fly(planner, frozen, np.array([20.0, 100.0, 30.0]), steps=20)
     assert plans[-1].unreachable and "no progress" in plans[-1].reason
     assert len(plans) < 20
 

@@ -72,7 +72,9 @@ def test_scene_is_as_designed() -> None:
     assert 2 * 30 / 3.0 + 200 / 15.0 < 0.55 * (200 / 3.0)
 
 
-@pytest.mark.parametrize(("name", "takes_corridor"), [("ecaaf", True), ("globemap", True), ("baseline", False)])
+@pytest.mark.parametrize(
+    ("name", "takes_corridor"), [("ecaaf", True), ("globemap", True), ("baseline", False)]
+)
 def test_los_corridor_is_taken_when_faster(name: str, takes_corridor: bool) -> None:
     strategy = make_strategy(name, _inputs())
     planner = small_planner(AREA, GOAL)
@@ -120,7 +122,7 @@ def test_registry_by_name_and_user_strategy() -> None:
     assert {"baseline", "ecaaf", "globemap"} <= set(known_strategies())
     with pytest.raises(InputError, match=r"unknown strategy 'nope'; known: .*baseline.*ecaaf.*globemap"):
         make_strategy("nope", _inputs())
-    with pytest.raises(InputError, match="mission.strategies: unknown strategy 'typo'"):
+    with pytest.raises(InputError, match=r"mission\.strategies: unknown strategy 'typo'"):
         make_strategies(MissionConfig(strategies=["ecaaf", "typo"]), lambda n: _inputs())
 
     @register_strategy("test-fourth")
@@ -137,7 +139,7 @@ def test_registry_by_name_and_user_strategy() -> None:
 def test_missing_inputs_are_named() -> None:
     inputs = _inputs()
     inputs.explored_radio_map = None
-    with pytest.raises(InputError, match="strategy 'ecaaf' needs StrategyInputs.explored_radio_map"):
+    with pytest.raises(InputError, match=r"strategy 'ecaaf' needs StrategyInputs\.explored_radio_map"):
         make_strategy("ecaaf", inputs)
     inputs = _inputs()
     inputs.serving_bs = 5

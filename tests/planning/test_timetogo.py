@@ -35,7 +35,7 @@ def test_empty_world_is_distance_over_speed() -> None:
     assert fld.reached.all()
     # Gradient of the interpolant: magnitude 1/speed, pointing away from the goal.
     pts = np.array([[20.0, 30.0, 30.0], [180.0, 150.0, 20.0]])
-    t, g = fld.query(pts)
+    _, g = fld.query(pts)
     np.testing.assert_allclose(np.linalg.norm(g, axis=1), 1 / speed, rtol=0.05)
     away = (pts - goal) / np.linalg.norm(pts - goal, axis=1)[:, None]
     assert np.all(np.sum(away * g, axis=1) / np.linalg.norm(g, axis=1) > 0.98)
@@ -61,6 +61,7 @@ def test_routes_around_a_wall_with_the_detour_length() -> None:
     start = np.array([50.0, 50.0, 30.0])
     t_start = float(fld.query(start)[0])
     straight = np.linalg.norm(goal - start) / speed
+
     # Shortest path: around the inflated wall end (y = 150 + 3 m) at altitude 30 m; the
     # coarse (4 m) blocking is conservative and moves the corners out to the next coarse
     # boundary (x in [92, 108), y < 156).
@@ -78,7 +79,9 @@ def test_enclosed_goal_is_unreachable() -> None:
     heights = np.zeros((200, 200))
     heights[80:120, 80:120] = 100.0
     heights[90:110, 90:110] = 0.0  # a courtyard, walls taller than the altitude limit
-    fld = compute_time_to_go(const_belief(heights, 8.0), np.array([100.0, 100.0, 30.0]), _grid(), MARGIN_M, 15.0)
+    fld = compute_time_to_go(
+        const_belief(heights, 8.0), np.array([100.0, 100.0, 30.0]), _grid(), MARGIN_M, 15.0
+    )
     assert not fld.is_reachable(np.array([20.0, 20.0, 30.0]))
     assert fld.is_reachable(np.array([100.0, 96.0, 30.0]))
     assert fld.query(np.array([20.0, 20.0, 30.0]))[0] >= fld.unreachable_time_s - 1e-9
@@ -87,7 +90,9 @@ def test_enclosed_goal_is_unreachable() -> None:
 def test_low_building_is_overflown() -> None:
     heights = np.zeros((200, 200))
     heights[90:110, :] = 25.0  # a long low block: fly over it at 30 m or more
-    fld = compute_time_to_go(const_belief(heights, 10.0), np.array([150.0, 100.0, 40.0]), _grid(), MARGIN_M, 15.0)
+    fld = compute_time_to_go(
+        const_belief(heights, 10.0), np.array([150.0, 100.0, 40.0]), _grid(), MARGIN_M, 15.0
+    )
     t = float(fld.query(np.array([50.0, 100.0, 40.0]))[0])
     assert fld.is_reachable(np.array([50.0, 100.0, 40.0]))
     assert t == pytest.approx(10.0, rel=0.03)

@@ -5,4 +5,4 @@ Benchmark modules are imported lazily from :data:`BENCH_MODULES` so that optiona
 (Open3D, GDAL) are only needed by the benchmark that uses them.
 """
 
-BENCH_MODULES = ["ecaaf.bench.foundation"]
+BENCH_MODULES = ["ecaaf.bench.foundation", "ecaaf.bench.planning"]

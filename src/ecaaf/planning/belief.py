@@ -129,7 +129,10 @@ def check_point_free(name: str, xyz_m: FloatArray, inflated_m: FloatArray, cell_
     if not (0 <= p[0] <= sx and 0 <= p[1] <= sy):
         raise InputError(f"{name} = ({p[0]:.1f}, {p[1]:.1f}) lies outside the area [0, {sx}] x [0, {sy}] m")
     if collision_mask(p[None], inflated_m, cell_m)[0]:
-        ix, iy = min(int(p[0] // cell_m), inflated_m.shape[0] - 1), min(int(p[1] // cell_m), inflated_m.shape[1] - 1)
+        ix, iy = (
+            min(int(p[0] // cell_m), inflated_m.shape[0] - 1),
+            min(int(p[1] // cell_m), inflated_m.shape[1] - 1),
+        )
         raise InputError(
             f"{name} = ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) lies inside a building inflated by the safety margin"
             f" (obstacle top {inflated_m[ix, iy]:.1f} m)"

@@ -139,7 +139,11 @@ class MpcProblem:
         x0 = ca.SX.sym("x0", 6)
         vlim, marg, fade = ca.SX.sym("vlim", N), ca.SX.sym("marg", N), ca.SX.sym("fade", N)
         boxes = ca.SX.sym("boxes", 5, B)
-        carrot, carrot_t, carrot_s = ca.SX.sym("carrot", 3, N), ca.SX.sym("carrot_t", N), ca.SX.sym("carrot_s", N)
+        carrot, carrot_t, carrot_s = (
+            ca.SX.sym("carrot", 3, N),
+            ca.SX.sym("carrot_t", N),
+            ca.SX.sym("carrot_s", N),
+        )
         n_ref, n_grad, n_at = ca.SX.sym("n_ref", N), ca.SX.sym("n_grad", 3, N), ca.SX.sym("n_at", 3, N)
         kappa, rho2 = settings.lse_sharpness_per_m, settings.nlos_radius_m**2
         # Box bounds of a point (area, altitude), tightened by the largest bulge of a stage's
@@ -150,9 +154,15 @@ class MpcProblem:
 
         def clearance(p: Any) -> Any:
             s = ca.vertcat(
-                boxes[0, :] - p[0], p[0] - boxes[2, :], boxes[1, :] - p[1], p[1] - boxes[3, :], p[2] - boxes[4, :]
+                boxes[0, :] - p[0],
+                p[0] - boxes[2, :],
+                boxes[1, :] - p[1],
+                p[1] - boxes[3, :],
+                p[2] - boxes[4, :],
             )  # (5, B)
-            return ca.vertcat(*[ca.logsumexp(kappa * s[:, b]) / kappa for b in range(B)]) - math.log(5) / kappa
+            return (
+                ca.vertcat(*[ca.logsumexp(kappa * s[:, b]) / kappa for b in range(B)]) - math.log(5) / kappa
+            )
 
         def time_to_go(p: Any, k: int) -> Any:
             d2 = ca.sumsqr(p - carrot[:, k]) + settings.cone_smoothing_m**2
@@ -170,7 +180,7 @@ class MpcProblem:
 
         # Stage-wise order (gap x_k+1 - f(x_k, u_k) first, then stage k's path constraints): the
         # structure fatrop's detection expects; IPOPT does not care.
-        cost = 0
+        cost: Any = 0
         for k in range(N + 1):
             p, v = xs[k][:3], xs[k][3:]
             if k < N:
@@ -197,7 +207,17 @@ class MpcProblem:
 
         w = ca.vertcat(*[z for k in range(N) for z in (xs[k], us[k])], xs[N])
         par = ca.vertcat(
-            x0, vlim, marg, fade, ca.vec(boxes), ca.vec(carrot), carrot_t, carrot_s, n_ref, ca.vec(n_grad), ca.vec(n_at)
+            x0,
+            vlim,
+            marg,
+            fade,
+            ca.vec(boxes),
+            ca.vec(carrot),
+            carrot_t,
+            carrot_s,
+            n_ref,
+            ca.vec(n_grad),
+            ca.vec(n_at),
         )
         nlp = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*g)}
         self.solver_name = settings.solver
@@ -220,7 +240,11 @@ class MpcProblem:
         self._lam_g: FloatArray | None = None
 
     def solve(
-        self, data: StageData, warm_position_m: FloatArray, warm_velocity_mps: FloatArray, warm_accel_mps2: FloatArray
+        self,
+        data: StageData,
+        warm_position_m: FloatArray,
+        warm_velocity_mps: FloatArray,
+        warm_accel_mps2: FloatArray,
     ) -> MpcSolution:
         """One solve from a warm start (states (N+1, 3) x2, accelerations (N, 3))."""
         N = self.N

@@ -34,7 +34,13 @@ def building_boxes(lower_m: FloatArray, cell_m: float) -> FloatArray:
     out = np.empty((n, 5))
     for k, sl in enumerate(ndimage.find_objects(labels)):
         assert sl is not None
-        out[k] = (sl[0].start * cell_m, sl[1].start * cell_m, sl[0].stop * cell_m, sl[1].stop * cell_m, tops[k])
+        out[k] = (
+            sl[0].start * cell_m,
+            sl[1].start * cell_m,
+            sl[0].stop * cell_m,
+            sl[1].stop * cell_m,
+            tops[k],
+        )
     return out
 
 

@@ -143,6 +143,7 @@ class OnlinePlanner:
         self._box_cache: tuple[str, FloatArray, FloatArray] | None = None
         self._best_ttg: tuple[float, float] | None = None  # (best T seen, time it was seen)
         self.field: TimeToGoField | None = None
+        self._field_cache: dict[str, object] = {}
 
     # -- validation ----------------------------------------------------------------------------
     def _check_in_volume(self, name: str, p: FloatArray) -> None:
@@ -150,10 +151,14 @@ class OnlinePlanner:
             raise InputError(f"{name} contains NaN or infinity")
         sx, sy = self.area_m
         if not (0 <= p[0] <= sx and 0 <= p[1] <= sy):
-            raise InputError(f"{name} = ({p[0]:.1f}, {p[1]:.1f}) lies outside the area [0, {sx}] x [0, {sy}] m")
+            raise InputError(
+                f"{name} = ({p[0]:.1f}, {p[1]:.1f}) lies outside the area [0, {sx}] x [0, {sy}] m"
+            )
         lo, hi = self.uav.min_altitude_m, self.uav.max_altitude_m
         if not (lo - BOUND_TOL <= p[2] <= hi + BOUND_TOL):
-            raise InputError(f"{name} altitude {p[2]:.1f} m is outside [min_altitude_m, max_altitude_m] = [{lo}, {hi}] m")
+            raise InputError(
+                f"{name} altitude {p[2]:.1f} m is outside [min_altitude_m, max_altitude_m] = [{lo}, {hi}] m"
+            )
 
     def _obstacles(self, belief: PlannerBelief) -> tuple[FloatArray, FloatArray]:
         """(inflated raster, building boxes), cached on the raster's content."""
@@ -165,7 +170,9 @@ class OnlinePlanner:
         return self._box_cache[1], self._box_cache[2]
 
     # -- the step ------------------------------------------------------------------------------
-    def replan(self, belief: PlannerBelief, position_m: FloatArray, velocity_mps: FloatArray, t_s: float) -> Plan:
+    def replan(
+        self, belief: PlannerBelief, position_m: FloatArray, velocity_mps: FloatArray, t_s: float
+    ) -> Plan:
         """One replanning step from the measured state; see the module docstring."""
         p0 = np.asarray(position_m, dtype=float).reshape(3)
         v0 = np.asarray(velocity_mps, dtype=float).reshape(3)
@@ -179,7 +186,13 @@ class OnlinePlanner:
             check_point_free("destination", self.goal_m, infl, belief.cell_m)
         t_field = time.perf_counter()
         fld = compute_time_to_go(
-            belief, self.goal_m, self.grid, self.planning.safety_margin_m, self.uav.max_speed_mps, self.speed_floor_mps
+            belief,
+            self.goal_m,
+            self.grid,
+            self.planning.safety_margin_m,
+            self.uav.max_speed_mps,
+            self.speed_floor_mps,
+            self._field_cache,
         )
         field_wall = time.perf_counter() - t_field
         self.field = fld
@@ -188,7 +201,9 @@ class OnlinePlanner:
         if collision_mask(self.goal_m[None], infl, belief.cell_m)[0]:
             reason = "destination lies inside a mapped building (inflated by the safety margin)"
         elif not fld.is_reachable(p0):
-            reason = "destination unreachable in the current belief: known buildings enclose the UAV or the goal"
+            reason = (
+                "destination unreachable in the current belief: known buildings enclose the UAV or the goal"
+            )
         elif self._stalled(ttg, t_s):
             reason = f"no progress towards the destination for {self.stall_window_s:.0f} s"
         if reason:
@@ -209,7 +224,17 @@ class OnlinePlanner:
             why = self.violation(pos, vel, sol.accel_mps2, infl, belief.cell_m, enforced)
             if not why:
                 plan = Plan(
-                    t_s, self.dt, pos, vel, sol.accel_mps2, "mpc", True, "", ttg, field_wall, sol.stats,
+                    t_s,
+                    self.dt,
+                    pos,
+                    vel,
+                    sol.accel_mps2,
+                    "mpc",
+                    True,
+                    "",
+                    ttg,
+                    field_wall,
+                    sol.stats,
                     speed_limit_mps=enforced,
                 )
                 return self._finish(plan)
@@ -234,12 +259,16 @@ class OnlinePlanner:
         if speed_limit_mps is not None and np.any(speed > speed_limit_mps + BOUND_TOL):
             return "predicted speed limit violated"
         path = sample_parabolas(pos, vel, acc, self.dt, 0.5 * cell_m)
-        if np.any(path[:, 2] < u.min_altitude_m - BOUND_TOL) or np.any(path[:, 2] > u.max_altitude_m + BOUND_TOL):
+        if np.any(path[:, 2] < u.min_altitude_m - BOUND_TOL) or np.any(
+            path[:, 2] > u.max_altitude_m + BOUND_TOL
+        ):
             return "altitude bound violated"
         hit = collision_mask(path, infl, cell_m)
         if np.any(hit):
             q = path[int(np.argmax(hit))]
-            return f"path enters an inflated obstacle or leaves the area at ({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f})"
+            return (
+                f"path enters an inflated obstacle or leaves the area at ({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f})"
+            )
         return ""
 
     # -- pieces --------------------------------------------------------------------------------
@@ -336,7 +365,9 @@ class OnlinePlanner:
         # Speed limit per stage: the belief's at the warm-start point (a linearised, clipped
         # model of it inside the NLP was tried and measured worse: median 58 vs 21 fatrop
         # iterations and 27 of 56 steps in fallback on the random-city test).
-        sp = np.clip(np.nan_to_num(np.asarray(belief.predicted_speed_limit_mps(warm), dtype=float)), 0, u.max_speed_mps)
+        sp = np.clip(
+            np.nan_to_num(np.asarray(belief.predicted_speed_limit_mps(warm), dtype=float)), 0, u.max_speed_mps
+        )
         floor = np.maximum(float(np.linalg.norm(v0)) - u.max_accel_mps2 * k * dt, 0.0) + 1e-3
         vlim = np.maximum(sp, floor)
         # Stage k's parabola is within (dt/4) * max(|v_k|, |v_k+1|) of a checked sample.
@@ -346,12 +377,17 @@ class OnlinePlanner:
         d_goal = np.linalg.norm(warm - self.goal_m, axis=1)
         fade = np.clip(d_goal / self.settings.nlos_fade_radius_m, 0.0, 1.0)
         carrot, carrot_t, carrot_s = fld.carrots(
-            warm, self.settings.carrot_lookahead_m, 0.5 * self.grid.xy_step_m, (self.speed_floor_mps, u.max_speed_mps)
+            warm,
+            self.settings.carrot_lookahead_m,
+            0.5 * self.grid.xy_step_m,
+            (self.speed_floor_mps, u.max_speed_mps),
         )
         n = np.clip(np.nan_to_num(np.asarray(belief.predicted_nlos(probe), dtype=float)), 0.0, 1.0)
         x0 = np.concatenate([p0, v0])
         near = nearest_boxes(boxes, np.vstack([p0[None], warm_p]), self.problem.B)
-        return StageData(x0, vlim, margin, fade, near, carrot, carrot_t, carrot_s, n[0], central(n), warm.copy())
+        return StageData(
+            x0, vlim, margin, fade, near, carrot, carrot_t, carrot_s, n[0], central(n), warm.copy()
+        )
 
     def _fallback(
         self,
@@ -367,8 +403,10 @@ class OnlinePlanner:
     ) -> Plan:
         head = self._shifted_accels(t_s)
         if head is not None and head.shape[0] > 0:
-            hp, hv = simulate(p0, v0, head, self.dt)
-            acc = np.vstack([head, braking_accels(hv[-1], self.N - head.shape[0], self.dt, self.uav.max_accel_mps2)])
+            _, hv = simulate(p0, v0, head, self.dt)
+            acc = np.vstack(
+                [head, braking_accels(hv[-1], self.N - head.shape[0], self.dt, self.uav.max_accel_mps2)]
+            )
             pos, vel = simulate(p0, v0, acc, self.dt)
             if not self.violation(pos, vel, acc, infl, belief.cell_m):
                 return Plan(t_s, self.dt, pos, vel, acc, "shifted", True, why, ttg, field_wall, stats)
@@ -391,4 +429,6 @@ class OnlinePlanner:
         pos, vel = simulate(p0, v0, acc, self.dt)
         unsafe = self.violation(pos, vel, acc, infl, belief.cell_m)
         reason = why + (f"; braking path unsafe: {unsafe}" if unsafe else "")
-        return Plan(t_s, self.dt, pos, vel, acc, "brake", not unsafe, reason, ttg, field_wall, stats, unreachable)
+        return Plan(
+            t_s, self.dt, pos, vel, acc, "brake", not unsafe, reason, ttg, field_wall, stats, unreachable
+        )

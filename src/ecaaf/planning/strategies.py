@@ -133,7 +133,9 @@ class EcaafStrategy:
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
         q = self.radio_map.query(self.serving_bs, p)
-        return np.asarray(self.speed_model(np.asarray(q.capacity_bps, dtype=float), None), dtype=float).reshape(shape)
+        return np.asarray(
+            self.speed_model(np.asarray(q.capacity_bps, dtype=float), None), dtype=float
+        ).reshape(shape)
 
     def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
@@ -170,7 +172,9 @@ class GlobeMapStrategy:
         gains = [np.asarray(self.radio_map.query(b, p).gain_db, dtype=float) for b in range(self.n_stations)]
         others = [g for b, g in enumerate(gains) if b != self.serving_bs]
         interferers = np.stack(others) if others else np.full((1, len(p)), -np.inf)
-        return np.asarray(self.downlink_sinr_db(gains[self.serving_bs], interferers), dtype=float).reshape(shape)
+        return np.asarray(self.downlink_sinr_db(gains[self.serving_bs], interferers), dtype=float).reshape(
+            shape
+        )
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
@@ -180,7 +184,11 @@ class GlobeMapStrategy:
 
     def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
-        return (np.asarray(self.radio_map.query(self.serving_bs, p).state) == NLOS_CODE).astype(float).reshape(shape)
+        return (
+            (np.asarray(self.radio_map.query(self.serving_bs, p).state) == NLOS_CODE)
+            .astype(float)
+            .reshape(shape)
+        )
 
     def observe_map(self, changed_ix: Any, changed_iy: Any) -> None:
         """GlobeMap already knows the whole city."""
@@ -238,7 +246,9 @@ def make_strategy(name: str, inputs: StrategyInputs) -> Strategy:
     return _REGISTRY[name](inputs)
 
 
-def make_strategies(mission: MissionConfig, inputs_for: Callable[[str], StrategyInputs]) -> dict[str, Strategy]:
+def make_strategies(
+    mission: MissionConfig, inputs_for: Callable[[str], StrategyInputs]
+) -> dict[str, Strategy]:
     """The strategies named in ``mission.strategies``; ``inputs_for(name)`` gives each its inputs
     (its own explored map and radio map: every strategy flies its own mission)."""
     unknown = [n for n in mission.strategies if n not in _REGISTRY]

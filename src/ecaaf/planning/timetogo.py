@@ -18,7 +18,7 @@ altitude bounds. The layers are connected by the eikonal itself: the stencil cou
 neighbours with spacing ``z_step_m``, so climbing over a building costs its true 3D path time.
 A coarse cell is blocked in a layer when any of its fine cells is inflated above the layer's
 altitude (conservative). Cells within ``r_g`` of the goal stay open so that a goal next to a
-wall remains reachable at this resolution. Measured cost: ~25-40 ms per field on the default
+wall remains reachable at this resolution. Measured cost: ~30-45 ms per field on the default
 area (``ecaaf bench planning``); 5 m layers cost ~50 ms and are available via ``z_step_m``.
 
 Accuracy (tested): in an empty world with constant speed, ``T`` equals distance / speed within
@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import skfmm
@@ -42,6 +43,7 @@ from scipy import ndimage
 
 from ecaaf.errors import InputError
 from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m
+from ecaaf.planning.obstacles import raster_key
 
 
 @dataclass(frozen=True)
@@ -70,8 +72,8 @@ class FieldGrid:
         nz = max(2, math.ceil((max_altitude_m - min_altitude_m) / z_step_m - 1e-9) + 1)
         z = np.linspace(min_altitude_m, max_altitude_m, nz)
         return cls(
-            (np.arange(nx) + 0.5) * xy_step_m,
-            (np.arange(ny) + 0.5) * xy_step_m,
+            np.asarray((np.arange(nx) + 0.5) * xy_step_m, dtype=np.float64),
+            np.asarray((np.arange(ny) + 0.5) * xy_step_m, dtype=np.float64),
             z,
             float(xy_step_m),
             float(z[1] - z[0]),
@@ -176,9 +178,7 @@ class TimeToGoField:
         return p, t_end, np.clip(s, lo, hi)
 
 
-def blocked_layers(
-    lower_m: FloatArray, cell_m: float, margin_m: float, grid: FieldGrid
-) -> NDArray[np.bool_]:
+def blocked_layers(lower_m: FloatArray, cell_m: float, margin_m: float, grid: FieldGrid) -> NDArray[np.bool_]:
     """(nx, ny, nz) coarse cells blocked in each layer: any fine cell inflated above the layer."""
     ratio = grid.xy_step_m / cell_m
     if abs(ratio - round(ratio)) > 1e-9:
@@ -201,11 +201,22 @@ def compute_time_to_go(
     margin_m: float,
     max_speed_mps: float,
     speed_floor_mps: float = 0.5,
+    cache: dict[str, Any] | None = None,
 ) -> TimeToGoField:
-    """Solve the eikonal equation above on ``grid`` for the belief and the goal."""
+    """Solve the eikonal equation above on ``grid`` for the belief and the goal.
+
+    ``cache`` (a dict the caller keeps between replanning steps) reuses the blocked layers and
+    the nearest-free-cell transform while the obstacle raster is unchanged (~17 ms of ~45 ms).
+    """
     goal = np.asarray(goal_m, dtype=float).reshape(3)
     centres = grid.centres_m()
-    blocked = blocked_layers(belief.obstacle_heights_m, belief.cell_m, margin_m, grid)
+    cache = {} if cache is None else cache
+    key = raster_key(belief.obstacle_heights_m) + f"{margin_m}"
+    if cache.get("blocked_key") != key:
+        cache["blocked_key"] = key
+        cache["blocked"] = blocked_layers(belief.obstacle_heights_m, belief.cell_m, margin_m, grid)
+        cache.pop("edt_key", None)
+    blocked = cache["blocked"]
     speed = np.asarray(belief.predicted_speed_limit_mps(centres), dtype=float)
     if speed.shape != blocked.shape:
         raise InputError(f"predicted_speed_limit_mps returned shape {speed.shape}, expected {blocked.shape}")
@@ -234,12 +245,14 @@ def compute_time_to_go(
     if reached.all():
         filled = tt
     else:
-        dist_cells, (ii, jj, ll) = ndimage.distance_transform_edt(
-            ~reached, sampling=(grid.xy_step_m, grid.xy_step_m, grid.z_step_m), return_indices=True
-        )
-        filled = np.where(
-            reached, tt, np.minimum(tt[ii, jj, ll] + dist_cells / speed_floor_mps, unreachable)
-        )
+        edt_key = raster_key(reached.astype(np.float64))
+        if cache.get("edt_key") != edt_key:
+            cache["edt_key"] = edt_key
+            cache["edt"] = ndimage.distance_transform_edt(
+                ~reached, sampling=(grid.xy_step_m, grid.xy_step_m, grid.z_step_m), return_indices=True
+            )
+        dist_cells, (ii, jj, ll) = cache["edt"]
+        filled = np.where(reached, tt, np.minimum(tt[ii, jj, ll] + dist_cells / speed_floor_mps, unreachable))
         # Free cells cut off from the goal are unreachable, not near-reachable.
         filled = np.where(~reached & ~mask, unreachable, filled)
         if not reached.any():

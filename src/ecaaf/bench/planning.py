@@ -1,0 +1,123 @@
+"""Planning benchmark: MPC solve time and time-to-go field time over closed-loop missions.
+
+The problem is the case study's (default city of ``Scenario(seed=s)``, 400 x 400 m, N = 20,
+dt = 0.5 s, 8 nearest buildings as smooth box constraints, start and destination at street
+crossings ~320 m apart, altitude 30 m). The belief is the Baseline strategy on the *true* map
+(every building known, the hardest obstacle set) with the Al-Hourani dense-urban LoS model and
+paper-scale capacities (16.7 Mbit/s LoS, 12 Mbit/s NLoS; 1 Mbit frames, 2 frames/m: ~6 m/s), written
+out here because the comm package is not part of this module. Each mission is flown in closed
+loop (replan every 0.5 s, the plan's accelerations flown exactly) until arrival or 150 steps;
+every solve is timed. Solvers run mission by mission in alternation on the same seeds, so
+machine-load drift hits both alike. Targets (issue 5): MPC median <= 10 ms, p95 <= 40 ms,
+time-to-go <= 50 ms, zero unsafe steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ecaaf.bench.harness import BenchResult, CaseResult, register
+from ecaaf.config import Scenario
+from ecaaf.mapping.explored import ExploredMap
+from ecaaf.planning.mpc import MpcSettings
+from ecaaf.planning.planner import OnlinePlanner, Plan
+from ecaaf.planning.strategies import BaselineStrategy
+from ecaaf.world.city import generate_manhattan
+from ecaaf.world.stations import street_intersections
+
+SOLVERS = ("fatrop", "ipopt")
+
+
+def _al_hourani_dense(elev_deg: np.ndarray) -> np.ndarray:
+    a, b = 12.08, 0.11  # dense urban, Al-Hourani et al. 2014 (parameters.md)
+    return np.asarray(1.0 / (1.0 + a * np.exp(-b * (np.asarray(elev_deg) - a))))
+
+
+def _capacity(bs: np.ndarray, uav: np.ndarray, los: np.ndarray) -> np.ndarray:
+    return np.where(los, 16.7e6, 12.0e6)
+
+
+def _speed(uplink_bps: np.ndarray, sinr_db: np.ndarray | None) -> np.ndarray:
+    return np.minimum(15.0, np.asarray(uplink_bps) / 1e6 / 2.0)
+
+
+def mission(seed: int, solver: str, max_steps: int = 150) -> tuple[OnlinePlanner, list[Plan]]:
+    sc = Scenario(seed=seed)
+    city = generate_manhattan(sc)
+    crossings = street_intersections(city)
+    rng = np.random.default_rng(seed)
+    a = crossings[rng.integers(len(crossings))]
+    d = np.linalg.norm(crossings - a, axis=1)
+    b = crossings[int(np.argmin(np.abs(d - sc.mission.start_dest_distance_m)))]
+    start, goal = np.array([a[0], a[1], 30.0]), np.array([b[0], b[1], 30.0])
+    belief = BaselineStrategy(
+        ExploredMap.from_truth(city.heights_m, city.cell_m),
+        city.stations[0].position_m,
+        _al_hourani_dense,
+        _capacity,
+        _speed,
+    )
+    planner = OnlinePlanner(sc.planning, sc.uav, city.size_m, goal, settings=MpcSettings(solver=solver))
+    p, v, t = start, np.zeros(3), 0.0
+    plans = []
+    for _ in range(max_steps):
+        plan = planner.replan(belief, p, v, t)
+        plans.append(plan)
+        if plan.unreachable:
+            break
+        p, v, t = plan.position_m[1], plan.velocity_mps[1], t + sc.planning.dt_s
+        if np.linalg.norm(p - goal) < sc.mission.goal_tolerance_m:
+            break
+    return planner, plans
+
+
+def _case(name: str, samples: list[float], extra: dict[str, object]) -> CaseResult:
+    s = np.asarray(samples)
+    return CaseResult(
+        name, int(s.size), float(np.median(s)), float(np.percentile(s, 95)), float(s.min()), extra=extra
+    )
+
+
+@register("planning", "MPC solve (fatrop vs IPOPT) and time-to-go field, closed-loop case-study missions")
+def bench_planning(repeats: int) -> BenchResult:
+    missions = max(1, min(repeats, 5))
+    solve: dict[str, list[float]] = {s: [] for s in SOLVERS}
+    iters: dict[str, list[int]] = {s: [] for s in SOLVERS}
+    fallbacks: dict[str, dict[str, int]] = {s: {} for s in SOLVERS}
+    arrived: dict[str, int] = dict.fromkeys(SOLVERS, 0)
+    flight_s: dict[str, list[float]] = {s: [] for s in SOLVERS}
+    field: list[float] = []
+    for seed in range(missions):
+        order = SOLVERS if seed % 2 == 0 else SOLVERS[::-1]
+        for solver in order:
+            planner, plans = mission(seed, solver)
+            solve[solver] += [st.wall_s for st in planner.history]
+            iters[solver] += [st.iterations for st in planner.history]
+            for k, n in planner.fallbacks.items():
+                fallbacks[solver][k] = fallbacks[solver].get(k, 0) + n
+            field += [p.field_wall_s for p in plans]
+            last = plans[-1]
+            if np.linalg.norm(last.position_m[1] - planner.goal_m) < 3.0:
+                arrived[solver] += 1
+                flight_s[solver].append(last.t0_s + last.dt_s)
+    cases = []
+    for s in SOLVERS:
+        extra: dict[str, object] = {
+            "iters_median": float(np.median(iters[s])),
+            "iters_p95": float(np.percentile(iters[s], 95)),
+            "failed_or_over_budget": sum(fallbacks[s].get(k, 0) for k in ("shifted", "brake")),
+            "unsafe": fallbacks[s].get("unsafe", 0),
+            "arrived": f"{arrived[s]}/{missions}",
+            "mean_flight_s": float(np.mean(flight_s[s])) if flight_s[s] else float("nan"),
+        }
+        cases.append(_case(f"mpc solve, {s} (N=20, dt=0.5 s, 8 boxes)", solve[s], extra))
+    cases.append(_case("time-to-go field (100x100x5, FMM order 2)", field, {}))
+    ref = cases[0].median_s
+    for c in cases:
+        c.ratio_to_reference = c.median_s / ref if ref > 0 else float("nan")
+    notes = {
+        "missions_per_solver": missions,
+        "targets": "mpc median <= 10 ms, p95 <= 40 ms; time-to-go <= 50 ms; 0 unsafe",
+        "fallbacks": str(fallbacks),
+    }
+    return BenchResult("planning", "closed-loop case-study missions, every solve timed", cases, notes)
