@@ -41,7 +41,10 @@ def _speed(uplink_bps: np.ndarray, sinr_db: np.ndarray | None) -> np.ndarray:
     return np.minimum(15.0, np.asarray(uplink_bps) / 1e6 / 2.0)
 
 
-def mission(seed: int, solver: str, max_steps: int = 150) -> tuple[OnlinePlanner, list[Plan]]:
+def mission(
+    seed: int, solver: str, max_steps: int = 150, settings: MpcSettings | None = None
+) -> tuple[OnlinePlanner, list[Plan]]:
+    """One closed-loop case-study mission; ``settings`` overrides the MPC defaults."""
     sc = Scenario(seed=seed)
     city = generate_manhattan(sc)
     crossings = street_intersections(city)
@@ -57,7 +60,9 @@ def mission(seed: int, solver: str, max_steps: int = 150) -> tuple[OnlinePlanner
         _capacity,
         _speed,
     )
-    planner = OnlinePlanner(sc.planning, sc.uav, city.size_m, goal, settings=MpcSettings(solver=solver))
+    planner = OnlinePlanner(
+        sc.planning, sc.uav, city.size_m, goal, settings=settings or MpcSettings(solver=solver)
+    )
     p, v, t = start, np.zeros(3), 0.0
     plans = []
     for _ in range(max_steps):

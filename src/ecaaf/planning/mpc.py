@@ -20,7 +20,7 @@ once and is pure SX: no grid lookup inside the solver):
   found by following ``-grad T`` for ``carrot_lookahead_m`` from the warm-start point
   (:meth:`TimeToGoField.carrots`); at the goal ``a_k`` is the goal. Convex and smooth. A first
   implementation used trilinear grid interpolants of ``T`` with parametric values: the kinks
-  kept IPOPT at its 60-iteration cap (0.2-0.5 s per solve), see the report in issue 5.
+  kept IPOPT at its 60-iteration cap (0.2-0.5 s per solve, measured in development).
 - ``nlos_k(p) = n_k + g_k . d exp(-|d|^2 / (2 rho^2))``, ``d = p - pbar_k``: the belief's NLoS
   value and (central-difference) gradient at the warm-start point, its first-order effect
   bounded to a neighbourhood ``rho`` so that a linear model cannot reward running off.
@@ -37,9 +37,18 @@ inflation the safety check uses). The smooth version
 ``d_b = logsumexp(kappa s) / kappa - log(5) / kappa <= max(s)`` is a lower bound of the true
 face distance, so the smooth constraint is conservative by at most ``log(5) / kappa``.
 
-Solver: IPOPT (MUMPS), exact Hessian, warm-started primal and dual; options below. Every
-solution is returned with its statistics; whether it may be flown is decided by the planner's
-exact raster check, never by the solver's status alone.
+Solvers (``MpcSettings.solver``), exact Hessian, primal warm start from the shifted previous
+solution; the variables and constraints are ordered stage by stage, so fatrop's structure
+detection applies. Measured with ``ecaaf bench planning`` (3 closed-loop case-study missions,
+2-core shared machine): **fatrop** (default) median 17.8 ms, p95 32.9 ms, 15 iterations;
+**IPOPT** (MUMPS) median 28.3 ms, p95 64.2 ms, 10 iterations (fewer, dearer iterations: IPOPT's
+per-solve setup dominates). Dual warm starts (``warm_start_duals``) saved ~1 ms but caused
+fallbacks; ``jit=True`` took 55 s to build and gave no measurable gain (evaluation is ~half of
+a fatrop solve). Only IPOPT honours ``solver_time_budget_s`` inside the solve
+(``max_wall_time``); fatrop is bounded by ``max_iter`` and the planner rejects a late solution.
+Every solution is returned with its statistics; whether it may be flown is decided by the
+planner's exact raster check, never by the solver's status alone (the sqpmethod trap: a solver
+may report an unconverged step that flies into a building).
 """
 
 from __future__ import annotations

@@ -20,7 +20,6 @@ Each call of :meth:`OnlinePlanner.replan` (every ``PlanningConfig.replan_period_
 
 from __future__ import annotations
 
-import math
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -41,62 +40,12 @@ from ecaaf.planning.belief import (
 from ecaaf.planning.mpc import MpcProblem, MpcSettings, SolveStats, StageData
 from ecaaf.planning.obstacles import building_boxes, nearest_boxes, raster_key
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, compute_time_to_go
+from ecaaf.planning.trajectory import Plan, braking_accels, simulate
+
+__all__ = ["OnlinePlanner", "Plan", "braking_accels", "simulate"]
 
 #: Numerical tolerance of the bound checks (IPOPT's constraint tolerance is ~1e-6).
 BOUND_TOL = 1e-3
-
-
-@dataclass(frozen=True)
-class Plan:
-    """A trajectory from ``t0_s``: stage k spans ``[t0 + k dt, t0 + (k+1) dt)`` with ``accel_mps2[k]``."""
-
-    t0_s: float
-    dt_s: float
-    position_m: FloatArray  # (N+1, 3), exact double-integrator states
-    velocity_mps: FloatArray  # (N+1, 3)
-    accel_mps2: FloatArray  # (N, 3)
-    source: str  # "mpc" | "shifted" | "brake"
-    safe: bool  # passed the exact raster/bounds check against the belief
-    reason: str  # why a fallback was used or why the destination is unreachable ("" if none)
-    time_to_go_s: float  # T at the measured position
-    field_wall_s: float  # time spent computing the time-to-go field
-    stats: SolveStats | None  # the MPC solve of this step (None when no solve was attempted)
-    unreachable: bool = False  # the mission should end: the destination cannot be reached
-    speed_limit_mps: FloatArray | None = None  # (N,) per-stage limits the MPC enforced (mpc plans)
-
-    def accel_at(self, t_s: float) -> FloatArray:
-        """The commanded acceleration at time ``t_s`` (last stage held, then zero)."""
-        k = math.floor((t_s - self.t0_s) / self.dt_s + 1e-9)
-        if k < 0 or k >= self.accel_mps2.shape[0]:
-            return np.zeros(3)
-        return np.asarray(self.accel_mps2[k], dtype=float)
-
-
-def simulate(p0: FloatArray, v0: FloatArray, accel: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
-    """Exact double-integrator states (n+1, 3) under piecewise-constant accelerations (n, 3)."""
-    n = accel.shape[0]
-    p, v = np.empty((n + 1, 3)), np.empty((n + 1, 3))
-    p[0], v[0] = p0, v0
-    for k in range(n):
-        p[k + 1] = p[k] + v[k] * dt + 0.5 * accel[k] * dt * dt
-        v[k + 1] = v[k] + accel[k] * dt
-    return p, v
-
-
-def braking_accels(v0: FloatArray, n: int, dt: float, a_max: float) -> FloatArray:
-    """Maximum deceleration to hover: vertical speed first (altitude bounds), then horizontal."""
-    out, v = np.zeros((n, 3)), np.array(v0, dtype=float)
-    for k in range(n):
-        az = -np.sign(v[2]) * min(a_max, abs(v[2]) / dt)
-        budget = math.sqrt(max(a_max**2 - az**2, 0.0))
-        vh = float(np.hypot(v[0], v[1]))
-        ah = min(budget, vh / dt)
-        a = np.array([0.0, 0.0, az])
-        if vh > 0:
-            a[:2] = -v[:2] / vh * ah
-        out[k] = a
-        v = v + a * dt
-    return out
 
 
 @dataclass
