@@ -28,7 +28,12 @@ once and is pure SX: no grid lookup inside the solver):
 Per-stage data computed by the caller from the warm start (see :mod:`ecaaf.planning.planner`):
 ``vlim_k`` = predicted speed limit at the warm-start position, floored by what braking allows
 (``max(|v_0| - a_max k dt, 0)``, so a sudden drop never makes the NLP infeasible); ``f_k``
-fades the NLoS weight to 0 near the goal (otherwise the UAV parks in LoS short of an NLoS goal);
+fades the NLoS weight near the goal: ``f_k = min(1, (1 + rho) T(pbar_k) / (w_nlos N dt))``. Without
+it the UAV parks in LoS short of an NLoS goal (parking costs ``(1 + rho) T`` per solve, the transit
+through the NLoS zone ``w_nlos`` per second). With it, wherever ``f_k < 1`` the effective weight
+``w_nlos f_k = (1 + rho) T / (N dt)`` makes the NLoS cost of any transit of duration
+``tau <= T <= N dt`` at most ``(1 + rho) T tau / (N dt) <= (1 + rho) T``: going never costs more
+than parking, for any weight (tested with w_nlos = 3, where a 30 m distance fade still parked);
 ``m_k`` = safety margin + the distance a point can travel between checked samples.
 
 Collision: a box ``(x0, y0, x1, y1, h)`` is cleared with margin ``m`` when the largest face
@@ -77,7 +82,6 @@ class MpcSettings:
     lse_sharpness_per_m: float = 4.0
     progress_weight: float = 1.0
     accel_weight: float = 1.0e-3
-    nlos_fade_radius_m: float = 30.0
     nlos_radius_m: float = 10.0
     cone_smoothing_m: float = 1.0
     carrot_lookahead_m: float = 30.0

@@ -323,8 +323,10 @@ class OnlinePlanner:
         v_start = np.concatenate([[float(np.linalg.norm(v0))], vlim[:-1]])
         base = margin_cells(self.planning.safety_margin_m, belief.cell_m) * belief.cell_m
         margin = base + np.maximum(v_start, vlim) * dt / 4 + 0.25
-        d_goal = np.linalg.norm(warm - self.goal_m, axis=1)
-        fade = np.clip(d_goal / self.settings.nlos_fade_radius_m, 0.0, 1.0)
+        # NLoS fade near the goal (see the mpc module): f = min(1, (1 + rho) T / (w N dt)).
+        w = max(self.planning.nlos_weight, 1e-9)
+        ttg_warm = fld.query(warm)[0]
+        fade = np.clip((1 + self.settings.progress_weight) * ttg_warm / (w * N * dt), 0.0, 1.0)
         carrot, carrot_t, carrot_s = fld.carrots(
             warm,
             self.settings.carrot_lookahead_m,

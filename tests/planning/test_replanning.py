@@ -1,0 +1,52 @@
+"""Replanning on a growing map and arriving at an NLoS destination."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ecaaf.mapping.explored import ExploredMap
+from ecaaf.planning.belief import FunctionBelief
+
+from ._scenes import assert_plan_safe, fly, small_planner
+from .test_planner import UAV
+
+AREA = (200.0, 200.0)
+
+
+def test_unknown_cells_are_free_and_new_walls_are_avoided() -> None:
+    explored = ExploredMap.empty((200, 200), 1.0, 150.0)
+    # The belief reads the explored map's lower bounds live (observe_* write them in place).
+    belief = FunctionBelief(
+        1.0, explored.lower_m, lambda p: np.full(p.shape[:-1], 10.0), lambda p: np.zeros(p.shape[:-1])
+    )
+    planner = small_planner(AREA, np.array([180.0, 60.0, 30.0]))
+    start = np.array([20.0, 60.0, 30.0])
+    first = planner.replan(belief, start, np.zeros(3), 0.0)
+    assert first.time_to_go_s < 1.05 * 160.0 / 10.0  # nothing known: the straight line
+    # The camera now sees a wall across the route, taller than the altitude limit.
+    ix, iy = np.meshgrid(np.arange(98, 102), np.arange(0, 150), indexing="ij")
+    changed = explored.observe_exact(ix.ravel(), iy.ravel(), np.full(ix.size, 100.0))
+    assert changed[0].size == ix.size
+    second = planner.replan(belief, first.position_m[1], first.velocity_mps[1], 0.5)
+    assert second.time_to_go_s > 1.5 * first.time_to_go_s
+    wall = np.array([[98.0, 0.0, 102.0, 150.0, 100.0]])
+    _, plans = fly(planner, belief, second.position_m[0], steps=16)
+    for plan in plans:
+        assert plan.safe
+        assert_plan_safe(plan, wall, 3.0, UAV, AREA)
+    assert plans[-1].position_m[0, 1] > 75.0  # heading round the wall's open end (y > 153)
+
+
+def test_nlos_destination_is_reached_not_parked_short_of() -> None:
+    # LoS everywhere except the last 50 m before the goal, NLoS weight 3: without the fade
+    # (or with a 30 m distance fade, measured) the UAV parks at x ~ 124 in LoS.
+    nlos = FunctionBelief(
+        1.0,
+        np.zeros((200, 200)),
+        lambda p: np.full(p.shape[:-1], 10.0),
+        lambda p: (p[..., 0] > 130.0).astype(float),
+    )
+    planner = small_planner(AREA, np.array([180.0, 100.0, 30.0]), nlos_weight=3.0)
+    path, plans = fly(planner, nlos, np.array([20.0, 100.0, 30.0]), steps=50)
+    assert np.linalg.norm(path[-1] - planner.goal_m) < 3.0, path[-1]
+    assert not plans[-1].unreachable
