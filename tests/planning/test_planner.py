@@ -67,6 +67,13 @@ def _failed(n: int) -> MpcSolution:
     )
 
 
+def _inject_failures(planner: OnlinePlanner) -> None:
+    """Every solve fails: the primary (face) problem and its smooth-max retry."""
+    for problem in (planner.problem, planner.retry_problem):
+        if problem is not None:
+            problem.solve = lambda *args, **kw: _failed(planner.N)  # type: ignore[method-assign]
+
+
 def test_injected_solver_failure_falls_back_and_stays_safe() -> None:
     area = (200.0, 200.0)
     heights = np.zeros((200, 200))
@@ -81,7 +88,7 @@ def test_injected_solver_failure_falls_back_and_stays_safe() -> None:
         assert plan.source == "mpc"
         p, v, t = plan.position_m[1], plan.velocity_mps[1], t + 0.5
     assert np.linalg.norm(v) > 5.0
-    planner.problem.solve = lambda *args, **kw: _failed(planner.N)  # type: ignore[method-assign]
+    _inject_failures(planner)
     sources = []
     for _ in range(30):
         plan = planner.replan(belief, p, v, t)
@@ -97,7 +104,7 @@ def test_injected_solver_failure_falls_back_and_stays_safe() -> None:
 
 def test_no_previous_plan_and_failure_brakes_to_hover() -> None:
     planner = small_planner((200.0, 200.0), np.array([190.0, 100.0, 30.0]))
-    planner.problem.solve = lambda *args, **kw: _failed(planner.N)  # type: ignore[method-assign]
+    _inject_failures(planner)
     plan = planner.replan(
         const_belief(np.zeros((200, 200)), 10.0),
         np.array([40.0, 100.0, 45.0]),
@@ -183,3 +190,15 @@ def test_non_positive_horizon(horizon: float) -> None:
     bad = PlanningConfig.model_construct(**{**PlanningConfig().model_dump(), "horizon_s": horizon})
     with pytest.raises(InputError, match="horizon_s"):
         OnlinePlanner(bad, UAV, (200.0, 200.0), np.array([100.0, 100.0, 30.0]))
+
+
+def test_face_model_failure_is_retried_with_the_smooth_max_model() -> None:
+    planner = small_planner((200.0, 200.0), np.array([190.0, 100.0, 30.0]))
+    assert planner.retry_problem is not None
+    planner.problem.solve = lambda *args, **kw: _failed(planner.N)  # type: ignore[method-assign]
+    plan = planner.replan(
+        const_belief(np.zeros((200, 200)), 10.0), np.array([40.0, 100.0, 30.0]), np.zeros(3), 0.0
+    )
+    assert plan.source == "mpc" and plan.safe and plan.stats is not None
+    assert plan.stats.status.startswith("face: injected failure; lse: ")
+    assert planner.fallbacks["retry_lse"] == 1

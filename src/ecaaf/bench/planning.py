@@ -111,11 +111,12 @@ def bench_planning(repeats: int) -> BenchResult:
             "iters_median": float(np.median(iters[s])),
             "iters_p95": float(np.percentile(iters[s], 95)),
             "failed_or_over_budget": sum(fallbacks[s].get(k, 0) for k in ("shifted", "brake")),
+            "lse_retries": fallbacks[s].get("retry_lse", 0),
             "unsafe": fallbacks[s].get("unsafe", 0),
             "arrived": f"{arrived[s]}/{missions}",
             "mean_flight_s": float(np.mean(flight_s[s])) if flight_s[s] else float("nan"),
         }
-        cases.append(_case(f"mpc solve, {s} (N=20, dt=0.5 s, 8 boxes)", solve[s], extra))
+        cases.append(_case(f"mpc solve, {s} (N=20, dt=0.5 s, 8 boxes, face)", solve[s], extra))
     cases.append(_case("time-to-go field (100x100x5, FMM order 2)", field, {}))
     ref = cases[0].median_s
     for c in cases:

@@ -11,7 +11,7 @@ Decision variables: states ``x_k = (p_k, v_k)`` (k = 0..N) and accelerations ``a
                x_0 = measured state
                |a_k|^2 <= a_max^2,  |v_k|^2 <= vlim_k^2                 (speed limit of the belief)
                0 <= x_k <= Lx, 0 <= y_k <= Ly, z_min <= z_k <= z_max
-               d_b(p) >= m_k  for the B nearest boxes b, at every p_k and every stage midpoint
+               s_b(p) >= m_k  for the B nearest boxes b, at every p_k and every stage midpoint
 
 Local models (parameters, recomputed from the warm start at every solve, so the NLP is built
 once and is pure SX: no grid lookup inside the solver):
@@ -37,19 +37,25 @@ than parking, for any weight (tested with w_nlos = 3, where a 30 m distance fade
 ``m_k`` = safety margin + the distance a point can travel between checked samples.
 
 Collision: a box ``(x0, y0, x1, y1, h)`` is cleared with margin ``m`` when the largest face
-distance ``s = max(x0 - x, x - x1, y0 - y, y - y1, z - h)`` is at least ``m`` (the L-infinity
-inflation the safety check uses). The smooth version
-``d_b = logsumexp(kappa s) / kappa - log(5) / kappa <= max(s)`` is a lower bound of the true
-face distance, so the smooth constraint is conservative by at most ``log(5) / kappa``.
+distance ``max(s)``, ``s = (x0 - x, x - x1, y0 - y, y - y1, z - h)``, is at least ``m`` (the
+L-infinity inflation the safety check uses). Two models (``MpcSettings.collision_model``):
+
+- ``"face"`` (default): per checked point and box, the face farthest from the warm-start point
+  is fixed (a one-hot parameter) and ``s_face(p) >= m`` is imposed: a *linear* separating-plane
+  constraint, sufficient for ``max(s) >= m``; the face is re-chosen at every replanning step.
+- ``"lse"``: ``logsumexp(kappa s) / kappa - log(5) / kappa >= m``, a smooth lower bound of
+  ``max(s)`` (conservative by at most ``log(5) / kappa``) that lets the solver switch faces.
+  Its exact Hessian is ~150 k operations per evaluation (0.5 ms, most of a solve); the planner
+  uses it only to retry when the face model fails (a fixed face can be infeasible near corners).
 
 Solvers (``MpcSettings.solver``), exact Hessian, primal warm start from the shifted previous
 solution; the variables and constraints are ordered stage by stage, so fatrop's structure
-detection applies. Measured with ``ecaaf bench planning`` (3 closed-loop case-study missions,
-2-core shared machine): **fatrop** (default) median 17.8 ms, p95 32.9 ms, 15 iterations;
-**IPOPT** (MUMPS) median 28.3 ms, p95 64.2 ms, 10 iterations (fewer, dearer iterations: IPOPT's
-per-solve setup dominates). Dual warm starts (``warm_start_duals``) saved ~1 ms but caused
-fallbacks; ``jit=True`` took 55 s to build and gave no measurable gain (evaluation is ~half of
-a fatrop solve). Only IPOPT honours ``solver_time_budget_s`` inside the solve
+detection applies. Measured in closed-loop case-study missions on a 2-core shared machine
+(seeds 0-1, same run): face model + **fatrop** (default) median 8.8 ms, p95 15.0 ms,
+12 iterations; LSE model + fatrop 24.0 / 43.6 ms, 15 iterations; face model + **IPOPT** (MUMPS)
+33.8 / 52.1 ms, 10 iterations (fewer, dearer iterations: IPOPT's per-solve setup dominates).
+Dual warm starts (``warm_start_duals``) saved ~1 ms but caused fallbacks; ``jit=True`` took
+55-70 s to build and the compiled Hessian ran no faster (0.57 ms vs 0.59 ms per call). Only IPOPT honours ``solver_time_budget_s`` inside the solve
 (``max_wall_time``); fatrop is bounded by ``max_iter`` and the planner rejects a late solution.
 Every solution is returned with its statistics; whether it may be flown is decided by the
 planner's exact raster check, never by the solver's status alone (the sqpmethod trap: a solver
@@ -90,6 +96,7 @@ class MpcSettings:
     mu_init: float = 1.0e-1
     warm_start_duals: bool = False
     solver: str = "fatrop"
+    collision_model: str = "face"
     jit: bool = False
 
 
@@ -152,6 +159,7 @@ class MpcProblem:
         x0 = ca.SX.sym("x0", 6)
         vlim, marg, fade = ca.SX.sym("vlim", N), ca.SX.sym("marg", N), ca.SX.sym("fade", N)
         boxes = ca.SX.sym("boxes", 5, B)
+        sel = ca.SX.sym("sel", 5, 2 * N * B)  # one-hot face per (point j, box b), "face" model
         carrot, carrot_t, carrot_s = (
             ca.SX.sym("carrot", 3, N),
             ca.SX.sym("carrot_t", N),
@@ -165,7 +173,7 @@ class MpcProblem:
         p_lo = [bulge, bulge, altitude_m[0] + bulge]
         p_hi = [area_m[0] - bulge, area_m[1] - bulge, altitude_m[1] - bulge]
 
-        def clearance(p: Any) -> Any:
+        def clearance(p: Any, j: int) -> Any:
             s = ca.vertcat(
                 boxes[0, :] - p[0],
                 p[0] - boxes[2, :],
@@ -173,6 +181,8 @@ class MpcProblem:
                 p[1] - boxes[3, :],
                 p[2] - boxes[4, :],
             )  # (5, B)
+            if settings.collision_model == "face":
+                return ca.vertcat(*[ca.dot(sel[:, j * B + b], s[:, b]) for b in range(B)])
             return (
                 ca.vertcat(*[ca.logsumexp(kappa * s[:, b]) / kappa for b in range(B)]) - math.log(5) / kappa
             )
@@ -204,7 +214,7 @@ class MpcProblem:
             else:
                 add(p, p_lo, p_hi)
                 add(ca.sumsqr(v) - vlim[k - 1] ** 2, -ca.inf, 0.0)
-                add(clearance(p) - marg[k - 1], 0.0, ca.inf)
+                add(clearance(p, 2 * (k - 1) + 1) - marg[k - 1], 0.0, ca.inf)
                 dn = p - n_at[:, k - 1]
                 nlos = n_ref[k - 1] + ca.dot(n_grad[:, k - 1], dn) * ca.exp(-ca.sumsqr(dn) / (2 * rho2))
                 cost += settings.progress_weight / N * time_to_go(p, k - 1)
@@ -214,7 +224,7 @@ class MpcProblem:
             add(ca.sumsqr(a), -ca.inf, self.max_accel**2)
             mid = p + v * (dt / 2) + a * (dt**2 / 8)
             add(mid, p_lo, p_hi)
-            add(clearance(mid) - marg[k], 0.0, ca.inf)
+            add(clearance(mid, 2 * k) - marg[k], 0.0, ca.inf)
             cost += settings.accel_weight * dt * ca.sumsqr(a)
         cost += time_to_go(xs[N][:3], N - 1)
 
@@ -225,6 +235,7 @@ class MpcProblem:
             marg,
             fade,
             ca.vec(boxes),
+            ca.vec(sel),
             ca.vec(carrot),
             carrot_t,
             carrot_s,
@@ -252,6 +263,25 @@ class MpcProblem:
         self._lam_x: FloatArray | None = None
         self._lam_g: FloatArray | None = None
 
+    def _face_selection(self, boxes: FloatArray, p: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
+        """(2N, B, 5) one-hot: per checked point of the warm start, each box's farthest face."""
+        dt = self.dt
+        pts = np.empty((2 * self.N, 3))
+        pts[0::2] = p[:-1] + v[:-1] * (dt / 2) + a * (dt**2 / 8)
+        pts[1::2] = p[1:]
+        b, q = boxes[None, :, :], pts[:, None, :]
+        s = np.stack(
+            [
+                b[..., 0] - q[..., 0],
+                q[..., 0] - b[..., 2],
+                b[..., 1] - q[..., 1],
+                q[..., 1] - b[..., 3],
+                q[..., 2] - b[..., 4],
+            ],
+            axis=-1,
+        )
+        return np.asarray(np.eye(5)[np.argmax(s, axis=-1)])
+
     def solve(
         self,
         data: StageData,
@@ -271,6 +301,7 @@ class MpcProblem:
                 data.margin_m,
                 data.nlos_fade,
                 boxes.ravel(),
+                self._face_selection(boxes, warm_position_m, warm_velocity_mps, warm_accel_mps2).ravel(),
                 data.carrot_m.ravel(),
                 data.carrot_time_s,
                 data.carrot_speed_mps,

@@ -20,6 +20,7 @@ Each call of :meth:`OnlinePlanner.replan` (every ``PlanningConfig.replan_period_
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -77,16 +78,27 @@ class OnlinePlanner:
             *self.area_m, self.uav.min_altitude_m, self.uav.max_altitude_m, self.xy_step_m, self.z_step_m
         )
         self.N, self.dt = p.stages, p.dt_s
-        self.problem = MpcProblem(
-            self.N,
-            self.dt,
-            self.area_m,
-            (self.uav.min_altitude_m, self.uav.max_altitude_m),
-            self.uav.max_speed_mps,
-            self.uav.max_accel_mps2,
-            p.nlos_weight,
-            p.solver_time_budget_s,
-            self.settings,
+
+        def build(settings: MpcSettings) -> MpcProblem:
+            return MpcProblem(
+                self.N,
+                self.dt,
+                self.area_m,
+                (self.uav.min_altitude_m, self.uav.max_altitude_m),
+                self.uav.max_speed_mps,
+                self.uav.max_accel_mps2,
+                p.nlos_weight,
+                p.solver_time_budget_s,
+                settings,
+            )
+
+        self.problem = build(self.settings)
+        # The face model fixes each constraint's face from the warm start; when that choice is
+        # infeasible the smooth-max (LSE) model, which lets the solver switch faces, retries.
+        self.retry_problem = (
+            build(dataclasses.replace(self.settings, collision_model="lse"))
+            if self.settings.collision_model == "face"
+            else None
         )
         self._prev: Plan | None = None
         self._box_cache: tuple[str, FloatArray, FloatArray] | None = None
@@ -161,6 +173,19 @@ class OnlinePlanner:
         warm_p, warm_v, warm_a = self._warm_start(belief, fld, p0, v0, t_s)
         data = self._stage_data(belief, fld, p0, v0, warm_p, warm_v, boxes)
         sol = self.problem.solve(data, warm_p, warm_v, warm_a)
+        if not sol.stats.success and self.retry_problem is not None:
+            first_try = sol.stats
+            sol = self.retry_problem.solve(data, warm_p, warm_v, warm_a)
+            self.fallbacks["retry_lse"] += 1
+            sol = dataclasses.replace(
+                sol,
+                stats=dataclasses.replace(
+                    sol.stats,
+                    status=f"face: {first_try.status}; lse: {sol.stats.status}",
+                    iterations=first_try.iterations + sol.stats.iterations,
+                    wall_s=first_try.wall_s + sol.stats.wall_s,
+                ),
+            )
         self.history.append(sol.stats)
         why = ""
         if not sol.stats.success:
