@@ -1,14 +1,15 @@
 """Planning benchmark: MPC solve time and time-to-go field time over closed-loop missions.
 
 The problem is the case study's (default city of ``Scenario(seed=s)``, 400 x 400 m, N = 20,
-dt = 0.5 s, 8 nearest buildings as smooth box constraints, start and destination at street
+dt = 0.5 s, 8 nearest buildings as box constraints, start and destination at street
 crossings ~320 m apart, altitude 30 m). The belief is the Baseline strategy on the *true* map
 (every building known, the hardest obstacle set) with the Al-Hourani dense-urban LoS model and
 paper-scale capacities (16.7 Mbit/s LoS, 12 Mbit/s NLoS; 1 Mbit frames, 2 frames/m: ~6 m/s), written
 out here because the comm package is not part of this module. Each mission is flown in closed
 loop (replan every 0.5 s, the plan's accelerations flown exactly) until arrival or 150 steps;
-every solve is timed. Solvers run mission by mission in alternation on the same seeds, so
-machine-load drift hits both alike. Targets (issue 5): MPC median <= 10 ms, p95 <= 40 ms,
+every solve is timed. Cases (fatrop or IPOPT; linear face or smooth-max LSE collision model)
+run mission by mission in rotating order on the same seeds, so machine-load drift hits all
+alike. Targets (issue 5): MPC median <= 10 ms, p95 <= 40 ms,
 time-to-go <= 50 ms, zero unsafe steps.
 """
 
@@ -25,7 +26,12 @@ from ecaaf.planning.strategies import BaselineStrategy
 from ecaaf.world.city import generate_manhattan
 from ecaaf.world.stations import street_intersections
 
-SOLVERS = ("fatrop", "ipopt")
+#: Cases: the default (linear face constraints, fatrop) first, then the peers it was chosen over.
+SOLVERS: dict[str, MpcSettings] = {
+    "fatrop, face": MpcSettings(),
+    "ipopt, face": MpcSettings(solver="ipopt"),
+    "fatrop, lse": MpcSettings(collision_model="lse"),
+}
 
 
 def _al_hourani_dense(elev_deg: np.ndarray) -> np.ndarray:
@@ -41,10 +47,8 @@ def _speed(uplink_bps: np.ndarray, sinr_db: np.ndarray | None) -> np.ndarray:
     return np.minimum(15.0, np.asarray(uplink_bps) / 1e6 / 2.0)
 
 
-def mission(
-    seed: int, solver: str, max_steps: int = 150, settings: MpcSettings | None = None
-) -> tuple[OnlinePlanner, list[Plan]]:
-    """One closed-loop case-study mission; ``settings`` overrides the MPC defaults."""
+def mission(seed: int, settings: MpcSettings, max_steps: int = 150) -> tuple[OnlinePlanner, list[Plan]]:
+    """One closed-loop case-study mission with the given MPC settings."""
     sc = Scenario(seed=seed)
     city = generate_manhattan(sc)
     crossings = street_intersections(city)
@@ -60,9 +64,7 @@ def mission(
         _capacity,
         _speed,
     )
-    planner = OnlinePlanner(
-        sc.planning, sc.uav, city.size_m, goal, settings=settings or MpcSettings(solver=solver)
-    )
+    planner = OnlinePlanner(sc.planning, sc.uav, city.size_m, goal, settings=settings)
     p, v, t = start, np.zeros(3), 0.0
     plans = []
     for _ in range(max_steps):
@@ -83,7 +85,7 @@ def _case(name: str, samples: list[float], extra: dict[str, object]) -> CaseResu
     )
 
 
-@register("planning", "MPC solve (fatrop vs IPOPT) and time-to-go field, closed-loop case-study missions")
+@register("planning", "MPC solve (fatrop/IPOPT, face/LSE) and time-to-go field, closed-loop missions")
 def bench_planning(repeats: int) -> BenchResult:
     missions = max(1, min(repeats, 5))
     solve: dict[str, list[float]] = {s: [] for s in SOLVERS}
@@ -93,9 +95,10 @@ def bench_planning(repeats: int) -> BenchResult:
     flight_s: dict[str, list[float]] = {s: [] for s in SOLVERS}
     field: list[float] = []
     for seed in range(missions):
-        order = SOLVERS if seed % 2 == 0 else SOLVERS[::-1]
+        names = list(SOLVERS)
+        order = names[seed % len(names) :] + names[: seed % len(names)]  # rotate: fair under drift
         for solver in order:
-            planner, plans = mission(seed, solver)
+            planner, plans = mission(seed, SOLVERS[solver])
             solve[solver] += [st.wall_s for st in planner.history]
             iters[solver] += [st.iterations for st in planner.history]
             for k, n in planner.fallbacks.items():
@@ -116,7 +119,7 @@ def bench_planning(repeats: int) -> BenchResult:
             "arrived": f"{arrived[s]}/{missions}",
             "mean_flight_s": float(np.mean(flight_s[s])) if flight_s[s] else float("nan"),
         }
-        cases.append(_case(f"mpc solve, {s} (N=20, dt=0.5 s, 8 boxes, face)", solve[s], extra))
+        cases.append(_case(f"mpc solve, {s} (N=20, dt=0.5 s, 8 boxes)", solve[s], extra))
     cases.append(_case("time-to-go field (100x100x5, FMM order 2)", field, {}))
     ref = cases[0].median_s
     for c in cases:

@@ -9,7 +9,8 @@ Each call of :meth:`OnlinePlanner.replan` (every ``PlanningConfig.replan_period_
    measured state, its tail extended by following ``-grad T`` (first call: that rollout only);
 3. per-stage data from the warm start: speed limit (floored by braking), collision margin
    (safety margin + distance flown between checked samples), NLoS fade; the 8 nearest boxes;
-4. solve the MPC (:mod:`ecaaf.planning.mpc`);
+4. solve the MPC (:mod:`ecaaf.planning.mpc`): the linear face model, retried once with the
+   smooth-max model when it fails;
 5. safety gate: the accelerations are re-simulated exactly from the measured state and the
    path is checked cell by cell against the inflated obstacle raster (samples <= cell/2 apart),
    plus the speed, acceleration, altitude and area bounds. A plan that fails, a solver failure
@@ -62,7 +63,9 @@ class OnlinePlanner:
     speed_floor_mps: float = 0.5
     settings: MpcSettings = field(default_factory=MpcSettings)
     stall_window_s: float = 60.0
-    fallbacks: Counter[str] = field(default_factory=Counter)  # "shifted" | "brake" | "unsafe" | "unreachable"
+    fallbacks: Counter[str] = field(
+        default_factory=Counter
+    )  # shifted | brake | unsafe | unreachable | retry_lse
     history: list[SolveStats] = field(default_factory=list)
 
     def __post_init__(self) -> None:
