@@ -15,7 +15,7 @@ Safety is defined here once, for the planner, its fallback and the tests alike. 
 ``H_inf[i, j] = max_{|i'-i|<=r, |j'-j|<=r} lower[i', j'] + m`` (0 where that max is 0). A point
 ``(x, y, z)`` collides iff ``z < H_inf[cell(x, y)]``. A square dilation is the exact raster
 image of inflating every cell-aligned box by ``r * cell_m`` in the L-infinity sense, the same
-geometry as the MPC's smooth box constraints.
+geometry as the MPC's box constraints.
 """
 
 from __future__ import annotations

@@ -50,10 +50,11 @@ L-infinity inflation the safety check uses). Two models (``MpcSettings.collision
 
 Solvers (``MpcSettings.solver``), exact Hessian, primal warm start from the shifted previous
 solution; the variables and constraints are ordered stage by stage, so fatrop's structure
-detection applies. Measured in closed-loop case-study missions on a 2-core shared machine
-(seeds 0-1, same run): face model + **fatrop** (default) median 8.8 ms, p95 15.0 ms,
-12 iterations; LSE model + fatrop 24.0 / 43.6 ms, 15 iterations; face model + **IPOPT** (MUMPS)
-33.8 / 52.1 ms, 10 iterations (fewer, dearer iterations: IPOPT's per-solve setup dominates).
+detection applies. Measured with ``ecaaf bench planning`` (3 closed-loop case-study missions
+per case, rotating order, 2-core shared machine): face model + **fatrop** (default) median
+6.4 ms, p95 10.9 ms, 13 iterations; LSE model + fatrop 16.6 / 32.0 ms, 15 iterations; face
+model + **IPOPT** (MUMPS) 24.2 / 37.5 ms, 11 iterations (fewer, dearer iterations: IPOPT's
+per-solve setup dominates). No failures, fallbacks or unsafe steps in any case.
 Dual warm starts (``warm_start_duals``) saved ~1 ms but caused fallbacks; ``jit=True`` took
 55-70 s to build and the compiled Hessian ran no faster (0.57 ms vs 0.59 ms per call). Only IPOPT honours ``solver_time_budget_s`` inside the solve
 (``max_wall_time``); fatrop is bounded by ``max_iter`` and the planner rejects a late solution.

@@ -18,11 +18,14 @@ altitude bounds. The layers are connected by the eikonal itself: the stencil cou
 neighbours with spacing ``z_step_m``, so climbing over a building costs its true 3D path time.
 A coarse cell is blocked in a layer when any of its fine cells is inflated above the layer's
 altitude (conservative). Cells within ``r_g`` of the goal stay open so that a goal next to a
-wall remains reachable at this resolution. Measured cost: ~30-45 ms per field on the default
-area (``ecaaf bench planning``); 5 m layers cost ~50 ms and are available via ``z_step_m``.
+wall remains reachable at this resolution. Measured cost: median 25 ms, p95 31 ms per field on
+the default area (``ecaaf bench planning``; blocked layers and the nearest-free transform are
+cached while the obstacle raster is unchanged); 5 m layers cost ~50 ms (``z_step_m``).
 
-Accuracy (tested): in an empty world with constant speed, ``T`` equals distance / speed within
-2 % beyond two cells of the goal (second-order FMM on an anisotropic grid).
+Accuracy (tested, empty world, constant speed): ``T * speed`` equals the distance to the goal
+within half a layer spacing (5 m; 4.1 m measured, worst for cells one or two layers off the
+goal's altitude), within 4 % in the goal's layer beyond two cells and within 2 % beyond 120 m.
+Around obstacles the coarse blocking adds up to one coarse cell per corner of detour.
 
 Queries: trilinear interpolation with the point clamped into the grid of cell centres (no
 extrapolation beyond the grid's edge). Blocked cells carry the time of their nearest free cell
