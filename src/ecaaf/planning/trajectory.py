@@ -30,7 +30,11 @@ class Plan:
     speed_limit_mps: FloatArray | None = None  # (N,) per-stage limits the MPC enforced (mpc plans)
 
     def accel_at(self, t_s: float) -> FloatArray:
-        """The commanded acceleration at time ``t_s`` (last stage held, then zero)."""
+        """The commanded acceleration at time ``t_s``; 0 outside ``[t0, t0 + N dt)``.
+
+        A plan spans the whole horizon (10 s) but is meant to be flown for one replanning period;
+        the mission loop must call :meth:`OnlinePlanner.replan` again long before it runs out.
+        """
         k = math.floor((t_s - self.t0_s) / self.dt_s + 1e-9)
         if k < 0 or k >= self.accel_mps2.shape[0]:
             return np.zeros(3)
