@@ -50,3 +50,31 @@ def test_nlos_destination_is_reached_not_parked_short_of() -> None:
     path, plans = fly(planner, nlos, np.array([20.0, 100.0, 30.0]), steps=50)
     assert np.linalg.norm(path[-1] - planner.goal_m) < 3.0, path[-1]
     assert not plans[-1].unreachable
+
+
+def test_wall_mapped_inside_the_margin_is_escaped_not_frozen_at() -> None:
+    explored = ExploredMap.empty((200, 200), 1.0, 150.0)
+    belief = FunctionBelief(
+        1.0, explored.lower_m, lambda p: np.full(p.shape[:-1], 8.0), lambda p: np.zeros(p.shape[:-1])
+    )
+    planner = small_planner(AREA, np.array([180.0, 100.0, 30.0]))
+    plan = planner.replan(belief, np.array([20.0, 100.0, 30.0]), np.zeros(3), 0.0)
+    p, v, t = plan.position_m[1], plan.velocity_mps[1], 0.5
+    for _ in range(4):
+        plan = planner.replan(belief, p, v, t)
+        p, v, t = plan.position_m[1], plan.velocity_mps[1], t + 0.5
+    # A wall along the route is mapped 1.5 m beside the UAV (inside the 3 m margin); it ends
+    # at x = 120, clear of the destination.
+    y_wall = int(np.floor(p[1] + 1.5))
+    ix, iy = np.meshgrid(np.arange(0, 120), np.arange(y_wall, y_wall + 10), indexing="ij")
+    explored.observe_exact(ix.ravel(), iy.ravel(), np.full(ix.size, 100.0))
+    wall = np.array([[0.0, float(y_wall), 120.0, float(y_wall + 10), 100.0]])
+    gap = [y_wall - p[1]]
+    for _ in range(8):
+        plan = planner.replan(belief, p, v, t)
+        assert plan.safe, plan.reason
+        assert_plan_safe(plan, wall, 0.0, UAV, AREA)  # never touches the wall itself
+        p, v, t = plan.position_m[1], plan.velocity_mps[1], t + 0.5
+        gap.append(y_wall - p[1])
+    assert gap[-1] >= 3.0, gap  # back outside the full safety margin
+    assert planner.fallbacks["unreachable"] == 0

@@ -40,7 +40,7 @@ from ecaaf.planning.belief import (
     sample_parabolas,
 )
 from ecaaf.planning.mpc import MpcProblem, MpcSettings, SolveStats, StageData
-from ecaaf.planning.obstacles import building_boxes, nearest_boxes, raster_key
+from ecaaf.planning.obstacles import building_boxes, face_distance_m, nearest_boxes, raster_key
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, compute_time_to_go
 from ecaaf.planning.trajectory import Plan, braking_accels, simulate
 
@@ -148,6 +148,12 @@ class OnlinePlanner:
         if first:
             check_point_free("start", p0, infl, belief.cell_m)
             check_point_free("destination", self.goal_m, infl, belief.cell_m)
+        margin, note, infl_full = self.planning.safety_margin_m, "", infl
+        if collision_mask(p0[None], infl, belief.cell_m)[0]:
+            # A building mapped after the UAV came this close: plan this step with the largest
+            # margin the UAV still clears (whole cells), so it can fly out instead of freezing.
+            margin, infl = self._escape_margin(belief, p0)
+            note = f"inside the safety margin of a newly mapped building: margin {margin:.0f} m this step"
         t_field = time.perf_counter()
         fld = compute_time_to_go(
             belief,
@@ -162,9 +168,11 @@ class OnlinePlanner:
         self.field = fld
         ttg = float(fld.query(p0)[0])
         reason = ""
-        if collision_mask(self.goal_m[None], infl, belief.cell_m)[0]:
+        # Escaping UAVs sit in blocked field cells: look for reached cells beyond the margin.
+        search = 1 + (int(np.ceil(self.planning.safety_margin_m / self.grid.xy_step_m)) if note else 0)
+        if collision_mask(self.goal_m[None], infl_full, belief.cell_m)[0]:
             reason = "destination lies inside a mapped building (inflated by the safety margin)"
-        elif not fld.is_reachable(p0):
+        elif not fld.is_reachable(p0, search):
             reason = (
                 "destination unreachable in the current belief: known buildings enclose the UAV or the goal"
             )
@@ -174,7 +182,7 @@ class OnlinePlanner:
             return self._finish(self._brake(p0, v0, t_s, infl, belief, reason, ttg, field_wall, None, True))
 
         warm_p, warm_v, warm_a = self._warm_start(belief, fld, p0, v0, t_s)
-        data = self._stage_data(belief, fld, p0, v0, warm_p, warm_v, boxes)
+        data = self._stage_data(belief, fld, p0, v0, warm_p, warm_v, boxes, margin)
         sol = self.problem.solve(data, warm_p, warm_v, warm_a)
         if not sol.stats.success and self.retry_problem is not None:
             first_try = sol.stats
@@ -208,7 +216,7 @@ class OnlinePlanner:
                     sol.accel_mps2,
                     "mpc",
                     True,
-                    "",
+                    note,
                     ttg,
                     field_wall,
                     sol.stats,
@@ -249,6 +257,17 @@ class OnlinePlanner:
         return ""
 
     # -- pieces --------------------------------------------------------------------------------
+    def _escape_margin(self, belief: PlannerBelief, p0: FloatArray) -> tuple[float, FloatArray]:
+        """Largest margin (whole cells, down to 0) whose inflated raster the UAV is outside of."""
+        lower = np.asarray(belief.obstacle_heights_m, dtype=float)
+        r = margin_cells(self.planning.safety_margin_m, belief.cell_m)
+        for cells in range(r - 1, -1, -1):
+            m = cells * belief.cell_m
+            infl = inflated_heights_m(lower, belief.cell_m, m)
+            if not collision_mask(p0[None], infl, belief.cell_m)[0]:
+                return m, infl
+        return 0.0, inflated_heights_m(lower, belief.cell_m, 0.0)
+
     def _stalled(self, ttg: float, t_s: float) -> bool:
         if self._best_ttg is None or ttg < self._best_ttg[0] - 1.0:
             self._best_ttg = (ttg, t_s)
@@ -324,6 +343,7 @@ class OnlinePlanner:
         warm_p: FloatArray,
         warm_v: FloatArray,
         boxes: FloatArray,
+        margin_m: float,
     ) -> StageData:
         u, dt, N = self.uav, self.dt, self.N
         k = np.arange(1, N + 1)
@@ -349,8 +369,14 @@ class OnlinePlanner:
         vlim = np.maximum(sp, floor)
         # Stage k's parabola is within (dt/4) * max(|v_k|, |v_k+1|) of a checked sample.
         v_start = np.concatenate([[float(np.linalg.norm(v0))], vlim[:-1]])
-        base = margin_cells(self.planning.safety_margin_m, belief.cell_m) * belief.cell_m
+        base = margin_cells(margin_m, belief.cell_m) * belief.cell_m
         margin = base + np.maximum(v_start, vlim) * dt / 4 + 0.25
+        if margin_m < self.planning.safety_margin_m and boxes.shape[0]:
+            # Escaping: the margins ramp up from the current clearance at the rate a lateral
+            # acceleration of 0.4 a_max allows, so the first stages stay feasible.
+            clear = float(face_distance_m(boxes, p0[None]).min())
+            ramp = clear - 0.05 + 0.4 * u.max_accel_mps2 * ((k - 0.5) * dt) ** 2
+            margin = np.minimum(margin, np.maximum(ramp, base))
         # NLoS fade near the goal (see the mpc module): f = min(1, (1 + rho) T / (w N dt)).
         w = max(self.planning.nlos_weight, 1e-9)
         ttg_warm = fld.query(warm)[0]

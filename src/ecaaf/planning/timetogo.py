@@ -138,13 +138,13 @@ class TimeToGoField:
                     grad[..., 2] += wx * wy * dwz / steps[2] * t
         return val, grad
 
-    def is_reachable(self, xyz_m: FloatArray) -> bool:
-        """True when a free cell connected to the goal lies within one cell of the point."""
+    def is_reachable(self, xyz_m: FloatArray, cells: int = 1) -> bool:
+        """True when a free cell connected to the goal lies within ``cells`` cells of the point."""
         g = self.grid
         p = np.asarray(xyz_m, dtype=float).reshape(3)
         near = (
-            (np.abs(g.x_m - p[0]) <= g.xy_step_m)[:, None, None]
-            & (np.abs(g.y_m - p[1]) <= g.xy_step_m)[None, :, None]
+            (np.abs(g.x_m - p[0]) <= cells * g.xy_step_m)[:, None, None]
+            & (np.abs(g.y_m - p[1]) <= cells * g.xy_step_m)[None, :, None]
             & (np.abs(g.z_m - p[2]) <= g.z_step_m)[None, None, :]
         )
         return bool(np.any(self.reached & near))
