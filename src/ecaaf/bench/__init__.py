@@ -10,4 +10,5 @@ BENCH_MODULES = [
     "ecaaf.bench.comm",
     "ecaaf.bench.vision",
     "ecaaf.bench.radiomap",
+    "ecaaf.bench.planning",
 ]

@@ -1,0 +1,395 @@
+"""LoS-aware minimum-time MPC (paper Sec. IV-C), built once per mission with CasADi.
+
+Decision variables: states ``x_k = (p_k, v_k)`` (k = 0..N) and accelerations ``a_k``
+(k = 0..N-1), stage length ``dt``, horizon ``N dt`` (``PlanningConfig.horizon_s``).
+
+    minimise   T_N(p_N) + (rho / N) sum_{k=1..N} T_k(p_k)              flight time: terminal
+                                                                        time-to-go + stage progress
+             + w_nlos sum_{k=1..N} dt f_k nlos_k(p_k)                   predicted NLoS time
+             + eps sum_k dt |a_k|^2                                     (regulariser)
+    s.t.       p_{k+1} = p_k + v_k dt + a_k dt^2 / 2,  v_{k+1} = v_k + a_k dt    (exact double integrator)
+               x_0 = measured state
+               |a_k|^2 <= a_max^2,  |v_k|^2 <= vlim_k^2                 (speed limit of the belief)
+               0 <= x_k <= Lx, 0 <= y_k <= Ly, z_min <= z_k <= z_max
+               s_b(p) >= m_k  for the B nearest boxes b, at every p_k and every stage midpoint
+
+Local models (parameters, recomputed from the warm start at every solve, so the NLP is built
+once and is pure SX: no grid lookup inside the solver):
+
+- ``T_k(p) = T(a_k) + sqrt(|p - a_k|^2 + eps^2) / s_k``: a cone towards the "carrot" ``a_k``
+  found by following ``-grad T`` for ``carrot_lookahead_m`` from the warm-start point
+  (:meth:`TimeToGoField.carrots`); at the goal ``a_k`` is the goal. Convex and smooth. A first
+  implementation used trilinear grid interpolants of ``T`` with parametric values: the kinks
+  kept IPOPT at its 60-iteration cap (0.2-0.5 s per solve, measured in development).
+- ``nlos_k(p) = n_k + g_k . d exp(-|d|^2 / (2 rho^2))``, ``d = p - pbar_k``: the belief's NLoS
+  value and (central-difference) gradient at the warm-start point, its first-order effect
+  bounded to a neighbourhood ``rho`` so that a linear model cannot reward running off.
+
+Per-stage data computed by the caller from the warm start (see :mod:`ecaaf.planning.planner`):
+``vlim_k`` = predicted speed limit at the warm-start position, floored by what braking allows
+(``max(|v_0| - a_max k dt, 0)``, so a sudden drop never makes the NLP infeasible); ``f_k``
+fades the NLoS weight near the goal: ``f_k = min(1, (1 + rho) T(pbar_k) / (w_nlos N dt))``. Without
+it the UAV parks in LoS short of an NLoS goal (parking costs ``(1 + rho) T`` per solve, the transit
+through the NLoS zone ``w_nlos`` per second). With it, wherever ``f_k < 1`` the effective weight
+``w_nlos f_k = (1 + rho) T / (N dt)`` makes the NLoS cost of any transit of duration
+``tau <= T <= N dt`` at most ``(1 + rho) T tau / (N dt) <= (1 + rho) T``: going never costs more
+than parking, for any weight (tested with w_nlos = 3, where a 30 m distance fade still parked);
+``m_k`` = safety margin + the distance a point can travel between checked samples.
+
+Collision: a box ``(x0, y0, x1, y1, h)`` is cleared with margin ``m`` when the largest face
+distance ``max(s)``, ``s = (x0 - x, x - x1, y0 - y, y - y1, z - h)``, is at least ``m`` (the
+L-infinity inflation the safety check uses). Two models (``MpcSettings.collision_model``):
+
+- ``"face"`` (default): per checked point and box, the face farthest from the warm-start point
+  is fixed (a one-hot parameter) and ``s_face(p) >= m`` is imposed: a *linear* separating-plane
+  constraint, sufficient for ``max(s) >= m``; the face is re-chosen at every replanning step.
+- ``"lse"``: ``logsumexp(kappa s) / kappa - log(5) / kappa >= m``, a smooth lower bound of
+  ``max(s)`` (conservative by at most ``log(5) / kappa``) that lets the solver switch faces.
+  Its exact Hessian is ~150 k operations per evaluation (0.5 ms, most of a solve); the planner
+  uses it only to retry when the face model fails (a fixed face can be infeasible near corners).
+
+Solvers (``MpcSettings.solver``), exact Hessian, primal warm start from the shifted previous
+solution; the variables and constraints are ordered stage by stage, so fatrop's structure
+detection applies. Measured with ``ecaaf bench planning`` (3 closed-loop case-study missions
+per case, rotating order, 2-core shared machine): face model + **fatrop** (default) median
+6.4 ms, p95 10.9 ms, 13 iterations; LSE model + fatrop 16.6 / 32.0 ms, 15 iterations; face
+model + **IPOPT** (MUMPS) 24.2 / 37.5 ms, 11 iterations (fewer, dearer iterations: IPOPT's
+per-solve setup dominates). No failures, fallbacks or unsafe steps in any case.
+Dual warm starts (``warm_start_duals``) saved ~1 ms but caused fallbacks; ``jit=True`` took
+55-70 s to build and the compiled Hessian ran no faster (0.57 ms vs 0.59 ms per call). Only IPOPT honours ``solver_time_budget_s`` inside the solve
+(``max_wall_time``); fatrop is bounded by ``max_iter`` and the planner rejects a late solution.
+Every solution is returned with its statistics; whether it may be flown is decided by the
+planner's exact raster check, never by the solver's status alone (the sqpmethod trap: a solver
+may report an unconverged step that flies into a building).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ecaaf.planning.belief import FloatArray
+
+#: IPOPT return statuses accepted as a converged solution.
+IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: A box that never constrains (unused building slots).
+FAR_BOX = (-1.0e4, -1.0e4, -0.9e4, -0.9e4, 1.0)
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """Algorithm constants of the MPC (design choices, documented in the module docstring)."""
+
+    max_buildings: int = 8
+    lse_sharpness_per_m: float = 4.0
+    progress_weight: float = 1.0
+    accel_weight: float = 1.0e-3
+    nlos_radius_m: float = 10.0
+    cone_smoothing_m: float = 1.0
+    carrot_lookahead_m: float = 30.0
+    max_iter: int = 80
+    tol: float = 1.0e-3
+    mu_init: float = 1.0e-1
+    warm_start_duals: bool = False
+    solver: str = "fatrop"
+    collision_model: str = "face"
+    jit: bool = False
+
+
+@dataclass(frozen=True)
+class SolveStats:
+    solver: str
+    status: str
+    success: bool
+    iterations: int
+    wall_s: float
+    objective: float
+
+
+@dataclass(frozen=True)
+class MpcSolution:
+    position_m: FloatArray  # (N+1, 3)
+    velocity_mps: FloatArray  # (N+1, 3)
+    accel_mps2: FloatArray  # (N, 3)
+    stats: SolveStats
+
+
+@dataclass(frozen=True)
+class StageData:
+    """Per-solve parameters of the NLP (all numpy, shapes for N stages and B boxes)."""
+
+    x0: FloatArray  # (6,) measured position and velocity
+    speed_limit_mps: FloatArray  # (N,) for stages 1..N
+    margin_m: FloatArray  # (N,) collision margin of stage k's segment and end point
+    nlos_fade: FloatArray  # (N,) in [0, 1]
+    boxes: FloatArray  # (B, 5) x0, y0, x1, y1, h
+    carrot_m: FloatArray  # (N, 3) cone apex of T_k
+    carrot_time_s: FloatArray  # (N,) T at the apex
+    carrot_speed_mps: FloatArray  # (N,) cone speed s_k
+    nlos_ref: FloatArray  # (N,) predicted NLoS at the warm-start points
+    nlos_grad_per_m: FloatArray  # (N, 3) its gradient
+    nlos_at_m: FloatArray  # (N, 3) the warm-start points
+
+
+class MpcProblem:
+    """The NLP above for fixed N, dt and bounds; :meth:`solve` runs one warm-started solve."""
+
+    def __init__(
+        self,
+        stages: int,
+        dt_s: float,
+        area_m: tuple[float, float],
+        altitude_m: tuple[float, float],
+        max_speed_mps: float,
+        max_accel_mps2: float,
+        nlos_weight: float,
+        time_budget_s: float,
+        settings: MpcSettings = MpcSettings(),
+    ) -> None:
+        self.N, self.dt = int(stages), float(dt_s)
+        self.settings, self.B = settings, settings.max_buildings
+        self.max_speed, self.max_accel = float(max_speed_mps), float(max_accel_mps2)
+        N, B, dt = self.N, self.B, self.dt
+        xs = [ca.SX.sym(f"x{k}", 6) for k in range(N + 1)]
+        us = [ca.SX.sym(f"u{k}", 3) for k in range(N)]
+        x0 = ca.SX.sym("x0", 6)
+        vlim, marg, fade = ca.SX.sym("vlim", N), ca.SX.sym("marg", N), ca.SX.sym("fade", N)
+        boxes = ca.SX.sym("boxes", 5, B)
+        sel = ca.SX.sym("sel", 5, 2 * N * B)  # one-hot face per (point j, box b), "face" model
+        carrot, carrot_t, carrot_s = (
+            ca.SX.sym("carrot", 3, N),
+            ca.SX.sym("carrot_t", N),
+            ca.SX.sym("carrot_s", N),
+        )
+        n_ref, n_grad, n_at = ca.SX.sym("n_ref", N), ca.SX.sym("n_grad", 3, N), ca.SX.sym("n_at", 3, N)
+        kappa, rho2 = settings.lse_sharpness_per_m, settings.nlos_radius_m**2
+        # Box bounds of a point (area, altitude), tightened by the largest bulge of a stage's
+        # parabola over its sampled end/mid points: a_max (dt/4)^2 / 2.
+        bulge = max_accel_mps2 * (dt / 4) ** 2 / 2 + 1e-3
+        p_lo = [bulge, bulge, altitude_m[0] + bulge]
+        p_hi = [area_m[0] - bulge, area_m[1] - bulge, altitude_m[1] - bulge]
+
+        def clearance(p: Any, j: int) -> Any:
+            s = ca.vertcat(
+                boxes[0, :] - p[0],
+                p[0] - boxes[2, :],
+                boxes[1, :] - p[1],
+                p[1] - boxes[3, :],
+                p[2] - boxes[4, :],
+            )  # (5, B)
+            if settings.collision_model == "face":
+                return ca.vertcat(*[ca.dot(sel[:, j * B + b], s[:, b]) for b in range(B)])
+            return (
+                ca.vertcat(*[ca.logsumexp(kappa * s[:, b]) / kappa for b in range(B)]) - math.log(5) / kappa
+            )
+
+        def time_to_go(p: Any, k: int) -> Any:
+            d2 = ca.sumsqr(p - carrot[:, k]) + settings.cone_smoothing_m**2
+            return carrot_t[k] + ca.sqrt(d2) / carrot_s[k]
+
+        g: list[Any] = []
+        lbg: list[float] = []
+        ubg: list[float] = []
+
+        def add(expr: Any, lo: float | list[float], hi: float | list[float]) -> None:
+            n = expr.shape[0]
+            g.append(expr)
+            lbg.extend(lo if isinstance(lo, list) else [lo] * n)
+            ubg.extend(hi if isinstance(hi, list) else [hi] * n)
+
+        # Stage-wise order (gap x_k+1 - f(x_k, u_k) first, then stage k's path constraints): the
+        # structure fatrop's detection expects; IPOPT does not care.
+        cost: Any = 0
+        for k in range(N + 1):
+            p, v = xs[k][:3], xs[k][3:]
+            if k < N:
+                a = us[k]
+                add(xs[k + 1] - ca.vertcat(p + v * dt + a * (dt**2 / 2), v + a * dt), 0.0, 0.0)
+            if k == 0:
+                add(xs[0] - x0, 0.0, 0.0)
+            else:
+                add(p, p_lo, p_hi)
+                add(ca.sumsqr(v) - vlim[k - 1] ** 2, -ca.inf, 0.0)
+                add(clearance(p, 2 * (k - 1) + 1) - marg[k - 1], 0.0, ca.inf)
+                dn = p - n_at[:, k - 1]
+                nlos = n_ref[k - 1] + ca.dot(n_grad[:, k - 1], dn) * ca.exp(-ca.sumsqr(dn) / (2 * rho2))
+                cost += settings.progress_weight / N * time_to_go(p, k - 1)
+                cost += nlos_weight * dt * fade[k - 1] * nlos
+            if k == N:
+                break
+            add(ca.sumsqr(a), -ca.inf, self.max_accel**2)
+            mid = p + v * (dt / 2) + a * (dt**2 / 8)
+            add(mid, p_lo, p_hi)
+            add(clearance(mid, 2 * k) - marg[k], 0.0, ca.inf)
+            cost += settings.accel_weight * dt * ca.sumsqr(a)
+        cost += time_to_go(xs[N][:3], N - 1)
+
+        w = ca.vertcat(*[z for k in range(N) for z in (xs[k], us[k])], xs[N])
+        par = ca.vertcat(
+            x0,
+            vlim,
+            marg,
+            fade,
+            ca.vec(boxes),
+            ca.vec(sel),
+            ca.vec(carrot),
+            carrot_t,
+            carrot_s,
+            n_ref,
+            ca.vec(n_grad),
+            ca.vec(n_at),
+        )
+        nlp = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*g)}
+        self.solver_name = settings.solver
+        opts = _solver_options(settings, time_budget_s)
+        if settings.solver == "fatrop":
+            opts["equality"] = [lo == hi for lo, hi in zip(lbg, ubg, strict=True)]
+        self._solver = ca.nlpsol("ecaaf_mpc", settings.solver, nlp, opts)
+        self._lbg, self._ubg = np.array(lbg), np.array(ubg)
+        # Variables: (x_k, u_k) interleaved; speed and acceleration boxes help IPOPT's scaling.
+        self._idx_x = np.array([9 * k + np.arange(6) for k in range(N + 1)])
+        self._idx_u = np.array([9 * k + 6 + np.arange(3) for k in range(N)])
+        n_w = 9 * N + 6
+        self._lbx, self._ubx = np.full(n_w, -np.inf), np.full(n_w, np.inf)
+        if settings.solver == "ipopt":
+            self._lbx[self._idx_u] = -max_accel_mps2
+            self._ubx[self._idx_u] = max_accel_mps2
+            self._lbx[self._idx_x[:, 3:]] = -max_speed_mps
+            self._ubx[self._idx_x[:, 3:]] = max_speed_mps
+        self._lam_x: FloatArray | None = None
+        self._lam_g: FloatArray | None = None
+
+    def _face_selection(self, boxes: FloatArray, p: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
+        """(2N, B, 5) one-hot: per checked point of the warm start, each box's farthest face."""
+        dt = self.dt
+        pts = np.empty((2 * self.N, 3))
+        pts[0::2] = p[:-1] + v[:-1] * (dt / 2) + a * (dt**2 / 8)
+        pts[1::2] = p[1:]
+        b, q = boxes[None, :, :], pts[:, None, :]
+        s = np.stack(
+            [
+                b[..., 0] - q[..., 0],
+                q[..., 0] - b[..., 2],
+                b[..., 1] - q[..., 1],
+                q[..., 1] - b[..., 3],
+                q[..., 2] - b[..., 4],
+            ],
+            axis=-1,
+        )
+        return np.asarray(np.eye(5)[np.argmax(s, axis=-1)])
+
+    def solve(
+        self,
+        data: StageData,
+        warm_position_m: FloatArray,
+        warm_velocity_mps: FloatArray,
+        warm_accel_mps2: FloatArray,
+    ) -> MpcSolution:
+        """One solve from a warm start (states (N+1, 3) x2, accelerations (N, 3))."""
+        N = self.N
+        boxes = np.array(data.boxes, dtype=float).reshape(-1, 5)[: self.B]
+        if boxes.shape[0] < self.B:
+            boxes = np.vstack([boxes, np.tile(FAR_BOX, (self.B - boxes.shape[0], 1))])
+        par = np.concatenate(
+            [
+                data.x0,
+                data.speed_limit_mps,
+                data.margin_m,
+                data.nlos_fade,
+                boxes.ravel(),
+                self._face_selection(boxes, warm_position_m, warm_velocity_mps, warm_accel_mps2).ravel(),
+                data.carrot_m.ravel(),
+                data.carrot_time_s,
+                data.carrot_speed_mps,
+                data.nlos_ref,
+                data.nlos_grad_per_m.ravel(),
+                data.nlos_at_m.ravel(),
+            ]
+        )
+        w0 = np.empty(self._lbx.size)
+        w0[self._idx_x] = np.hstack([warm_position_m, warm_velocity_mps])
+        w0[self._idx_u] = warm_accel_mps2
+        w0[self._idx_x[0]] = data.x0
+        w0 = np.clip(w0, self._lbx, self._ubx)
+        args: dict[str, Any] = {
+            "x0": w0,
+            "p": par,
+            "lbx": self._lbx,
+            "ubx": self._ubx,
+            "lbg": self._lbg,
+            "ubg": self._ubg,
+        }
+        if self._lam_x is not None and self.settings.warm_start_duals:
+            args["lam_x0"], args["lam_g0"] = self._lam_x, self._lam_g
+        t0 = time.perf_counter()
+        try:
+            out = self._solver(**args)
+            st = self._solver.stats()
+            status = str(st.get("return_status", "unknown"))
+            iters = int(st.get("iter_count", -1))
+            ok = status in IPOPT_OK if self.solver_name == "ipopt" else bool(st.get("success", False))
+        except RuntimeError as err:  # CasADi raises on evaluation errors (NaN in the model...)
+            out, status, iters, ok = None, f"exception: {err}".splitlines()[0], -1, False
+        wall = time.perf_counter() - t0
+        if out is None:
+            nan = np.full((N + 1, 3), np.nan)
+            stats = SolveStats(self.solver_name, status, False, iters, wall, math.nan)
+            return MpcSolution(nan, nan.copy(), np.full((N, 3), np.nan), stats)
+        w = np.asarray(out["x"]).ravel()
+        ok = ok and bool(np.all(np.isfinite(w)))
+        if ok:
+            self._lam_x, self._lam_g = np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_g"]).ravel()
+        else:
+            self._lam_x = self._lam_g = None
+        states, accel = w[self._idx_x], w[self._idx_u]
+        stats = SolveStats(self.solver_name, status, ok, iters, wall, float(out["f"]))
+        return MpcSolution(states[:, :3].copy(), states[:, 3:].copy(), accel, stats)
+
+
+def _solver_options(settings: MpcSettings, time_budget_s: float) -> dict[str, Any]:
+    """Solver options (measured choices; see ``ecaaf bench planning``)."""
+    opts: dict[str, Any] = {"print_time": False}
+    if settings.jit:
+        opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
+    if settings.solver == "ipopt":
+        opts.update(
+            {
+                "ipopt.print_level": 0,
+                "ipopt.sb": "yes",
+                "ipopt.max_iter": settings.max_iter,
+                "ipopt.tol": settings.tol,
+                "ipopt.acceptable_tol": 1e-2,
+                "ipopt.acceptable_iter": 3,
+                "ipopt.max_wall_time": float(time_budget_s),
+                "ipopt.mu_init": settings.mu_init,
+            }
+        )
+        if settings.warm_start_duals:
+            opts.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.warm_start_bound_push": 1e-6,
+                    "ipopt.warm_start_mult_bound_push": 1e-6,
+                }
+            )
+    elif settings.solver == "fatrop":
+        opts.update(
+            {
+                "structure_detection": "auto",
+                "expand": True,
+                "fatrop.print_level": 0,
+                "fatrop.max_iter": settings.max_iter,
+                "fatrop.tol": settings.tol,
+                "fatrop.mu_init": settings.mu_init,
+            }
+        )
+        if settings.warm_start_duals:
+            opts["fatrop.warm_start_init_point"] = True
+    else:
+        raise ValueError(f"unknown MPC solver {settings.solver!r}; use 'ipopt' or 'fatrop'")
+    return opts

@@ -1,0 +1,439 @@
+"""The online planner: one replanning step = time-to-go field + warm-started MPC + safety gate.
+
+Each call of :meth:`OnlinePlanner.replan` (every ``PlanningConfig.replan_period_s``):
+
+1. recompute the time-to-go field on the current belief (:mod:`ecaaf.planning.timetogo`);
+   if the UAV cannot reach the destination in the belief, return a clean ``unreachable`` plan
+   (braking to hover) with the reason, so the mission ends instead of hovering silently;
+2. warm start = previous solution shifted by the elapsed stages and re-simulated from the
+   measured state, its tail extended by following ``-grad T`` (first call: that rollout only);
+3. per-stage data from the warm start: speed limit (floored by braking), collision margin
+   (safety margin + distance flown between checked samples), NLoS fade; the 8 nearest boxes;
+4. solve the MPC (:mod:`ecaaf.planning.mpc`): the linear face model, retried once with the
+   smooth-max model when it fails;
+5. safety gate: the accelerations are re-simulated exactly from the measured state and the
+   path is checked cell by cell against the inflated obstacle raster (samples <= cell/2 apart),
+   plus the speed, acceleration, altitude and area bounds. A plan that fails, a solver failure
+   or a solve over ``solver_time_budget_s`` triggers the fallback: the shifted previous plan
+   (ending in a brake) if it still passes the same gate, else braking to hover at maximum
+   deceleration. Every fallback is counted in :attr:`OnlinePlanner.fallbacks`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ecaaf.config import PlanningConfig, UavConfig
+from ecaaf.errors import InputError
+from ecaaf.planning.belief import (
+    FloatArray,
+    PlannerBelief,
+    check_point_free,
+    collision_mask,
+    inflated_heights_m,
+    margin_cells,
+    sample_parabolas,
+)
+from ecaaf.planning.mpc import MpcProblem, MpcSettings, SolveStats, StageData
+from ecaaf.planning.obstacles import building_boxes, face_distance_m, nearest_boxes, raster_key
+from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, compute_time_to_go
+from ecaaf.planning.trajectory import Plan, braking_accels, simulate
+
+__all__ = ["OnlinePlanner", "Plan", "braking_accels", "simulate"]
+
+#: Numerical tolerance of the bound checks (IPOPT's constraint tolerance is ~1e-6).
+BOUND_TOL = 1e-3
+
+
+@dataclass
+class OnlinePlanner:
+    """LoS-aware online planner for one mission (one destination, one grid, one MPC build)."""
+
+    planning: PlanningConfig
+    uav: UavConfig
+    area_m: tuple[float, float]
+    goal_m: FloatArray
+    xy_step_m: float = 4.0
+    z_step_m: float = 10.0
+    speed_floor_mps: float = 0.5
+    settings: MpcSettings = field(default_factory=MpcSettings)
+    stall_window_s: float = 60.0
+    fallbacks: Counter[str] = field(
+        default_factory=Counter
+    )  # shifted | brake | unsafe | unreachable | retry_lse
+    history: list[SolveStats] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        p = self.planning
+        if not (p.horizon_s > 0 and p.dt_s > 0):
+            raise InputError(f"planning.horizon_s ({p.horizon_s}) and dt_s ({p.dt_s}) must be positive")
+        g = np.asarray(self.goal_m, dtype=float).reshape(-1)
+        if g.size != 3:
+            raise InputError("destination must be (x, y, z) in metres")
+        self.goal_m = g
+        self._check_in_volume("destination", g)
+        self.grid = FieldGrid.for_area(
+            *self.area_m, self.uav.min_altitude_m, self.uav.max_altitude_m, self.xy_step_m, self.z_step_m
+        )
+        self.N, self.dt = p.stages, p.dt_s
+
+        def build(settings: MpcSettings) -> MpcProblem:
+            return MpcProblem(
+                self.N,
+                self.dt,
+                self.area_m,
+                (self.uav.min_altitude_m, self.uav.max_altitude_m),
+                self.uav.max_speed_mps,
+                self.uav.max_accel_mps2,
+                p.nlos_weight,
+                p.solver_time_budget_s,
+                settings,
+            )
+
+        self.problem = build(self.settings)
+        # The face model fixes each constraint's face from the warm start; when that choice is
+        # infeasible the smooth-max (LSE) model, which lets the solver switch faces, retries.
+        self.retry_problem = (
+            build(dataclasses.replace(self.settings, collision_model="lse"))
+            if self.settings.collision_model == "face"
+            else None
+        )
+        self._prev: Plan | None = None
+        self._box_cache: tuple[str, FloatArray, FloatArray] | None = None
+        self._best_ttg: tuple[float, float] | None = None  # (best T seen, time it was seen)
+        self.field: TimeToGoField | None = None
+        self._field_cache: dict[str, object] = {}
+
+    # -- validation ----------------------------------------------------------------------------
+    def _check_in_volume(self, name: str, p: FloatArray) -> None:
+        if not np.all(np.isfinite(p)):
+            raise InputError(f"{name} contains NaN or infinity")
+        sx, sy = self.area_m
+        if not (0 <= p[0] <= sx and 0 <= p[1] <= sy):
+            raise InputError(
+                f"{name} = ({p[0]:.1f}, {p[1]:.1f}) lies outside the area [0, {sx}] x [0, {sy}] m"
+            )
+        lo, hi = self.uav.min_altitude_m, self.uav.max_altitude_m
+        if not (lo - BOUND_TOL <= p[2] <= hi + BOUND_TOL):
+            raise InputError(
+                f"{name} altitude {p[2]:.1f} m is outside [min_altitude_m, max_altitude_m] = [{lo}, {hi}] m"
+            )
+
+    def _obstacles(self, belief: PlannerBelief) -> tuple[FloatArray, FloatArray]:
+        """(inflated raster, building boxes), cached on the raster's content."""
+        lower = np.asarray(belief.obstacle_heights_m, dtype=float)
+        key = raster_key(lower)
+        if self._box_cache is None or self._box_cache[0] != key:
+            infl = inflated_heights_m(lower, belief.cell_m, self.planning.safety_margin_m)
+            self._box_cache = (key, infl, building_boxes(lower, belief.cell_m))
+        return self._box_cache[1], self._box_cache[2]
+
+    # -- the step ------------------------------------------------------------------------------
+    def replan(
+        self, belief: PlannerBelief, position_m: FloatArray, velocity_mps: FloatArray, t_s: float
+    ) -> Plan:
+        """One replanning step from the measured state; see the module docstring."""
+        p0 = np.asarray(position_m, dtype=float).reshape(3)
+        v0 = np.asarray(velocity_mps, dtype=float).reshape(3)
+        if not np.all(np.isfinite(v0)):
+            raise InputError("velocity contains NaN or infinity")
+        self._check_in_volume("position", p0)
+        infl, boxes = self._obstacles(belief)
+        first = self._prev is None
+        if first:
+            check_point_free("start", p0, infl, belief.cell_m)
+            check_point_free("destination", self.goal_m, infl, belief.cell_m)
+        margin, note, infl_full = self.planning.safety_margin_m, "", infl
+        if collision_mask(p0[None], infl, belief.cell_m)[0]:
+            # A building mapped after the UAV came this close: plan this step with the largest
+            # margin the UAV still clears (whole cells), so it can fly out instead of freezing.
+            margin, infl = self._escape_margin(belief, p0)
+            note = f"inside the safety margin of a newly mapped building: margin {margin:.0f} m this step"
+        t_field = time.perf_counter()
+        fld = compute_time_to_go(
+            belief,
+            self.goal_m,
+            self.grid,
+            self.planning.safety_margin_m,
+            self.uav.max_speed_mps,
+            self.speed_floor_mps,
+            self._field_cache,
+        )
+        field_wall = time.perf_counter() - t_field
+        self.field = fld
+        ttg = float(fld.query(p0)[0])
+        reason = ""
+        # Escaping UAVs sit in blocked field cells: look for reached cells beyond the margin.
+        search = 1 + (int(np.ceil(self.planning.safety_margin_m / self.grid.xy_step_m)) if note else 0)
+        if collision_mask(self.goal_m[None], infl_full, belief.cell_m)[0]:
+            reason = "destination lies inside a mapped building (inflated by the safety margin)"
+        elif not fld.is_reachable(p0, search):
+            reason = (
+                "destination unreachable in the current belief: known buildings enclose the UAV or the goal"
+            )
+        elif self._stalled(ttg, t_s):
+            reason = f"no progress towards the destination for {self.stall_window_s:.0f} s"
+        if reason:
+            return self._finish(self._brake(p0, v0, t_s, infl, belief, reason, ttg, field_wall, None, True))
+
+        warm_p, warm_v, warm_a = self._warm_start(belief, fld, p0, v0, t_s)
+        data = self._stage_data(belief, fld, p0, v0, warm_p, warm_v, boxes, margin)
+        sol = self.problem.solve(data, warm_p, warm_v, warm_a)
+        if not sol.stats.success and self.retry_problem is not None:
+            first_try = sol.stats
+            sol = self.retry_problem.solve(data, warm_p, warm_v, warm_a)
+            self.fallbacks["retry_lse"] += 1
+            sol = dataclasses.replace(
+                sol,
+                stats=dataclasses.replace(
+                    sol.stats,
+                    status=f"face: {first_try.status}; lse: {sol.stats.status}",
+                    iterations=first_try.iterations + sol.stats.iterations,
+                    wall_s=first_try.wall_s + sol.stats.wall_s,
+                ),
+            )
+        self.history.append(sol.stats)
+        why = ""
+        if not sol.stats.success:
+            why = f"solver failed ({sol.stats.status})"
+        elif sol.stats.wall_s > self.planning.solver_time_budget_s:
+            why = f"solve took {sol.stats.wall_s * 1e3:.0f} ms > budget"
+        else:
+            pos, vel = simulate(p0, v0, sol.accel_mps2, self.dt)
+            enforced = data.speed_limit_mps
+            why = self.violation(pos, vel, sol.accel_mps2, infl, belief.cell_m, enforced)
+            if not why:
+                plan = Plan(
+                    t_s,
+                    self.dt,
+                    pos,
+                    vel,
+                    sol.accel_mps2,
+                    "mpc",
+                    True,
+                    note,
+                    ttg,
+                    field_wall,
+                    sol.stats,
+                    speed_limit_mps=enforced,
+                )
+                return self._finish(plan)
+        return self._finish(self._fallback(p0, v0, t_s, infl, belief, why, ttg, field_wall, sol.stats))
+
+    def violation(
+        self,
+        pos: FloatArray,
+        vel: FloatArray,
+        acc: FloatArray,
+        infl: FloatArray,
+        cell_m: float,
+        speed_limit_mps: FloatArray | None = None,
+    ) -> str:
+        """Why a trajectory is unsafe against the belief ("" when it passes every check)."""
+        u = self.uav
+        if np.any(np.linalg.norm(acc, axis=1) > u.max_accel_mps2 + BOUND_TOL):
+            return "acceleration bound violated"
+        speed = np.linalg.norm(vel[1:], axis=1)
+        if np.any(speed > u.max_speed_mps + BOUND_TOL):
+            return "speed bound violated"
+        if speed_limit_mps is not None and np.any(speed > speed_limit_mps + BOUND_TOL):
+            return "predicted speed limit violated"
+        path = sample_parabolas(pos, vel, acc, self.dt, 0.5 * cell_m)
+        if np.any(path[:, 2] < u.min_altitude_m - BOUND_TOL) or np.any(
+            path[:, 2] > u.max_altitude_m + BOUND_TOL
+        ):
+            return "altitude bound violated"
+        hit = collision_mask(path, infl, cell_m)
+        if np.any(hit):
+            q = path[int(np.argmax(hit))]
+            return (
+                f"path enters an inflated obstacle or leaves the area at ({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f})"
+            )
+        return ""
+
+    # -- pieces --------------------------------------------------------------------------------
+    def _escape_margin(self, belief: PlannerBelief, p0: FloatArray) -> tuple[float, FloatArray]:
+        """Largest margin (whole cells, down to 0) whose inflated raster the UAV is outside of."""
+        lower = np.asarray(belief.obstacle_heights_m, dtype=float)
+        r = margin_cells(self.planning.safety_margin_m, belief.cell_m)
+        for cells in range(r - 1, -1, -1):
+            m = cells * belief.cell_m
+            infl = inflated_heights_m(lower, belief.cell_m, m)
+            if not collision_mask(p0[None], infl, belief.cell_m)[0]:
+                return m, infl
+        return 0.0, inflated_heights_m(lower, belief.cell_m, 0.0)
+
+    def _stalled(self, ttg: float, t_s: float) -> bool:
+        if self._best_ttg is None or ttg < self._best_ttg[0] - 1.0:
+            self._best_ttg = (ttg, t_s)
+            return False
+        return t_s - self._best_ttg[1] > self.stall_window_s
+
+    def _finish(self, plan: Plan) -> Plan:
+        if plan.unreachable:
+            self.fallbacks["unreachable"] += 1
+        elif plan.source != "mpc":
+            self.fallbacks[plan.source] += 1
+        if not plan.safe:
+            self.fallbacks["unsafe"] += 1
+        self._prev = plan
+        return plan
+
+    def _rollout(
+        self, belief: PlannerBelief, fld: TimeToGoField, p0: FloatArray, v0: FloatArray, n: int
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Follow ``-grad T`` at 90 % of the predicted speed limit and of ``a_max``, n stages.
+
+        The 10 % keeps the warm start strictly inside the speed and acceleration constraints:
+        a start on their boundary cost both solvers 40+ iterations from rest.
+        """
+        u, dt = self.uav, self.dt
+        p, v = np.empty((n + 1, 3)), np.empty((n + 1, 3))
+        acc = np.zeros((n, 3))
+        p[0], v[0] = p0, v0
+        for k in range(n):
+            _, grad = fld.query(p[k])
+            gn = float(np.linalg.norm(grad))
+            vlim = min(u.max_speed_mps, float(belief.predicted_speed_limit_mps(p[k][None])[0]))
+            to_goal = self.goal_m - p[k]
+            vlim = min(vlim, float(np.linalg.norm(to_goal)) / (2 * dt))  # arrive instead of overshooting
+            v_des = -grad / gn * 0.9 * vlim if gn > 1e-9 else np.zeros(3)
+            a = (v_des - v[k]) / dt
+            an = float(np.linalg.norm(a))
+            if an > 0.9 * u.max_accel_mps2:
+                a *= 0.9 * u.max_accel_mps2 / an
+            acc[k] = a
+            p[k + 1] = p[k] + v[k] * dt + 0.5 * a * dt * dt
+            v[k + 1] = v[k] + a * dt
+            p[k + 1, 2] = np.clip(p[k + 1, 2], u.min_altitude_m, u.max_altitude_m)
+        return p, v, acc
+
+    def _shifted_accels(self, t_s: float) -> FloatArray | None:
+        prev = self._prev
+        if prev is None or prev.unreachable:
+            return None
+        shift = round((t_s - prev.t0_s) / self.dt)
+        if shift < 0 or shift >= prev.accel_mps2.shape[0]:
+            return None
+        return np.asarray(prev.accel_mps2[shift:], dtype=float)
+
+    def _warm_start(
+        self, belief: PlannerBelief, fld: TimeToGoField, p0: FloatArray, v0: FloatArray, t_s: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        head = self._shifted_accels(t_s)
+        if head is None or head.shape[0] == 0:
+            # Cold start: brake to hover. A -grad T rollout as the first guess left fatrop without
+            # convergence (100+ iterations) on the injected-failure scene; from hover it takes ~30.
+            head = braking_accels(v0, self.N, self.dt, self.uav.max_accel_mps2)
+        hp, hv = simulate(p0, v0, head, self.dt)
+        tp, tv, ta = self._rollout(belief, fld, hp[-1], hv[-1], self.N - head.shape[0])
+        return np.vstack([hp, tp[1:]]), np.vstack([hv, tv[1:]]), np.vstack([head, ta])
+
+    def _stage_data(
+        self,
+        belief: PlannerBelief,
+        fld: TimeToGoField,
+        p0: FloatArray,
+        v0: FloatArray,
+        warm_p: FloatArray,
+        warm_v: FloatArray,
+        boxes: FloatArray,
+        margin_m: float,
+    ) -> StageData:
+        u, dt, N = self.uav, self.dt, self.N
+        k = np.arange(1, N + 1)
+        warm = warm_p[1:]
+        # NLoS probes: each warm-start point and its 6 neighbours one field cell away.
+        h = self.grid.xy_step_m
+        offsets = np.vstack([np.zeros(3), h * np.eye(3), -h * np.eye(3)])  # (7, 3)
+        probe = warm[None, :, :] + offsets[:, None, :]
+        probe[..., :2] = np.clip(probe[..., :2], 0.0, np.array(self.area_m))
+        probe[..., 2] = np.clip(probe[..., 2], u.min_altitude_m, u.max_altitude_m)
+        span = np.maximum(np.stack([probe[1 + i, :, i] - probe[4 + i, :, i] for i in range(3)], axis=1), 1e-9)
+
+        def central(f: FloatArray) -> FloatArray:
+            return np.stack([(f[1 + i] - f[4 + i]) / span[:, i] for i in range(3)], axis=1)
+
+        # Speed limit per stage: the belief's at the warm-start point (a linearised, clipped
+        # model of it inside the NLP was tried and measured worse: median 58 vs 21 fatrop
+        # iterations and 27 of 56 steps in fallback on the random-city test).
+        sp = np.clip(
+            np.nan_to_num(np.asarray(belief.predicted_speed_limit_mps(warm), dtype=float)), 0, u.max_speed_mps
+        )
+        floor = np.maximum(float(np.linalg.norm(v0)) - u.max_accel_mps2 * k * dt, 0.0) + 1e-3
+        vlim = np.maximum(sp, floor)
+        # Stage k's parabola is within (dt/4) * max(|v_k|, |v_k+1|) of a checked sample.
+        v_start = np.concatenate([[float(np.linalg.norm(v0))], vlim[:-1]])
+        base = margin_cells(margin_m, belief.cell_m) * belief.cell_m
+        margin = base + np.maximum(v_start, vlim) * dt / 4 + 0.25
+        if margin_m < self.planning.safety_margin_m and boxes.shape[0]:
+            # Escaping: the margins ramp up from the current clearance at the rate a lateral
+            # acceleration of 0.4 a_max allows, so the first stages stay feasible.
+            clear = float(face_distance_m(boxes, p0[None]).min())
+            ramp = clear - 0.05 + 0.4 * u.max_accel_mps2 * ((k - 0.5) * dt) ** 2
+            margin = np.minimum(margin, np.maximum(ramp, base))
+        # NLoS fade near the goal (see the mpc module): f = min(1, (1 + rho) T / (w N dt)).
+        w = max(self.planning.nlos_weight, 1e-9)
+        ttg_warm = fld.query(warm)[0]
+        fade = np.clip((1 + self.settings.progress_weight) * ttg_warm / (w * N * dt), 0.0, 1.0)
+        carrot, carrot_t, carrot_s = fld.carrots(
+            warm,
+            self.settings.carrot_lookahead_m,
+            0.5 * self.grid.xy_step_m,
+            (self.speed_floor_mps, u.max_speed_mps),
+        )
+        n = np.clip(np.nan_to_num(np.asarray(belief.predicted_nlos(probe), dtype=float)), 0.0, 1.0)
+        x0 = np.concatenate([p0, v0])
+        near = nearest_boxes(boxes, np.vstack([p0[None], warm_p]), self.problem.B)
+        return StageData(
+            x0, vlim, margin, fade, near, carrot, carrot_t, carrot_s, n[0], central(n), warm.copy()
+        )
+
+    def _fallback(
+        self,
+        p0: FloatArray,
+        v0: FloatArray,
+        t_s: float,
+        infl: FloatArray,
+        belief: PlannerBelief,
+        why: str,
+        ttg: float,
+        field_wall: float,
+        stats: SolveStats | None,
+    ) -> Plan:
+        head = self._shifted_accels(t_s)
+        if head is not None and head.shape[0] > 0:
+            _, hv = simulate(p0, v0, head, self.dt)
+            acc = np.vstack(
+                [head, braking_accels(hv[-1], self.N - head.shape[0], self.dt, self.uav.max_accel_mps2)]
+            )
+            pos, vel = simulate(p0, v0, acc, self.dt)
+            if not self.violation(pos, vel, acc, infl, belief.cell_m):
+                return Plan(t_s, self.dt, pos, vel, acc, "shifted", True, why, ttg, field_wall, stats)
+        return self._brake(p0, v0, t_s, infl, belief, why, ttg, field_wall, stats, False)
+
+    def _brake(
+        self,
+        p0: FloatArray,
+        v0: FloatArray,
+        t_s: float,
+        infl: FloatArray,
+        belief: PlannerBelief,
+        why: str,
+        ttg: float,
+        field_wall: float,
+        stats: SolveStats | None,
+        unreachable: bool,
+    ) -> Plan:
+        acc = braking_accels(v0, self.N, self.dt, self.uav.max_accel_mps2)
+        pos, vel = simulate(p0, v0, acc, self.dt)
+        unsafe = self.violation(pos, vel, acc, infl, belief.cell_m)
+        reason = why + (f"; braking path unsafe: {unsafe}" if unsafe else "")
+        return Plan(
+            t_s, self.dt, pos, vel, acc, "brake", not unsafe, reason, ttg, field_wall, stats, unreachable
+        )
