@@ -1,0 +1,132 @@
+"""The paper's case study (Sec. V-A, Fig. 3 and Fig. 5): one city, one start/destination pair
+320 m apart, the configured strategies (Baseline, ECAAF, GlobeMap) flying the same mission.
+
+Outputs in ``out_dir``: ``metrics.json`` (per-strategy metrics, end reasons, solver statistics,
+the resolved config, seed and package version), ``trajectories.png`` (Fig. 3),
+``radiomap.png`` (ECAAF's final radio map beside the true one, Fig. 5, when ECAAF flew) and one
+trace per strategy (``trace_<name>.csv`` or ``.parquet``). Every file is written atomically;
+``metrics.json`` last, so its presence means the case study finished.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf import __version__
+from ecaaf.config import Scenario
+from ecaaf.errors import InputError
+from ecaaf.io import atomic_write_text
+from ecaaf.sim.metrics import MissionMetrics, compute_metrics
+from ecaaf.sim.mission import Mission, mission_endpoints
+from ecaaf.sim.trace import MissionResult, preferred_trace_suffix, write_trace
+from ecaaf.world.city import City, build_city
+
+#: The paper's example (Sec. V-B): distance m, duration s, average uplink Mbit/s.
+PAPER_EXAMPLE = {
+    "baseline": (373.0, 74.5, 13.6),
+    "ecaaf": (402.0, 48.3, 16.7),
+    "globemap": (397.0, 46.8, 16.8),
+}
+
+
+@dataclass(eq=False)
+class CaseStudy:
+    scenario: Scenario
+    city: City
+    start_m: NDArray[np.float64]
+    destination_m: NDArray[np.float64]
+    missions: dict[str, Mission]
+    results: dict[str, MissionResult]
+    metrics: dict[str, MissionMetrics]
+
+    @property
+    def serving_bs(self) -> int:
+        return next(iter(self.missions.values())).serving
+
+    def table(self) -> str:
+        head = f"{'strategy':10s} {'distance':>10s} {'duration':>10s} {'uplink':>12s} {'NLoS dist':>10s} {'local':>7s}  end"
+        lines = [head, "-" * len(head)]
+        for name, m in self.metrics.items():
+            lines.append(
+                f"{name:10s} {m.distance_m:8.1f} m {m.duration_s:8.1f} s {m.mean_uplink_mbps:7.2f} Mbit/s "
+                f"{m.nlos_distance_ratio_pct:8.1f} % {m.local_mode_share_pct:5.1f} %  {self.results[name].end_reason}"
+            )
+        lines.append("paper (Sec. V-B example): " + "; ".join(
+            f"{k} {d:.0f} m / {t:.1f} s / {c:.1f} Mbit/s" for k, (d, t, c) in PAPER_EXAMPLE.items()
+        ))
+        return "\n".join(lines)
+
+    def to_json(self) -> str:
+        doc: dict[str, Any] = {
+            "ecaaf_version": __version__,
+            "seed": self.scenario.seed,
+            "scenario": self.scenario.model_dump(mode="json"),
+            "start_m": [float(v) for v in self.start_m],
+            "destination_m": [float(v) for v in self.destination_m],
+            "serving_bs": self.serving_bs,
+            "strategies": {
+                name: {
+                    "metrics": self.metrics[name].to_dict(),
+                    "end_reason": r.end_reason,
+                    "reason_text": r.reason_text,
+                    "solver": {
+                        "solves": len(r.solver.solve_times_s),
+                        "median_solve_s": float(np.median(r.solver.solve_times_s)) if r.solver.solve_times_s else None,
+                        "fallback_shifted": r.solver.fallback_shifted_count,
+                        "fallback_brake": r.solver.fallback_brake_count,
+                    },
+                }
+                for name, r in self.results.items()
+            },
+        }
+        return json.dumps(doc, indent=2, sort_keys=True, allow_nan=False)
+
+
+def run_case_study(scenario: Scenario, city: City | None = None) -> CaseStudy:
+    city = build_city(scenario) if city is None else city
+    start, goal = mission_endpoints(scenario, city, campaign=False)
+    missions = {name: Mission(scenario, city, start, goal, name) for name in scenario.mission.strategies}
+    results = {name: m.run() for name, m in missions.items()}
+    metrics = {name: compute_metrics(r, city) for name, r in results.items()}
+    return CaseStudy(scenario, city, start, goal, missions, results, metrics)
+
+
+def check_out_dir(out_dir: Path) -> None:
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"output directory {out_dir} is a file")
+
+
+def write_case_study(cs: CaseStudy, out_dir: Path) -> list[Path]:
+    from ecaaf.plots.trajectories import save_trajectories_png
+
+    check_out_dir(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = [write_trace(r.trace, out_dir / f"trace_{name}{preferred_trace_suffix()}") for name, r in cs.results.items()]
+    png = out_dir / "trajectories.png"
+    save_trajectories_png(
+        cs.city,
+        {n: r.trace for n, r in cs.results.items()},
+        cs.serving_bs,
+        png,
+        cs.start_m,
+        cs.destination_m,
+        title=f"ecaaf case study, seed {cs.scenario.seed} (blue LoS, red NLoS to the serving BS)",
+    )
+    written.append(png)
+    ecaaf = cs.missions.get("ecaaf")
+    if ecaaf is not None:
+        from ecaaf.plots.radiomap import save_belief_vs_truth_png
+
+        rm_png = out_dir / "radiomap.png"
+        save_belief_vs_truth_png(cs.scenario, cs.city, ecaaf, rm_png)
+        written.append(rm_png)
+    metrics = out_dir / "metrics.json"
+    atomic_write_text(metrics, cs.to_json())
+    written.append(metrics)
+    return written

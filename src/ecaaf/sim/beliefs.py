@@ -1,0 +1,112 @@
+"""Wiring the real models into the strategies' beliefs (paper Sec. V-A).
+
+What each strategy is given — and only that:
+
+- **baseline**: its own explored map (obstacles), the Al-Hourani probabilistic LoS model of the
+  configured environment and the free-space + excess-loss capacities it implies;
+- **ecaaf**: its own explored map and a radio map built from it (serving BS), corrected by the
+  serving BS's CSI reports;
+- **globemap**: the true city as a fully known map and a radio map of it for *all* BSs (so it
+  can predict the downlink interference of the non-serving ones).
+
+Every strategy's speed model is the offloading model's (capacity -> map-update rate -> speed,
+:func:`ecaaf.offload.model.predicted_speed_limit_mps`); strategies that do not know the other
+BSs cannot predict downlink losses and pass no SINR.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.comm.antenna import bs_gain_dbi, uav_gain_dbi
+from ecaaf.comm.link import downlink_sinr_db, uplink_capacity_bps
+from ecaaf.comm.pathloss import al_hourani_excess_db, al_hourani_los_probability, fspl_db
+from ecaaf.config import Scenario
+from ecaaf.errors import InputError
+from ecaaf.geometry.los import LOS, NLOS
+from ecaaf.mapping.explored import ExploredMap
+from ecaaf.mapping.radiomap import CsiCorrection, RadioMap, RadioQuery
+from ecaaf.offload.model import OffloadModel, predicted_speed_limit_mps
+from ecaaf.planning.strategies import Strategy, StrategyInputs
+from ecaaf.world.city import City
+
+FloatArray = NDArray[np.float64]
+
+
+def _al_hourani_capacity(scenario: Scenario):  # type: ignore[no-untyped-def]
+    """(bs_xyz, uav_xyz, los) -> uplink bit/s with PL = FSPL + eta_LoS/NLoS (Al-Hourani 2014)."""
+    eta_los, eta_nlos = al_hourani_excess_db(scenario.city.environment)
+
+    def capacity(bs_xyz: FloatArray, uav_xyz: FloatArray, los: NDArray[np.bool_]) -> FloatArray:
+        d3d = np.maximum(np.linalg.norm(uav_xyz - bs_xyz, axis=-1), 1.0)
+        gain = (
+            bs_gain_dbi(bs_xyz, uav_xyz, scenario.radio)
+            + uav_gain_dbi(uav_xyz, bs_xyz, scenario.uav)
+            - fspl_db(d3d, scenario.radio.carrier_ghz)
+            - np.where(los, eta_los, eta_nlos)
+        )
+        return np.asarray(uplink_capacity_bps(gain, scenario))
+
+    return capacity
+
+
+class ClampedRadioMap:
+    """A radio map whose queries clamp points into its grid volume.
+
+    The planner samples candidate trajectories that may poke a little beyond the area or the
+    altitude layers (warm starts, rollouts); the belief there is the one at the nearest edge,
+    while the radio map itself keeps rejecting out-of-map queries as bad input.
+    """
+
+    def __init__(self, radio_map: RadioMap) -> None:
+        self.radio_map = radio_map
+        rm = radio_map
+        self._lo = np.array([rm.x_m[0], rm.y_m[0], rm.z_m[0]])
+        self._hi = np.array([rm.x_m[-1], rm.y_m[-1], rm.z_m[-1]])
+
+    def query(self, b: int, xyz: FloatArray) -> RadioQuery:
+        p = np.asarray(xyz, dtype=np.float64)
+        if not np.all(np.isfinite(p)):
+            raise InputError("radio-map query contains NaN or infinity")
+        return self.radio_map.query(b, np.clip(p, self._lo, self._hi))
+
+    def update(self, explored: ExploredMap, changed_ix: NDArray[np.intp], changed_iy: NDArray[np.intp]) -> int:
+        return self.radio_map.update(explored, changed_ix, changed_iy)
+
+    def apply_csi(self, b: int, uav_xyz: FloatArray, inferred_los: bool) -> CsiCorrection:
+        p = np.clip(np.asarray(uav_xyz, dtype=np.float64), self._lo, self._hi)
+        return self.radio_map.apply_csi(b, p, inferred_los)
+
+
+def strategy_inputs(
+    name: str, scenario: Scenario, city: City, serving_bs: int, explored: ExploredMap, offload: OffloadModel
+) -> StrategyInputs:
+    """The inputs of strategy ``name``; radio maps are built only for strategies that use them."""
+    bs_xyz = np.stack([b.position_m for b in city.stations])
+    builtin = name in ("baseline", "ecaaf", "globemap")
+    true_map = ExploredMap.from_truth(city.heights_m, city.cell_m) if name == "globemap" or not builtin else None
+    return StrategyInputs(
+        speed_model=lambda up, sinr: predicted_speed_limit_mps(offload, up, downlink_sinr_db=sinr),
+        serving_bs=serving_bs,
+        bs_positions_m=bs_xyz,
+        explored=explored,
+        true_map=true_map,
+        los_probability=lambda el: al_hourani_los_probability(el, scenario.city.environment),
+        uplink_capacity_bps=_al_hourani_capacity(scenario),
+        explored_radio_map=ClampedRadioMap(RadioMap.build(explored, city.stations, scenario))
+        if name == "ecaaf" or not builtin
+        else None,
+        true_radio_map=ClampedRadioMap(RadioMap.build(true_map, city.stations, scenario)) if true_map is not None else None,
+        downlink_sinr_db=lambda g_serving, g_int: downlink_sinr_db(g_serving, g_int, scenario),
+    )
+
+
+def predicted_state(strategy: Strategy, serving_bs: int, xyz_m: FloatArray) -> int:
+    """The strategy's predicted link state at the UAV (radio-map state where it has one)."""
+    radio_map = getattr(strategy, "radio_map", None)
+    if radio_map is not None:
+        return int(radio_map.query(serving_bs, np.asarray(xyz_m, dtype=float).reshape(1, 3)).state[0])
+    nlos = float(np.asarray(strategy.predicted_nlos(np.asarray(xyz_m, dtype=float).reshape(1, 3))).ravel()[0])
+    return NLOS if nlos >= 0.5 else LOS
+

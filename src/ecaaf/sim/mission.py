@@ -1,0 +1,259 @@
+"""The closed-loop mission (paper Fig. 4): one step reads top to bottom as the figure.
+
+Per step of ``mission.dt_s`` (default 0.1 s):
+
+1. **truth** — the true city and channel give the true link state to every BS and what the
+   link can carry (uplink capacity to the serving BS, downlink SINR and capacity);
+2. **offloading decision** — the achievable map-update rate of edge processing (uplink
+   transfer + edge time + downlink transfer, lost messages when the downlink SINR is below the
+   threshold) against onboard processing; the higher rate wins (paper Sec. V) and sets the speed
+   limit in force, ``v = min(v_max, rate / frames_per_m)`` (Sec. IV-B);
+3. **capture** — mapping frames are rendered from the true city and handed to the edge server
+   or the onboard SLAM; their features arrive after the mode's latency (or never, if lost);
+4. **map update** — arrived features grow the explored map; the strategy updates its belief
+   (ECAAF: the radio map, incrementally);
+5. **CSI** — at each replanning the serving BS infers the link state from CSI at the actual
+   position and the strategy may correct its radio map with it (ECAAF);
+6. **replanning** — every ``planning.replan_period_s`` the MPC replans on the belief;
+7. **flight** — the UAV follows the plan, never faster than the limit in force;
+8. **record** — one trace row.
+
+Frames: the speed limit follows the full achievable update rate, but only
+``mission.mapping_frame_rate_hz`` frames per second are actually rendered and fused (consecutive
+frames at 2 frames/m overlap almost entirely; rendering all of them would only cost time).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.comm.csi import CsiLosInference
+from ecaaf.config import Scenario
+from ecaaf.errors import InputError
+from ecaaf.geometry.los import LOS, NLOS
+from ecaaf.mapping.explored import ExploredMap
+from ecaaf.offload.edge import default_processors
+from ecaaf.offload.model import OffloadModel
+from ecaaf.planning.planner import OnlinePlanner
+from ecaaf.planning.strategies import Strategy, make_strategy
+from ecaaf.planning.trajectory import Plan
+from ecaaf.sim.beliefs import predicted_state, strategy_inputs
+from ecaaf.sim.metrics import MissionMetrics, compute_metrics
+from ecaaf.sim.trace import MissionResult, ProcessingMode, SolverStats, SolverStatus, TraceRecorder
+from ecaaf.sim.truth import TrueChannel, TrueLink, pick_serving_bs
+from ecaaf.vision.camera import DepthCamera
+from ecaaf.vision.slam import SlamFeatures
+from ecaaf.world.city import City
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class _InFlight:
+    arrival_s: float
+    features: SlamFeatures
+
+
+class Mission:
+    """One strategy flying from ``start_m`` to ``destination_m`` through ``city``."""
+
+    def __init__(self, scenario: Scenario, city: City, start_m: FloatArray, destination_m: FloatArray, strategy: str) -> None:
+        self.scenario, self.city = scenario, city
+        self.start_m = np.asarray(start_m, dtype=np.float64).reshape(3)
+        self.goal_m = np.asarray(destination_m, dtype=np.float64).reshape(3)
+        for name, p in (("start", self.start_m), ("destination", self.goal_m)):
+            if not bool(city.is_free(p)):
+                raise InputError(f"{name} ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) m lies inside a building")
+        self.serving = pick_serving_bs(scenario, city, self.start_m, self.goal_m)
+        self.truth = TrueChannel(scenario, city, self.serving, scenario.rng("truth", "shadowing", strategy))
+        self.explored = ExploredMap.empty(city.shape, city.cell_m, prior_max_m=scenario.city.height_max_m)
+        self.camera = DepthCamera(scenario.vision)
+        self.edge, self.onboard = default_processors(scenario)
+        self.offload = OffloadModel(scenario.vision, scenario.offload, scenario.uav)
+        self.csi = CsiLosInference(scenario.csi, scenario.radio.los_rician_k_db)
+        self._csi_rng = scenario.rng("csi", strategy)
+        self.strategy: Strategy = make_strategy(
+            strategy, strategy_inputs(strategy, scenario, city, self.serving, self.explored, self.offload)
+        )
+        self.planner = OnlinePlanner(scenario.planning, scenario.uav, city.size_m, self.goal_m)
+        self.trace = TraceRecorder()
+        # state
+        self.t_s = 0.0
+        self.p = self.start_m.copy()
+        self.v = np.zeros(3)
+        self.plan: Plan | None = None
+        self._next_replan_s = 0.0
+        self._frame_credit = 0.0
+        self._next_render_s = 0.0
+        self._feature_bits = 0.0  # size of the last feature message (0 before the first)
+        self._in_flight: deque[_InFlight] = deque()
+
+    # -- the step, as in Fig. 4 -------------------------------------------------------------------
+    def step(self) -> str | None:
+        """Advance one time step; return an end reason or ``None`` to go on."""
+        dt = self.scenario.mission.dt_s
+        link = self.truth.link(self.p)  # 1. truth
+        decision = self.offload.decide(link.uplink_bps, link.downlink_bps, link.downlink_sinr_db, self._feature_bits)  # 2.
+        self._capture(decision.mode, decision.update_rate_hz, link)  # 3.
+        changed = self._receive_features()  # 4.
+        if changed[0].size:
+            self.strategy.observe_map(*changed)
+        status, replanned = SolverStatus.NOT_REPLANNED, False
+        if self.t_s + 1e-9 >= self._next_replan_s:
+            self._csi_report(link)  # 5.
+            self.plan = self.planner.replan(self.strategy, self.p, self.v, self.t_s)  # 6.
+            self._next_replan_s += self.scenario.planning.replan_period_s
+            status, replanned = _status_of(self.plan), True
+            if self.plan.unreachable:
+                self._record(link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned)
+                return "unreachable"
+        self._fly(decision.speed_limit_mps, dt)  # 7.
+        self._record(link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned)  # 8.
+        self.t_s += dt
+        if not bool(self.city.is_free(self.p)):
+            return "collision"
+        if np.linalg.norm(self.p - self.goal_m) <= self.scenario.mission.goal_tolerance_m:
+            return "arrived"
+        if self.t_s >= self.scenario.mission.time_limit_s - 1e-9:
+            return "time_limit"
+        return None
+
+    # -- stages ---------------------------------------------------------------------------------
+    def _capture(self, mode: str, update_rate_hz: float, link: TrueLink) -> None:
+        """Render mapping frames at the achievable rate, capped by ``mapping_frame_rate_hz``."""
+        dt = self.scenario.mission.dt_s
+        self._frame_credit = min(self._frame_credit + update_rate_hz * dt, 1.0)
+        if self._frame_credit < 1.0 or self.t_s + 1e-9 < self._next_render_s:
+            return
+        self._frame_credit = 0.0
+        self._next_render_s = self.t_s + 1.0 / self.scenario.mission.mapping_frame_rate_hz
+        velocity = self.v if np.hypot(self.v[0], self.v[1]) > 1e-6 else self.goal_m - self.p
+        frame = self.camera.render(self.city, self.p, velocity_mps=velocity)
+        processor = self.edge if mode == "edge" else self.onboard
+        features = processor.process(frame)
+        if mode == "edge":
+            timing = self.offload.edge(link.uplink_bps, link.downlink_bps, link.downlink_sinr_db, features.size_bits)
+            self._feature_bits = float(features.size_bits)
+            if timing.loss_probability >= 1.0:  # lost on the downlink: the map does not grow
+                return
+            latency = timing.latency_s
+        else:
+            latency = self.offload.local.latency_s
+        self._in_flight.append(_InFlight(self.t_s + latency, features))
+
+    def _receive_features(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        changed: list[NDArray[np.intp]] = []
+        ny = self.city.shape[1]
+        while self._in_flight and self._in_flight[0].arrival_s <= self.t_s + 1e-9:
+            cx, cy = self.explored.merge(self._in_flight.popleft().features)
+            changed.append(cx * ny + cy)
+        if not changed:
+            empty = np.empty(0, dtype=np.intp)
+            return empty, empty
+        flat = np.unique(np.concatenate(changed))
+        return flat // ny, flat % ny
+
+    def _csi_report(self, link: TrueLink) -> None:
+        inferred = bool(self.csi.infer(np.array([link.los[self.serving]]), self._csi_rng)[0])
+        self.strategy.observe_csi(self.p, inferred)
+
+    def _fly(self, speed_limit_mps: float, dt: float) -> None:
+        """Double integrator under the plan's acceleration; speed capped by the limit in force."""
+        a = self.plan.accel_at(self.t_s) if self.plan is not None else np.zeros(3)
+        v_new = self.v + a * dt
+        speed = float(np.linalg.norm(v_new))
+        limit = min(speed_limit_mps, self.scenario.uav.max_speed_mps)
+        if speed > limit:
+            v_new *= limit / speed
+        p_new = self.p + 0.5 * (self.v + v_new) * dt
+        lo, hi = self.scenario.uav.min_altitude_m, self.scenario.uav.max_altitude_m
+        if not lo <= p_new[2] <= hi:  # the plan respects the bounds; this only absorbs round-off
+            p_new[2] = min(max(p_new[2], lo), hi)
+            v_new[2] = 0.0
+        sx, sy = self.city.size_m
+        p_new[0] = min(max(p_new[0], 0.0), sx)
+        p_new[1] = min(max(p_new[1], 0.0), sy)
+        self.p, self.v = p_new, v_new
+
+    def _record(self, link: TrueLink, mode: str, rate_hz: float, limit_mps: float, status: int, replanned: bool) -> None:
+        self.trace.append(
+            t_s=self.t_s,
+            x_m=float(self.p[0]),
+            y_m=float(self.p[1]),
+            z_m=float(self.p[2]),
+            vx_mps=float(self.v[0]),
+            vy_mps=float(self.v[1]),
+            vz_mps=float(self.v[2]),
+            serving_bs=self.serving,
+            true_state=LOS if link.los[self.serving] else NLOS,
+            predicted_state=predicted_state(self.strategy, self.serving, self.p),
+            uplink_bps=link.uplink_bps,
+            downlink_bps=link.downlink_bps,
+            downlink_sinr_db=link.downlink_sinr_db,
+            mode=int(ProcessingMode.EDGE if mode == "edge" else ProcessingMode.LOCAL),
+            update_rate_hz=float(rate_hz) if math.isfinite(rate_hz) else 0.0,
+            speed_limit_mps=float(limit_mps),
+            coverage=self.explored.coverage(),
+            solver_status=int(status),
+            fallback=bool(replanned and status in (SolverStatus.FALLBACK_SHIFTED, SolverStatus.FALLBACK_BRAKE)),
+        )
+
+    # -- whole mission ---------------------------------------------------------------------------
+    def run(self) -> MissionResult:
+        reason: str | None = None
+        while reason is None:
+            reason = self.step()
+        text = {
+            "arrived": "reached the destination",
+            "time_limit": f"time limit {self.scenario.mission.time_limit_s} s reached",
+            "collision": "entered a building (a bug: the planner must never allow this)",
+            "unreachable": self.plan.reason if self.plan is not None else "unreachable",
+        }[reason]
+        hist = self.planner.history
+        return MissionResult(
+            self.strategy.name,
+            self.trace.freeze(),
+            reason,  # type: ignore[arg-type]
+            text,
+            SolverStats(
+                tuple(s.wall_s for s in hist),
+                tuple(s.iterations for s in hist),
+                self.planner.fallbacks.get("shifted", 0),
+                self.planner.fallbacks.get("brake", 0),
+            ),
+        )
+
+
+def _status_of(plan: Plan) -> SolverStatus:
+    return {"mpc": SolverStatus.OK, "shifted": SolverStatus.FALLBACK_SHIFTED}.get(plan.source, SolverStatus.FALLBACK_BRAKE)
+
+
+def run_mission(scenario: Scenario, city: City, start_m: FloatArray, destination_m: FloatArray, strategy: str) -> MissionResult:
+    return Mission(scenario, city, start_m, destination_m, strategy).run()
+
+
+def mission_endpoints(scenario: Scenario, city: City) -> tuple[FloatArray, FloatArray]:
+    """Start and destination (3D, at ``uav.start_altitude_m``) in free street cells.
+
+    Explicit ``mission.start_m``/``destination_m`` when given (the campaign fills them in per
+    test), else drawn ``mission.start_dest_distance_m`` apart from the scenario's seed.
+    """
+    from ecaaf.experiments.endpoints import resolve_endpoints
+
+    start, goal = resolve_endpoints(city, scenario, clearance_m=scenario.planning.safety_margin_m)
+    z = scenario.uav.start_altitude_m
+    return np.array([start[0], start[1], z]), np.array([goal[0], goal[1], z])
+
+
+def run_campaign_test(scenario: Scenario, test_index: int) -> dict[str, MissionMetrics]:
+    """The campaign's runner: one test = one city, one start/destination pair, all strategies."""
+    from ecaaf.world.city import build_city
+
+    city = build_city(scenario)
+    start, goal = mission_endpoints(scenario, city)
+    return {name: compute_metrics(run_mission(scenario, city, start, goal, name), city) for name in scenario.mission.strategies}

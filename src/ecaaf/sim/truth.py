@@ -1,0 +1,88 @@
+"""The true channel: what the UAV's link really carries at its actual position (paper Fig. 4, top).
+
+Link states come from exact ray tests through the *true* city (``geometry.los.true_los``);
+channel gains from the TR 36.777 UMa-AV path loss, the 3GPP BS sector antenna and the UAV
+antenna (``comm.link.channel_gain_db``); optional log-normal shadow fading (TR 36.777 sigma per
+state and height) when ``radio.shadow_fading`` is set. The uplink goes to the one serving BS;
+on the downlink the other BSs are co-channel interferers (paper Sec. V-B: "the degraded downlink
+leads to extra delays and a lower flying speed").
+
+Nothing here is visible to the planner's belief except through CSI reports (ECAAF) or on
+purpose (GlobeMap).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.comm.link import (
+    channel_gain_db,
+    downlink_capacity_bps,
+    downlink_sinr_db,
+    uplink_capacity_bps,
+)
+from ecaaf.comm.pathloss import draw_shadow_fading_db
+from ecaaf.config import Scenario
+from ecaaf.errors import InputError
+from ecaaf.geometry.los import true_los
+from ecaaf.world.city import City
+
+
+@dataclass(frozen=True)
+class TrueLink:
+    """The true link at one position; per-BS arrays are indexed by ``BaseStation.index``."""
+
+    los: NDArray[np.bool_]  # (n_bs,)
+    gain_db: NDArray[np.float64]  # (n_bs,) channel gain incl. antennas (and shadowing)
+    uplink_bps: float  # to the serving BS
+    downlink_sinr_db: float  # at the UAV, serving BS vs the others
+    downlink_bps: float
+
+
+class TrueChannel:
+    def __init__(self, scenario: Scenario, city: City, serving_bs: int, rng: np.random.Generator | None = None) -> None:
+        if not city.stations:
+            raise InputError("the city has no base station")
+        if not 0 <= serving_bs < len(city.stations):
+            raise InputError(f"serving BS index {serving_bs} outside 0..{len(city.stations) - 1}")
+        self.scenario, self.city, self.serving = scenario, city, serving_bs
+        self.bs_xyz = np.stack([b.position_m for b in city.stations])
+        self._rng = rng if rng is not None else scenario.rng("truth", "shadowing")
+
+    def link(self, uav_xyz: NDArray[np.float64]) -> TrueLink:
+        p = np.asarray(uav_xyz, dtype=np.float64).reshape(3)
+        n = len(self.bs_xyz)
+        los = true_los(self.city, self.bs_xyz, np.broadcast_to(p, (n, 3)).copy())
+        gain = channel_gain_db(self.bs_xyz, np.broadcast_to(p, (n, 3)), los, self.scenario)
+        if self.scenario.radio.shadow_fading:
+            gain = gain - draw_shadow_fading_db(np.full(n, p[2]), los, self._rng)
+        s = self.serving
+        ul = float(uplink_capacity_bps(gain[s], self.scenario))
+        others = np.delete(gain, s)
+        sinr = float(downlink_sinr_db(gain[s], others, self.scenario))
+        dl = float(downlink_capacity_bps(sinr, self.scenario))
+        return TrueLink(los, gain, ul, sinr, dl)
+
+
+def pick_serving_bs(
+    scenario: Scenario, city: City, start_m: NDArray[np.float64], destination_m: NDArray[np.float64]
+) -> int:
+    """The one serving BS for the whole mission, by ``mission.serving_bs`` (paper Sec. V-A).
+
+    ``strongest_at_start``: the highest true channel gain at the start (what a UE's cell
+    selection does); ``nearest_to_start`` / ``nearest_to_midpoint``: horizontal distance.
+    """
+    rule = scenario.mission.serving_bs
+    bs_xyz = np.stack([b.position_m for b in city.stations])
+    p = np.asarray(start_m, dtype=np.float64).reshape(3)
+    if rule == "nearest_to_start":
+        return int(np.argmin(np.linalg.norm(bs_xyz[:, :2] - p[:2], axis=1)))
+    if rule == "nearest_to_midpoint":
+        mid = (p + np.asarray(destination_m, dtype=np.float64).reshape(3)) / 2
+        return int(np.argmin(np.linalg.norm(bs_xyz[:, :2] - mid[:2], axis=1)))
+    pts = np.broadcast_to(p, bs_xyz.shape).copy()
+    los = true_los(city, bs_xyz, pts)
+    return int(np.argmax(channel_gain_db(bs_xyz, pts, los, scenario)))
