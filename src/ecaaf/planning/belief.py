@@ -137,3 +137,15 @@ def check_point_free(name: str, xyz_m: FloatArray, inflated_m: FloatArray, cell_
             f"{name} = ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) lies inside a building inflated by the safety margin"
             f" (obstacle top {inflated_m[ix, iy]:.1f} m)"
         )
+
+
+def escape_margin(
+    lower_m: FloatArray, cell_m: float, margin_m: float, p_m: FloatArray
+) -> tuple[float, FloatArray]:
+    """Largest margin (whole cells, down to 0) whose inflated raster ``p_m`` lies outside of."""
+    lower = np.asarray(lower_m, dtype=float)
+    for cells in range(margin_cells(margin_m, cell_m) - 1, -1, -1):
+        infl = inflated_heights_m(lower, cell_m, cells * cell_m)
+        if not collision_mask(np.asarray(p_m, dtype=float).reshape(1, 3), infl, cell_m)[0]:
+            return cells * cell_m, infl
+    return 0.0, inflated_heights_m(lower, cell_m, 0.0)

@@ -35,19 +35,16 @@ from ecaaf.planning.belief import (
     PlannerBelief,
     check_point_free,
     collision_mask,
+    escape_margin,
     inflated_heights_m,
     margin_cells,
-    sample_parabolas,
 )
 from ecaaf.planning.mpc import MpcProblem, MpcSettings, SolveStats, StageData
 from ecaaf.planning.obstacles import building_boxes, face_distance_m, nearest_boxes, raster_key
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, compute_time_to_go
-from ecaaf.planning.trajectory import Plan, braking_accels, simulate
+from ecaaf.planning.trajectory import BOUND_TOL, Plan, braking_accels, simulate, trajectory_violation
 
 __all__ = ["OnlinePlanner", "Plan", "braking_accels", "simulate"]
-
-#: Numerical tolerance of the bound checks (IPOPT's constraint tolerance is ~1e-6).
-BOUND_TOL = 1e-3
 
 
 @dataclass
@@ -152,7 +149,9 @@ class OnlinePlanner:
         if collision_mask(p0[None], infl, belief.cell_m)[0]:
             # A building mapped after the UAV came this close: plan this step with the largest
             # margin the UAV still clears (whole cells), so it can fly out instead of freezing.
-            margin, infl = self._escape_margin(belief, p0)
+            margin, infl = escape_margin(
+                belief.obstacle_heights_m, belief.cell_m, self.planning.safety_margin_m, p0
+            )
             note = f"inside the safety margin of a newly mapped building: margin {margin:.0f} m this step"
         t_field = time.perf_counter()
         fld = compute_time_to_go(
@@ -235,39 +234,9 @@ class OnlinePlanner:
         speed_limit_mps: FloatArray | None = None,
     ) -> str:
         """Why a trajectory is unsafe against the belief ("" when it passes every check)."""
-        u = self.uav
-        if np.any(np.linalg.norm(acc, axis=1) > u.max_accel_mps2 + BOUND_TOL):
-            return "acceleration bound violated"
-        speed = np.linalg.norm(vel[1:], axis=1)
-        if np.any(speed > u.max_speed_mps + BOUND_TOL):
-            return "speed bound violated"
-        if speed_limit_mps is not None and np.any(speed > speed_limit_mps + BOUND_TOL):
-            return "predicted speed limit violated"
-        path = sample_parabolas(pos, vel, acc, self.dt, 0.5 * cell_m)
-        if np.any(path[:, 2] < u.min_altitude_m - BOUND_TOL) or np.any(
-            path[:, 2] > u.max_altitude_m + BOUND_TOL
-        ):
-            return "altitude bound violated"
-        hit = collision_mask(path, infl, cell_m)
-        if np.any(hit):
-            q = path[int(np.argmax(hit))]
-            return (
-                f"path enters an inflated obstacle or leaves the area at ({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f})"
-            )
-        return ""
+        return trajectory_violation(pos, vel, acc, self.dt, self.uav, infl, cell_m, speed_limit_mps)
 
     # -- pieces --------------------------------------------------------------------------------
-    def _escape_margin(self, belief: PlannerBelief, p0: FloatArray) -> tuple[float, FloatArray]:
-        """Largest margin (whole cells, down to 0) whose inflated raster the UAV is outside of."""
-        lower = np.asarray(belief.obstacle_heights_m, dtype=float)
-        r = margin_cells(self.planning.safety_margin_m, belief.cell_m)
-        for cells in range(r - 1, -1, -1):
-            m = cells * belief.cell_m
-            infl = inflated_heights_m(lower, belief.cell_m, m)
-            if not collision_mask(p0[None], infl, belief.cell_m)[0]:
-                return m, infl
-        return 0.0, inflated_heights_m(lower, belief.cell_m, 0.0)
-
     def _stalled(self, ttg: float, t_s: float) -> bool:
         if self._best_ttg is None or ttg < self._best_ttg[0] - 1.0:
             self._best_ttg = (ttg, t_s)

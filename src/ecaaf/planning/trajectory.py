@@ -7,8 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ecaaf.planning.belief import FloatArray
+from ecaaf.config import UavConfig
+from ecaaf.planning.belief import FloatArray, collision_mask, sample_parabolas
 from ecaaf.planning.mpc import SolveStats
+
+#: Numerical tolerance of the bound checks (the solvers' constraint tolerance is ~1e-6).
+BOUND_TOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -66,3 +70,34 @@ def braking_accels(v0: FloatArray, n: int, dt: float, a_max: float) -> FloatArra
         out[k] = a
         v = v + a * dt
     return out
+
+
+def trajectory_violation(
+    pos: FloatArray,
+    vel: FloatArray,
+    acc: FloatArray,
+    dt_s: float,
+    uav: UavConfig,
+    inflated_m: FloatArray,
+    cell_m: float,
+    speed_limit_mps: FloatArray | None = None,
+) -> str:
+    """Why a trajectory is unsafe ("" when it passes): bounds, then the exact raster check along
+    the double-integrator path sampled at most ``cell_m / 2`` apart."""
+    if np.any(np.linalg.norm(acc, axis=1) > uav.max_accel_mps2 + BOUND_TOL):
+        return "acceleration bound violated"
+    speed = np.linalg.norm(vel[1:], axis=1)
+    if np.any(speed > uav.max_speed_mps + BOUND_TOL):
+        return "speed bound violated"
+    if speed_limit_mps is not None and np.any(speed > speed_limit_mps + BOUND_TOL):
+        return "predicted speed limit violated"
+    path = sample_parabolas(pos, vel, acc, dt_s, 0.5 * cell_m)
+    if np.any(path[:, 2] < uav.min_altitude_m - BOUND_TOL) or np.any(
+        path[:, 2] > uav.max_altitude_m + BOUND_TOL
+    ):
+        return "altitude bound violated"
+    hit = collision_mask(path, inflated_m, cell_m)
+    if np.any(hit):
+        q = path[int(np.argmax(hit))]
+        return f"path enters an inflated obstacle or leaves the area at ({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f})"
+    return ""
