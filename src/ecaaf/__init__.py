@@ -7,7 +7,14 @@ radio map) → ``planning`` (time-to-go field, MPC, strategies) → ``sim`` (the
 ``experiments`` (case study, campaign, report).
 """
 
+import os
 from importlib.metadata import PackageNotFoundError, version
+
+# numba's OpenMP thread pool spin-waits between parallel regions; the mission loop launches
+# thousands of small kernels, and with spinning each launch costs ~8 ms on a loaded 2-core
+# machine instead of ~50 us. Passive waiting is set before numba loads libgomp (a user's own
+# setting wins).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 try:
     __version__ = version("ecaaf")

@@ -395,7 +395,7 @@ class MissionConfig(_Section):
     )
     destination_m: tuple[float, float] | None = Field(None, description="Explicit destination (x, y), m.")
     serving_bs: Literal["strongest_at_start", "nearest_to_start", "nearest_to_midpoint"] = Field(
-        "strongest_at_start",
+        "nearest_to_midpoint",
         description="Rule that picks the one serving BS for the whole mission.",
     )
     strategies: list[str] = Field(

@@ -318,6 +318,27 @@ class RadioMap:
         )
         return RadioQuery(state, gain, cap)
 
+    def query_table(self, b: int, xyz: NDArray[np.float64]) -> RadioQuery:
+        """Fast query for planning: the state of the nearest grid node (CSI corrections
+        included), gain and capacity trilinear in that state's table.
+
+        Exact at grid nodes; between them the state is the nearest node's, which is what a
+        planner sampling tens of thousands of points per replanning step can afford (the exact
+        per-point traversal of :meth:`query` is kept for the UAV's own position).
+        """
+        p = self._check_points(xyz, "xyz")
+        idx = []
+        for axis, v in zip((self.x_m, self.y_m, self.z_m), (p[..., 0], p[..., 1], p[..., 2]), strict=True):
+            step = axis[1] - axis[0] if axis.size > 1 else 1.0
+            idx.append(np.clip(np.rint((v - axis[0]) / step).astype(np.intp), 0, axis.size - 1))
+        state = self.state[b][idx[0], idx[1], idx[2]]
+        nlos = state == NLOS
+        gain = np.where(nlos, _trilinear(self, self.gain_nlos_db[b], p), _trilinear(self, self.gain_los_db[b], p))
+        cap = np.where(
+            nlos, _trilinear(self, self.capacity_nlos_bps[b], p), _trilinear(self, self.capacity_los_bps[b], p)
+        )
+        return RadioQuery(state, gain, cap)
+
     # -- updates --------------------------------------------------------------------------------
     def update(
         self, explored: ExploredMap, changed_ix: NDArray[np.intp], changed_iy: NDArray[np.intp]

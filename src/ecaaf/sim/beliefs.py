@@ -51,12 +51,12 @@ def _al_hourani_capacity(scenario: Scenario):  # type: ignore[no-untyped-def]
     return capacity
 
 
-class ClampedRadioMap:
-    """A radio map whose queries clamp points into its grid volume.
+class PlanningRadioMap:
+    """The radio map as the planner sees it: fast table queries, clamped into the grid volume.
 
-    The planner samples candidate trajectories that may poke a little beyond the area or the
-    altitude layers (warm starts, rollouts); the belief there is the one at the nearest edge,
-    while the radio map itself keeps rejecting out-of-map queries as bad input.
+    The planner samples tens of thousands of points per replanning step, some a little beyond
+    the area or the altitude layers (warm starts, rollouts); there it gets the belief at the
+    nearest edge, while the radio map itself keeps rejecting out-of-map queries as bad input.
     """
 
     def __init__(self, radio_map: RadioMap) -> None:
@@ -69,7 +69,7 @@ class ClampedRadioMap:
         p = np.asarray(xyz, dtype=np.float64)
         if not np.all(np.isfinite(p)):
             raise InputError("radio-map query contains NaN or infinity")
-        return self.radio_map.query(b, np.clip(p, self._lo, self._hi))
+        return self.radio_map.query_table(b, np.clip(p, self._lo, self._hi))
 
     def update(self, explored: ExploredMap, changed_ix: NDArray[np.intp], changed_iy: NDArray[np.intp]) -> int:
         return self.radio_map.update(explored, changed_ix, changed_iy)
@@ -94,10 +94,10 @@ def strategy_inputs(
         true_map=true_map,
         los_probability=lambda el: al_hourani_los_probability(el, scenario.city.environment),
         uplink_capacity_bps=_al_hourani_capacity(scenario),
-        explored_radio_map=ClampedRadioMap(RadioMap.build(explored, city.stations, scenario))
+        explored_radio_map=PlanningRadioMap(RadioMap.build(explored, city.stations, scenario))
         if name == "ecaaf" or not builtin
         else None,
-        true_radio_map=ClampedRadioMap(RadioMap.build(true_map, city.stations, scenario)) if true_map is not None else None,
+        true_radio_map=PlanningRadioMap(RadioMap.build(true_map, city.stations, scenario)) if true_map is not None else None,
         downlink_sinr_db=lambda g_serving, g_int: downlink_sinr_db(g_serving, g_int, scenario),
     )
 
@@ -105,8 +105,9 @@ def strategy_inputs(
 def predicted_state(strategy: Strategy, serving_bs: int, xyz_m: FloatArray) -> int:
     """The strategy's predicted link state at the UAV (radio-map state where it has one)."""
     radio_map = getattr(strategy, "radio_map", None)
-    if radio_map is not None:
-        return int(radio_map.query(serving_bs, np.asarray(xyz_m, dtype=float).reshape(1, 3)).state[0])
+    if isinstance(radio_map, PlanningRadioMap):
+        p = np.clip(np.asarray(xyz_m, dtype=float).reshape(1, 3), radio_map._lo, radio_map._hi)
+        return int(radio_map.radio_map.query(serving_bs, p).state[0])
     nlos = float(np.asarray(strategy.predicted_nlos(np.asarray(xyz_m, dtype=float).reshape(1, 3))).ravel()[0])
     return NLOS if nlos >= 0.5 else LOS
 

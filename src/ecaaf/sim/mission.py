@@ -87,6 +87,7 @@ class Mission:
         self.p = self.start_m.copy()
         self.v = np.zeros(3)
         self.plan: Plan | None = None
+        self._tau_s = 0.0  # how far along the current plan (plan time, s) the UAV has flown
         self._next_replan_s = 0.0
         self._frame_credit = 0.0
         self._next_render_s = 0.0
@@ -107,6 +108,7 @@ class Mission:
         if self.t_s + 1e-9 >= self._next_replan_s:
             self._csi_report(link)  # 5.
             self.plan = self.planner.replan(self.strategy, self.p, self.v, self.t_s)  # 6.
+            self._tau_s = 0.0
             self._next_replan_s += self.scenario.planning.replan_period_s
             status, replanned = _status_of(self.plan), True
             if self.plan.unreachable:
@@ -163,21 +165,26 @@ class Mission:
         self.strategy.observe_csi(self.p, inferred)
 
     def _fly(self, speed_limit_mps: float, dt: float) -> None:
-        """Double integrator under the plan's acceleration; speed capped by the limit in force."""
-        a = self.plan.accel_at(self.t_s) if self.plan is not None else np.zeros(3)
-        v_new = self.v + a * dt
-        speed = float(np.linalg.norm(v_new))
+        """Follow the plan's verified path, time-scaled so the speed never exceeds the limit.
+
+        The plan was checked collision-free along its path at the *predicted* speeds; when the
+        actual map-update rate allows less, the UAV slows down along the same path (plan time
+        advances by ``sigma dt`` with ``sigma = min(1, v_lim / |v_plan|)``) instead of steering
+        off it, which would leave the verified corridor.
+        """
+        plan = self.plan
         limit = min(speed_limit_mps, self.scenario.uav.max_speed_mps)
+        if plan is None:
+            self.v = np.zeros(3)
+            return
+        _, v_now = _plan_state(plan, self._tau_s)
+        speed = float(np.linalg.norm(v_now))
+        sigma = 1.0 if speed <= limit else limit / speed
+        self._tau_s += sigma * dt
+        p_new, v_new = _plan_state(plan, self._tau_s)
+        speed = float(np.linalg.norm(v_new))
         if speed > limit:
-            v_new *= limit / speed
-        p_new = self.p + 0.5 * (self.v + v_new) * dt
-        lo, hi = self.scenario.uav.min_altitude_m, self.scenario.uav.max_altitude_m
-        if not lo <= p_new[2] <= hi:  # the plan respects the bounds; this only absorbs round-off
-            p_new[2] = min(max(p_new[2], lo), hi)
-            v_new[2] = 0.0
-        sx, sy = self.city.size_m
-        p_new[0] = min(max(p_new[0], 0.0), sx)
-        p_new[1] = min(max(p_new[1], 0.0), sy)
+            v_new = v_new * (limit / speed)
         self.p, self.v = p_new, v_new
 
     def _record(self, link: TrueLink, mode: str, rate_hz: float, limit_mps: float, status: int, replanned: bool) -> None:
@@ -227,6 +234,17 @@ class Mission:
                 self.planner.fallbacks.get("brake", 0),
             ),
         )
+
+
+def _plan_state(plan: Plan, tau_s: float) -> tuple[FloatArray, FloatArray]:
+    """Exact double-integrator state ``tau_s`` into the plan (held at its end)."""
+    n = plan.accel_mps2.shape[0]
+    k = min(max(int(math.floor(tau_s / plan.dt_s)), 0), n)
+    if k >= n:
+        return plan.position_m[n].copy(), plan.velocity_mps[n].copy()
+    r = tau_s - k * plan.dt_s
+    a = plan.accel_mps2[k]
+    return plan.position_m[k] + plan.velocity_mps[k] * r + 0.5 * a * r * r, plan.velocity_mps[k] + a * r
 
 
 def _status_of(plan: Plan) -> SolverStatus:

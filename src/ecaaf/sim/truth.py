@@ -27,7 +27,7 @@ from ecaaf.comm.link import (
 from ecaaf.comm.pathloss import draw_shadow_fading_db
 from ecaaf.config import Scenario
 from ecaaf.errors import InputError
-from ecaaf.geometry.los import true_los
+from ecaaf.geometry.los import BLOCK_CELLS, LOS, block_maxima, segment_states_prepared, true_los
 from ecaaf.world.city import City
 
 
@@ -51,11 +51,20 @@ class TrueChannel:
         self.scenario, self.city, self.serving = scenario, city, serving_bs
         self.bs_xyz = np.stack([b.position_m for b in city.stations])
         self._rng = rng if rng is not None else scenario.rng("truth", "shadowing")
+        h = np.ascontiguousarray(city.heights_m, dtype=np.float64)
+        self._heights = h
+        self._bmax = block_maxima(h, h, BLOCK_CELLS)[0]  # the city is static: prepare once
 
     def link(self, uav_xyz: NDArray[np.float64]) -> TrueLink:
         p = np.asarray(uav_xyz, dtype=np.float64).reshape(3)
         n = len(self.bs_xyz)
-        los = true_los(self.city, self.bs_xyz, np.broadcast_to(p, (n, 3)).copy())
+        los = (
+            segment_states_prepared(
+                self._heights, self._heights, self.city.cell_m, self.bs_xyz, np.broadcast_to(p, (n, 3)),
+                self._bmax, self._bmax, BLOCK_CELLS,
+            )
+            == LOS
+        )
         gain = channel_gain_db(self.bs_xyz, np.broadcast_to(p, (n, 3)), los, self.scenario)
         if self.scenario.radio.shadow_fading:
             gain = gain - draw_shadow_fading_db(np.full(n, p[2]), los, self._rng)
