@@ -22,9 +22,10 @@ app = typer.Typer(
 
 
 def _register() -> None:
-    from ecaaf.cli import bench_cmd, campaign_cmd, city_cmd, config_cmd, radiomap_cmd
+    from ecaaf.cli import bench_cmd, campaign_cmd, case_study_cmd, city_cmd, config_cmd, radiomap_cmd
 
     app.add_typer(config_cmd.app, name="config")
+    app.command("case-study")(case_study_cmd.case_study)
     app.command("city")(city_cmd.city)
     app.command("bench")(bench_cmd.bench)
     app.command("campaign")(campaign_cmd.campaign)

@@ -57,9 +57,12 @@ class CaseStudy:
                 f"{name:10s} {m.distance_m:8.1f} m {m.duration_s:8.1f} s {m.mean_uplink_mbps:7.2f} Mbit/s "
                 f"{m.nlos_distance_ratio_pct:8.1f} % {m.local_mode_share_pct:5.1f} %  {self.results[name].end_reason}"
             )
-        lines.append("paper (Sec. V-B example): " + "; ".join(
-            f"{k} {d:.0f} m / {t:.1f} s / {c:.1f} Mbit/s" for k, (d, t, c) in PAPER_EXAMPLE.items()
-        ))
+        lines.append(
+            "paper (Sec. V-B example): "
+            + "; ".join(
+                f"{k} {d:.0f} m / {t:.1f} s / {c:.1f} Mbit/s" for k, (d, t, c) in PAPER_EXAMPLE.items()
+            )
+        )
         return "\n".join(lines)
 
     def to_json(self) -> str:
@@ -77,7 +80,9 @@ class CaseStudy:
                     "reason_text": r.reason_text,
                     "solver": {
                         "solves": len(r.solver.solve_times_s),
-                        "median_solve_s": float(np.median(r.solver.solve_times_s)) if r.solver.solve_times_s else None,
+                        "median_solve_s": float(np.median(r.solver.solve_times_s))
+                        if r.solver.solve_times_s
+                        else None,
                         "fallback_shifted": r.solver.fallback_shifted_count,
                         "fallback_brake": r.solver.fallback_brake_count,
                     },
@@ -90,7 +95,7 @@ class CaseStudy:
 
 def run_case_study(scenario: Scenario, city: City | None = None) -> CaseStudy:
     city = build_city(scenario) if city is None else city
-    start, goal = mission_endpoints(scenario, city, campaign=False)
+    start, goal = mission_endpoints(scenario, city)
     missions = {name: Mission(scenario, city, start, goal, name) for name in scenario.mission.strategies}
     results = {name: m.run() for name, m in missions.items()}
     metrics = {name: compute_metrics(r, city) for name, r in results.items()}
@@ -107,7 +112,10 @@ def write_case_study(cs: CaseStudy, out_dir: Path) -> list[Path]:
 
     check_out_dir(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    written = [write_trace(r.trace, out_dir / f"trace_{name}{preferred_trace_suffix()}") for name, r in cs.results.items()]
+    written = [
+        write_trace(r.trace, out_dir / f"trace_{name}{preferred_trace_suffix()}")
+        for name, r in cs.results.items()
+    ]
     png = out_dir / "trajectories.png"
     save_trajectories_png(
         cs.city,
@@ -120,11 +128,29 @@ def write_case_study(cs: CaseStudy, out_dir: Path) -> list[Path]:
     )
     written.append(png)
     ecaaf = cs.missions.get("ecaaf")
-    if ecaaf is not None:
-        from ecaaf.plots.radiomap import save_belief_vs_truth_png
+    belief = getattr(getattr(ecaaf, "strategy", None), "radio_map", None)
+    if ecaaf is not None and belief is not None:
+        from ecaaf.mapping.explored import ExploredMap
+        from ecaaf.mapping.radiomap import RadioMap
+        from ecaaf.plots.city import save_figure
+        from ecaaf.plots.radiomap import belief_vs_truth_figure
 
+        truth = RadioMap.build(
+            ExploredMap.from_truth(cs.city.heights_m, cs.city.cell_m), cs.city.stations, cs.scenario
+        )
+        tr = cs.results["ecaaf"].trace
+        z = float(np.clip(np.median(tr["z_m"]), truth.z_m[0], truth.z_m[-1]))
+        z = float(truth.z_m[np.argmin(np.abs(truth.z_m - z))])
+        fig = belief_vs_truth_figure(
+            ecaaf.explored,
+            belief.radio_map,
+            truth,
+            ecaaf.serving,
+            z,
+            np.stack([tr["x_m"], tr["y_m"]], axis=1),
+        )
         rm_png = out_dir / "radiomap.png"
-        save_belief_vs_truth_png(cs.scenario, cs.city, ecaaf, rm_png)
+        save_figure(fig, rm_png)
         written.append(rm_png)
     metrics = out_dir / "metrics.json"
     atomic_write_text(metrics, cs.to_json())

@@ -333,9 +333,13 @@ class RadioMap:
             idx.append(np.clip(np.rint((v - axis[0]) / step).astype(np.intp), 0, axis.size - 1))
         state = self.state[b][idx[0], idx[1], idx[2]]
         nlos = state == NLOS
-        gain = np.where(nlos, _trilinear(self, self.gain_nlos_db[b], p), _trilinear(self, self.gain_los_db[b], p))
+        gain = np.where(
+            nlos, _trilinear(self, self.gain_nlos_db[b], p), _trilinear(self, self.gain_los_db[b], p)
+        )
         cap = np.where(
-            nlos, _trilinear(self, self.capacity_nlos_bps[b], p), _trilinear(self, self.capacity_los_bps[b], p)
+            nlos,
+            _trilinear(self, self.capacity_nlos_bps[b], p),
+            _trilinear(self, self.capacity_los_bps[b], p),
         )
         return RadioQuery(state, gain, cap)
 

@@ -4,24 +4,24 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.collections import LineCollection
+from matplotlib.lines import Line2D
 
-from ecaaf.plots.city import draw_city, save_figure  # noqa: E402
+from ecaaf.plots.city import draw_city, save_figure
 
 if TYPE_CHECKING:
     from ecaaf.sim.trace import Trace
     from ecaaf.world.city import City
 
 NLOS_CODE = 2
-LINESTYLES = {"ecaaf": "-", "baseline": "--", "globemap": ":"}
+LINESTYLES: dict[str, Any] = {"ecaaf": "-", "baseline": "--", "globemap": ":"}
 
 
 def save_trajectories_png(
@@ -43,8 +43,10 @@ def save_trajectories_png(
         segs = np.stack([xy[:-1], xy[1:]], axis=1)
         nlos = tr["true_state"][:-1] == NLOS_CODE
         colors = np.where(nlos[:, None], np.array([[0.85, 0.1, 0.1, 1.0]]), np.array([[0.1, 0.3, 0.9, 1.0]]))
-        style = LINESTYLES.get(name, ["-", "--", ":", "-."][k % 4])
-        ax.add_collection(LineCollection(list(segs), colors=list(colors), linewidths=2.2, linestyles=style, zorder=4))
+        style: Any = LINESTYLES.get(name, ["-", "--", ":", "-."][k % 4])
+        ax.add_collection(
+            LineCollection(list(segs), colors=list(colors), linewidths=2.2, linestyles=style, zorder=4)
+        )
         handles.append(Line2D([], [], color="k", linestyle=style, label=name))
     ax.plot(*start_m[:2], "o", color="k", ms=8, zorder=6)
     ax.plot(*destination_m[:2], "X", color="k", ms=10, zorder=6)

@@ -16,6 +16,8 @@ BSs cannot predict downlink losses and pass no SINR.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -34,17 +36,19 @@ from ecaaf.world.city import City
 FloatArray = NDArray[np.float64]
 
 
-def _al_hourani_capacity(scenario: Scenario):  # type: ignore[no-untyped-def]
+def _al_hourani_capacity(
+    scenario: Scenario,
+) -> Callable[[FloatArray, FloatArray, NDArray[np.bool_]], FloatArray]:
     """(bs_xyz, uav_xyz, los) -> uplink bit/s with PL = FSPL + eta_LoS/NLoS (Al-Hourani 2014)."""
     eta_los, eta_nlos = al_hourani_excess_db(scenario.city.environment)
 
-    def capacity(bs_xyz: FloatArray, uav_xyz: FloatArray, los: NDArray[np.bool_]) -> FloatArray:
+    def capacity(bs_xyz: FloatArray, uav_xyz: FloatArray, los: FloatArray) -> FloatArray:
         d3d = np.maximum(np.linalg.norm(uav_xyz - bs_xyz, axis=-1), 1.0)
         gain = (
             bs_gain_dbi(bs_xyz, uav_xyz, scenario.radio)
             + uav_gain_dbi(uav_xyz, bs_xyz, scenario.uav)
             - fspl_db(d3d, scenario.radio.carrier_ghz)
-            - np.where(los, eta_los, eta_nlos)
+            - np.where(np.asarray(los, dtype=bool), eta_los, eta_nlos)
         )
         return np.asarray(uplink_capacity_bps(gain, scenario))
 
@@ -71,10 +75,12 @@ class PlanningRadioMap:
             raise InputError("radio-map query contains NaN or infinity")
         return self.radio_map.query_table(b, np.clip(p, self._lo, self._hi))
 
-    def update(self, explored: ExploredMap, changed_ix: NDArray[np.intp], changed_iy: NDArray[np.intp]) -> int:
+    def update(
+        self, explored: ExploredMap, changed_ix: NDArray[np.intp], changed_iy: NDArray[np.intp]
+    ) -> int:
         return self.radio_map.update(explored, changed_ix, changed_iy)
 
-    def apply_csi(self, b: int, uav_xyz: FloatArray, inferred_los: bool) -> CsiCorrection:
+    def apply_csi(self, b: int, uav_xyz: FloatArray, inferred_los: NDArray[np.bool_]) -> CsiCorrection:
         p = np.clip(np.asarray(uav_xyz, dtype=np.float64), self._lo, self._hi)
         return self.radio_map.apply_csi(b, p, inferred_los)
 
@@ -85,7 +91,9 @@ def strategy_inputs(
     """The inputs of strategy ``name``; radio maps are built only for strategies that use them."""
     bs_xyz = np.stack([b.position_m for b in city.stations])
     builtin = name in ("baseline", "ecaaf", "globemap")
-    true_map = ExploredMap.from_truth(city.heights_m, city.cell_m) if name == "globemap" or not builtin else None
+    true_map = (
+        ExploredMap.from_truth(city.heights_m, city.cell_m) if name == "globemap" or not builtin else None
+    )
     return StrategyInputs(
         speed_model=lambda up, sinr: predicted_speed_limit_mps(offload, up, downlink_sinr_db=sinr),
         serving_bs=serving_bs,
@@ -97,7 +105,9 @@ def strategy_inputs(
         explored_radio_map=PlanningRadioMap(RadioMap.build(explored, city.stations, scenario))
         if name == "ecaaf" or not builtin
         else None,
-        true_radio_map=PlanningRadioMap(RadioMap.build(true_map, city.stations, scenario)) if true_map is not None else None,
+        true_radio_map=PlanningRadioMap(RadioMap.build(true_map, city.stations, scenario))
+        if true_map is not None
+        else None,
         downlink_sinr_db=lambda g_serving, g_int: downlink_sinr_db(g_serving, g_int, scenario),
     )
 
@@ -110,4 +120,3 @@ def predicted_state(strategy: Strategy, serving_bs: int, xyz_m: FloatArray) -> i
         return int(radio_map.radio_map.query(serving_bs, p).state[0])
     nlos = float(np.asarray(strategy.predicted_nlos(np.asarray(xyz_m, dtype=float).reshape(1, 3))).ravel()[0])
     return NLOS if nlos >= 0.5 else LOS
-

@@ -62,7 +62,9 @@ class _InFlight:
 class Mission:
     """One strategy flying from ``start_m`` to ``destination_m`` through ``city``."""
 
-    def __init__(self, scenario: Scenario, city: City, start_m: FloatArray, destination_m: FloatArray, strategy: str) -> None:
+    def __init__(
+        self, scenario: Scenario, city: City, start_m: FloatArray, destination_m: FloatArray, strategy: str
+    ) -> None:
         self.scenario, self.city = scenario, city
         self.start_m = np.asarray(start_m, dtype=np.float64).reshape(3)
         self.goal_m = np.asarray(destination_m, dtype=np.float64).reshape(3)
@@ -99,7 +101,9 @@ class Mission:
         """Advance one time step; return an end reason or ``None`` to go on."""
         dt = self.scenario.mission.dt_s
         link = self.truth.link(self.p)  # 1. truth
-        decision = self.offload.decide(link.uplink_bps, link.downlink_bps, link.downlink_sinr_db, self._feature_bits)  # 2.
+        decision = self.offload.decide(
+            link.uplink_bps, link.downlink_bps, link.downlink_sinr_db, self._feature_bits
+        )  # 2.
         self._capture(decision.mode, decision.update_rate_hz, link)  # 3.
         changed = self._receive_features()  # 4.
         if changed[0].size:
@@ -112,10 +116,14 @@ class Mission:
             self._next_replan_s += self.scenario.planning.replan_period_s
             status, replanned = _status_of(self.plan), True
             if self.plan.unreachable:
-                self._record(link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned)
+                self._record(
+                    link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned
+                )
                 return "unreachable"
         self._fly(decision.speed_limit_mps, dt)  # 7.
-        self._record(link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned)  # 8.
+        self._record(
+            link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned
+        )  # 8.
         self.t_s += dt
         if not bool(self.city.is_free(self.p)):
             return "collision"
@@ -139,7 +147,9 @@ class Mission:
         processor = self.edge if mode == "edge" else self.onboard
         features = processor.process(frame)
         if mode == "edge":
-            timing = self.offload.edge(link.uplink_bps, link.downlink_bps, link.downlink_sinr_db, features.size_bits)
+            timing = self.offload.edge(
+                link.uplink_bps, link.downlink_bps, link.downlink_sinr_db, features.size_bits
+            )
             self._feature_bits = float(features.size_bits)
             if timing.loss_probability >= 1.0:  # lost on the downlink: the map does not grow
                 return
@@ -162,7 +172,7 @@ class Mission:
 
     def _csi_report(self, link: TrueLink) -> None:
         inferred = bool(self.csi.infer(np.array([link.los[self.serving]]), self._csi_rng)[0])
-        self.strategy.observe_csi(self.p, inferred)
+        self.strategy.observe_csi(self.p, np.array([inferred]))
 
     def _fly(self, speed_limit_mps: float, dt: float) -> None:
         """Follow the plan's verified path, time-scaled so the speed never exceeds the limit.
@@ -187,7 +197,9 @@ class Mission:
             v_new = v_new * (limit / speed)
         self.p, self.v = p_new, v_new
 
-    def _record(self, link: TrueLink, mode: str, rate_hz: float, limit_mps: float, status: int, replanned: bool) -> None:
+    def _record(
+        self, link: TrueLink, mode: str, rate_hz: float, limit_mps: float, status: int, replanned: bool
+    ) -> None:
         self.trace.append(
             t_s=self.t_s,
             x_m=float(self.p[0]),
@@ -207,7 +219,9 @@ class Mission:
             speed_limit_mps=float(limit_mps),
             coverage=self.explored.coverage(),
             solver_status=int(status),
-            fallback=bool(replanned and status in (SolverStatus.FALLBACK_SHIFTED, SolverStatus.FALLBACK_BRAKE)),
+            fallback=bool(
+                replanned and status in (SolverStatus.FALLBACK_SHIFTED, SolverStatus.FALLBACK_BRAKE)
+            ),
         )
 
     # -- whole mission ---------------------------------------------------------------------------
@@ -239,7 +253,7 @@ class Mission:
 def _plan_state(plan: Plan, tau_s: float) -> tuple[FloatArray, FloatArray]:
     """Exact double-integrator state ``tau_s`` into the plan (held at its end)."""
     n = plan.accel_mps2.shape[0]
-    k = min(max(int(math.floor(tau_s / plan.dt_s)), 0), n)
+    k = min(max(math.floor(tau_s / plan.dt_s), 0), n)
     if k >= n:
         return plan.position_m[n].copy(), plan.velocity_mps[n].copy()
     r = tau_s - k * plan.dt_s
@@ -248,10 +262,14 @@ def _plan_state(plan: Plan, tau_s: float) -> tuple[FloatArray, FloatArray]:
 
 
 def _status_of(plan: Plan) -> SolverStatus:
-    return {"mpc": SolverStatus.OK, "shifted": SolverStatus.FALLBACK_SHIFTED}.get(plan.source, SolverStatus.FALLBACK_BRAKE)
+    return {"mpc": SolverStatus.OK, "shifted": SolverStatus.FALLBACK_SHIFTED}.get(
+        plan.source, SolverStatus.FALLBACK_BRAKE
+    )
 
 
-def run_mission(scenario: Scenario, city: City, start_m: FloatArray, destination_m: FloatArray, strategy: str) -> MissionResult:
+def run_mission(
+    scenario: Scenario, city: City, start_m: FloatArray, destination_m: FloatArray, strategy: str
+) -> MissionResult:
     return Mission(scenario, city, start_m, destination_m, strategy).run()
 
 
@@ -274,4 +292,7 @@ def run_campaign_test(scenario: Scenario, test_index: int) -> dict[str, MissionM
 
     city = build_city(scenario)
     start, goal = mission_endpoints(scenario, city)
-    return {name: compute_metrics(run_mission(scenario, city, start, goal, name), city) for name in scenario.mission.strategies}
+    return {
+        name: compute_metrics(run_mission(scenario, city, start, goal, name), city)
+        for name in scenario.mission.strategies
+    }

@@ -43,7 +43,9 @@ class TrueLink:
 
 
 class TrueChannel:
-    def __init__(self, scenario: Scenario, city: City, serving_bs: int, rng: np.random.Generator | None = None) -> None:
+    def __init__(
+        self, scenario: Scenario, city: City, serving_bs: int, rng: np.random.Generator | None = None
+    ) -> None:
         if not city.stations:
             raise InputError("the city has no base station")
         if not 0 <= serving_bs < len(city.stations):
@@ -60,8 +62,14 @@ class TrueChannel:
         n = len(self.bs_xyz)
         los = (
             segment_states_prepared(
-                self._heights, self._heights, self.city.cell_m, self.bs_xyz, np.broadcast_to(p, (n, 3)),
-                self._bmax, self._bmax, BLOCK_CELLS,
+                self._heights,
+                self._heights,
+                self.city.cell_m,
+                self.bs_xyz,
+                np.broadcast_to(p, (n, 3)),
+                self._bmax,
+                self._bmax,
+                BLOCK_CELLS,
             )
             == LOS
         )
