@@ -38,7 +38,7 @@ FloatArray = NDArray[np.float64]
 
 def _al_hourani_capacity(
     scenario: Scenario,
-) -> Callable[[FloatArray, FloatArray, NDArray[np.bool_]], FloatArray]:
+) -> Callable[[FloatArray, FloatArray, FloatArray], FloatArray]:
     """(bs_xyz, uav_xyz, los) -> uplink bit/s with PL = FSPL + eta_LoS/NLoS (Al-Hourani 2014)."""
     eta_los, eta_nlos = al_hourani_excess_db(scenario.city.environment)
 
