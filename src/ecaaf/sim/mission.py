@@ -172,7 +172,7 @@ class Mission:
 
     def _csi_report(self, link: TrueLink) -> None:
         inferred = bool(self.csi.infer(np.array([link.los[self.serving]]), self._csi_rng)[0])
-        self.strategy.observe_csi(self.p, np.array([inferred]))
+        self.strategy.observe_csi(self.p, np.array(inferred))
 
     def _fly(self, speed_limit_mps: float, dt: float) -> None:
         """Follow the plan's verified path, time-scaled so the speed never exceeds the limit.
