@@ -30,7 +30,7 @@ def test_bounds_shrink_and_hits_win_over_free_space() -> None:
     m.observe_lower(np.array([0]), np.array([0]), np.array([20.0]))
     assert (m.lower_m[0, 0], m.upper_m[0, 0]) == (20, 30)
     m.observe_lower(np.array([0]), np.array([0]), np.array([35.0]))  # contradicts "free at 30": hit wins
-    assert (m.lower_m[0, 0], m.upper_m[0, 0]) == (35, 35)
+    assert (m.lower_m[0, 0], m.upper_m[0, 0]) == (35, 100)  # the wrong free pass is forgotten
     m.observe_upper(np.array([0]), np.array([0]), np.array([10.0]))  # cannot go below a proven hit
     assert m.upper_m[0, 0] == 35
 

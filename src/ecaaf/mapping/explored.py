@@ -156,7 +156,7 @@ class ExploredMap:
     def observe_lower(
         self, ix: NDArray[np.intp], iy: NDArray[np.intp], heights_m: NDArray[np.float64]
     ) -> Cells:
-        """Wall hits: the roof is at least this high. A hit above ``upper_m`` lifts it too."""
+        """Wall hits: the roof is at least this high; a hit above ``upper_m`` resets it to the prior."""
         flat, h = self._reduce(ix, iy, heights_m, highest=True)
         return self._cells(self._apply_lower(flat, h))
 
@@ -220,7 +220,10 @@ class ExploredMap:
         exact = self.quality.ravel()[flat] > QUALITY_NONE
         flat, h = flat[~exact], h[~exact]  # an exact height is not revised by a bound
         new_lo = np.maximum(lo[flat], h)
-        new_up = np.maximum(up[flat], new_lo)
+        # A hit above the proven upper bound means an earlier free-space pass was wrong (noisy
+        # pose): the roof is then only known to be at least the hit, so the upper bound returns
+        # to the prior instead of collapsing onto the hit (which would claim a wrong exact height).
+        new_up = np.where(new_lo > up[flat], self.prior_max_m, up[flat])
         changed = (new_lo != lo[flat]) | (new_up != up[flat])
         lo[flat] = new_lo
         up[flat] = new_up

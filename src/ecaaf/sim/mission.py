@@ -177,16 +177,20 @@ class Mission:
     def _fly(self, speed_limit_mps: float, dt: float) -> None:
         """Follow the plan's verified path, time-scaled so the speed never exceeds the limit.
 
-        The plan was checked collision-free along its path at the *predicted* speeds; when the
-        actual map-update rate allows less, the UAV slows down along the same path (plan time
-        advances by ``sigma dt`` with ``sigma = min(1, v_lim / |v_plan|)``) instead of steering
-        off it, which would leave the verified corridor.
+        Two limits apply: the *actual* map-update speed limit (paper Sec. IV-B) and "stop before
+        the unobserved": the UAV never flies faster than it could brake before the first point
+        of its planned path that its map does not prove free (``upper_m`` below the path's
+        altitude). The planner treats unknown space as free (optimistic, paper Sec. IV-C); the
+        camera looks along the velocity, so cells ahead become known as the UAV approaches and
+        the cap lifts. Slowing down happens along the plan's path (plan time advances by
+        ``sigma dt``, ``sigma = min(1, v_cap / |v_plan|)``) instead of steering off the
+        corridor that the planner verified.
         """
         plan = self.plan
-        limit = min(speed_limit_mps, self.scenario.uav.max_speed_mps)
         if plan is None:
             self.v = np.zeros(3)
             return
+        limit = min(speed_limit_mps, self.scenario.uav.max_speed_mps, self._stop_before_unobserved_mps(plan))
         _, v_now = _plan_state(plan, self._tau_s)
         speed = float(np.linalg.norm(v_now))
         sigma = 1.0 if speed <= limit else limit / speed
@@ -196,6 +200,25 @@ class Mission:
         if speed > limit:
             v_new = v_new * (limit / speed)
         self.p, self.v = p_new, v_new
+
+    def _stop_before_unobserved_mps(self, plan: Plan) -> float:
+        """The speed from which the UAV can still stop before leaving proven-free space."""
+        a_max = self.scenario.uav.max_accel_mps2
+        v_max = self.scenario.uav.max_speed_mps
+        reach_m = v_max * v_max / (2 * a_max) + self.scenario.planning.safety_margin_m + 2 * self.city.cell_m
+        horizon_s = plan.accel_mps2.shape[0] * plan.dt_s
+        taus = np.minimum(self._tau_s + np.linspace(0.0, horizon_s, 81), horizon_s)
+        pts = np.array([_plan_state(plan, float(t))[0] for t in taus])
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        keep = arc <= reach_m
+        pts, arc = pts[keep], arc[keep]
+        ix, iy = self.city.cell_of(np.clip(pts[:, :2], 0.0, np.array(self.city.size_m)))
+        here = (ix == ix[0]) & (iy == iy[0])  # the UAV's own cell: its presence proves it free
+        unproven = (pts[:, 2] <= self.explored.upper_m[ix, iy]) & ~here
+        if not unproven.any():
+            return math.inf
+        d_free = float(arc[int(np.argmax(unproven))]) - self.city.cell_m
+        return math.sqrt(2 * a_max * max(d_free, 0.0))
 
     def _record(
         self, link: TrueLink, mode: str, rate_hz: float, limit_mps: float, status: int, replanned: bool

@@ -30,11 +30,13 @@ bounds round down and upper bounds round up, so the bounds stay valid.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage
 
 from ecaaf.config import VisionConfig
 from ecaaf.errors import InputError
@@ -197,6 +199,36 @@ class SlamProcessor:
         tr = carve_segments(frame.map_shape, frame.cell_m, origin, dirs, length, kind, self._scratch)
         return tr, pose
 
+    def _erode_near_matter(
+        self,
+        tr: TraceResult,
+        frame: DepthFrame,
+        has_exact: NDArray[np.bool_],
+        has_lower: NDArray[np.bool_],
+        has_free: NDArray[np.bool_],
+    ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """Drop ground and free-space readings within 3 sigma of the localisation error of any
+        cell where this frame hit matter (a wall, or a roof above ground).
+
+        A pose error shifts the whole frame: ground seen at the foot of a wall then lands in
+        the building's own cells and would claim them free — the one error that can fly the
+        UAV into a wall. Readings of matter are kept (a shifted roof or wall is conservative).
+        """
+        ny = frame.map_shape[1]
+        r = math.ceil(3.0 * self.pose_noise_m / frame.cell_m)
+        cells = tr.cells
+        matter = has_lower | (has_exact & (tr.exact_m > 0))
+        if r == 0 or not matter.any():
+            return has_exact, has_free
+        ix, iy = cells // ny, cells % ny
+        x0, y0 = int(ix.min()), int(iy.min())
+        box = np.zeros((int(ix.max()) - x0 + 1, int(iy.max()) - y0 + 1), dtype=bool)
+        box[ix[matter] - x0, iy[matter] - y0] = True
+        near = ndimage.binary_dilation(box, structure=np.ones((2 * r + 1, 2 * r + 1), dtype=bool))
+        near_cell = near[ix - x0, iy - y0]
+        ground = has_exact & (tr.exact_m <= 0)
+        return has_exact & ~(ground & near_cell), has_free & ~near_cell
+
     def _features(self, tr: TraceResult, pose: NDArray[np.float64], frame: DepthFrame) -> SlamFeatures:
         ny = frame.map_shape[1]
         cells = tr.cells
@@ -204,6 +236,8 @@ class SlamProcessor:
         has_lower = tr.lower_m > -np.inf
         up = quantise_up(tr.upper_m)
         has_free = np.isfinite(up)
+        if self.pose_noise_m > 0:
+            has_exact, has_free = self._erode_near_matter(tr, frame, has_exact, has_lower, has_free)
         ex_cells, lo_cells, fr_cells = cells[has_exact], cells[has_lower], cells[has_free]
         size = feature_message_bits(ex_cells, lo_cells, fr_cells)
         return SlamFeatures(
