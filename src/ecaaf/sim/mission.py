@@ -217,7 +217,8 @@ class Mission:
         unproven = (pts[:, 2] <= self.explored.upper_m[ix, iy]) & ~here
         if not unproven.any():
             return math.inf
-        d_free = float(arc[int(np.argmax(unproven))]) - self.city.cell_m
+        # keep the safety margin from it: noisy onboard SLAM can misread a wall's outer cells
+        d_free = float(arc[int(np.argmax(unproven))]) - self.scenario.planning.safety_margin_m
         return math.sqrt(2 * a_max * max(d_free, 0.0))
 
     def _record(

@@ -215,7 +215,7 @@ class SlamProcessor:
         UAV into a wall. Readings of matter are kept (a shifted roof or wall is conservative).
         """
         ny = frame.map_shape[1]
-        r = math.ceil(3.0 * self.pose_noise_m / frame.cell_m)
+        r = math.ceil(3.0 * self.pose_noise_m / frame.cell_m) + 1  # + the cell a shift lands in
         cells = tr.cells
         matter = has_lower | (has_exact & (tr.exact_m > 0))
         if r == 0 or not matter.any():
