@@ -97,3 +97,31 @@ def test_block_jumps_change_nothing(block_cells: int) -> None:
     b = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=0)
     np.testing.assert_array_equal(a[0], b[0])
     np.testing.assert_array_equal(a[1], b[1])
+
+
+@pytest.mark.parametrize(("block_cells", "fine_cells"), [(8, 2), (16, 4), (6, 3), (9, 4)])
+def test_fine_block_level_changes_nothing(block_cells: int, fine_cells: int) -> None:
+    """The optional second (finer) block level is a pure speed-up too, on tie-heavy lattices."""
+    from geometry.test_los import lattice_segments
+
+    rng = np.random.default_rng(200 + block_cells)
+    n = 40
+    lower, upper = random_bounds(rng, n, 1.0)
+    lower[:20, :20] = upper[:20, :20] = 0.0
+    lower[25:35, 5:30] = upper[25:35, 5:30] = 18.0
+    p0, p1 = lattice_segments(rng, 3000, float(n))
+    np.testing.assert_array_equal(
+        segment_states(lower, upper, 1.0, p0, p1, block_cells=block_cells, fine_cells=fine_cells),
+        segment_states(lower, upper, 1.0, p0, p1, block_cells=0),
+    )
+    g = np.arange(0.0, n + 0.5, 1.0)
+    gz = np.arange(0.0, 30.0, 1.0)
+    for bs in (np.array([10.5, 10.5, 12.0]), np.array([20.0, 20.0, 15.0])):
+        np.testing.assert_array_equal(
+            layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=block_cells, fine_cells=fine_cells),
+            layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=0),
+        )
+        a = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=block_cells, fine_cells=fine_cells)
+        b = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=0)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])

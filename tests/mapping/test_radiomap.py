@@ -183,3 +183,28 @@ def test_default_map_memory_under_100_mb() -> None:
     p = np.column_stack([rm.x_m[ix[:, 0]], rm.y_m[ix[:, 1]], rm.z_m[ix[:, 2] % 9]])
     bs = city.stations[2].position_m
     np.testing.assert_array_equal(rm.state[2][ix[:, 0], ix[:, 1], ix[:, 2] % 9] == LOS, true_los(city, bs, p))
+
+
+def test_serial_and_parallel_recompute_agree(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Both column drivers run the same per-column code: identical tables, builds and updates."""
+    import ecaaf.mapping.radiomap as radiomap
+
+    sc, city = small()
+    explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
+    frames = list(explore_frames(np.random.default_rng(9), city, explored.copy(), 6))
+    maps = []
+    for threshold in (0, 10**9):  # all parallel, all serial
+        monkeypatch.setattr(radiomap, "SERIAL_COLUMNS", threshold)
+        ex = ExploredMap.empty(city.shape, city.cell_m, 150.0)
+        rm = build(ex, sc, city)
+        for ix, iy in explore_frames(np.random.default_rng(9), city, ex, 6):
+            rm.update(ex, ix, iy)
+        maps.append(rm)
+    assert len(frames) == 6
+    for name in TABLES:
+        np.testing.assert_array_equal(getattr(maps[0], name), getattr(maps[1], name), err_msg=name)
+    # Blocked above the top layer by the lower bound: z_upper is reported +inf as well.
+    zl, zu = maps[0].z_lower_m, maps[0].z_upper_m
+    assert np.any(zl == np.inf)
+    assert np.all(zu[zl == np.inf] == np.inf)
+    assert np.all(zl <= zu)

@@ -31,12 +31,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.errors import InputError
-from ecaaf.geometry.los import block_maxima, check_bounds
+from ecaaf.geometry.los import block_maxima, check_bounds, fine_maxima
 from ecaaf.geometry.traversal import (
     _MODE_CLEARANCE,
     _MODE_SEGMENT,
     ASSUMED_LOS,
     BLOCK_CELLS,
+    FINE_CELLS,
     LOS,
     NLOS,
     _scan,
@@ -59,6 +60,9 @@ def _clearance_kernel(
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
     bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
 ) -> None:
     n = gx.shape[0] * gy.shape[0]
     for k in numba.prange(n):
@@ -80,6 +84,9 @@ def _clearance_kernel(
             bmax_l,
             bmax_u,
             bsz,
+            fmax_l,
+            fmax_u,
+            fsz,
         )
         z_lower[i, j] = zl
         z_upper[i, j] = zu
@@ -98,19 +105,28 @@ def column_states(
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
     bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
 ) -> tuple[float, float, float, float]:
     """States of one vertical grid column (x, y, z_layers) from BS ``bs``.
 
     Returns (z_lower, z_upper, raw_lower, raw_upper): z* above the top layer is reported as
     +inf (every layer is blocked), below the lowest layer as -inf (every layer is clear of that
     bound); the raw values are the scan's running maxima (floored just below the lowest layer;
-    raw_upper only a lower bound when raw_lower is +inf), used by incremental updates.
+    both +inf when the lower bound blocks above the top layer), used by incremental updates.
     """
     z_top = z_layers[z_layers.shape[0] - 1] + TIE_TOL_M
     z_floor = z_layers[0] - 2.0 * TIE_TOL_M
     _s, zl, zu = _scan(
-        lower, upper, c, bs[0], bs[1], bs[2], x, y, 0.0, _MODE_CLEARANCE, z_floor, z_top, bmax_l, bmax_u, bsz
-    )
+        lower, upper, c, bs[0], bs[1], bs[2], x, y, 0.0, _MODE_CLEARANCE, z_floor, z_top,
+        bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
+    )  # fmt: skip
+    if zl == math.inf:
+        # Blocked by the lower bound above the top layer (the scan stopped early): z_upper >=
+        # z_lower is above the top layer too. Reported canonically as +inf (not the scan's
+        # partial maximum), so no later shrinking change can alter this column's values.
+        zu = math.inf
     raw_l, raw_u = zl, zu
     if zl <= z_floor:
         zl = -math.inf
@@ -122,8 +138,9 @@ def column_states(
         z = z_layers[k]
         if abs(z - zl) <= TIE_TOL_M or abs(z - zu) <= TIE_TOL_M:
             s, _a, _b = _scan(
-                lower, upper, c, bs[0], bs[1], bs[2], x, y, z, _MODE_SEGMENT, 0.0, 0.0, bmax_l, bmax_u, bsz
-            )
+                lower, upper, c, bs[0], bs[1], bs[2], x, y, z, _MODE_SEGMENT, 0.0, 0.0,
+                bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
+            )  # fmt: skip
             out[k] = s
         elif z < zl:
             out[k] = NLOS
@@ -147,12 +164,17 @@ def _layer_states_kernel(
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
     bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
 ) -> None:
     n = gx.shape[0] * gy.shape[0]
     for k in numba.prange(n):
         i = k // gy.shape[0]
         j = k % gy.shape[0]
-        column_states(lower, upper, c, bs, gx[i], gy[j], gz, out[i, j], bmax_l, bmax_u, bsz)
+        column_states(
+            lower, upper, c, bs, gx[i], gy[j], gz, out[i, j], bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz
+        )
 
 
 def _axis(a: NDArray[np.float64], name: str) -> NDArray[np.float64]:
@@ -177,6 +199,7 @@ def min_clear_altitude(
     grid_x_m: NDArray[np.float64],
     grid_y_m: NDArray[np.float64],
     block_cells: int = BLOCK_CELLS,
+    fine_cells: int = FINE_CELLS,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Exact minimum clear altitudes (z_lower, z_upper), each (len(grid_x_m), len(grid_y_m)), m.
 
@@ -189,8 +212,9 @@ def min_clear_altitude(
     zl = np.empty((gx.size, gy.size))
     zu = np.empty((gx.size, gy.size))
     _clearance_kernel(
-        lo, up, float(cell_m), b, gx, gy, zl, zu, *block_maxima(lo, up, block_cells), block_cells
-    )
+        lo, up, float(cell_m), b, gx, gy, zl, zu,
+        *block_maxima(lo, up, block_cells), block_cells, *fine_maxima(lo, up, block_cells, fine_cells),
+    )  # fmt: skip
     return zl, zu
 
 
@@ -203,6 +227,7 @@ def layer_states(
     grid_y_m: NDArray[np.float64],
     grid_z_m: NDArray[np.float64],
     block_cells: int = BLOCK_CELLS,
+    fine_cells: int = FINE_CELLS,
 ) -> NDArray[np.int8]:
     """Tri-state LoS of every grid point from one BS, int8 (nx, ny, nz); equals segment queries."""
     lo, up = check_bounds(lower_m, upper_m, cell_m)
@@ -211,7 +236,10 @@ def layer_states(
         raise InputError("grid_z_m must be strictly increasing")
     out = np.empty((gx.size, gy.size, gz.size), dtype=np.int8)
     bl, bu = block_maxima(lo, up, block_cells)
-    _layer_states_kernel(lo, up, float(cell_m), _bs(bs_xyz), gx, gy, gz, out, bl, bu, block_cells)
+    fl, fu, fsz = fine_maxima(lo, up, block_cells, fine_cells)
+    _layer_states_kernel(
+        lo, up, float(cell_m), _bs(bs_xyz), gx, gy, gz, out, bl, bu, block_cells, fl, fu, fsz
+    )
     return out
 
 

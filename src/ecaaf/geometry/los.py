@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.errors import InputError
-from ecaaf.geometry.traversal import ASSUMED_LOS, BLOCK_CELLS, LOS, NLOS, _segment_states_kernel
+from ecaaf.geometry.traversal import ASSUMED_LOS, BLOCK_CELLS, FINE_CELLS, LOS, NLOS, _segment_states_kernel
 
 if TYPE_CHECKING:
     from ecaaf.world.city import City
@@ -48,9 +48,11 @@ if TYPE_CHECKING:
 __all__ = [
     "ASSUMED_LOS",
     "BLOCK_CELLS",
+    "FINE_CELLS",
     "LOS",
     "NLOS",
     "block_maxima",
+    "fine_maxima",
     "check_bounds",
     "segment_states",
     "segment_states_prepared",
@@ -90,6 +92,15 @@ def block_maxima(
     return out[0], out[1]
 
 
+def fine_maxima(
+    lower_m: NDArray[np.float64], upper_m: NDArray[np.float64], block_cells: int, fine_cells: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
+    """:func:`block_maxima` of the finer level and its size (0 = off, also when blocks are off)."""
+    fsz = fine_cells if block_cells > 0 and fine_cells > 0 else 0
+    fl, fu = block_maxima(lower_m, upper_m, fsz)
+    return fl, fu, fsz
+
+
 def _points(p: NDArray[np.float64], name: str) -> NDArray[np.float64]:
     a = np.asarray(p, dtype=np.float64)
     if a.shape[-1:] != (3,):
@@ -108,16 +119,19 @@ def segment_states(
     p0: NDArray[np.float64],
     p1: NDArray[np.float64],
     block_cells: int = BLOCK_CELLS,
+    fine_cells: int = FINE_CELLS,
 ) -> NDArray[np.int8]:
     """Tri-state LoS (``LOS``/``ASSUMED_LOS``/``NLOS``, int8) of segments p0 -> p1, shape (...,).
 
     ``p0`` and ``p1`` broadcast against each other, (..., 3) m. Exact per the module's rule;
     parallel over segments with numba's thread pool. ``block_cells`` only changes the speed
-    (0 = plain cell-by-cell traversal, used by the tests to check that).
+    (0 = plain cell-by-cell traversal, used by the tests to check that), as does ``fine_cells``
+    (the finer block level tried inside coarse blocks that cannot be jumped; 0 = off).
     """
     lo, up = check_bounds(lower_m, upper_m, cell_m)
     bl, bu = block_maxima(lo, up, block_cells)
-    return segment_states_prepared(lo, up, cell_m, p0, p1, bl, bu, block_cells)
+    fl, fu, fsz = fine_maxima(lo, up, block_cells, fine_cells)
+    return segment_states_prepared(lo, up, cell_m, p0, p1, bl, bu, block_cells, fl, fu, fsz)
 
 
 def segment_states_prepared(
@@ -129,15 +143,23 @@ def segment_states_prepared(
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
     block_cells: int,
+    fmax_l: NDArray[np.float64] | None = None,
+    fmax_u: NDArray[np.float64] | None = None,
+    fine_cells: int = 0,
 ) -> NDArray[np.int8]:
     """:func:`segment_states` with checked bounds and their :func:`block_maxima` given."""
+    if fmax_l is None or fmax_u is None or block_cells <= 0:
+        fmax_l = fmax_u = np.zeros((1, 1))
+        fine_cells = 0
     a, b = np.broadcast_arrays(_points(p0, "p0"), _points(p1, "p1"))
     shape = a.shape[:-1]
     a2 = np.ascontiguousarray(a.reshape(-1, 3))
     b2 = np.ascontiguousarray(b.reshape(-1, 3))
     out = np.empty(a2.shape[0], dtype=np.int8)
     if out.size:
-        _segment_states_kernel(lo, up, float(cell_m), a2, b2, out, bmax_l, bmax_u, block_cells)
+        _segment_states_kernel(
+            lo, up, float(cell_m), a2, b2, out, bmax_l, bmax_u, block_cells, fmax_l, fmax_u, fine_cells
+        )
     return out.reshape(shape)
 
 

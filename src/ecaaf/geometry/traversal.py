@@ -33,6 +33,10 @@ _MODE_CLEARANCE = 1
 
 #: Cells per side of the blocks whose bound maxima let the traversal jump (0 = off).
 BLOCK_CELLS = 16
+#: Cells per side of the finer blocks tried inside a coarse block that cannot be jumped (0 = off).
+#: Off by default: 4 and 8 were measured no faster for segments and 15-20 % slower for the grid
+#: on the default city (the extra block tests cost more than the cells they skip).
+FINE_CELLS = 0
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -104,6 +108,65 @@ def _first_after(o: float, d: float, c: float, s: int, guess: int, t: float) -> 
     return k
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _block_exit(
+    bi: int,
+    bj: int,
+    bsz: int,
+    sx: int,
+    sy: int,
+    x0: float,
+    y0: float,
+    dx: float,
+    dy: float,
+    c: float,
+    t1: float,
+) -> float:
+    """Segment parameter where it leaves block (bi, bj) of ``bsz`` cells (at most t1)."""
+    tbx = math.inf
+    tby = math.inf
+    if sx != 0:
+        tbx = (((bi + 1) * bsz if sx > 0 else bi * bsz) * c - x0) / dx
+    if sy != 0:
+        tby = (((bj + 1) * bsz if sy > 0 else bj * bsz) * c - y0) / dy
+    return min(tbx, tby, t1)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _skip_block(
+    mode: int, hl: float, hu: float, z0: float, za: float, zb_: float, ta: float, tb_: float,
+    assumed: bool, zl: float, zu: float,
+) -> bool:  # fmt: skip
+    """Can no cell of a block with bound maxima (hl, hu), crossed on (ta, tb_), change the result?
+
+    Segment mode: its lowest segment point (less a margin far above float rounding) clears the
+    block's highest possible roof. Clearance mode: no cell can raise either running maximum.
+    """
+    if mode == _MODE_SEGMENT:
+        zmin = min(za, zb_) - 1e-9 * (1.0 + abs(za) + abs(zb_))
+        return zmin > hu or (assumed and zmin > hl)
+    return not _may_raise(hl, z0, ta, tb_, zl) and not _may_raise(hu, z0, ta, tb_, zu)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _jump(
+    x0: float, y0: float, dx: float, dy: float, c: float, sx: int, sy: int, nx: int, ny: int,
+    i: int, j: int, tx: float, ty: float, tb_: float,
+) -> tuple[int, int, float, float, bool]:  # fmt: skip
+    """Traversal state after stepping over every cell boundary at or before tb_; True = left the raster."""
+    if sx != 0:
+        i = _first_after(x0, dx, c, sx, math.floor((x0 + tb_ * dx) / c) - sx, tb_)
+        if i < 0 or i >= nx:
+            return i, j, tx, ty, True
+        tx = (((i + 1) if sx > 0 else i) * c - x0) / dx
+    if sy != 0:
+        j = _first_after(y0, dy, c, sy, math.floor((y0 + tb_ * dy) / c) - sy, tb_)
+        if j < 0 or j >= ny:
+            return i, j, tx, ty, True
+        ty = (((j + 1) if sy > 0 else j) * c - y0) / dy
+    return i, j, tx, ty, False
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _scan(
     lower: NDArray[np.float64],
@@ -121,11 +184,15 @@ def _scan(
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
     bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
 ) -> tuple[int, float, float]:
     """Traverse the cells under segment p0 -> p1.
 
     ``bmax_l``/``bmax_u`` are the bounds' maxima over blocks of ``bsz`` x ``bsz`` cells
-    (:func:`block_maxima`; ``bsz = 0`` disables them). A block whose maxima
+    (:func:`block_maxima`; ``bsz = 0`` disables them), ``fmax_*`` those over finer blocks of
+    ``fsz`` cells, tried inside a coarse block that cannot be jumped (``fsz = 0``: off). A block whose maxima
     provably cannot change the result (a margin of ~1e-9 relative keeps float rounding on the
     safe side) is jumped over: the traversal state after the jump — every cell boundary at or before the
     block exit stepped over — is the state the cell-by-cell traversal would reach, so the
@@ -216,45 +283,40 @@ def _scan(
 
     edge = wx != 0 or wy != 0  # running along a grid line: read the neighbour pair
     use_blocks = bsz > 0 and not edge
+    use_fine = use_blocks and fsz > 0
     pbi = -1
     pbj = -1
+    pfi = -1
+    pfj = -1
     ta = t0
     za = _z_at(z0, z1, ta)
     while True:
-        if use_blocks and (i // bsz != pbi or j // bsz != pbj):
-            pbi = i // bsz
-            pbj = j // bsz
-            tbx = math.inf
-            tby = math.inf
-            if sx != 0:
-                tbx = (((pbi + 1) * bsz if sx > 0 else pbi * bsz) * c - x0) / dx
-            if sy != 0:
-                tby = (((pbj + 1) * bsz if sy > 0 else pbj * bsz) * c - y0) / dy
-            tb_ = min(tbx, tby, t1)
-            zb_ = _z_at(z0, z1, tb_)
-            # Nothing in the block can block or add doubt: its lowest segment point (less a
-            # margin far above float rounding) clears the block's highest possible roof.
-            if mode == _MODE_SEGMENT:
-                zmin = min(za, zb_) - 1e-9 * (1.0 + abs(za) + abs(zb_))
-                skip = zmin > bmax_u[pbi, pbj] or (assumed and zmin > bmax_l[pbi, pbj])
-            else:  # no cell of the block can raise either running maximum
-                skip = not _may_raise(bmax_l[pbi, pbj], z0, ta, tb_, zl) and not _may_raise(
-                    bmax_u[pbi, pbj], z0, ta, tb_, zu
+        if use_blocks:
+            skip = False
+            tb_ = 0.0
+            zb_ = 0.0
+            if i // bsz != pbi or j // bsz != pbj:
+                pbi = i // bsz
+                pbj = j // bsz
+                tb_ = _block_exit(pbi, pbj, bsz, sx, sy, x0, y0, dx, dy, c, t1)
+                zb_ = _z_at(z0, z1, tb_)
+                skip = _skip_block(
+                    mode, bmax_l[pbi, pbj], bmax_u[pbi, pbj], z0, za, zb_, ta, tb_, assumed, zl, zu
+                )
+            if not skip and use_fine and (i // fsz != pfi or j // fsz != pfj):
+                pfi = i // fsz
+                pfj = j // fsz
+                tb_ = _block_exit(pfi, pfj, fsz, sx, sy, x0, y0, dx, dy, c, t1)
+                zb_ = _z_at(z0, z1, tb_)
+                skip = _skip_block(
+                    mode, fmax_l[pfi, pfj], fmax_u[pfi, pfj], z0, za, zb_, ta, tb_, assumed, zl, zu
                 )
             if skip:
                 if tb_ >= t1:
                     break
-                # Step over every cell boundary at or before the block exit tb_.
-                if sx != 0:
-                    i = _first_after(x0, dx, c, sx, math.floor((x0 + tb_ * dx) / c) - sx, tb_)
-                    if i < 0 or i >= nx:
-                        break
-                    tx = (((i + 1) if sx > 0 else i) * c - x0) / dx
-                if sy != 0:
-                    j = _first_after(y0, dy, c, sy, math.floor((y0 + tb_ * dy) / c) - sy, tb_)
-                    if j < 0 or j >= ny:
-                        break
-                    ty = (((j + 1) if sy > 0 else j) * c - y0) / dy
+                i, j, tx, ty, out = _jump(x0, y0, dx, dy, c, sx, sy, nx, ny, i, j, tx, ty, tb_)
+                if out:
+                    break
                 ta = tb_
                 za = zb_
                 continue
@@ -316,6 +378,9 @@ def _segment_states_kernel(
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
     bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
 ) -> None:
     for k in numba.prange(p0.shape[0]):
         s, _a, _b = _scan(
@@ -334,5 +399,8 @@ def _segment_states_kernel(
             bmax_l,
             bmax_u,
             bsz,
+            fmax_l,
+            fmax_u,
+            fsz,
         )
         out[k] = s

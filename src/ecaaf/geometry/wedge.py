@@ -17,10 +17,11 @@ contributions ``z_b + (h - z_b)/t`` (:mod:`ecaaf.geometry.clearance`); with ``t`
 the cell's nearest/farthest distance over the column's distance, a raised lower bound that
 cannot reach the column's current ``z_lower`` and a lowered upper bound whose *old*
 contribution was below the current ``z_upper`` leave both maxima bit-identical, so the column
-is skipped. The tests use the scan's raw running maxima (floored just below the lowest layer,
-and for the upper bound a lower bound of the true maximum after an early stop — enough to know
-that the cell's old contribution was not the maximum). Margins of 1e-9 relative keep rounding on the safe side; non-shrinking changes always
-recompute the whole wedge.
+is skipped. The tests use the scan's raw running maxima (floored just below the lowest layer).
+A column blocked by the lower bound above the top layer (raw ``z_lower = +inf``, the scan
+stopped early) reports ``z_upper = +inf`` too and stays so under shrinking changes: it is
+never recomputed for them. Margins of 1e-9 relative keep rounding on the safe side;
+non-shrinking changes always recompute the whole wedge.
 """
 
 from __future__ import annotations
@@ -260,6 +261,6 @@ def _mark_range(
         if lo_n > lo_o and zl_col[col] != math.inf and _reaches(_bound(lo_n, z0, t_min, t_max), zl_col[col]):
             mark[col] = 1
         # A lowered upper bound matters only if its old contribution could have been the maximum
-        # (the raw upper value is exact, or a lower bound of it after an early stop).
+        # (+inf: blocked by the lower bound above the top layer, which a shrinking change keeps).
         elif up_n < up_o and _reaches(_bound(up_o, z0, t_min, t_max), zu_col[col]):
             mark[col] = 1

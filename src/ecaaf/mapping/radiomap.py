@@ -45,6 +45,7 @@ from ecaaf.errors import InputError
 from ecaaf.geometry.los import (
     ASSUMED_LOS,
     BLOCK_CELLS,
+    FINE_CELLS,
     LOS,
     NLOS,
     block_maxima,
@@ -54,7 +55,10 @@ from ecaaf.geometry.los import (
 from ecaaf.geometry.wedge import ColumnIndex
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.linkmodel import LinkModel
-from ecaaf.mapping.radiomap_kernel import recompute_columns
+from ecaaf.mapping.radiomap_kernel import recompute_columns, recompute_columns_serial, refresh_block_maxima
+
+#: Column counts below this are recomputed on the calling thread (no thread-pool wake-up).
+SERIAL_COLUMNS = 2048
 from ecaaf.world.stations import BaseStation
 
 
@@ -137,6 +141,7 @@ class RadioMap:
         self._lower = np.ascontiguousarray(explored.lower_m, dtype=np.float64).copy()
         self._upper = np.ascontiguousarray(explored.upper_m, dtype=np.float64).copy()
         self._bmax_l, self._bmax_u = block_maxima(self._lower, self._upper, BLOCK_CELLS)
+        self._fmax_l, self._fmax_u = block_maxima(self._lower, self._upper, FINE_CELLS)
         self.bs_xyz_m = np.ascontiguousarray(bs_xyz_m, dtype=np.float64).reshape(-1, 3)
         self.x_m, self.y_m, self.z_m = x_m, y_m, z_m
         self.link = link
@@ -215,14 +220,13 @@ class RadioMap:
         )
 
     def _refresh_blocks(self, ix: NDArray[np.int64], iy: NDArray[np.int64]) -> None:
-        """Recompute the block maxima of the blocks holding changed cells."""
-        n = BLOCK_CELLS
-        for bi, bj in set(zip((ix // n).tolist(), (iy // n).tolist(), strict=True)):
-            self._bmax_l[bi, bj] = self._lower[bi * n : (bi + 1) * n, bj * n : (bj + 1) * n].max()
-            self._bmax_u[bi, bj] = self._upper[bi * n : (bi + 1) * n, bj * n : (bj + 1) * n].max()
+        """Recompute the block maxima (both levels) of the blocks holding changed cells."""
+        refresh_block_maxima(self._lower, self._upper, ix, iy, self._bmax_l, self._bmax_u, BLOCK_CELLS)
+        refresh_block_maxima(self._lower, self._upper, ix, iy, self._fmax_l, self._fmax_u, FINE_CELLS)
 
     def _recompute(self, b: int, cols: NDArray[np.int64]) -> None:
-        recompute_columns(
+        kernel = recompute_columns_serial if cols.size < SERIAL_COLUMNS else recompute_columns
+        kernel(
             self._lower,
             self._upper,
             self.cell_m,
@@ -248,6 +252,9 @@ class RadioMap:
             self._bmax_l,
             self._bmax_u,
             BLOCK_CELLS,
+            self._fmax_l,
+            self._fmax_u,
+            FINE_CELLS,
         )
 
     # -- views ----------------------------------------------------------------------------------
@@ -291,8 +298,9 @@ class RadioMap:
 
     def _segments(self, p0: NDArray[np.float64], p1: NDArray[np.float64]) -> NDArray[np.int8]:
         return segment_states_prepared(
-            self._lower, self._upper, self.cell_m, p0, p1, self._bmax_l, self._bmax_u, BLOCK_CELLS
-        )
+            self._lower, self._upper, self.cell_m, p0, p1,
+            self._bmax_l, self._bmax_u, BLOCK_CELLS, self._fmax_l, self._fmax_u, FINE_CELLS,
+        )  # fmt: skip
 
     # -- queries --------------------------------------------------------------------------------
     def exact_state(self, b: int, xyz: NDArray[np.float64]) -> NDArray[np.int8]:

@@ -1,7 +1,8 @@
 """Compiled recompute of radio-map columns: layered states, CSI stickiness, gain selection.
 
-One kernel serves both the full build and the incremental update, so an update recomputing a
-superset of the affected columns equals a rebuild bit for bit.
+One per-column kernel serves both the full build and the incremental update (parallel or, for
+few columns, serial driver), so an update recomputing a superset of the affected columns
+equals a rebuild bit for bit.
 """
 
 from __future__ import annotations
@@ -12,6 +13,62 @@ from numpy.typing import NDArray
 
 from ecaaf.geometry.clearance import column_states
 from ecaaf.geometry.los import ASSUMED_LOS, NLOS
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _recompute_one(
+    n: int,
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    bs: NDArray[np.float64],
+    gx: NDArray[np.float64],
+    gy: NDArray[np.float64],
+    gz: NDArray[np.float64],
+    cols: NDArray[np.int64],
+    sticky: NDArray[np.bool_],
+    bins: NDArray[np.int32],
+    gain_los: NDArray[np.float32],
+    gain_nlos: NDArray[np.float32],
+    cap_los: NDArray[np.float32],
+    cap_nlos: NDArray[np.float32],
+    map_state: NDArray[np.int8],
+    state: NDArray[np.int8],
+    gain: NDArray[np.float32],
+    cap: NDArray[np.float32],
+    z_lower: NDArray[np.float64],
+    z_upper: NDArray[np.float64],
+    raw_lower: NDArray[np.float64],
+    raw_upper: NDArray[np.float64],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
+) -> None:
+    """Recompute column ``cols[n]``; see :func:`recompute_columns`."""
+    ny = gy.shape[0]
+    i = cols[n] // ny
+    j = cols[n] % ny
+    zl, zu, rl, ru = column_states(
+        lower, upper, c, bs, gx[i], gy[j], gz, map_state[i, j], bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz
+    )
+    z_lower[i, j] = zl
+    z_upper[i, j] = zu
+    raw_lower[i, j] = rl
+    raw_upper[i, j] = ru
+    for k in range(gz.shape[0]):
+        s = map_state[i, j, k]
+        if s == ASSUMED_LOS and sticky[bins[i, j, k]]:
+            s = NLOS
+        state[i, j, k] = s
+        if s == NLOS:
+            gain[i, j, k] = gain_nlos[i, j, k]
+            cap[i, j, k] = cap_nlos[i, j, k]
+        else:
+            gain[i, j, k] = gain_los[i, j, k]
+            cap[i, j, k] = cap_los[i, j, k]
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -41,31 +98,94 @@ def recompute_columns(
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
     bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
 ) -> None:
     """Recompute columns ``cols`` (flat i * ny + j) of one BS's tables in place.
 
     map_state = exact map-based state; state = map_state with assumed-LoS points in a sticky
     CSI-NLoS bin turned NLoS; gain/capacity = the LoS table unless the state is NLoS.
+    Parallel over columns (each column is written by one thread only).
     """
-    ny = gy.shape[0]
     for n in numba.prange(cols.shape[0]):
-        i = cols[n] // ny
-        j = cols[n] % ny
-        zl, zu, rl, ru = column_states(
-            lower, upper, c, bs, gx[i], gy[j], gz, map_state[i, j], bmax_l, bmax_u, bsz
-        )
-        z_lower[i, j] = zl
-        z_upper[i, j] = zu
-        raw_lower[i, j] = rl
-        raw_upper[i, j] = ru
-        for k in range(gz.shape[0]):
-            s = map_state[i, j, k]
-            if s == ASSUMED_LOS and sticky[bins[i, j, k]]:
-                s = NLOS
-            state[i, j, k] = s
-            if s == NLOS:
-                gain[i, j, k] = gain_nlos[i, j, k]
-                cap[i, j, k] = cap_nlos[i, j, k]
-            else:
-                gain[i, j, k] = gain_los[i, j, k]
-                cap[i, j, k] = cap_los[i, j, k]
+        _recompute_one(
+            n, lower, upper, c, bs, gx, gy, gz, cols, sticky, bins, gain_los, gain_nlos, cap_los, cap_nlos,
+            map_state, state, gain, cap, z_lower, z_upper, raw_lower, raw_upper,
+            bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
+        )  # fmt: skip
+
+
+@numba.njit(cache=True, error_model="numpy")
+def recompute_columns_serial(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    bs: NDArray[np.float64],
+    gx: NDArray[np.float64],
+    gy: NDArray[np.float64],
+    gz: NDArray[np.float64],
+    cols: NDArray[np.int64],
+    sticky: NDArray[np.bool_],
+    bins: NDArray[np.int32],
+    gain_los: NDArray[np.float32],
+    gain_nlos: NDArray[np.float32],
+    cap_los: NDArray[np.float32],
+    cap_nlos: NDArray[np.float32],
+    map_state: NDArray[np.int8],
+    state: NDArray[np.int8],
+    gain: NDArray[np.float32],
+    cap: NDArray[np.float32],
+    z_lower: NDArray[np.float64],
+    z_upper: NDArray[np.float64],
+    raw_lower: NDArray[np.float64],
+    raw_upper: NDArray[np.float64],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
+) -> None:
+    """:func:`recompute_columns` on the calling thread: same per-column code, same results.
+
+    For the few hundred columns of an incremental update, waking the thread pool costs more
+    than the work (milliseconds on a loaded machine).
+    """
+    for n in range(cols.shape[0]):
+        _recompute_one(
+            n, lower, upper, c, bs, gx, gy, gz, cols, sticky, bins, gain_los, gain_nlos, cap_los, cap_nlos,
+            map_state, state, gain, cap, z_lower, z_upper, raw_lower, raw_upper,
+            bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
+        )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def refresh_block_maxima(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    ix: NDArray[np.int64],
+    iy: NDArray[np.int64],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
+) -> None:
+    """Recompute the ``bsz`` block maxima of the blocks holding cells (ix, iy) (each block once)."""
+    if bsz <= 0:
+        return
+    nx, ny = lower.shape
+    done = np.zeros(bmax_l.shape, dtype=np.bool_)
+    for n in range(ix.shape[0]):
+        bi = ix[n] // bsz
+        bj = iy[n] // bsz
+        if done[bi, bj]:
+            continue
+        done[bi, bj] = True
+        ml = -np.inf
+        mu = -np.inf
+        for i in range(bi * bsz, min((bi + 1) * bsz, nx)):
+            for j in range(bj * bsz, min((bj + 1) * bsz, ny)):
+                ml = max(ml, lower[i, j])
+                mu = max(mu, upper[i, j])
+        bmax_l[bi, bj] = ml
+        bmax_u[bi, bj] = mu
