@@ -56,10 +56,10 @@ from ecaaf.geometry.wedge import ColumnIndex
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.linkmodel import LinkModel
 from ecaaf.mapping.radiomap_kernel import recompute_columns, recompute_columns_serial, refresh_block_maxima
+from ecaaf.world.stations import BaseStation
 
 #: Column counts below this are recomputed on the calling thread (no thread-pool wake-up).
 SERIAL_COLUMNS = 2048
-from ecaaf.world.stations import BaseStation
 
 
 def comm_link_model(scenario: Scenario) -> LinkModel:
