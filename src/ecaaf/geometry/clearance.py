@@ -211,10 +211,9 @@ def min_clear_altitude(
     gx, gy, b = _axis(grid_x_m, "grid_x_m"), _axis(grid_y_m, "grid_y_m"), _bs(bs_xyz)
     zl = np.empty((gx.size, gy.size))
     zu = np.empty((gx.size, gy.size))
-    _clearance_kernel(
-        lo, up, float(cell_m), b, gx, gy, zl, zu,
-        *block_maxima(lo, up, block_cells), block_cells, *fine_maxima(lo, up, block_cells, fine_cells),
-    )  # fmt: skip
+    bl, bu = block_maxima(lo, up, block_cells)
+    fl, fu, fsz = fine_maxima(lo, up, block_cells, fine_cells)
+    _clearance_kernel(lo, up, float(cell_m), b, gx, gy, zl, zu, bl, bu, block_cells, fl, fu, fsz)
     return zl, zu
 
 
