@@ -125,3 +125,42 @@ def test_fine_block_level_changes_nothing(block_cells: int, fine_cells: int) -> 
         b = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=0)
         np.testing.assert_array_equal(a[0], b[0])
         np.testing.assert_array_equal(a[1], b[1])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_blocked_certificates_are_sound_and_hints_change_nothing(seed: int) -> None:
+    """Every cell that ``blocked_by`` accepts really makes the exact scan stop (z_lower = +inf);
+    the hinted whole-grid kernel equals the unhinted one bit for bit, on tie-heavy lattices."""
+    from ecaaf.geometry.clearance import TIE_TOL_M, blocked_by
+
+    rng = np.random.default_rng(300 + seed)
+    n, c = 32, 1.0
+    # A dense city of integer roofs (ties with the integer layers) with unknown cells.
+    truth = np.where(rng.random((n, n)) < 0.35, rng.integers(1, 30, (n, n)), 0).astype(float)
+    truth[:3, :3] = truth[-3:, -3:] = 0.0
+    lower, upper = truth.copy(), truth.copy()
+    unknown = rng.random((n, n)) < 0.3
+    lower[unknown] = np.floor(truth[unknown] * rng.random(unknown.sum()))
+    upper[unknown] = truth[unknown] + rng.integers(0, 20, unknown.sum())
+    g = np.arange(0.0, n + 0.5, 1.0)  # columns on cell edges and corners
+    gz = np.arange(2.0, 12.0, 1.0)
+    for bs in (np.array([1.5, 1.5, 6.0]), np.array([float(n - 2), float(n - 2), 9.0])):
+        zl, _ = min_clear_altitude(lower, upper, c, bs, g, g)
+        z_top = gz[-1] + TIE_TOL_M
+        cols = rng.integers(0, g.size, (4000, 2))
+        # Candidates near the ray (a point along it, +-1 cell), or anywhere.
+        u = rng.uniform(0.0, 1.0, (4000, 1))
+        p = bs[:2] + u * (np.column_stack([g[cols[:, 0]], g[cols[:, 1]]]) - bs[:2])
+        ci = np.clip(np.floor(p).astype(int) + rng.integers(-1, 2, (4000, 2)), 0, n - 1)
+        cells = np.where(rng.uniform(size=4000) < 0.9, ci[:, 0] * n + ci[:, 1], rng.integers(0, n * n, 4000))
+        accepted = 0
+        for cell, (i, j) in zip(cells, cols, strict=True):
+            if blocked_by(lower, c, bs, g[i], g[j], z_top, int(cell)):
+                accepted += 1
+                assert zl[i, j] > z_top
+        assert accepted > 20
+        for block_cells in (0, 16):
+            np.testing.assert_array_equal(
+                layer_states(lower, upper, c, bs, g, g, gz, block_cells=block_cells, hints=True),
+                layer_states(lower, upper, c, bs, g, g, gz, block_cells=block_cells, hints=False),
+            )

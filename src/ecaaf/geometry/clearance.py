@@ -92,6 +92,101 @@ def _clearance_kernel(
         z_upper[i, j] = zu
 
 
+#: Inward margin of the square a certificate ray must cross, m per m of cell size.
+CERT_PAD = 1e-7
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def blocked_by(
+    lower: NDArray[np.float64],
+    c: float,
+    bs: NDArray[np.float64],
+    x: float,
+    y: float,
+    z_ceil: float,
+    cell: int,
+) -> bool:
+    """Does raster cell ``cell`` (flat i * ny + j) prove z_lower > z_ceil for the column (x, y)?
+
+    A certificate, independent of how ``cell`` was chosen: the BS ray to (x, y) crosses the
+    cell's square shrunk by ``CERT_PAD`` (so the traversal crosses the open cell with positive
+    length, whatever its rounding), and the cell's contribution bound with the entry distance
+    replaced by the farthest corner's, ``z_b + (h - z_b) D / d_max``, exceeds z_ceil by a
+    1e-9 relative margin. Then the exact scan's running maximum exceeds z_ceil at that cell (or
+    earlier), i.e. the scan returns z_lower = +inf: the column is blocked above the top layer.
+    """
+    nx, ny = lower.shape
+    if cell < 0 or cell >= nx * ny:
+        return False
+    ci = cell // ny
+    cj = cell % ny
+    z0 = bs[2]
+    h = lower[ci, cj]
+    if not h > z0:
+        return False
+    e = CERT_PAD * max(1.0, c)
+    x0 = ci * c + e
+    x1 = (ci + 1) * c - e
+    y0 = cj * c + e
+    y1 = (cj + 1) * c - e
+    bx = bs[0]
+    by = bs[1]
+    dx = x - bx
+    dy = y - by
+    t_lo = 0.0
+    t_hi = 1.0
+    if dx == 0.0:
+        if not (x0 < bx < x1):
+            return False
+    else:
+        ta = (x0 - bx) / dx
+        tb = (x1 - bx) / dx
+        t_lo = max(t_lo, min(ta, tb))
+        t_hi = min(t_hi, max(ta, tb))
+    if dy == 0.0:
+        if not (y0 < by < y1):
+            return False
+    else:
+        ta = (y0 - by) / dy
+        tb = (y1 - by) / dy
+        t_lo = max(t_lo, min(ta, tb))
+        t_hi = min(t_hi, max(ta, tb))
+    if not t_lo < t_hi:
+        return False
+    d_max = math.hypot(
+        max(abs(ci * c - bx), abs((ci + 1) * c - bx)), max(abs(cj * c - by), abs((cj + 1) * c - by))
+    )
+    bound = z0 + (h - z0) * (math.hypot(dx, dy) / d_max)
+    return bound > z_ceil + 1e-9 * (1.0 + abs(z_ceil) + abs(bound))
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _prove_blocked(
+    lower: NDArray[np.float64],
+    c: float,
+    bs: NDArray[np.float64],
+    x: float,
+    y: float,
+    z_ceil: float,
+    hint: int,
+) -> int:
+    """The first of ``hint`` and its 8 neighbours that is a :func:`blocked_by` certificate, or -1."""
+    if hint < 0:
+        return -1
+    if blocked_by(lower, c, bs, x, y, z_ceil, hint):
+        return hint
+    ny = lower.shape[1]
+    hi = hint // ny
+    hj = hint % ny
+    for a in range(-1, 2):
+        for b in range(-1, 2):
+            if (a != 0 or b != 0) and 0 <= hj + b < ny:
+                cell = (hi + a) * ny + hj + b
+                if blocked_by(lower, c, bs, x, y, z_ceil, cell):
+                    return cell
+    return -1
+
+
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def column_states(
     lower: NDArray[np.float64],
@@ -108,8 +203,15 @@ def column_states(
     fmax_l: NDArray[np.float64],
     fmax_u: NDArray[np.float64],
     fsz: int,
-) -> tuple[float, float, float, float]:
+    hint: int = -1,
+) -> tuple[float, float, float, float, int]:
     """States of one vertical grid column (x, y, z_layers) from BS ``bs``.
+
+    ``hint``: a raster cell (flat index) that, or one of whose 8 neighbours, may prove the column
+    blocked above the top layer (:func:`blocked_by`, e.g. the cell that stopped a neighbouring
+    column's scan); if one does,
+    the scan is skipped, with the very result it would give. The last value returned is the
+    cell that proved or stopped this column (-1 if none), the hint for the next column.
 
     Returns (z_lower, z_upper, raw_lower, raw_upper): z* above the top layer is reported as
     +inf (every layer is blocked), below the lowest layer as -inf (every layer is clear of that
@@ -118,10 +220,17 @@ def column_states(
     """
     z_top = z_layers[z_layers.shape[0] - 1] + TIE_TOL_M
     z_floor = z_layers[0] - 2.0 * TIE_TOL_M
-    _s, zl, zu = _scan(
+    proof = _prove_blocked(lower, c, bs, x, y, z_top, hint)
+    if proof >= 0:
+        for k in range(z_layers.shape[0]):
+            out[k] = NLOS
+        return math.inf, math.inf, math.inf, math.inf, proof
+    stop, zl, zu = _scan(
         lower, upper, c, bs[0], bs[1], bs[2], x, y, 0.0, _MODE_CLEARANCE, z_floor, z_top,
         bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
     )  # fmt: skip
+    if zl != math.inf:
+        stop = -1
     if zl == math.inf:
         # Blocked by the lower bound above the top layer (the scan stopped early): z_upper >=
         # z_lower is above the top layer too. Reported canonically as +inf (not the scan's
@@ -148,7 +257,25 @@ def column_states(
             out[k] = ASSUMED_LOS
         else:
             out[k] = LOS
-    return zl, zu, raw_l, raw_u
+    return zl, zu, raw_l, raw_u, stop
+
+
+#: Columns per parallel chunk of the whole-grid kernels (hints carry within a chunk).
+CHUNK_COLUMNS = 64
+
+
+@numba.njit(cache=True, error_model="numpy")
+def mix_stride(n: int) -> int:
+    """A stride coprime to n near 0.618 n: chunk q -> (q * stride) % n spreads the thread pool's
+    contiguous (static) shares over the whole grid, balancing cheap and costly regions."""
+    k = max(1, int(0.618 * n))
+    while True:
+        a, b = k, n
+        while b:
+            a, b = b, a % b
+        if a == 1:
+            return k
+        k += 1
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -167,14 +294,23 @@ def _layer_states_kernel(
     fmax_l: NDArray[np.float64],
     fmax_u: NDArray[np.float64],
     fsz: int,
+    use_hints: bool,
 ) -> None:
     n = gx.shape[0] * gy.shape[0]
-    for k in numba.prange(n):
-        i = k // gy.shape[0]
-        j = k % gy.shape[0]
-        column_states(
-            lower, upper, c, bs, gx[i], gy[j], gz, out[i, j], bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz
-        )
+    n_chunks = (n + CHUNK_COLUMNS - 1) // CHUNK_COLUMNS
+    stride = mix_stride(n_chunks)
+    for qq in numba.prange(n_chunks):
+        q = (qq * stride) % n_chunks
+        hint = -1
+        for k in range(q * CHUNK_COLUMNS, min(n, (q + 1) * CHUNK_COLUMNS)):
+            i = k // gy.shape[0]
+            j = k % gy.shape[0]
+            _zl, _zu, _rl, _ru, stop = column_states(
+                lower, upper, c, bs, gx[i], gy[j], gz, out[i, j], bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
+                hint if use_hints else -1,
+            )  # fmt: skip
+            if stop >= 0:
+                hint = stop
 
 
 def _axis(a: NDArray[np.float64], name: str) -> NDArray[np.float64]:
@@ -227,8 +363,13 @@ def layer_states(
     grid_z_m: NDArray[np.float64],
     block_cells: int = BLOCK_CELLS,
     fine_cells: int = FINE_CELLS,
+    hints: bool = True,
 ) -> NDArray[np.int8]:
-    """Tri-state LoS of every grid point from one BS, int8 (nx, ny, nz); equals segment queries."""
+    """Tri-state LoS of every grid point from one BS, int8 (nx, ny, nz); equals segment queries.
+
+    ``hints`` (a pure speed-up, like the block sizes): try the cell that stopped the previous
+    column's scan as a :func:`blocked_by` certificate before scanning.
+    """
     lo, up = check_bounds(lower_m, upper_m, cell_m)
     gx, gy, gz = _axis(grid_x_m, "grid_x_m"), _axis(grid_y_m, "grid_y_m"), _axis(grid_z_m, "grid_z_m")
     if np.any(np.diff(gz) <= 0):
@@ -237,7 +378,7 @@ def layer_states(
     bl, bu = block_maxima(lo, up, block_cells)
     fl, fu, fsz = fine_maxima(lo, up, block_cells, fine_cells)
     _layer_states_kernel(
-        lo, up, float(cell_m), _bs(bs_xyz), gx, gy, gz, out, bl, bu, block_cells, fl, fu, fsz
+        lo, up, float(cell_m), _bs(bs_xyz), gx, gy, gz, out, bl, bu, block_cells, fl, fu, fsz, hints
     )
     return out
 
@@ -248,7 +389,9 @@ __all__ = [
     "LOS",
     "NLOS",
     "TIE_TOL_M",
+    "blocked_by",
     "column_states",
     "layer_states",
     "min_clear_altitude",
+    "mix_stride",
 ]

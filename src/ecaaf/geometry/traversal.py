@@ -201,7 +201,9 @@ def _scan(
     Segment mode: returns (state, nan, nan). Clearance mode (p0 = BS, z1 unused): returns
     (0, z_lower, z_upper), the minimum far-end altitudes clear of ``lower`` / ``upper``,
     clamped below at z_floor (pass -inf for exact values). The scan stops once z_lower exceeds
-    z_ceil: z_lower is then +inf and z_upper the running maximum so far (a lower bound).
+    z_ceil: z_lower is then +inf, z_upper the running maximum so far (a lower bound) and the
+    first value the flat index ``i * ny + j`` of the cell that stopped it (a hint for
+    neighbouring columns, see :func:`ecaaf.geometry.clearance.blocked_by`).
     """
     nx, ny = lower.shape
     dx = x1 - x0
@@ -280,6 +282,11 @@ def _scan(
         ty = ((j + 1) * c - y0) / dy
     elif sy < 0:
         ty = (j * c - y0) / dy
+    # The boundary after the next one, computed one step ahead (same expression from the index,
+    # so bit-identical) to keep the division off the step's dependency chain; unused (inf/nan)
+    # on a fixed axis.
+    txn = (((i + sx + 1) if sx > 0 else i + sx) * c - x0) / dx
+    tyn = (((j + sy + 1) if sy > 0 else j + sy) * c - y0) / dy
 
     edge = wx != 0 or wy != 0  # running along a grid line: read the neighbour pair
     use_blocks = bsz > 0 and not edge
@@ -317,6 +324,8 @@ def _scan(
                 i, j, tx, ty, out = _jump(x0, y0, dx, dy, c, sx, sy, nx, ny, i, j, tx, ty, tb_)
                 if out:
                     break
+                txn = (((i + sx + 1) if sx > 0 else i + sx) * c - x0) / dx
+                tyn = (((j + sy + 1) if sy > 0 else j + sy) * c - y0) / dy
                 ta = tb_
                 za = zb_
                 continue
@@ -343,7 +352,7 @@ def _scan(
                 if _may_raise(hl, z0, ta, tn, zl):
                     zl = max(zl, _clear_above(hl, z0, ta, tn))
                     if zl > z_ceil:
-                        return 0, math.inf, zu  # zu: a lower bound of the true value
+                        return i * ny + j, math.inf, zu  # the stopping cell; zu: a lower bound
                 if _may_raise(hu, z0, ta, tn, zu):
                     zu = max(zu, _clear_above(hu, z0, ta, tn))
         if last:
@@ -357,10 +366,12 @@ def _scan(
         j += sy * sty
         if (stx and (i < 0 or i >= nx)) or (sty and (j < 0 or j >= ny)):
             break
-        ntx = (((i + 1) if sx > 0 else i) * c - x0) / dx  # unused (inf/nan) on a fixed axis
-        nty = (((j + 1) if sy > 0 else j) * c - y0) / dy
-        tx = ntx if stx else tx
-        ty = nty if sty else ty
+        ntx = (((i + sx + 1) if sx > 0 else i + sx) * c - x0) / dx  # unused (inf/nan) on a fixed axis
+        nty = (((j + sy + 1) if sy > 0 else j + sy) * c - y0) / dy
+        tx = txn if stx else tx
+        ty = tyn if sty else ty
+        txn = ntx if stx else txn
+        tyn = nty if sty else tyn
         ta = tn
     if mode == _MODE_SEGMENT:
         return (ASSUMED_LOS if assumed else LOS), math.nan, math.nan

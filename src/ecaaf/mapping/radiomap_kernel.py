@@ -11,13 +11,14 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from ecaaf.geometry.clearance import column_states
+from ecaaf.geometry.clearance import CHUNK_COLUMNS, column_states, mix_stride
 from ecaaf.geometry.los import ASSUMED_LOS, NLOS
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def _recompute_one(
     n: int,
+    hint: int,
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
     c: float,
@@ -46,13 +47,13 @@ def _recompute_one(
     fmax_l: NDArray[np.float64],
     fmax_u: NDArray[np.float64],
     fsz: int,
-) -> None:
-    """Recompute column ``cols[n]``; see :func:`recompute_columns`."""
+) -> int:
+    """Recompute column ``cols[n]``; see :func:`recompute_columns`. Returns the next hint."""
     ny = gy.shape[0]
     i = cols[n] // ny
     j = cols[n] % ny
-    zl, zu, rl, ru = column_states(
-        lower, upper, c, bs, gx[i], gy[j], gz, map_state[i, j], bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz
+    zl, zu, rl, ru, stop = column_states(
+        lower, upper, c, bs, gx[i], gy[j], gz, map_state[i, j], bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz, hint
     )
     z_lower[i, j] = zl
     z_upper[i, j] = zu
@@ -69,6 +70,7 @@ def _recompute_one(
         else:
             gain[i, j, k] = gain_los[i, j, k]
             cap[i, j, k] = cap_los[i, j, k]
+    return stop if stop >= 0 else hint
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -106,11 +108,19 @@ def recompute_columns(
 
     map_state = exact map-based state; state = map_state with assumed-LoS points in a sticky
     CSI-NLoS bin turned NLoS; gain/capacity = the LoS table unless the state is NLoS.
-    Parallel over columns (each column is written by one thread only).
+    Parallel over chunks of ``CHUNK_COLUMNS`` columns (each column is written by one thread
+    only); within a chunk the cell that stopped one column's scan is the next column's
+    :func:`~ecaaf.geometry.clearance.blocked_by` hint (a certificate: any hint is safe).
     """
-    for n in numba.prange(cols.shape[0]):
-        _recompute_one(
-            n, lower, upper, c, bs, gx, gy, gz, cols, sticky, bins, gain_los, gain_nlos, cap_los, cap_nlos,
+    m = cols.shape[0]
+    n_chunks = (m + CHUNK_COLUMNS - 1) // CHUNK_COLUMNS
+    stride = mix_stride(n_chunks)
+    for qq in numba.prange(n_chunks):
+        q = (qq * stride) % n_chunks
+        hint = -1
+        for n in range(q * CHUNK_COLUMNS, min(m, (q + 1) * CHUNK_COLUMNS)):
+            hint = _recompute_one(
+                n, hint, lower, upper, c, bs, gx, gy, gz, cols, sticky, bins, gain_los, gain_nlos, cap_los, cap_nlos,
             map_state, state, gain, cap, z_lower, z_upper, raw_lower, raw_upper,
             bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
         )  # fmt: skip
@@ -152,9 +162,10 @@ def recompute_columns_serial(
     For the few hundred columns of an incremental update, waking the thread pool costs more
     than the work (milliseconds on a loaded machine).
     """
+    hint = -1
     for n in range(cols.shape[0]):
-        _recompute_one(
-            n, lower, upper, c, bs, gx, gy, gz, cols, sticky, bins, gain_los, gain_nlos, cap_los, cap_nlos,
+        hint = _recompute_one(
+            n, hint, lower, upper, c, bs, gx, gy, gz, cols, sticky, bins, gain_los, gain_nlos, cap_los, cap_nlos,
             map_state, state, gain, cap, z_lower, z_upper, raw_lower, raw_upper,
             bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
         )  # fmt: skip
