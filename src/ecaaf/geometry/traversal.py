@@ -24,84 +24,24 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-LOS = 0
-ASSUMED_LOS = 1
-NLOS = 2
-
-_MODE_SEGMENT = 0
-_MODE_CLEARANCE = 1
-
-#: Cells per side of the blocks whose bound maxima let the traversal jump (0 = off).
-BLOCK_CELLS = 16
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _h(H: NDArray[np.float64], i: int, j: int) -> float:
-    """Roof height of cell (i, j); bare ground outside the raster."""
-    if i < 0 or j < 0 or i >= H.shape[0] or j >= H.shape[1]:
-        return 0.0
-    return H[i, j]
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _h_low(H: NDArray[np.float64], i: int, j: int, wx: int, wy: int) -> float:
-    """Lowest roof of cells i-wx..i x j-wy..j (wx/wy = 1 when the point lies on a grid line)."""
-    h = _h(H, i, j)
-    if wx:
-        h = min(h, _h(H, i - 1, j))
-    if wy:
-        h = min(h, _h(H, i, j - 1))
-    if wx and wy:
-        h = min(h, _h(H, i - 1, j - 1))
-    return h
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _z_at(z0: float, z1: float, t: float) -> float:
-    """Height at parameter t, exact at both ends and for level segments (ties stay ties)."""
-    if t <= 0.5:
-        return z0 + t * (z1 - z0)
-    return z1 - (1.0 - t) * (z1 - z0)
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _clear_above(h: float, z0: float, ta: float, tb: float) -> float:
-    """Lowest far-end altitude z keeping z(t) = z0 + t (z - z0) >= h at t = ta and t = tb.
-
-    For h > z0 the entry point binds (z0 + (h - z0)/ta; +inf when ta = 0, i.e. the near end
-    is inside the box); for h <= z0 the exit point binds (z0 + (h - z0)/tb).
-    """
-    if h > z0:
-        if ta <= 0.0:
-            return math.inf
-        return z0 + (h - z0) / ta
-    return z0 + (h - z0) / tb
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _may_raise(h: float, z0: float, ta: float, tb: float, z_cur: float) -> bool:
-    """Could :func:`_clear_above` exceed z_cur? Division-free: c > z_cur <=> (h - z0) > (z_cur - z0) t.
-
-    The slack (1e-9 relative, far above rounding) only lets through contributions that then
-    lose the max, so the running maximum is bit-identical to evaluating every cell.
-    """
-    t = ta if h > z0 else tb
-    if h > z0 and ta <= 0.0:
-        return True
-    lhs = h - z0
-    rhs = (z_cur - z0) * t
-    return lhs - rhs > -1e-9 * (1.0 + abs(lhs) + abs(rhs))
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _first_after(o: float, d: float, c: float, s: int, guess: int, t: float) -> int:
-    """First cell index k (walking in direction s from ``guess``) whose exit boundary is after t."""
-    k = guess
-    while (((k + 1) if s > 0 else k) * c - o) / d <= t:
-        k += s
-    while (((k - s + 1) if s > 0 else k - s) * c - o) / d > t:
-        k -= s
-    return k
+from ecaaf.geometry.traversal_steps import (  # noqa: F401  (re-exported)
+    _MODE_CLEARANCE,
+    _MODE_SEGMENT,
+    ASSUMED_LOS,
+    BLOCK_CELLS,
+    FINE_CELLS,
+    LOS,
+    NLOS,
+    _block_exit,
+    _clear_above,
+    _first_after,
+    _h,
+    _h_low,
+    _jump,
+    _may_raise,
+    _skip_block,
+    _z_at,
+)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -121,11 +61,15 @@ def _scan(
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
     bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
 ) -> tuple[int, float, float]:
     """Traverse the cells under segment p0 -> p1.
 
     ``bmax_l``/``bmax_u`` are the bounds' maxima over blocks of ``bsz`` x ``bsz`` cells
-    (:func:`block_maxima`; ``bsz = 0`` disables them). A block whose maxima
+    (:func:`block_maxima`; ``bsz = 0`` disables them), ``fmax_*`` those over finer blocks of
+    ``fsz`` cells, tried inside a coarse block that cannot be jumped (``fsz = 0``: off). A block whose maxima
     provably cannot change the result (a margin of ~1e-9 relative keeps float rounding on the
     safe side) is jumped over: the traversal state after the jump — every cell boundary at or before the
     block exit stepped over — is the state the cell-by-cell traversal would reach, so the
@@ -134,7 +78,9 @@ def _scan(
     Segment mode: returns (state, nan, nan). Clearance mode (p0 = BS, z1 unused): returns
     (0, z_lower, z_upper), the minimum far-end altitudes clear of ``lower`` / ``upper``,
     clamped below at z_floor (pass -inf for exact values). The scan stops once z_lower exceeds
-    z_ceil: z_lower is then +inf and z_upper the running maximum so far (a lower bound).
+    z_ceil: z_lower is then +inf, z_upper the running maximum so far (a lower bound) and the
+    first value the flat index ``i * ny + j`` of the cell that stopped it (a hint for
+    neighbouring columns, see :func:`ecaaf.geometry.clearance.blocked_by`).
     """
     nx, ny = lower.shape
     dx = x1 - x0
@@ -213,48 +159,50 @@ def _scan(
         ty = ((j + 1) * c - y0) / dy
     elif sy < 0:
         ty = (j * c - y0) / dy
+    # The boundary after the next one, computed one step ahead (same expression from the index,
+    # so bit-identical) to keep the division off the step's dependency chain; unused (inf/nan)
+    # on a fixed axis.
+    txn = (((i + sx + 1) if sx > 0 else i + sx) * c - x0) / dx
+    tyn = (((j + sy + 1) if sy > 0 else j + sy) * c - y0) / dy
 
     edge = wx != 0 or wy != 0  # running along a grid line: read the neighbour pair
     use_blocks = bsz > 0 and not edge
+    use_fine = use_blocks and fsz > 0
     pbi = -1
     pbj = -1
+    pfi = -1
+    pfj = -1
     ta = t0
     za = _z_at(z0, z1, ta)
     while True:
-        if use_blocks and (i // bsz != pbi or j // bsz != pbj):
-            pbi = i // bsz
-            pbj = j // bsz
-            tbx = math.inf
-            tby = math.inf
-            if sx != 0:
-                tbx = (((pbi + 1) * bsz if sx > 0 else pbi * bsz) * c - x0) / dx
-            if sy != 0:
-                tby = (((pbj + 1) * bsz if sy > 0 else pbj * bsz) * c - y0) / dy
-            tb_ = min(tbx, tby, t1)
-            zb_ = _z_at(z0, z1, tb_)
-            # Nothing in the block can block or add doubt: its lowest segment point (less a
-            # margin far above float rounding) clears the block's highest possible roof.
-            if mode == _MODE_SEGMENT:
-                zmin = min(za, zb_) - 1e-9 * (1.0 + abs(za) + abs(zb_))
-                skip = zmin > bmax_u[pbi, pbj] or (assumed and zmin > bmax_l[pbi, pbj])
-            else:  # no cell of the block can raise either running maximum
-                skip = not _may_raise(bmax_l[pbi, pbj], z0, ta, tb_, zl) and not _may_raise(
-                    bmax_u[pbi, pbj], z0, ta, tb_, zu
+        if use_blocks:
+            skip = False
+            tb_ = 0.0
+            zb_ = 0.0
+            if i // bsz != pbi or j // bsz != pbj:
+                pbi = i // bsz
+                pbj = j // bsz
+                tb_ = _block_exit(pbi, pbj, bsz, sx, sy, x0, y0, dx, dy, c, t1)
+                zb_ = _z_at(z0, z1, tb_)
+                skip = _skip_block(
+                    mode, bmax_l[pbi, pbj], bmax_u[pbi, pbj], z0, za, zb_, ta, tb_, assumed, zl, zu
+                )
+            if not skip and use_fine and (i // fsz != pfi or j // fsz != pfj):
+                pfi = i // fsz
+                pfj = j // fsz
+                tb_ = _block_exit(pfi, pfj, fsz, sx, sy, x0, y0, dx, dy, c, t1)
+                zb_ = _z_at(z0, z1, tb_)
+                skip = _skip_block(
+                    mode, fmax_l[pfi, pfj], fmax_u[pfi, pfj], z0, za, zb_, ta, tb_, assumed, zl, zu
                 )
             if skip:
                 if tb_ >= t1:
                     break
-                # Step over every cell boundary at or before the block exit tb_.
-                if sx != 0:
-                    i = _first_after(x0, dx, c, sx, math.floor((x0 + tb_ * dx) / c) - sx, tb_)
-                    if i < 0 or i >= nx:
-                        break
-                    tx = (((i + 1) if sx > 0 else i) * c - x0) / dx
-                if sy != 0:
-                    j = _first_after(y0, dy, c, sy, math.floor((y0 + tb_ * dy) / c) - sy, tb_)
-                    if j < 0 or j >= ny:
-                        break
-                    ty = (((j + 1) if sy > 0 else j) * c - y0) / dy
+                i, j, tx, ty, out = _jump(x0, y0, dx, dy, c, sx, sy, nx, ny, i, j, tx, ty, tb_)
+                if out:
+                    break
+                txn = (((i + sx + 1) if sx > 0 else i + sx) * c - x0) / dx
+                tyn = (((j + sy + 1) if sy > 0 else j + sy) * c - y0) / dy
                 ta = tb_
                 za = zb_
                 continue
@@ -281,7 +229,7 @@ def _scan(
                 if _may_raise(hl, z0, ta, tn, zl):
                     zl = max(zl, _clear_above(hl, z0, ta, tn))
                     if zl > z_ceil:
-                        return 0, math.inf, zu  # zu: a lower bound of the true value
+                        return i * ny + j, math.inf, zu  # the stopping cell; zu: a lower bound
                 if _may_raise(hu, z0, ta, tn, zu):
                     zu = max(zu, _clear_above(hu, z0, ta, tn))
         if last:
@@ -295,10 +243,12 @@ def _scan(
         j += sy * sty
         if (stx and (i < 0 or i >= nx)) or (sty and (j < 0 or j >= ny)):
             break
-        ntx = (((i + 1) if sx > 0 else i) * c - x0) / dx  # unused (inf/nan) on a fixed axis
-        nty = (((j + 1) if sy > 0 else j) * c - y0) / dy
-        tx = ntx if stx else tx
-        ty = nty if sty else ty
+        ntx = (((i + sx + 1) if sx > 0 else i + sx) * c - x0) / dx  # unused (inf/nan) on a fixed axis
+        nty = (((j + sy + 1) if sy > 0 else j + sy) * c - y0) / dy
+        tx = txn if stx else tx
+        ty = tyn if sty else ty
+        txn = ntx if stx else txn
+        tyn = nty if sty else tyn
         ta = tn
     if mode == _MODE_SEGMENT:
         return (ASSUMED_LOS if assumed else LOS), math.nan, math.nan
@@ -316,6 +266,9 @@ def _segment_states_kernel(
     bmax_l: NDArray[np.float64],
     bmax_u: NDArray[np.float64],
     bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
 ) -> None:
     for k in numba.prange(p0.shape[0]):
         s, _a, _b = _scan(
@@ -334,5 +287,8 @@ def _segment_states_kernel(
             bmax_l,
             bmax_u,
             bsz,
+            fmax_l,
+            fmax_u,
+            fsz,
         )
         out[k] = s
