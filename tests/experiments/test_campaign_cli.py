@@ -17,11 +17,15 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
     return rc, cap.out, cap.err
 
 
-def test_missing_mission_runner_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_impossible_endpoints_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = tmp_path / "s.toml"
+    cfg.write_text("[campaign]\ndistance_min_m = 900.0\ndistance_max_m = 1000.0\n")
     out = tmp_path / "c"
-    rc, _, err = _run(["campaign", "--tests", "1", "--out", str(out), "--no-progress"], capsys)
-    assert rc == 2 and err.count("\n") == 1 and "ecaaf.sim.mission:run_campaign_test" in err
-    assert not out.exists()
+    rc, _, err = _run(
+        ["campaign", "--tests", "1", "--config", str(cfg), "--out", str(out), "--no-progress"], capsys
+    )
+    assert rc == 2 and err.startswith("error: ") and err.count("\n") == 1
+    assert not (out / "tests").exists() or not any((out / "tests").iterdir())
 
 
 @pytest.mark.parametrize("argv", [["--tests", "0"], ["--workers", "0"], ["--tests", "two"]])
