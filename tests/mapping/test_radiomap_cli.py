@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -81,11 +80,3 @@ def test_bad_input_exit_2_nothing_written(
     rc, err = run([*args, "--out", str(tmp_path / "map.npz"), "--link-model", "free-space"], capsys)
     assert rc == 2 and msg in err and "\n" not in err
     assert set(tmp_path.iterdir()) == before
-
-
-@pytest.mark.skipif(importlib.util.find_spec("ecaaf.comm.link") is not None, reason="comm is wired")
-def test_missing_comm_model_is_a_clean_error(
-    tmp_path: Path, cfg: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    rc, err = run(["--seed", "1", "--config", str(cfg), "--out", str(tmp_path / "m.npz")], capsys)
-    assert rc == 2 and "ecaaf.comm.link" in err and not (tmp_path / "m.npz").exists()

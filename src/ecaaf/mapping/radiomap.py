@@ -63,16 +63,11 @@ SERIAL_COLUMNS = 2048
 
 
 def comm_link_model(scenario: Scenario) -> LinkModel:
-    """ADAPTER to the real channel: ``ecaaf.comm.link.channel_gain_db`` / ``uplink_capacity_bps``.
+    """The real channel: ``ecaaf.comm.link.channel_gain_db`` / ``uplink_capacity_bps``.
 
-    This is the one place where the radio map meets ``ecaaf.comm`` (imported lazily).
+    This is the one place where the radio map meets ``ecaaf.comm``.
     """
-    try:
-        from ecaaf.comm import link  # type: ignore[attr-defined,unused-ignore]
-    except ImportError:
-        raise InputError(
-            "ecaaf.comm.link is not available in this build; use the free-space stand-in link model (geometry only)"
-        ) from None
+    from ecaaf.comm import link
 
     class _CommLink:
         def gain_db(
