@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: case-study city test lint bench clean
+.PHONY: case-study city campaign test lint bench clean
 
 $(STAMP): pyproject.toml requirements/constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -14,12 +14,15 @@ $(STAMP): pyproject.toml requirements/constraints.txt
 	$(BIN)/python -m pip install --quiet -c requirements/constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
-# The main job. Until the case study lands it draws the case-study city.
+# The main job: the paper's case study on built-in defaults.
 case-study: $(STAMP)
-	$(BIN)/ecaaf city --out $(OUT)/city.geojson --png $(OUT)/city.png
+	$(BIN)/ecaaf case-study --out $(OUT)/case-study
 
 city: $(STAMP)
 	$(BIN)/ecaaf city --out $(OUT)/city.geojson --png $(OUT)/city.png
+
+campaign: $(STAMP)
+	$(BIN)/ecaaf campaign --tests 20 --workers 2 --out $(OUT)/campaign
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests
