@@ -47,9 +47,24 @@ def bench_vision(repeats: int) -> BenchResult:
         dirs = cam.ray_directions(next_yaw()).reshape(-1, 3)
         return cast_rays(city.heights_m, city.cell_m, pos, dirs, cam.cfg.max_range_m, cam._scratch)
 
+    from ecaaf.geometry.los import segment_states
+
+    # The LoS engine on the very same rays (camera -> hit point or max range) as segments:
+    # its cell-visit rate on identical geometry, side by side with the camera's.
+    frame0 = cam.render(city, pos, yaws[0])
+    ends = pos + frame0.directions.reshape(-1, 3) * np.minimum(
+        frame0.range_m.reshape(-1, 1), cam.cfg.max_range_m
+    )
+    ends[:, 2] = np.maximum(ends[:, 2], 0.0)
+    ends[:, :2] = np.clip(ends[:, :2], 0.0, np.array(city.size_m))
+    starts = np.broadcast_to(pos, ends.shape).copy()
+
     cases = compare(
         {
             "render + edge SLAM + fuse": render_fuse(edge),
+            "LoS engine, same rays as segments": lambda: segment_states(
+                city.heights_m, city.heights_m, city.cell_m, starts, ends
+            ),
             "render only (column-coherent DDA)": lambda: cam.render(city, pos, next_yaw()),
             "render only, per-ray 3D DDA kernel": per_ray_dda,
             "render + onboard SLAM (noisy) + fuse": render_fuse(onboard),
@@ -73,6 +88,11 @@ def bench_vision(repeats: int) -> BenchResult:
     for c in cases:
         c.extra["rays_per_s"] = rays / c.median_s
         c.extra["ray_cell_crossings_per_s"] = crossings / c.median_s
+    los_crossings = float(
+        cast_rays(city.heights_m, city.cell_m, pos, frame0.directions.reshape(-1, 3), 150.0).cells_visited
+    )
+    los_case = next(c for c in cases if c.name.startswith("LoS engine"))
+    los_case.extra["ray_cell_crossings_per_s"] = los_crossings / los_case.median_s
     notes = {
         "rays_per_frame": rays,
         "column_cell_steps_per_frame": steps,
