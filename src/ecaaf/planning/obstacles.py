@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import ndimage
 
 from ecaaf.planning.belief import FloatArray
@@ -24,24 +25,53 @@ def raster_key(lower_m: FloatArray) -> str:
     return hashlib.blake2b(a.tobytes(), digest_size=16).hexdigest() + str(a.shape)
 
 
-def building_boxes(lower_m: FloatArray, cell_m: float) -> FloatArray:
-    """(n, 5) boxes ``(x0, y0, x1, y1, h)``, m, one per connected roof component."""
-    occupied = np.asarray(lower_m) > 0
+def building_boxes(
+    lower_m: FloatArray, cell_m: float, min_height_m: float = 0.0, min_fill: float = 0.7
+) -> FloatArray:
+    """(n, 5) boxes ``(x0, y0, x1, y1, h)``, m, covering every cell with ``lower_m > min_height_m``.
+
+    ``min_height_m``: cells whose proven roof is this low can never be hit (the planner passes
+    ``z_min - safety margin``); the explored map holds such low lower bounds in street cells
+    (ground and wall-foot hits), and counting them merged whole blocks with the street between
+    them into one bounding box that contained the UAV (every MPC solve then infeasible).
+    A component whose bounding box is less than ``min_fill`` occupied is split into rectangles
+    (runs of cells merged across rows) so that no box covers a large free area.
+    """
+    lower = np.asarray(lower_m, dtype=float)
+    occupied = lower > max(min_height_m, 0.0)
     labels, n = ndimage.label(occupied)
     if n == 0:
         return np.zeros((0, 5))
-    tops = ndimage.maximum(lower_m, labels, index=np.arange(1, n + 1))
-    out = np.empty((n, 5))
+    out: list[tuple[float, float, float, float, float]] = []
     for k, sl in enumerate(ndimage.find_objects(labels)):
         assert sl is not None
-        out[k] = (
-            sl[0].start * cell_m,
-            sl[1].start * cell_m,
-            sl[0].stop * cell_m,
-            sl[1].stop * cell_m,
-            tops[k],
-        )
-    return out
+        mask = labels[sl] == k + 1
+        sub = np.where(mask, lower[sl], 0.0)
+        ox, oy = sl[0].start, sl[1].start
+        if mask.mean() >= min_fill:
+            out.append((ox * cell_m, oy * cell_m, sl[0].stop * cell_m, sl[1].stop * cell_m, float(sub.max())))
+            continue
+        for i0, i1, j0, j1 in _rectangles(mask):
+            h = float(sub[i0:i1, j0:j1].max())
+            out.append(((ox + i0) * cell_m, (oy + j0) * cell_m, (ox + i1) * cell_m, (oy + j1) * cell_m, h))
+    return np.asarray(out, dtype=float).reshape(-1, 5)
+
+
+def _rectangles(mask: NDArray[np.bool_]) -> list[tuple[int, int, int, int]]:
+    """Exact cover of a mask by rectangles ``(i0, i1, j0, j1)``: runs along j, merged across i."""
+    done: list[tuple[int, int, int, int]] = []
+    open_: dict[tuple[int, int], int] = {}  # (j0, j1) -> i0
+    for i in range(mask.shape[0] + 1):
+        runs: set[tuple[int, int]] = set()
+        if i < mask.shape[0]:
+            row = np.concatenate([[False], mask[i], [False]])
+            edges = np.flatnonzero(row[1:] != row[:-1])
+            runs = {(int(a), int(b)) for a, b in zip(edges[0::2], edges[1::2], strict=True)}
+        for run in [r for r in open_ if r not in runs]:
+            done.append((open_.pop(run), i, run[0], run[1]))
+        for run in runs:
+            open_.setdefault(run, i)
+    return done
 
 
 def face_distance_m(boxes: FloatArray, points_m: FloatArray) -> FloatArray:

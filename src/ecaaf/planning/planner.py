@@ -60,6 +60,7 @@ class OnlinePlanner:
     speed_floor_mps: float = 0.5
     settings: MpcSettings = field(default_factory=MpcSettings)
     stall_window_s: float = 60.0
+    current_limit_horizon_s: float = 2.0
     fallbacks: Counter[str] = field(
         default_factory=Counter
     )  # shifted | brake | unsafe | unreachable | retry_lse
@@ -127,14 +128,25 @@ class OnlinePlanner:
         key = raster_key(lower)
         if self._box_cache is None or self._box_cache[0] != key:
             infl = inflated_heights_m(lower, belief.cell_m, self.planning.safety_margin_m)
-            self._box_cache = (key, infl, building_boxes(lower, belief.cell_m))
+            relevant = self.uav.min_altitude_m - self.planning.safety_margin_m
+            self._box_cache = (key, infl, building_boxes(lower, belief.cell_m, relevant))
         return self._box_cache[1], self._box_cache[2]
 
     # -- the step ------------------------------------------------------------------------------
     def replan(
-        self, belief: PlannerBelief, position_m: FloatArray, velocity_mps: FloatArray, t_s: float
+        self,
+        belief: PlannerBelief,
+        position_m: FloatArray,
+        velocity_mps: FloatArray,
+        t_s: float,
+        current_speed_limit_mps: float | None = None,
     ) -> Plan:
-        """One replanning step from the measured state; see the module docstring."""
+        """One replanning step from the measured state; see the module docstring.
+
+        ``current_speed_limit_mps``: the speed limit in force now (the UAV knows its own map-update
+        rate); it caps the stages of the first ``current_limit_horizon_s`` so that the plan is
+        flown as planned instead of time-scaled (optional; None = predicted limits only).
+        """
         p0 = np.asarray(position_m, dtype=float).reshape(3)
         v0 = np.asarray(velocity_mps, dtype=float).reshape(3)
         if not np.all(np.isfinite(v0)):
@@ -181,7 +193,7 @@ class OnlinePlanner:
             return self._finish(self._brake(p0, v0, t_s, infl, belief, reason, ttg, field_wall, None, True))
 
         warm_p, warm_v, warm_a = self._warm_start(belief, fld, p0, v0, t_s)
-        data = self._stage_data(belief, fld, p0, v0, warm_p, warm_v, boxes, margin)
+        data = self._stage_data(belief, fld, p0, v0, warm_p, warm_v, boxes, margin, current_speed_limit_mps)
         sol = self.problem.solve(data, warm_p, warm_v, warm_a)
         if not sol.stats.success and self.retry_problem is not None:
             first_try = sol.stats
@@ -282,19 +294,29 @@ class OnlinePlanner:
             p[k + 1, 2] = np.clip(p[k + 1, 2], u.min_altitude_m, u.max_altitude_m)
         return p, v, acc
 
-    def _shifted_accels(self, t_s: float) -> FloatArray | None:
+    def _shifted_accels(self, t_s: float, p0: FloatArray) -> FloatArray | None:
+        """The previous plan's accelerations from the stage the UAV has reached.
+
+        The mission flies plans time-scaled (slower than planned where the actual speed limit is
+        lower), so the elapsed time overestimates the progress: the shift is the plan stage
+        nearest to the measured position among those up to the elapsed time.
+        """
         prev = self._prev
         if prev is None or prev.unreachable:
             return None
-        shift = round((t_s - prev.t0_s) / self.dt)
-        if shift < 0 or shift >= prev.accel_mps2.shape[0]:
+        elapsed = round((t_s - prev.t0_s) / self.dt)
+        n = prev.accel_mps2.shape[0]
+        if elapsed < 0:
             return None
+        last = min(elapsed, n - 1)
+        d = np.linalg.norm(prev.position_m[: last + 1] - p0, axis=1)
+        shift = int(np.argmin(d))
         return np.asarray(prev.accel_mps2[shift:], dtype=float)
 
     def _warm_start(
         self, belief: PlannerBelief, fld: TimeToGoField, p0: FloatArray, v0: FloatArray, t_s: float
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        head = self._shifted_accels(t_s)
+        head = self._shifted_accels(t_s, p0)
         if head is None or head.shape[0] == 0:
             # Cold start: brake to hover. A -grad T rollout as the first guess left fatrop without
             # convergence (100+ iterations) on the injected-failure scene; from hover it takes ~30.
@@ -313,6 +335,7 @@ class OnlinePlanner:
         warm_v: FloatArray,
         boxes: FloatArray,
         margin_m: float,
+        current_limit: float | None = None,
     ) -> StageData:
         u, dt, N = self.uav, self.dt, self.N
         k = np.arange(1, N + 1)
@@ -334,18 +357,26 @@ class OnlinePlanner:
         sp = np.clip(
             np.nan_to_num(np.asarray(belief.predicted_speed_limit_mps(warm), dtype=float)), 0, u.max_speed_mps
         )
-        floor = np.maximum(float(np.linalg.norm(v0)) - u.max_accel_mps2 * k * dt, 0.0) + 1e-3
+        if current_limit is not None and np.isfinite(current_limit):
+            first = k * dt <= self.current_limit_horizon_s + 1e-9
+            sp = np.where(first, np.minimum(sp, max(float(current_limit), self.speed_floor_mps)), sp)
+        # Floor by what braking at 80 % of a_max allows, so the first stages stay strictly
+        # feasible from the measured speed (at 100 % the NLP sits on its acceleration bound).
+        floor = np.maximum(float(np.linalg.norm(v0)) - 0.8 * u.max_accel_mps2 * k * dt, 0.0) + 1e-3
         vlim = np.maximum(sp, floor)
         # Stage k's parabola is within (dt/4) * max(|v_k|, |v_k+1|) of a checked sample.
         v_start = np.concatenate([[float(np.linalg.norm(v0))], vlim[:-1]])
         base = margin_cells(margin_m, belief.cell_m) * belief.cell_m
         margin = base + np.maximum(v_start, vlim) * dt / 4 + 0.25
-        if margin_m < self.planning.safety_margin_m and boxes.shape[0]:
-            # Escaping: the margins ramp up from the current clearance at the rate a lateral
-            # acceleration of 0.4 a_max allows, so the first stages stay feasible.
-            clear = float(face_distance_m(boxes, p0[None]).min())
+        clear = float(face_distance_m(boxes, p0[None]).min()) if boxes.shape[0] else np.inf
+        if clear < margin[0] + 1.0:
+            # Close to a box (escaping a newly mapped building, or a time-scaled path that ran
+            # along the margin): the margins ramp up from the current clearance at the rate a
+            # lateral acceleration of 0.4 a_max allows, so the first stages stay feasible.
             ramp = clear - 0.05 + 0.4 * u.max_accel_mps2 * ((k - 0.5) * dt) ** 2
-            margin = np.minimum(margin, np.maximum(ramp, base))
+            if margin_m < self.planning.safety_margin_m:
+                ramp = np.maximum(ramp, base)
+            margin = np.minimum(margin, ramp)
         # NLoS fade near the goal (see the mpc module): f = min(1, (1 + rho) T / (w N dt)).
         w = max(self.planning.nlos_weight, 1e-9)
         ttg_warm = fld.query(warm)[0]
@@ -375,7 +406,7 @@ class OnlinePlanner:
         field_wall: float,
         stats: SolveStats | None,
     ) -> Plan:
-        head = self._shifted_accels(t_s)
+        head = self._shifted_accels(t_s, p0)
         if head is not None and head.shape[0] > 0:
             _, hv = simulate(p0, v0, head, self.dt)
             acc = np.vstack(
