@@ -27,6 +27,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from ecaaf.config import PlanningConfig, UavConfig
 from ecaaf.errors import InputError
@@ -39,9 +40,9 @@ from ecaaf.planning.belief import (
     inflated_heights_m,
     margin_cells,
 )
-from ecaaf.planning.mpc import MpcProblem, MpcSettings, SolveStats, StageData
+from ecaaf.planning.mpc import MpcProblem, MpcSettings, MpcSolution, SolveStats, StageData
 from ecaaf.planning.obstacles import building_boxes, face_distance_m, nearest_boxes, raster_key
-from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, compute_time_to_go
+from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, blocked_layers, compute_time_to_go
 from ecaaf.planning.trajectory import BOUND_TOL, Plan, braking_accels, simulate, trajectory_violation
 
 __all__ = ["OnlinePlanner", "Plan", "braking_accels", "simulate"]
@@ -61,6 +62,8 @@ class OnlinePlanner:
     settings: MpcSettings = field(default_factory=MpcSettings)
     stall_window_s: float = 60.0
     current_limit_horizon_s: float = 2.0
+    field_refresh_every: int = 4
+    route_check_m: float = 600.0
     fallbacks: Counter[str] = field(
         default_factory=Counter
     )  # shifted | brake | unsafe | unreachable | retry_lse
@@ -105,6 +108,8 @@ class OnlinePlanner:
         self._box_cache: tuple[str, FloatArray, FloatArray] | None = None
         self._best_ttg: tuple[float, float] | None = None  # (best T seen, time it was seen)
         self.field: TimeToGoField | None = None
+        self._field_age = 0
+        self.field_recomputes = 0
         self._field_cache: dict[str, object] = {}
 
     # -- validation ----------------------------------------------------------------------------
@@ -166,17 +171,23 @@ class OnlinePlanner:
             )
             note = f"inside the safety margin of a newly mapped building: margin {margin:.0f} m this step"
         t_field = time.perf_counter()
-        fld = compute_time_to_go(
-            belief,
-            self.goal_m,
-            self.grid,
-            self.planning.safety_margin_m,
-            self.uav.max_speed_mps,
-            self.speed_floor_mps,
-            self._field_cache,
-        )
+        if self._field_stale(belief, infl_full, p0, bool(note)):
+            fld = compute_time_to_go(
+                belief,
+                self.goal_m,
+                self.grid,
+                self.planning.safety_margin_m,
+                self.uav.max_speed_mps,
+                self.speed_floor_mps,
+                self._field_cache,
+                infl_full,
+            )
+            self.field, self._field_age = fld, 0
+            self.field_recomputes += 1
+        else:
+            assert self.field is not None
+            fld, self._field_age = self.field, self._field_age + 1
         field_wall = time.perf_counter() - t_field
-        self.field = fld
         ttg = float(fld.query(p0)[0])
         reason = ""
         # Escaping UAVs sit in blocked field cells: look for reached cells beyond the margin.
@@ -192,10 +203,11 @@ class OnlinePlanner:
         if reason:
             return self._finish(self._brake(p0, v0, t_s, infl, belief, reason, ttg, field_wall, None, True))
 
-        warm_p, warm_v, warm_a = self._warm_start(belief, fld, p0, v0, t_s)
+        warm_p, warm_v, warm_a = self._warm_start(belief, fld, p0, v0, t_s, current_speed_limit_mps)
         data = self._stage_data(belief, fld, p0, v0, warm_p, warm_v, boxes, margin, current_speed_limit_mps)
         sol = self.problem.solve(data, warm_p, warm_v, warm_a)
-        if not sol.stats.success and self.retry_problem is not None:
+        plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
+        if plan is None and self.retry_problem is not None:
             first_try = sol.stats
             sol = self.retry_problem.solve(data, warm_p, warm_v, warm_a)
             self.fallbacks["retry_lse"] += 1
@@ -208,33 +220,50 @@ class OnlinePlanner:
                     wall_s=first_try.wall_s + sol.stats.wall_s,
                 ),
             )
+            plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
         self.history.append(sol.stats)
-        why = ""
-        if not sol.stats.success:
-            why = f"solver failed ({sol.stats.status})"
-        elif sol.stats.wall_s > self.planning.solver_time_budget_s:
-            why = f"solve took {sol.stats.wall_s * 1e3:.0f} ms > budget"
-        else:
-            pos, vel = simulate(p0, v0, sol.accel_mps2, self.dt)
-            enforced = data.speed_limit_mps
-            why = self.violation(pos, vel, sol.accel_mps2, infl, belief.cell_m, enforced)
-            if not why:
-                plan = Plan(
-                    t_s,
-                    self.dt,
-                    pos,
-                    vel,
-                    sol.accel_mps2,
-                    "mpc",
-                    True,
-                    note,
-                    ttg,
-                    field_wall,
-                    sol.stats,
-                    speed_limit_mps=enforced,
-                )
-                return self._finish(plan)
+        if plan is not None:
+            if not sol.stats.success:
+                self.fallbacks["unconverged_accepted"] += 1
+            return self._finish(plan)
         return self._finish(self._fallback(p0, v0, t_s, infl, belief, why, ttg, field_wall, sol.stats))
+
+    def _gate(
+        self,
+        sol: MpcSolution,
+        data: StageData,
+        p0: FloatArray,
+        v0: FloatArray,
+        t_s: float,
+        infl: FloatArray,
+        belief: PlannerBelief,
+        note: str,
+        ttg: float,
+        field_wall: float,
+    ) -> tuple[Plan | None, str]:
+        """The solution as a plan if its exact re-simulation passes the safety gate.
+
+        An unconverged iterate (fatrop at ``max_iter``: near corners and with a warm start far
+        from the new optimum) is flown too when it is finite and passes the same exact checks
+        as a converged one: safety is the gate's verdict, never the solver's status (issue 5);
+        an unconverged plan is only less optimal, and the next replan improves on it.
+        """
+        if not np.all(np.isfinite(sol.accel_mps2)):
+            return None, f"solver failed ({sol.stats.status})"
+        if sol.stats.wall_s > self.planning.solver_time_budget_s:
+            return None, f"solve took {sol.stats.wall_s * 1e3:.0f} ms > budget"
+        pos, vel = simulate(p0, v0, sol.accel_mps2, self.dt)
+        enforced = data.speed_limit_mps
+        why = self.violation(pos, vel, sol.accel_mps2, infl, belief.cell_m, enforced)
+        if why:
+            return None, (why if sol.stats.success else f"solver failed ({sol.stats.status}); {why}")
+        if not sol.stats.success:
+            note = "; ".join(x for x in (note, f"unconverged ({sol.stats.status}), passed the safety gate") if x)
+        plan = Plan(
+            t_s, self.dt, pos, vel, sol.accel_mps2, "mpc", True, note, ttg, field_wall, sol.stats,
+            speed_limit_mps=enforced,
+        )
+        return plan, ""
 
     def violation(
         self,
@@ -249,6 +278,30 @@ class OnlinePlanner:
         return trajectory_violation(pos, vel, acc, self.dt, self.uav, infl, cell_m, speed_limit_mps)
 
     # -- pieces --------------------------------------------------------------------------------
+    def _field_stale(self, belief: PlannerBelief, infl: FloatArray, p0: FloatArray, escaping: bool) -> bool:
+        """Whether the time-to-go field must be recomputed this step.
+
+        Recomputing costs a speed query at all 50 k cells plus fast marching (most of a replan),
+        and the belief changes little in one period; the field is reused, at most
+        ``field_refresh_every - 1`` steps in a row, unless the UAV is escaping, the previous step
+        fell back, or a newly blocked cell lies on the descent path ``-grad T`` from the UAV
+        (up to ``route_check_m``: the whole route): then the stale field would lead into a new wall. The MPC's
+        collision constraints and the safety gate always use the current belief.
+        """
+        fld, prev = self.field, self._prev
+        if fld is None or escaping or self._field_age + 1 >= self.field_refresh_every:
+            return True
+        if prev is None or prev.source != "mpc":
+            return True
+        key = self._field_cache.get("blocked_key")
+        blocked = blocked_layers(belief.obstacle_heights_m, belief.cell_m, self.planning.safety_margin_m, self.grid, infl)
+        new = blocked & ~fld.blocked
+        if key is not None and not new.any():
+            return False
+        new = ndimage.binary_dilation(new, iterations=1)
+        i, j, l = fld.cell_index(fld.descent_path(p0, self.route_check_m, self.grid.xy_step_m))
+        return bool(new[i, j, l].any())
+
     def _stalled(self, ttg: float, t_s: float) -> bool:
         if self._best_ttg is None or ttg < self._best_ttg[0] - 1.0:
             self._best_ttg = (ttg, t_s)
@@ -266,7 +319,14 @@ class OnlinePlanner:
         return plan
 
     def _rollout(
-        self, belief: PlannerBelief, fld: TimeToGoField, p0: FloatArray, v0: FloatArray, n: int
+        self,
+        belief: PlannerBelief,
+        fld: TimeToGoField,
+        p0: FloatArray,
+        v0: FloatArray,
+        n: int,
+        k0: int = 0,
+        current_limit: float | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Follow ``-grad T`` at 90 % of the predicted speed limit and of ``a_max``, n stages.
 
@@ -281,6 +341,8 @@ class OnlinePlanner:
             _, grad = fld.query(p[k])
             gn = float(np.linalg.norm(grad))
             vlim = min(u.max_speed_mps, float(belief.predicted_speed_limit_mps(p[k][None])[0]))
+            if current_limit is not None and (k0 + k + 1) * dt <= self.current_limit_horizon_s + 1e-9:
+                vlim = min(vlim, max(current_limit, self.speed_floor_mps))  # as in _stage_data
             to_goal = self.goal_m - p[k]
             vlim = min(vlim, float(np.linalg.norm(to_goal)) / (2 * dt))  # arrive instead of overshooting
             v_des = -grad / gn * 0.9 * vlim if gn > 1e-9 else np.zeros(3)
@@ -314,7 +376,13 @@ class OnlinePlanner:
         return np.asarray(prev.accel_mps2[shift:], dtype=float)
 
     def _warm_start(
-        self, belief: PlannerBelief, fld: TimeToGoField, p0: FloatArray, v0: FloatArray, t_s: float
+        self,
+        belief: PlannerBelief,
+        fld: TimeToGoField,
+        p0: FloatArray,
+        v0: FloatArray,
+        t_s: float,
+        current_limit: float | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         head = self._shifted_accels(t_s, p0)
         if head is None or head.shape[0] == 0:
@@ -322,7 +390,9 @@ class OnlinePlanner:
             # convergence (100+ iterations) on the injected-failure scene; from hover it takes ~30.
             head = braking_accels(v0, self.N, self.dt, self.uav.max_accel_mps2)
         hp, hv = simulate(p0, v0, head, self.dt)
-        tp, tv, ta = self._rollout(belief, fld, hp[-1], hv[-1], self.N - head.shape[0])
+        tp, tv, ta = self._rollout(
+            belief, fld, hp[-1], hv[-1], self.N - head.shape[0], head.shape[0], current_limit
+        )
         return np.vstack([hp, tp[1:]]), np.vstack([hv, tv[1:]]), np.vstack([head, ta])
 
     def _stage_data(

@@ -138,6 +138,30 @@ class TimeToGoField:
                     grad[..., 2] += wx * wy * dwz / steps[2] * t
         return val, grad
 
+    def descent_path(self, xyz_m: FloatArray, length_m: float, step_m: float) -> FloatArray:
+        """Points (k, 3) along ``-grad T`` from a point, ``step_m`` apart, up to ``length_m``."""
+        p = self.grid.clamp(np.asarray(xyz_m, dtype=float).reshape(1, 3))
+        out = [p[0].copy()]
+        for _ in range(max(1, round(length_m / step_m))):
+            if float(np.linalg.norm(p[0] - self.goal_m)) <= step_m:
+                break
+            _, g = self.query(p)
+            gn = float(np.linalg.norm(g))
+            if gn <= 1e-9:
+                break
+            p = self.grid.clamp(p - g / gn * step_m)
+            out.append(p[0].copy())
+        return np.asarray(out)
+
+    def cell_index(self, xyz_m: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+        """Nearest cell (i, j, l) of points (..., 3)."""
+        g, p = self.grid, self.grid.clamp(np.asarray(xyz_m, dtype=float))
+        out = []
+        for k, ax in enumerate((g.x_m, g.y_m, g.z_m)):
+            step = ax[1] - ax[0]
+            out.append(np.clip(np.rint((p[..., k] - ax[0]) / step).astype(np.intp), 0, ax.size - 1))
+        return out[0], out[1], out[2]
+
     def is_reachable(self, xyz_m: FloatArray, cells: int = 1) -> bool:
         """True when a free cell connected to the goal lies within ``cells`` cells of the point."""
         g = self.grid
@@ -181,15 +205,24 @@ class TimeToGoField:
         return p, t_end, np.clip(s, lo, hi)
 
 
-def blocked_layers(lower_m: FloatArray, cell_m: float, margin_m: float, grid: FieldGrid) -> NDArray[np.bool_]:
-    """(nx, ny, nz) coarse cells blocked in each layer: any fine cell inflated above the layer."""
+def blocked_layers(
+    lower_m: FloatArray,
+    cell_m: float,
+    margin_m: float,
+    grid: FieldGrid,
+    inflated_m: FloatArray | None = None,
+) -> NDArray[np.bool_]:
+    """(nx, ny, nz) coarse cells blocked in each layer: any fine cell inflated above the layer.
+
+    ``inflated_m``: the inflated raster when the caller already has it (same margin).
+    """
     ratio = grid.xy_step_m / cell_m
     if abs(ratio - round(ratio)) > 1e-9:
         raise InputError(
             f"time-to-go xy_step_m ({grid.xy_step_m}) must be a whole number of raster cells ({cell_m} m)"
         )
     q = round(ratio)
-    h = inflated_heights_m(lower_m, cell_m, margin_m)
+    h = inflated_heights_m(lower_m, cell_m, margin_m) if inflated_m is None else inflated_m
     nx, ny = grid.x_m.size, grid.y_m.size
     pad = np.zeros((nx * q, ny * q))
     pad[: h.shape[0], : h.shape[1]] = h[: nx * q, : ny * q]
@@ -205,6 +238,7 @@ def compute_time_to_go(
     max_speed_mps: float,
     speed_floor_mps: float = 0.5,
     cache: dict[str, Any] | None = None,
+    inflated_m: FloatArray | None = None,
 ) -> TimeToGoField:
     """Solve the eikonal equation above on ``grid`` for the belief and the goal.
 
@@ -217,7 +251,7 @@ def compute_time_to_go(
     key = raster_key(belief.obstacle_heights_m) + f"{margin_m}"
     if cache.get("blocked_key") != key:
         cache["blocked_key"] = key
-        cache["blocked"] = blocked_layers(belief.obstacle_heights_m, belief.cell_m, margin_m, grid)
+        cache["blocked"] = blocked_layers(belief.obstacle_heights_m, belief.cell_m, margin_m, grid, inflated_m)
         cache.pop("edt_key", None)
     blocked = cache["blocked"]
     speed = np.asarray(belief.predicted_speed_limit_mps(centres), dtype=float)
