@@ -92,7 +92,7 @@ class MpcSettings:
     nlos_radius_m: float = 10.0
     cone_smoothing_m: float = 1.0
     carrot_lookahead_m: float = 30.0
-    max_iter: int = 80
+    max_iter: int = 40
     tol: float = 1.0e-3
     mu_init: float = 1.0e-1
     warm_start_duals: bool = False

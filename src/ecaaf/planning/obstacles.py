@@ -42,15 +42,20 @@ def building_boxes(
     labels, n = ndimage.label(occupied)
     if n == 0:
         return np.zeros((0, 5))
+    flat = labels.ravel()
+    count = np.bincount(flat, minlength=n + 1)
+    top = np.zeros(n + 1)
+    np.maximum.at(top, flat, lower.ravel())
     out: list[tuple[float, float, float, float, float]] = []
     for k, sl in enumerate(ndimage.find_objects(labels)):
         assert sl is not None
+        ox, oy = sl[0].start, sl[1].start
+        area = (sl[0].stop - ox) * (sl[1].stop - oy)
+        if count[k + 1] >= min_fill * area:
+            out.append((ox * cell_m, oy * cell_m, sl[0].stop * cell_m, sl[1].stop * cell_m, float(top[k + 1])))
+            continue
         mask = labels[sl] == k + 1
         sub = np.where(mask, lower[sl], 0.0)
-        ox, oy = sl[0].start, sl[1].start
-        if mask.mean() >= min_fill:
-            out.append((ox * cell_m, oy * cell_m, sl[0].stop * cell_m, sl[1].stop * cell_m, float(sub.max())))
-            continue
         for i0, i1, j0, j1 in _rectangles(mask):
             h = float(sub[i0:i1, j0:j1].max())
             out.append(((ox + i0) * cell_m, (oy + j0) * cell_m, (ox + i1) * cell_m, (oy + j1) * cell_m, h))

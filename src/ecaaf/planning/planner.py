@@ -62,7 +62,7 @@ class OnlinePlanner:
     settings: MpcSettings = field(default_factory=MpcSettings)
     stall_window_s: float = 60.0
     current_limit_horizon_s: float = 2.0
-    field_refresh_every: int = 4
+    field_refresh_every: int = 6
     route_check_m: float = 600.0
     fallbacks: Counter[str] = field(
         default_factory=Counter
@@ -340,7 +340,9 @@ class OnlinePlanner:
         for k in range(n):
             _, grad = fld.query(p[k])
             gn = float(np.linalg.norm(grad))
-            vlim = min(u.max_speed_mps, float(belief.predicted_speed_limit_mps(p[k][None])[0]))
+            # The field's speed array (nearest cell): a belief query per point cost ~1 ms each.
+            vlim = min(u.max_speed_mps, float(fld.speed_at(p[k])) if fld.speed_mps is not None else
+                       float(belief.predicted_speed_limit_mps(p[k][None])[0]))
             if current_limit is not None and (k0 + k + 1) * dt <= self.current_limit_horizon_s + 1e-9:
                 vlim = min(vlim, max(current_limit, self.speed_floor_mps))  # as in _stage_data
             to_goal = self.goal_m - p[k]

@@ -86,7 +86,7 @@ class BaselineStrategy:
 
     @property
     def obstacle_heights_m(self) -> FloatArray:
-        return self.explored.lower_m
+        return cautious_heights_m(self.explored)
 
     def los_probability_at(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
@@ -128,7 +128,7 @@ class EcaafStrategy:
 
     @property
     def obstacle_heights_m(self) -> FloatArray:
-        return self.explored.lower_m
+        return cautious_heights_m(self.explored)
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
@@ -195,6 +195,22 @@ class GlobeMapStrategy:
 
     def observe_csi(self, uav_xyz_m: FloatArray, inferred_los: Any) -> None:
         """GlobeMap's link states come from the true map; CSI adds nothing."""
+
+
+def cautious_heights_m(explored: ExploredMap) -> FloatArray:
+    """The obstacle raster a strategy plans with: the upper bound of every observed cell.
+
+    Never-observed cells stay free (optimistic, paper Sec. IV-C) and exactly known cells are
+    unchanged (lower = upper); a cell with evidence of matter but an unseen top counts up to its
+    upper bound: a wall hit (``lower_m > 0``) whose top was never seen is a wall of unknown
+    height (``upper_m = prior_max_m``: not to be overflown), and a column crossed above at z
+    without its ground seen may hold a roof up to z. Planning with the lower bound alone flew
+    the UAV into such cells twice on seed 0 (ECAAF): 0.4 m under an unseen 22 m roof, and over
+    a 73 m building's wall known only to be >= 25 m high.
+    """
+    lo, up = explored.lower_m, explored.upper_m
+    observed = (lo > 0) | (up < explored.prior_max_m - 1e-9)
+    return np.asarray(np.where(observed, np.maximum(up, lo), lo), dtype=float)
 
 
 # -- registry -------------------------------------------------------------------------------------

@@ -108,6 +108,14 @@ class TimeToGoField:
     blocked: NDArray[np.bool_]  # (nx, ny, nz) inflated obstacle in that layer
     reached: NDArray[np.bool_]  # (nx, ny, nz) free and connected to the goal
     unreachable_time_s: float
+    speed_mps: FloatArray | None = None  # (nx, ny, nz) the clipped speed field it was solved with
+
+    def speed_at(self, xyz_m: FloatArray) -> FloatArray:
+        """The field's speed at the nearest cell of points (..., 3) (cheap; for warm starts)."""
+        if self.speed_mps is None:
+            raise ValueError("this field was built without its speed array")
+        i, j, l = self.cell_index(xyz_m)
+        return np.asarray(self.speed_mps[i, j, l], dtype=float)
 
     def query(self, xyz_m: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Trilinear ``T`` and its gradient (s, s/m) at points (..., 3), clamped into the grid."""
@@ -122,36 +130,57 @@ class TimeToGoField:
             frac.append(u - i)
         (i, j, l), (fx, fy, fz) = idx, frac
         T = self.time_s
-        val = np.zeros(p.shape[:-1])
-        grad = np.zeros(p.shape)
-        steps = (g.x_m[1] - g.x_m[0], g.y_m[1] - g.y_m[0], g.z_m[1] - g.z_m[0])
-        for di in (0, 1):
-            wx, dwx = (fx, 1.0) if di else (1 - fx, -1.0)
-            for dj in (0, 1):
-                wy, dwy = (fy, 1.0) if dj else (1 - fy, -1.0)
-                for dl in (0, 1):
-                    wz, dwz = (fz, 1.0) if dl else (1 - fz, -1.0)
-                    t = T[i + di, j + dj, l + dl]
-                    val += wx * wy * wz * t
-                    grad[..., 0] += dwx / steps[0] * wy * wz * t
-                    grad[..., 1] += wx * dwy / steps[1] * wz * t
-                    grad[..., 2] += wx * wy * dwz / steps[2] * t
+        c = [T[i + di, j + dj, l + dl] for di in (0, 1) for dj in (0, 1) for dl in (0, 1)]
+        # c[4 di + 2 dj + dl]; interpolate along z, then y, then x (with derivatives).
+        z00, z01 = c[0] + fz * (c[1] - c[0]), c[2] + fz * (c[3] - c[2])
+        z10, z11 = c[4] + fz * (c[5] - c[4]), c[6] + fz * (c[7] - c[6])
+        y0, y1 = z00 + fy * (z01 - z00), z10 + fy * (z11 - z10)
+        val = y0 + fx * (y1 - y0)
+        sx, sy, sz = (g.x_m[1] - g.x_m[0], g.y_m[1] - g.y_m[0], g.z_m[1] - g.z_m[0])
+        gx = (y1 - y0) / sx
+        gy = ((1 - fx) * (z01 - z00) + fx * (z11 - z10)) / sy
+        dz = [c[2 * q + 1] - c[2 * q] for q in range(4)]
+        gz = ((1 - fx) * ((1 - fy) * dz[0] + fy * dz[1]) + fx * ((1 - fy) * dz[2] + fy * dz[3])) / sz
+        grad = np.stack([gx, gy, gz], axis=-1)
         return val, grad
 
     def descent_path(self, xyz_m: FloatArray, length_m: float, step_m: float) -> FloatArray:
-        """Points (k, 3) along ``-grad T`` from a point, ``step_m`` apart, up to ``length_m``."""
-        p = self.grid.clamp(np.asarray(xyz_m, dtype=float).reshape(1, 3))
-        out = [p[0].copy()]
+        """Points (k, 3) along ``-grad T`` from a point, ``step_m`` apart, up to ``length_m``.
+
+        Scalar loop (one point: numpy's per-call overhead would dominate; ~10 us per step).
+        """
+        g, T = self.grid, self.time_s
+        ax = (g.x_m, g.y_m, g.z_m)
+        lo = [float(a[0]) for a in ax]
+        hi = [float(a[-1]) for a in ax]
+        st = [float(a[1] - a[0]) for a in ax]
+        top = [a.size - 2 for a in ax]
+        gx_, gy_, gz_ = (float(v) for v in self.goal_m)
+        p = [min(max(float(v), lo[k]), hi[k]) for k, v in enumerate(np.asarray(xyz_m, dtype=float).reshape(3))]
+        out = [tuple(p)]
         for _ in range(max(1, round(length_m / step_m))):
-            if float(np.linalg.norm(p[0] - self.goal_m)) <= step_m:
+            if math.dist(p, (gx_, gy_, gz_)) <= step_m:
                 break
-            _, g = self.query(p)
-            gn = float(np.linalg.norm(g))
+            u = [(p[k] - lo[k]) / st[k] for k in range(3)]
+            i = [min(max(int(math.floor(u[k])), 0), top[k]) for k in range(3)]
+            f = [u[k] - i[k] for k in range(3)]
+            c = T[i[0] : i[0] + 2, i[1] : i[1] + 2, i[2] : i[2] + 2]
+            fx, fy, fz = f
+            zz = c[:, :, 0] + fz * (c[:, :, 1] - c[:, :, 0])  # (2, 2)
+            yy = zz[:, 0] + fy * (zz[:, 1] - zz[:, 0])  # (2,)
+            d = c[:, :, 1] - c[:, :, 0]
+            grad = (
+                float(yy[1] - yy[0]) / st[0],
+                float((1 - fx) * (zz[0, 1] - zz[0, 0]) + fx * (zz[1, 1] - zz[1, 0])) / st[1],
+                float((1 - fx) * ((1 - fy) * d[0, 0] + fy * d[0, 1]) + fx * ((1 - fy) * d[1, 0] + fy * d[1, 1]))
+                / st[2],
+            )
+            gn = math.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
             if gn <= 1e-9:
                 break
-            p = self.grid.clamp(p - g / gn * step_m)
-            out.append(p[0].copy())
-        return np.asarray(out)
+            p = [min(max(p[k] - grad[k] / gn * step_m, lo[k]), hi[k]) for k in range(3)]
+            out.append(tuple(p))
+        return np.asarray(out, dtype=float)
 
     def cell_index(self, xyz_m: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         """Nearest cell (i, j, l) of points (..., 3)."""
@@ -294,4 +323,4 @@ def compute_time_to_go(
         filled = np.where(~reached & ~mask, unreachable, filled)
         if not reached.any():
             filled = np.full(tt.shape, unreachable)
-    return TimeToGoField(grid, goal, filled, blocked, reached, unreachable)
+    return TimeToGoField(grid, goal, filled, blocked, reached, unreachable, speed)
