@@ -22,6 +22,7 @@ Each call of :meth:`OnlinePlanner.replan` (every ``PlanningConfig.replan_period_
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -39,9 +40,10 @@ from ecaaf.planning.belief import (
     escape_margin,
     inflated_heights_m,
     margin_cells,
+    sample_parabolas,
 )
 from ecaaf.planning.mpc import MpcProblem, MpcSettings, MpcSolution, SolveStats, StageData
-from ecaaf.planning.obstacles import building_boxes, face_distance_m, nearest_boxes, raster_key
+from ecaaf.planning.obstacles import building_boxes, face_distance_m, nearest_boxes
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, blocked_layers, compute_time_to_go
 from ecaaf.planning.trajectory import BOUND_TOL, Plan, braking_accels, simulate, trajectory_violation
 
@@ -64,6 +66,7 @@ class OnlinePlanner:
     current_limit_horizon_s: float = 2.0
     field_refresh_every: int = 6
     route_check_m: float = 600.0
+    box_window_m: float = 120.0
     fallbacks: Counter[str] = field(
         default_factory=Counter
     )  # shifted | brake | unsafe | unreachable | retry_lse
@@ -105,7 +108,7 @@ class OnlinePlanner:
             else None
         )
         self._prev: Plan | None = None
-        self._box_cache: tuple[str, FloatArray, FloatArray] | None = None
+        self._box_cache: tuple[FloatArray, FloatArray, tuple[int, int, int, int] | None, FloatArray | None] | None = None
         self._best_ttg: tuple[float, float] | None = None  # (best T seen, time it was seen)
         self.field: TimeToGoField | None = None
         self._field_age = 0
@@ -127,15 +130,30 @@ class OnlinePlanner:
                 f"{name} altitude {p[2]:.1f} m is outside [min_altitude_m, max_altitude_m] = [{lo}, {hi}] m"
             )
 
-    def _obstacles(self, belief: PlannerBelief) -> tuple[FloatArray, FloatArray]:
-        """(inflated raster, building boxes), cached on the raster's content."""
+    def _obstacles(self, belief: PlannerBelief, p0: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(inflated raster, building boxes within ``box_window_m`` of the UAV), cached.
+
+        Boxes are only needed for the B nearest to the horizon's path; labelling the window
+        instead of the whole map is ~4x cheaper. A component cut by the window's edge still
+        covers its cells inside it, which is all the MPC needs there.
+        """
         lower = np.asarray(belief.obstacle_heights_m, dtype=float)
-        key = raster_key(lower)
-        if self._box_cache is None or self._box_cache[0] != key:
-            infl = inflated_heights_m(lower, belief.cell_m, self.planning.safety_margin_m)
+        c = belief.cell_m
+        r = round(self.box_window_m / c)
+        ix, iy = int(p0[0] // c), int(p0[1] // c)
+        win = (max(ix - r, 0), min(ix + r + 1, lower.shape[0]), max(iy - r, 0), min(iy + r + 1, lower.shape[1]))
+        cache = self._box_cache
+        if cache is None or not np.array_equal(cache[0], lower):
+            infl = inflated_heights_m(lower, c, self.planning.safety_margin_m)
+            self._box_cache = cache = (lower.copy(), infl, None, None)
+        if cache[2] != win:
             relevant = self.uav.min_altitude_m - self.planning.safety_margin_m
-            self._box_cache = (key, infl, building_boxes(lower, belief.cell_m, relevant))
-        return self._box_cache[1], self._box_cache[2]
+            boxes = building_boxes(lower[win[0] : win[1], win[2] : win[3]], c, relevant)
+            boxes[:, [0, 2]] += win[0] * c
+            boxes[:, [1, 3]] += win[2] * c
+            self._box_cache = cache = (cache[0], cache[1], win, boxes)
+        assert cache[3] is not None
+        return cache[1], cache[3]
 
     # -- the step ------------------------------------------------------------------------------
     def replan(
@@ -157,7 +175,7 @@ class OnlinePlanner:
         if not np.all(np.isfinite(v0)):
             raise InputError("velocity contains NaN or infinity")
         self._check_in_volume("position", p0)
-        infl, boxes = self._obstacles(belief)
+        infl, boxes = self._obstacles(belief, p0)
         first = self._prev is None
         if first:
             check_point_free("start", p0, infl, belief.cell_m)
@@ -205,6 +223,12 @@ class OnlinePlanner:
 
         warm_p, warm_v, warm_a = self._warm_start(belief, fld, p0, v0, t_s, current_speed_limit_mps)
         data = self._stage_data(belief, fld, p0, v0, warm_p, warm_v, boxes, margin, current_speed_limit_mps)
+        # The shifted plan was made under the previous limits: scale its velocities into this
+        # step's (a warm start 3-7 m/s over the limit cost fatrop its whole iteration budget).
+        sp = np.linalg.norm(warm_v[1:], axis=1)
+        cap = 0.95 * data.speed_limit_mps
+        warm_v = warm_v.copy()
+        warm_v[1:] *= np.minimum(1.0, cap / np.maximum(sp, 1e-9))[:, None]
         sol = self.problem.solve(data, warm_p, warm_v, warm_a)
         plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
         if plan is None and self.retry_problem is not None:
@@ -255,6 +279,7 @@ class OnlinePlanner:
         pos, vel = simulate(p0, v0, sol.accel_mps2, self.dt)
         enforced = data.speed_limit_mps
         why = self.violation(pos, vel, sol.accel_mps2, infl, belief.cell_m, enforced)
+        why = why or self._unobserved_prefix(belief, pos, vel, sol.accel_mps2)
         if why:
             return None, (why if sol.stats.success else f"solver failed ({sol.stats.status}); {why}")
         if not sol.stats.success:
@@ -264,6 +289,33 @@ class OnlinePlanner:
             speed_limit_mps=enforced,
         )
         return plan, ""
+
+    def _unobserved_prefix(self, belief: PlannerBelief, pos: FloatArray, vel: FloatArray, acc: FloatArray) -> str:
+        """Why the part of a plan flown before the next replan, plus braking, is not in observed
+        space ("" when it is, or when the belief has no ``observed_mask``).
+
+        Unknown cells are free for the field and the far horizon (optimistic, paper Sec. IV-C),
+        but the UAV must not *enter* one: the camera maps what lies ahead before the UAV gets
+        there, so an unknown cell next to observed ground is usually the unseen wall that
+        occludes it (seed 0, ECAAF: flown into a 73 m wall mapped only as ground in front).
+        Skipped while the UAV itself is next to unknown cells (it must be able to move off).
+        """
+        mask = getattr(belief, "observed_mask", None)
+        if mask is None:
+            return ""
+        obs = ndimage.binary_erosion(np.asarray(mask, dtype=bool), iterations=1, border_value=1)
+        c = belief.cell_m
+        speed = float(np.linalg.norm(vel[0]))
+        horizon = self.planning.replan_period_s + speed / self.uav.max_accel_mps2 + self.dt
+        n = min(self.N, max(1, math.ceil(horizon / self.dt)))
+        path = sample_parabolas(pos[: n + 1], vel[: n + 1], acc[:n], self.dt, 0.5 * c)
+        ix = np.clip((path[:, 0] // c).astype(np.intp), 0, obs.shape[0] - 1)
+        iy = np.clip((path[:, 1] // c).astype(np.intp), 0, obs.shape[1] - 1)
+        ok = obs[ix, iy]
+        if not ok[0] or ok.all():
+            return ""
+        q = path[int(np.argmin(ok))]
+        return f"path enters unobserved space at ({q[0]:.1f}, {q[1]:.1f}) before the next replan"
 
     def violation(
         self,
@@ -485,7 +537,7 @@ class OnlinePlanner:
                 [head, braking_accels(hv[-1], self.N - head.shape[0], self.dt, self.uav.max_accel_mps2)]
             )
             pos, vel = simulate(p0, v0, acc, self.dt)
-            if not self.violation(pos, vel, acc, infl, belief.cell_m):
+            if not (self.violation(pos, vel, acc, infl, belief.cell_m) or self._unobserved_prefix(belief, pos, vel, acc)):
                 return Plan(t_s, self.dt, pos, vel, acc, "shifted", True, why, ttg, field_wall, stats)
         return self._brake(p0, v0, t_s, infl, belief, why, ttg, field_wall, stats, False)
 

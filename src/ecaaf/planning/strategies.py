@@ -88,6 +88,11 @@ class BaselineStrategy:
     def obstacle_heights_m(self) -> FloatArray:
         return cautious_heights_m(self.explored)
 
+    @property
+    def observed_mask(self) -> Any:
+        """(nx, ny) cells with any evidence (the planner keeps its next stages inside them)."""
+        return self.explored.observed
+
     def los_probability_at(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
         bs = np.asarray(self.serving_bs_m, dtype=float).reshape(3)
@@ -129,6 +134,11 @@ class EcaafStrategy:
     @property
     def obstacle_heights_m(self) -> FloatArray:
         return cautious_heights_m(self.explored)
+
+    @property
+    def observed_mask(self) -> Any:
+        """(nx, ny) cells with any evidence (the planner keeps its next stages inside them)."""
+        return self.explored.observed
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
