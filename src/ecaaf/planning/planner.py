@@ -67,6 +67,7 @@ class OnlinePlanner:
     field_refresh_every: int = 6
     route_check_m: float = 600.0
     box_window_m: float = 120.0
+    field_vertical_extra_m: float = 2.5
     fallbacks: Counter[str] = field(
         default_factory=Counter
     )  # shifted | brake | unsafe | unreachable | retry_lse
@@ -199,6 +200,7 @@ class OnlinePlanner:
                 self.speed_floor_mps,
                 self._field_cache,
                 infl_full,
+                self.field_vertical_extra_m,
             )
             self.field, self._field_age = fld, 0
             self.field_recomputes += 1
@@ -346,7 +348,14 @@ class OnlinePlanner:
         if prev is None or prev.source != "mpc":
             return True
         key = self._field_cache.get("blocked_key")
-        blocked = blocked_layers(belief.obstacle_heights_m, belief.cell_m, self.planning.safety_margin_m, self.grid, infl)
+        blocked = blocked_layers(
+            belief.obstacle_heights_m,
+            belief.cell_m,
+            self.planning.safety_margin_m,
+            self.grid,
+            infl,
+            self.field_vertical_extra_m,
+        )
         new = blocked & ~fld.blocked
         if key is not None and not new.any():
             return False

@@ -29,7 +29,7 @@ Around obstacles the coarse blocking adds up to one coarse cell per corner of de
 
 Queries: trilinear interpolation with the point clamped into the grid of cell centres (no
 extrapolation beyond the grid's edge). Blocked cells carry the time of their nearest free cell
-plus the distance to it at the floor speed, so the interpolant rises smoothly into walls instead
+plus the distance to it at half the maximum speed, so the interpolant rises smoothly into walls instead
 of jumping to infinity; cells that fast marching cannot reach get ``unreachable_time_s``.
 """
 
@@ -240,10 +240,14 @@ def blocked_layers(
     margin_m: float,
     grid: FieldGrid,
     inflated_m: FloatArray | None = None,
+    vertical_extra_m: float = 0.0,
 ) -> NDArray[np.bool_]:
     """(nx, ny, nz) coarse cells blocked in each layer: any fine cell inflated above the layer.
 
     ``inflated_m``: the inflated raster when the caller already has it (same margin).
+    ``vertical_extra_m``: extra clearance over roofs (the MPC's margin exceeds the safety margin
+    by the distance flown between checked samples; a roof the field overflies with less is a
+    wall to the MPC, which then parked in front of it: seed 0, baseline, at 50 m).
     """
     ratio = grid.xy_step_m / cell_m
     if abs(ratio - round(ratio)) > 1e-9:
@@ -256,7 +260,7 @@ def blocked_layers(
     pad = np.zeros((nx * q, ny * q))
     pad[: h.shape[0], : h.shape[1]] = h[: nx * q, : ny * q]
     top = pad.reshape(nx, q, ny, q).max(axis=(1, 3))
-    return top[:, :, None] > grid.z_m[None, None, :]
+    return top[:, :, None] + np.where(top > 0, vertical_extra_m, 0.0)[:, :, None] > grid.z_m[None, None, :]
 
 
 def compute_time_to_go(
@@ -268,6 +272,7 @@ def compute_time_to_go(
     speed_floor_mps: float = 0.5,
     cache: dict[str, Any] | None = None,
     inflated_m: FloatArray | None = None,
+    vertical_extra_m: float = 0.0,
 ) -> TimeToGoField:
     """Solve the eikonal equation above on ``grid`` for the belief and the goal.
 
@@ -277,10 +282,12 @@ def compute_time_to_go(
     goal = np.asarray(goal_m, dtype=float).reshape(3)
     centres = grid.centres_m()
     cache = {} if cache is None else cache
-    key = raster_key(belief.obstacle_heights_m) + f"{margin_m}"
+    key = raster_key(belief.obstacle_heights_m) + f"{margin_m} {vertical_extra_m}"
     if cache.get("blocked_key") != key:
         cache["blocked_key"] = key
-        cache["blocked"] = blocked_layers(belief.obstacle_heights_m, belief.cell_m, margin_m, grid, inflated_m)
+        cache["blocked"] = blocked_layers(
+            belief.obstacle_heights_m, belief.cell_m, margin_m, grid, inflated_m, vertical_extra_m
+        )
         cache.pop("edt_key", None)
     blocked = cache["blocked"]
     speed = np.asarray(belief.predicted_speed_limit_mps(centres), dtype=float)
@@ -318,7 +325,11 @@ def compute_time_to_go(
                 ~reached, sampling=(grid.xy_step_m, grid.xy_step_m, grid.z_step_m), return_indices=True
             )
         dist_cells, (ii, jj, ll) = cache["edt"]
-        filled = np.where(reached, tt, np.minimum(tt[ii, jj, ll] + dist_cells / speed_floor_mps, unreachable))
+        # Half the maximum speed, not the floor: at 0.5 m/s the fill made a blocked layer under a
+        # roof a 2 s/m slope that swamped the horizontal gradient, and -grad T bounced between
+        # layers over the roof instead of crossing it (seed 0, GlobeMap, parked at 29 m).
+        fill_speed = max(0.5 * max_speed_mps, speed_floor_mps)
+        filled = np.where(reached, tt, np.minimum(tt[ii, jj, ll] + dist_cells / fill_speed, unreachable))
         # Free cells cut off from the goal are unreachable, not near-reachable.
         filled = np.where(~reached & ~mask, unreachable, filled)
         if not reached.any():
