@@ -211,7 +211,10 @@ class OnlinePlanner:
         ttg = float(fld.query(p0)[0])
         reason = ""
         # Escaping UAVs sit in blocked field cells: look for reached cells beyond the margin.
-        search = 1 + (int(np.ceil(self.planning.safety_margin_m / self.grid.xy_step_m)) if note else 0)
+        # The coarse blocking (any fine cell of a 4 m cell) also closes narrow streets next to the
+        # UAV in the field while the exact raster leaves them open: search 3 cells before
+        # declaring the destination unreachable (1 cell ended seed 0 / baseline at 10 m).
+        search = 3 + (int(np.ceil(self.planning.safety_margin_m / self.grid.xy_step_m)) if note else 0)
         if collision_mask(self.goal_m[None], infl_full, belief.cell_m)[0]:
             reason = "destination lies inside a mapped building (inflated by the safety margin)"
         elif not fld.is_reachable(p0, search):
