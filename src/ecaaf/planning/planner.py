@@ -50,6 +50,28 @@ from ecaaf.planning.trajectory import BOUND_TOL, Plan, braking_accels, simulate,
 __all__ = ["OnlinePlanner", "Plan", "braking_accels", "simulate"]
 
 
+@dataclass(eq=False)
+class _StepBelief:
+    """A belief with this step's obstacle raster; everything else from the strategy."""
+
+    base: PlannerBelief
+    obstacle_heights_m: FloatArray
+
+    @property
+    def cell_m(self) -> float:
+        return self.base.cell_m
+
+    @property
+    def observed_mask(self) -> object:
+        return getattr(self.base, "observed_mask", None)
+
+    def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
+        return self.base.predicted_speed_limit_mps(xyz_m)
+
+    def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
+        return self.base.predicted_nlos(xyz_m)
+
+
 @dataclass
 class OnlinePlanner:
     """LoS-aware online planner for one mission (one destination, one grid, one MPC build)."""
@@ -68,6 +90,7 @@ class OnlinePlanner:
     route_check_m: float = 600.0
     box_window_m: float = 120.0
     field_vertical_extra_m: float = 2.5
+    cautious_radius_m: float = 40.0
     fallbacks: Counter[str] = field(
         default_factory=Counter
     )  # shifted | brake | unsafe | unreachable | retry_lse
@@ -176,6 +199,7 @@ class OnlinePlanner:
         if not np.all(np.isfinite(v0)):
             raise InputError("velocity contains NaN or infinity")
         self._check_in_volume("position", p0)
+        belief = self._step_belief(belief, p0)
         infl, boxes = self._obstacles(belief, p0)
         first = self._prev is None
         if first:
@@ -335,6 +359,25 @@ class OnlinePlanner:
         return trajectory_violation(pos, vel, acc, self.dt, self.uav, infl, cell_m, speed_limit_mps)
 
     # -- pieces --------------------------------------------------------------------------------
+    def _step_belief(self, belief: PlannerBelief, p0: FloatArray) -> PlannerBelief:
+        """The belief with its cautious raster (``cautious_heights_m``, when it has one) within
+        ``cautious_radius_m`` of the UAV and the optimistic lower bounds beyond.
+
+        Near the UAV an observed cell counts up to its upper bound (a wall whose top was never
+        seen is not overflown; see :func:`ecaaf.planning.strategies.cautious_heights_m`). Far
+        away the same rule enclosed the destination in columns merely crossed above (the field
+        then had no free cell around the goal), so there the paper's optimism holds.
+        """
+        cautious = getattr(belief, "cautious_heights_m", None)
+        if cautious is None:
+            return belief
+        lower = np.array(belief.obstacle_heights_m, dtype=float)
+        c, r = belief.cell_m, self.cautious_radius_m
+        i0, i1 = max(int((p0[0] - r) // c), 0), min(int((p0[0] + r) // c) + 1, lower.shape[0])
+        j0, j1 = max(int((p0[1] - r) // c), 0), min(int((p0[1] + r) // c) + 1, lower.shape[1])
+        lower[i0:i1, j0:j1] = np.asarray(cautious, dtype=float)[i0:i1, j0:j1]
+        return _StepBelief(belief, lower)
+
     def _field_stale(self, belief: PlannerBelief, infl: FloatArray, p0: FloatArray, escaping: bool) -> bool:
         """Whether the time-to-go field must be recomputed this step.
 

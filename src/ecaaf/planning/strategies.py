@@ -86,6 +86,11 @@ class BaselineStrategy:
 
     @property
     def obstacle_heights_m(self) -> FloatArray:
+        return self.explored.lower_m
+
+    @property
+    def cautious_heights_m(self) -> FloatArray:
+        """Upper bounds of observed cells (the planner uses them near the UAV)."""
         return cautious_heights_m(self.explored)
 
     @property
@@ -133,6 +138,11 @@ class EcaafStrategy:
 
     @property
     def obstacle_heights_m(self) -> FloatArray:
+        return self.explored.lower_m
+
+    @property
+    def cautious_heights_m(self) -> FloatArray:
+        """Upper bounds of observed cells (the planner uses them near the UAV)."""
         return cautious_heights_m(self.explored)
 
     @property
@@ -208,7 +218,7 @@ class GlobeMapStrategy:
 
 
 def cautious_heights_m(explored: ExploredMap) -> FloatArray:
-    """The obstacle raster a strategy plans with: the upper bound of every observed cell.
+    """The cautious obstacle raster (used near the UAV): the upper bound of every observed cell.
 
     Never-observed cells stay free (optimistic, paper Sec. IV-C) and exactly known cells are
     unchanged (lower = upper); a cell with evidence of matter but an unseen top counts up to its

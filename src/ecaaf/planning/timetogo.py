@@ -306,10 +306,13 @@ def compute_time_to_go(
         phi = dist - r_goal
     mask = blocked & ~inside
     v_goal = float(speed[np.unravel_index(np.argmin(dist), dist.shape)])
-    t = skfmm.travel_time(
-        np.ma.MaskedArray(phi, mask), speed, dx=[grid.xy_step_m, grid.xy_step_m, grid.z_step_m], order=2
-    )
-    tt = np.ma.filled(t, np.inf).astype(float)
+    try:
+        t = skfmm.travel_time(
+            np.ma.MaskedArray(phi, mask), speed, dx=[grid.xy_step_m, grid.xy_step_m, grid.z_step_m], order=2
+        )
+        tt = np.ma.filled(t, np.inf).astype(float)
+    except ValueError:  # no zero contour: the goal ball is enclosed by blocked cells
+        tt = np.full(phi.shape, np.inf)
     tt = np.where(inside, dist / v_goal, tt + r_goal / v_goal)
     reached = np.isfinite(tt) & ~mask
     finite_max = float(tt[reached].max()) if reached.any() else 0.0
