@@ -52,7 +52,9 @@ def building_boxes(
         ox, oy = sl[0].start, sl[1].start
         area = (sl[0].stop - ox) * (sl[1].stop - oy)
         if count[k + 1] >= min_fill * area:
-            out.append((ox * cell_m, oy * cell_m, sl[0].stop * cell_m, sl[1].stop * cell_m, float(top[k + 1])))
+            out.append(
+                (ox * cell_m, oy * cell_m, sl[0].stop * cell_m, sl[1].stop * cell_m, float(top[k + 1]))
+            )
             continue
         mask = labels[sl] == k + 1
         sub = np.where(mask, lower[sl], 0.0)

@@ -132,7 +132,9 @@ class OnlinePlanner:
             else None
         )
         self._prev: Plan | None = None
-        self._box_cache: tuple[FloatArray, FloatArray, tuple[int, int, int, int] | None, FloatArray | None] | None = None
+        self._box_cache: (
+            tuple[FloatArray, FloatArray, tuple[int, int, int, int] | None, FloatArray | None] | None
+        ) = None
         self._best_ttg: tuple[float, float] | None = None  # (best T seen, time it was seen)
         self.field: TimeToGoField | None = None
         self._field_age = 0
@@ -165,7 +167,12 @@ class OnlinePlanner:
         c = belief.cell_m
         r = round(self.box_window_m / c)
         ix, iy = int(p0[0] // c), int(p0[1] // c)
-        win = (max(ix - r, 0), min(ix + r + 1, lower.shape[0]), max(iy - r, 0), min(iy + r + 1, lower.shape[1]))
+        win = (
+            max(ix - r, 0),
+            min(ix + r + 1, lower.shape[0]),
+            max(iy - r, 0),
+            min(iy + r + 1, lower.shape[1]),
+        )
         cache = self._box_cache
         if cache is None or not np.array_equal(cache[0], lower):
             infl = inflated_heights_m(lower, c, self.planning.safety_margin_m)
@@ -312,14 +319,28 @@ class OnlinePlanner:
         if why:
             return None, (why if sol.stats.success else f"solver failed ({sol.stats.status}); {why}")
         if not sol.stats.success:
-            note = "; ".join(x for x in (note, f"unconverged ({sol.stats.status}), passed the safety gate") if x)
+            note = "; ".join(
+                x for x in (note, f"unconverged ({sol.stats.status}), passed the safety gate") if x
+            )
         plan = Plan(
-            t_s, self.dt, pos, vel, sol.accel_mps2, "mpc", True, note, ttg, field_wall, sol.stats,
+            t_s,
+            self.dt,
+            pos,
+            vel,
+            sol.accel_mps2,
+            "mpc",
+            True,
+            note,
+            ttg,
+            field_wall,
+            sol.stats,
             speed_limit_mps=enforced,
         )
         return plan, ""
 
-    def _unobserved_prefix(self, belief: PlannerBelief, pos: FloatArray, vel: FloatArray, acc: FloatArray) -> str:
+    def _unobserved_prefix(
+        self, belief: PlannerBelief, pos: FloatArray, vel: FloatArray, acc: FloatArray
+    ) -> str:
         """Why the part of a plan flown before the next replan, plus braking, is not in observed
         space ("" when it is, or when the belief has no ``observed_mask``).
 
@@ -448,8 +469,12 @@ class OnlinePlanner:
             _, grad = fld.query(p[k])
             gn = float(np.linalg.norm(grad))
             # The field's speed array (nearest cell): a belief query per point cost ~1 ms each.
-            vlim = min(u.max_speed_mps, float(fld.speed_at(p[k])) if fld.speed_mps is not None else
-                       float(belief.predicted_speed_limit_mps(p[k][None])[0]))
+            vlim = min(
+                u.max_speed_mps,
+                float(fld.speed_at(p[k]))
+                if fld.speed_mps is not None
+                else float(belief.predicted_speed_limit_mps(p[k][None])[0]),
+            )
             if current_limit is not None and (k0 + k + 1) * dt <= self.current_limit_horizon_s + 1e-9:
                 vlim = min(vlim, max(current_limit, self.speed_floor_mps))  # as in _stage_data
             to_goal = self.goal_m - p[k]
@@ -592,7 +617,10 @@ class OnlinePlanner:
                 [head, braking_accels(hv[-1], self.N - head.shape[0], self.dt, self.uav.max_accel_mps2)]
             )
             pos, vel = simulate(p0, v0, acc, self.dt)
-            if not (self.violation(pos, vel, acc, infl, belief.cell_m) or self._unobserved_prefix(belief, pos, vel, acc)):
+            if not (
+                self.violation(pos, vel, acc, infl, belief.cell_m)
+                or self._unobserved_prefix(belief, pos, vel, acc)
+            ):
                 return Plan(t_s, self.dt, pos, vel, acc, "shifted", True, why, ttg, field_wall, stats)
         return self._brake(p0, v0, t_s, infl, belief, why, ttg, field_wall, stats, False)
 

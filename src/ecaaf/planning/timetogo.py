@@ -156,13 +156,15 @@ class TimeToGoField:
         st = [float(a[1] - a[0]) for a in ax]
         top = [a.size - 2 for a in ax]
         gx_, gy_, gz_ = (float(v) for v in self.goal_m)
-        p = [min(max(float(v), lo[k]), hi[k]) for k, v in enumerate(np.asarray(xyz_m, dtype=float).reshape(3))]
+        p = [
+            min(max(float(v), lo[k]), hi[k]) for k, v in enumerate(np.asarray(xyz_m, dtype=float).reshape(3))
+        ]
         out = [tuple(p)]
         for _ in range(max(1, round(length_m / step_m))):
             if math.dist(p, (gx_, gy_, gz_)) <= step_m:
                 break
             u = [(p[k] - lo[k]) / st[k] for k in range(3)]
-            i = [min(max(int(math.floor(u[k])), 0), top[k]) for k in range(3)]
+            i = [min(max(math.floor(u[k]), 0), top[k]) for k in range(3)]
             f = [u[k] - i[k] for k in range(3)]
             c = T[i[0] : i[0] + 2, i[1] : i[1] + 2, i[2] : i[2] + 2]
             fx, fy, fz = f
@@ -172,7 +174,9 @@ class TimeToGoField:
             grad = (
                 float(yy[1] - yy[0]) / st[0],
                 float((1 - fx) * (zz[0, 1] - zz[0, 0]) + fx * (zz[1, 1] - zz[1, 0])) / st[1],
-                float((1 - fx) * ((1 - fy) * d[0, 0] + fy * d[0, 1]) + fx * ((1 - fy) * d[1, 0] + fy * d[1, 1]))
+                float(
+                    (1 - fx) * ((1 - fy) * d[0, 0] + fy * d[0, 1]) + fx * ((1 - fy) * d[1, 0] + fy * d[1, 1])
+                )
                 / st[2],
             )
             gn = math.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
