@@ -222,6 +222,9 @@ class OnlinePlanner:
             note = f"inside the safety margin of a newly mapped building: margin {margin:.0f} m this step"
         t_field = time.perf_counter()
         if self._field_stale(belief, infl_full, p0, bool(note)):
+            # Only the periodic refresh re-reads the belief's speed field (radio map, CSI); a
+            # recompute triggered by new obstacles or a fallback reuses the last one.
+            periodic = self.field is None or self._field_age + 1 >= self.field_refresh_every
             fld = compute_time_to_go(
                 belief,
                 self.goal_m,
@@ -232,6 +235,7 @@ class OnlinePlanner:
                 self._field_cache,
                 infl_full,
                 self.field_vertical_extra_m,
+                None if periodic or self.field is None else self.field.speed_mps,
             )
             self.field, self._field_age = fld, 0
             self.field_recomputes += 1

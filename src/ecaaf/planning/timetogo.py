@@ -277,8 +277,13 @@ def compute_time_to_go(
     cache: dict[str, Any] | None = None,
     inflated_m: FloatArray | None = None,
     vertical_extra_m: float = 0.0,
+    speed_mps: FloatArray | None = None,
 ) -> TimeToGoField:
     """Solve the eikonal equation above on ``grid`` for the belief and the goal.
+
+    ``speed_mps``: a speed field (clipped, on ``grid``) to reuse instead of querying the belief
+    at every cell (the query is about half the cost; the planner reuses it when only the
+    obstacles changed).
 
     ``cache`` (a dict the caller keeps between replanning steps) reuses the blocked layers and
     the nearest-free-cell transform while the obstacle raster is unchanged (~17 ms of ~45 ms).
@@ -294,7 +299,9 @@ def compute_time_to_go(
         )
         cache.pop("edt_key", None)
     blocked = cache["blocked"]
-    speed = np.asarray(belief.predicted_speed_limit_mps(centres), dtype=float)
+    speed = np.asarray(
+        belief.predicted_speed_limit_mps(centres) if speed_mps is None else speed_mps, dtype=float
+    )
     if speed.shape != blocked.shape:
         raise InputError(f"predicted_speed_limit_mps returned shape {speed.shape}, expected {blocked.shape}")
     speed = np.clip(np.nan_to_num(speed, nan=speed_floor_mps), speed_floor_mps, max_speed_mps)
