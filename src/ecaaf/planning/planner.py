@@ -400,7 +400,7 @@ class OnlinePlanner:
         c, r = belief.cell_m, self.cautious_radius_m
         i0, i1 = max(int((p0[0] - r) // c), 0), min(int((p0[0] + r) // c) + 1, lower.shape[0])
         j0, j1 = max(int((p0[1] - r) // c), 0), min(int((p0[1] + r) // c) + 1, lower.shape[1])
-        lower[i0:i1, j0:j1] = np.asarray(cautious, dtype=float)[i0:i1, j0:j1]
+        lower[i0:i1, j0:j1] = np.asarray(cautious(self.planning.safety_margin_m), dtype=float)[i0:i1, j0:j1]
         return _StepBelief(belief, lower)
 
     def _field_stale(self, belief: PlannerBelief, infl: FloatArray, p0: FloatArray, escaping: bool) -> bool:

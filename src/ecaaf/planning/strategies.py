@@ -88,10 +88,9 @@ class BaselineStrategy:
     def obstacle_heights_m(self) -> FloatArray:
         return self.explored.lower_m
 
-    @property
-    def cautious_heights_m(self) -> FloatArray:
-        """Upper bounds of observed cells (the planner uses them near the UAV)."""
-        return cautious_heights_m(self.explored)
+    def cautious_heights_m(self, margin_m: float) -> FloatArray:
+        """The cautious raster of :func:`cautious_heights_m` (the planner uses it near the UAV)."""
+        return cautious_heights_m(self.explored, margin_m)
 
     @property
     def observed_mask(self) -> Any:
@@ -140,10 +139,9 @@ class EcaafStrategy:
     def obstacle_heights_m(self) -> FloatArray:
         return self.explored.lower_m
 
-    @property
-    def cautious_heights_m(self) -> FloatArray:
-        """Upper bounds of observed cells (the planner uses them near the UAV)."""
-        return cautious_heights_m(self.explored)
+    def cautious_heights_m(self, margin_m: float) -> FloatArray:
+        """The cautious raster of :func:`cautious_heights_m` (the planner uses it near the UAV)."""
+        return cautious_heights_m(self.explored, margin_m)
 
     @property
     def observed_mask(self) -> Any:
@@ -217,20 +215,22 @@ class GlobeMapStrategy:
         """GlobeMap's link states come from the true map; CSI adds nothing."""
 
 
-def cautious_heights_m(explored: ExploredMap) -> FloatArray:
-    """The cautious obstacle raster (used near the UAV): the upper bound of every observed cell.
+def cautious_heights_m(explored: ExploredMap, margin_m: float) -> FloatArray:
+    """The cautious obstacle raster (used near the UAV; ``margin_m`` = the planner's inflation).
 
-    Never-observed cells stay free (optimistic, paper Sec. IV-C) and exactly known cells are
-    unchanged (lower = upper); a cell with evidence of matter but an unseen top counts up to its
-    upper bound: a wall hit (``lower_m > 0``) whose top was never seen is a wall of unknown
-    height (``upper_m = prior_max_m``: not to be overflown), and a column crossed above at z
-    without its ground seen may hold a roof up to z. Planning with the lower bound alone flew
-    the UAV into such cells twice on seed 0 (ECAAF): 0.4 m under an unseen 22 m roof, and over
-    a 73 m building's wall known only to be >= 25 m high.
+    - A wall hit (``lower_m > 0``) counts up to the cell's upper bound: a wall whose top was
+      never seen (``upper_m = prior_max_m``) is not to be overflown. The lower bound alone flew
+      the UAV over a 73 m building's wall known only to be >= 25 m high (seed 0, ECAAF).
+    - A column only crossed above (``lower_m = 0``, ``upper_m < prior_max_m``) counts up to
+      ``upper_m - margin_m``, so that once inflated the UAV stays above the height proven free
+      there without extra margin: with the lower bound the UAV flew 0.4 m under an unseen 22 m
+      roof (seed 0, ECAAF); with the full upper bound the rays that cross every street cell in
+      front of the camera made the street ahead of the start a 29 m wall (seed 2).
+    - Never-observed cells stay free (optimistic, paper Sec. IV-C); known cells are unchanged.
     """
     lo, up = explored.lower_m, explored.upper_m
-    observed = (lo > 0) | (up < explored.prior_max_m - 1e-9)
-    return np.asarray(np.where(observed, np.maximum(up, lo), lo), dtype=float)
+    crossed = np.where(up < explored.prior_max_m - 1e-9, np.maximum(up - margin_m, lo), lo)
+    return np.asarray(np.where(lo > 0, np.maximum(up, lo), crossed), dtype=float)
 
 
 # -- registry -------------------------------------------------------------------------------------
