@@ -26,7 +26,7 @@ def raster_key(lower_m: FloatArray) -> str:
 
 
 def building_boxes(
-    lower_m: FloatArray, cell_m: float, min_height_m: float = 0.0, min_fill: float = 0.7
+    lower_m: FloatArray, cell_m: float, min_height_m: float = 0.0, min_fill: float = 1.0
 ) -> FloatArray:
     """(n, 5) boxes ``(x0, y0, x1, y1, h)``, m, covering every cell with ``lower_m > min_height_m``.
 
@@ -34,8 +34,10 @@ def building_boxes(
     ``z_min - safety margin``); the explored map holds such low lower bounds in street cells
     (ground and wall-foot hits), and counting them merged whole blocks with the street between
     them into one bounding box that contained the UAV (every MPC solve then infeasible).
-    A component whose bounding box is less than ``min_fill`` occupied is split into rectangles
-    (runs of cells merged across rows) so that no box covers a large free area.
+    A component whose bounding box is less than ``min_fill`` occupied (default: any free cell)
+    is split into rectangles (runs of cells merged across rows) so that no box covers free
+    space: at 0.7 an 84 m x 81 m box of blocks joined by cells crossed above held the UAV in
+    its street (small city, seed 3: every solve infeasible).
     """
     lower = np.asarray(lower_m, dtype=float)
     occupied = lower > max(min_height_m, 0.0)

@@ -250,8 +250,12 @@ class OnlinePlanner:
         # UAV in the field while the exact raster leaves them open: search 3 cells before
         # declaring the destination unreachable (1 cell ended seed 0 / baseline at 10 m).
         search = 3 + (int(np.ceil(self.planning.safety_margin_m / self.grid.xy_step_m)) if note else 0)
-        if collision_mask(self.goal_m[None], infl_full, belief.cell_m)[0]:
-            reason = "destination lies inside a mapped building (inflated by the safety margin)"
+        # Only a destination inside a mapped building itself ends the mission: endpoints are
+        # drawn with a clearance equal to the safety margin, so a wall mapped one cell off put the
+        # goal inside the *inflated* raster (seed 1, ECAAF); the goal ball stays open in the field.
+        raw = np.asarray(belief.obstacle_heights_m, dtype=float)
+        if collision_mask(self.goal_m[None], raw, belief.cell_m)[0]:
+            reason = "destination lies inside a mapped building"
         elif not fld.is_reachable(p0, search):
             reason = (
                 "destination unreachable in the current belief: known buildings enclose the UAV or the goal"
