@@ -88,6 +88,15 @@ class BaselineStrategy:
     def obstacle_heights_m(self) -> FloatArray:
         return self.explored.lower_m
 
+    def cautious_heights_m(self, margin_m: float) -> FloatArray:
+        """The cautious raster of :func:`cautious_heights_m` (the planner uses it near the UAV)."""
+        return cautious_heights_m(self.explored, margin_m)
+
+    @property
+    def observed_mask(self) -> Any:
+        """(nx, ny) cells with any evidence (the planner keeps its next stages inside them)."""
+        return self.explored.observed
+
     def los_probability_at(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
         bs = np.asarray(self.serving_bs_m, dtype=float).reshape(3)
@@ -129,6 +138,15 @@ class EcaafStrategy:
     @property
     def obstacle_heights_m(self) -> FloatArray:
         return self.explored.lower_m
+
+    def cautious_heights_m(self, margin_m: float) -> FloatArray:
+        """The cautious raster of :func:`cautious_heights_m` (the planner uses it near the UAV)."""
+        return cautious_heights_m(self.explored, margin_m)
+
+    @property
+    def observed_mask(self) -> Any:
+        """(nx, ny) cells with any evidence (the planner keeps its next stages inside them)."""
+        return self.explored.observed
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
@@ -195,6 +213,24 @@ class GlobeMapStrategy:
 
     def observe_csi(self, uav_xyz_m: FloatArray, inferred_los: Any) -> None:
         """GlobeMap's link states come from the true map; CSI adds nothing."""
+
+
+def cautious_heights_m(explored: ExploredMap, margin_m: float) -> FloatArray:
+    """The cautious obstacle raster (used near the UAV; ``margin_m`` = the planner's inflation).
+
+    - A wall hit (``lower_m > 0``) counts up to the cell's upper bound: a wall whose top was
+      never seen (``upper_m = prior_max_m``) is not to be overflown. The lower bound alone flew
+      the UAV over a 73 m building's wall known only to be >= 25 m high (seed 0, ECAAF).
+    - A column only crossed above (``lower_m = 0``, ``upper_m < prior_max_m``) counts up to
+      ``upper_m - margin_m``, so that once inflated the UAV stays above the height proven free
+      there without extra margin: with the lower bound the UAV flew 0.4 m under an unseen 22 m
+      roof (seed 0, ECAAF); with the full upper bound the rays that cross every street cell in
+      front of the camera made the street ahead of the start a 29 m wall (seed 2).
+    - Never-observed cells stay free (optimistic, paper Sec. IV-C); known cells are unchanged.
+    """
+    lo, up = explored.lower_m, explored.upper_m
+    crossed = np.where(up < explored.prior_max_m - 1e-9, np.maximum(up - margin_m, lo), lo)
+    return np.asarray(np.where(lo > 0, np.maximum(up, lo), crossed), dtype=float)
 
 
 # -- registry -------------------------------------------------------------------------------------

@@ -29,7 +29,7 @@ Around obstacles the coarse blocking adds up to one coarse cell per corner of de
 
 Queries: trilinear interpolation with the point clamped into the grid of cell centres (no
 extrapolation beyond the grid's edge). Blocked cells carry the time of their nearest free cell
-plus the distance to it at the floor speed, so the interpolant rises smoothly into walls instead
+plus the distance to it at half the maximum speed, so the interpolant rises smoothly into walls instead
 of jumping to infinity; cells that fast marching cannot reach get ``unreachable_time_s``.
 """
 
@@ -108,6 +108,14 @@ class TimeToGoField:
     blocked: NDArray[np.bool_]  # (nx, ny, nz) inflated obstacle in that layer
     reached: NDArray[np.bool_]  # (nx, ny, nz) free and connected to the goal
     unreachable_time_s: float
+    speed_mps: FloatArray | None = None  # (nx, ny, nz) the clipped speed field it was solved with
+
+    def speed_at(self, xyz_m: FloatArray) -> FloatArray:
+        """The field's speed at the nearest cell of points (..., 3) (cheap; for warm starts)."""
+        if self.speed_mps is None:
+            raise ValueError("this field was built without its speed array")
+        i, j, l = self.cell_index(xyz_m)
+        return np.asarray(self.speed_mps[i, j, l], dtype=float)
 
     def query(self, xyz_m: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Trilinear ``T`` and its gradient (s, s/m) at points (..., 3), clamped into the grid."""
@@ -122,21 +130,70 @@ class TimeToGoField:
             frac.append(u - i)
         (i, j, l), (fx, fy, fz) = idx, frac
         T = self.time_s
-        val = np.zeros(p.shape[:-1])
-        grad = np.zeros(p.shape)
-        steps = (g.x_m[1] - g.x_m[0], g.y_m[1] - g.y_m[0], g.z_m[1] - g.z_m[0])
-        for di in (0, 1):
-            wx, dwx = (fx, 1.0) if di else (1 - fx, -1.0)
-            for dj in (0, 1):
-                wy, dwy = (fy, 1.0) if dj else (1 - fy, -1.0)
-                for dl in (0, 1):
-                    wz, dwz = (fz, 1.0) if dl else (1 - fz, -1.0)
-                    t = T[i + di, j + dj, l + dl]
-                    val += wx * wy * wz * t
-                    grad[..., 0] += dwx / steps[0] * wy * wz * t
-                    grad[..., 1] += wx * dwy / steps[1] * wz * t
-                    grad[..., 2] += wx * wy * dwz / steps[2] * t
+        c = [T[i + di, j + dj, l + dl] for di in (0, 1) for dj in (0, 1) for dl in (0, 1)]
+        # c[4 di + 2 dj + dl]; interpolate along z, then y, then x (with derivatives).
+        z00, z01 = c[0] + fz * (c[1] - c[0]), c[2] + fz * (c[3] - c[2])
+        z10, z11 = c[4] + fz * (c[5] - c[4]), c[6] + fz * (c[7] - c[6])
+        y0, y1 = z00 + fy * (z01 - z00), z10 + fy * (z11 - z10)
+        val = y0 + fx * (y1 - y0)
+        sx, sy, sz = (g.x_m[1] - g.x_m[0], g.y_m[1] - g.y_m[0], g.z_m[1] - g.z_m[0])
+        gx = (y1 - y0) / sx
+        gy = ((1 - fx) * (z01 - z00) + fx * (z11 - z10)) / sy
+        dz = [c[2 * q + 1] - c[2 * q] for q in range(4)]
+        gz = ((1 - fx) * ((1 - fy) * dz[0] + fy * dz[1]) + fx * ((1 - fy) * dz[2] + fy * dz[3])) / sz
+        grad = np.stack([gx, gy, gz], axis=-1)
         return val, grad
+
+    def descent_path(self, xyz_m: FloatArray, length_m: float, step_m: float) -> FloatArray:
+        """Points (k, 3) along ``-grad T`` from a point, ``step_m`` apart, up to ``length_m``.
+
+        Scalar loop (one point: numpy's per-call overhead would dominate; ~10 us per step).
+        """
+        g, T = self.grid, self.time_s
+        ax = (g.x_m, g.y_m, g.z_m)
+        lo = [float(a[0]) for a in ax]
+        hi = [float(a[-1]) for a in ax]
+        st = [float(a[1] - a[0]) for a in ax]
+        top = [a.size - 2 for a in ax]
+        gx_, gy_, gz_ = (float(v) for v in self.goal_m)
+        p = [
+            min(max(float(v), lo[k]), hi[k]) for k, v in enumerate(np.asarray(xyz_m, dtype=float).reshape(3))
+        ]
+        out = [tuple(p)]
+        for _ in range(max(1, round(length_m / step_m))):
+            if math.dist(p, (gx_, gy_, gz_)) <= step_m:
+                break
+            u = [(p[k] - lo[k]) / st[k] for k in range(3)]
+            i = [min(max(math.floor(u[k]), 0), top[k]) for k in range(3)]
+            f = [u[k] - i[k] for k in range(3)]
+            c = T[i[0] : i[0] + 2, i[1] : i[1] + 2, i[2] : i[2] + 2]
+            fx, fy, fz = f
+            zz = c[:, :, 0] + fz * (c[:, :, 1] - c[:, :, 0])  # (2, 2)
+            yy = zz[:, 0] + fy * (zz[:, 1] - zz[:, 0])  # (2,)
+            d = c[:, :, 1] - c[:, :, 0]
+            grad = (
+                float(yy[1] - yy[0]) / st[0],
+                float((1 - fx) * (zz[0, 1] - zz[0, 0]) + fx * (zz[1, 1] - zz[1, 0])) / st[1],
+                float(
+                    (1 - fx) * ((1 - fy) * d[0, 0] + fy * d[0, 1]) + fx * ((1 - fy) * d[1, 0] + fy * d[1, 1])
+                )
+                / st[2],
+            )
+            gn = math.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
+            if gn <= 1e-9:
+                break
+            p = [min(max(p[k] - grad[k] / gn * step_m, lo[k]), hi[k]) for k in range(3)]
+            out.append(tuple(p))
+        return np.asarray(out, dtype=float)
+
+    def cell_index(self, xyz_m: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+        """Nearest cell (i, j, l) of points (..., 3)."""
+        g, p = self.grid, self.grid.clamp(np.asarray(xyz_m, dtype=float))
+        out = []
+        for k, ax in enumerate((g.x_m, g.y_m, g.z_m)):
+            step = ax[1] - ax[0]
+            out.append(np.clip(np.rint((p[..., k] - ax[0]) / step).astype(np.intp), 0, ax.size - 1))
+        return out[0], out[1], out[2]
 
     def is_reachable(self, xyz_m: FloatArray, cells: int = 1) -> bool:
         """True when a free cell connected to the goal lies within ``cells`` cells of the point."""
@@ -181,20 +238,33 @@ class TimeToGoField:
         return p, t_end, np.clip(s, lo, hi)
 
 
-def blocked_layers(lower_m: FloatArray, cell_m: float, margin_m: float, grid: FieldGrid) -> NDArray[np.bool_]:
-    """(nx, ny, nz) coarse cells blocked in each layer: any fine cell inflated above the layer."""
+def blocked_layers(
+    lower_m: FloatArray,
+    cell_m: float,
+    margin_m: float,
+    grid: FieldGrid,
+    inflated_m: FloatArray | None = None,
+    vertical_extra_m: float = 0.0,
+) -> NDArray[np.bool_]:
+    """(nx, ny, nz) coarse cells blocked in each layer: any fine cell inflated above the layer.
+
+    ``inflated_m``: the inflated raster when the caller already has it (same margin).
+    ``vertical_extra_m``: extra clearance over roofs (the MPC's margin exceeds the safety margin
+    by the distance flown between checked samples; a roof the field overflies with less is a
+    wall to the MPC, which then parked in front of it: seed 0, baseline, at 50 m).
+    """
     ratio = grid.xy_step_m / cell_m
     if abs(ratio - round(ratio)) > 1e-9:
         raise InputError(
             f"time-to-go xy_step_m ({grid.xy_step_m}) must be a whole number of raster cells ({cell_m} m)"
         )
     q = round(ratio)
-    h = inflated_heights_m(lower_m, cell_m, margin_m)
+    h = inflated_heights_m(lower_m, cell_m, margin_m) if inflated_m is None else inflated_m
     nx, ny = grid.x_m.size, grid.y_m.size
     pad = np.zeros((nx * q, ny * q))
     pad[: h.shape[0], : h.shape[1]] = h[: nx * q, : ny * q]
     top = pad.reshape(nx, q, ny, q).max(axis=(1, 3))
-    return top[:, :, None] > grid.z_m[None, None, :]
+    return top[:, :, None] + np.where(top > 0, vertical_extra_m, 0.0)[:, :, None] > grid.z_m[None, None, :]
 
 
 def compute_time_to_go(
@@ -205,8 +275,15 @@ def compute_time_to_go(
     max_speed_mps: float,
     speed_floor_mps: float = 0.5,
     cache: dict[str, Any] | None = None,
+    inflated_m: FloatArray | None = None,
+    vertical_extra_m: float = 0.0,
+    speed_mps: FloatArray | None = None,
 ) -> TimeToGoField:
     """Solve the eikonal equation above on ``grid`` for the belief and the goal.
+
+    ``speed_mps``: a speed field (clipped, on ``grid``) to reuse instead of querying the belief
+    at every cell (the query is about half the cost; the planner reuses it when only the
+    obstacles changed).
 
     ``cache`` (a dict the caller keeps between replanning steps) reuses the blocked layers and
     the nearest-free-cell transform while the obstacle raster is unchanged (~17 ms of ~45 ms).
@@ -214,13 +291,17 @@ def compute_time_to_go(
     goal = np.asarray(goal_m, dtype=float).reshape(3)
     centres = grid.centres_m()
     cache = {} if cache is None else cache
-    key = raster_key(belief.obstacle_heights_m) + f"{margin_m}"
+    key = raster_key(belief.obstacle_heights_m) + f"{margin_m} {vertical_extra_m}"
     if cache.get("blocked_key") != key:
         cache["blocked_key"] = key
-        cache["blocked"] = blocked_layers(belief.obstacle_heights_m, belief.cell_m, margin_m, grid)
+        cache["blocked"] = blocked_layers(
+            belief.obstacle_heights_m, belief.cell_m, margin_m, grid, inflated_m, vertical_extra_m
+        )
         cache.pop("edt_key", None)
     blocked = cache["blocked"]
-    speed = np.asarray(belief.predicted_speed_limit_mps(centres), dtype=float)
+    speed = np.asarray(
+        belief.predicted_speed_limit_mps(centres) if speed_mps is None else speed_mps, dtype=float
+    )
     if speed.shape != blocked.shape:
         raise InputError(f"predicted_speed_limit_mps returned shape {speed.shape}, expected {blocked.shape}")
     speed = np.clip(np.nan_to_num(speed, nan=speed_floor_mps), speed_floor_mps, max_speed_mps)
@@ -236,10 +317,13 @@ def compute_time_to_go(
         phi = dist - r_goal
     mask = blocked & ~inside
     v_goal = float(speed[np.unravel_index(np.argmin(dist), dist.shape)])
-    t = skfmm.travel_time(
-        np.ma.MaskedArray(phi, mask), speed, dx=[grid.xy_step_m, grid.xy_step_m, grid.z_step_m], order=2
-    )
-    tt = np.ma.filled(t, np.inf).astype(float)
+    try:
+        t = skfmm.travel_time(
+            np.ma.MaskedArray(phi, mask), speed, dx=[grid.xy_step_m, grid.xy_step_m, grid.z_step_m], order=2
+        )
+        tt = np.ma.filled(t, np.inf).astype(float)
+    except ValueError:  # no zero contour: the goal ball is enclosed by blocked cells
+        tt = np.full(phi.shape, np.inf)
     tt = np.where(inside, dist / v_goal, tt + r_goal / v_goal)
     reached = np.isfinite(tt) & ~mask
     finite_max = float(tt[reached].max()) if reached.any() else 0.0
@@ -255,9 +339,13 @@ def compute_time_to_go(
                 ~reached, sampling=(grid.xy_step_m, grid.xy_step_m, grid.z_step_m), return_indices=True
             )
         dist_cells, (ii, jj, ll) = cache["edt"]
-        filled = np.where(reached, tt, np.minimum(tt[ii, jj, ll] + dist_cells / speed_floor_mps, unreachable))
+        # Half the maximum speed, not the floor: at 0.5 m/s the fill made a blocked layer under a
+        # roof a 2 s/m slope that swamped the horizontal gradient, and -grad T bounced between
+        # layers over the roof instead of crossing it (seed 0, GlobeMap, parked at 29 m).
+        fill_speed = max(0.5 * max_speed_mps, speed_floor_mps)
+        filled = np.where(reached, tt, np.minimum(tt[ii, jj, ll] + dist_cells / fill_speed, unreachable))
         # Free cells cut off from the goal are unreachable, not near-reachable.
         filled = np.where(~reached & ~mask, unreachable, filled)
         if not reached.any():
             filled = np.full(tt.shape, unreachable)
-    return TimeToGoField(grid, goal, filled, blocked, reached, unreachable)
+    return TimeToGoField(grid, goal, filled, blocked, reached, unreachable, speed)
