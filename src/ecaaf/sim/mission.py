@@ -111,7 +111,9 @@ class Mission:
         status, replanned = SolverStatus.NOT_REPLANNED, False
         if self.t_s + 1e-9 >= self._next_replan_s:
             self._csi_report(link)  # 5.
-            self.plan = self.planner.replan(self.strategy, self.p, self.v, self.t_s, decision.speed_limit_mps)  # 6.
+            self.plan = self.planner.replan(
+                self.strategy, self.p, self.v, self.t_s, decision.speed_limit_mps
+            )  # 6.
             self._tau_s = 0.0
             self._next_replan_s += self.scenario.planning.replan_period_s
             status, replanned = _status_of(self.plan), True
