@@ -46,10 +46,9 @@ def test_invariants_hold_on_every_step(flown) -> None:
         assert np.all(p[:, 2] >= s.uav.min_altitude_m - 1e-6) and np.all(
             p[:, 2] <= s.uav.max_altitude_m + 1e-6
         )
-        speed = np.linalg.norm(tr.velocities_mps, axis=1)
-        assert np.all(speed <= tr["speed_limit_mps"] + SPEED_TOL_MPS), (
-            f"{name}: faster than the limit in force"
-        )
+        # every row but the last starts a step and holds the velocity flown over it
+        speed = np.linalg.norm(tr.velocities_mps, axis=1)[:-1]
+        assert np.all(speed <= tr["speed_limit_mps"][:-1] + SPEED_TOL_MPS), f"{name}: faster than the limit"
         assert np.all(speed <= s.uav.max_speed_mps + SPEED_TOL_MPS)
         # the limit in force is the offloading model's: rate / frames-per-metre, capped by v_max
         expect = np.minimum(s.uav.max_speed_mps, tr["update_rate_hz"] / s.vision.frames_per_m)

@@ -100,6 +100,7 @@ class Mission:
     def step(self) -> str | None:
         """Advance one time step; return an end reason or ``None`` to go on."""
         dt = self.scenario.mission.dt_s
+        p_k = self.p.copy()  # the row records the state at t_k and the velocity flown over the step
         link = self.truth.link(self.p)  # 1. truth
         decision = self.offload.decide(
             link.uplink_bps, link.downlink_bps, link.downlink_sinr_db, self._feature_bits
@@ -117,14 +118,20 @@ class Mission:
             self._tau_s = 0.0
             self._next_replan_s += self.scenario.planning.replan_period_s
             status, replanned = _status_of(self.plan), True
-            if self.plan.unreachable:
+            if self.plan.unreachable:  # the last row: it starts no step
                 self._record(
-                    link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned
+                    p_k,
+                    link,
+                    decision.mode,
+                    decision.update_rate_hz,
+                    decision.speed_limit_mps,
+                    status,
+                    replanned,
                 )
                 return "unreachable"
         self._fly(decision.speed_limit_mps, dt)  # 7.
         self._record(
-            link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned
+            p_k, link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned
         )  # 8.
         self.t_s += dt
         if not bool(self.city.is_free(self.p)):
@@ -224,19 +231,26 @@ class Mission:
         return math.sqrt(2 * a_max * max(d_free, 0.0))
 
     def _record(
-        self, link: TrueLink, mode: str, rate_hz: float, limit_mps: float, status: int, replanned: bool
+        self,
+        p_m: FloatArray,
+        link: TrueLink,
+        mode: str,
+        rate_hz: float,
+        limit_mps: float,
+        status: int,
+        replanned: bool,
     ) -> None:
         self.trace.append(
             t_s=self.t_s,
-            x_m=float(self.p[0]),
-            y_m=float(self.p[1]),
-            z_m=float(self.p[2]),
+            x_m=float(p_m[0]),
+            y_m=float(p_m[1]),
+            z_m=float(p_m[2]),
             vx_mps=float(self.v[0]),
             vy_mps=float(self.v[1]),
             vz_mps=float(self.v[2]),
             serving_bs=self.serving,
             true_state=LOS if link.los[self.serving] else NLOS,
-            predicted_state=predicted_state(self.strategy, self.serving, self.p),
+            predicted_state=predicted_state(self.strategy, self.serving, p_m),
             uplink_bps=link.uplink_bps,
             downlink_bps=link.downlink_bps,
             downlink_sinr_db=link.downlink_sinr_db,
@@ -255,6 +269,14 @@ class Mission:
         reason: str | None = None
         while reason is None:
             reason = self.step()
+        if reason != "unreachable":  # close the trace with the end state (a row that starts no step)
+            link = self.truth.link(self.p)
+            d = self.offload.decide(
+                link.uplink_bps, link.downlink_bps, link.downlink_sinr_db, self._feature_bits
+            )
+            self._record(
+                self.p, link, d.mode, d.update_rate_hz, d.speed_limit_mps, SolverStatus.NOT_REPLANNED, False
+            )
         text = {
             "arrived": "reached the destination",
             "time_limit": f"time limit {self.scenario.mission.time_limit_s} s reached",
