@@ -359,6 +359,11 @@ class PlanningConfig(_Section):
     solver_time_budget_s: float = Field(
         0.5, gt=0, le=60, description="Wall-clock budget of one MPC solve, s."
     )
+    enforce_time_budget: bool = Field(
+        False,
+        description="Treat a solve over solver_time_budget_s as a failure (fallback). Off by default: wall time "
+        "depends on the machine, and a simulated study must give the same result for the same seed.",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> PlanningConfig:

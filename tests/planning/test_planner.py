@@ -118,7 +118,9 @@ def test_no_previous_plan_and_failure_brakes_to_hover() -> None:
 
 
 def test_over_budget_solve_is_a_fallback() -> None:
-    planner = small_planner((200.0, 200.0), np.array([190.0, 100.0, 30.0]), solver_time_budget_s=1e-6)
+    planner = small_planner(
+        (200.0, 200.0), np.array([190.0, 100.0, 30.0]), solver_time_budget_s=1e-6, enforce_time_budget=True
+    )
     plan = planner.replan(
         const_belief(np.zeros((200, 200)), 10.0), np.array([40.0, 100.0, 30.0]), np.zeros(3), 0.0
     )

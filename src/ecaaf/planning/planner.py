@@ -318,7 +318,7 @@ class OnlinePlanner:
         """
         if not np.all(np.isfinite(sol.accel_mps2)):
             return None, f"solver failed ({sol.stats.status})"
-        if sol.stats.wall_s > self.planning.solver_time_budget_s:
+        if self.planning.enforce_time_budget and sol.stats.wall_s > self.planning.solver_time_budget_s:
             return None, f"solve took {sol.stats.wall_s * 1e3:.0f} ms > budget"
         pos, vel = simulate(p0, v0, sol.accel_mps2, self.dt)
         enforced = data.speed_limit_mps
