@@ -10,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.colors import ListedColormap
 
 from ecaaf.io import atomic_write
 
@@ -24,8 +25,8 @@ def draw_city(ax: Any, city: City, serving: int | None = None, colorbar: bool = 
         h,
         origin="lower",
         extent=(0, sx, 0, sy),
-        cmap="Greys",
-        vmin=-0.25 * float(city.heights_m.max()),
+        cmap=ListedColormap(plt.get_cmap("Greys")(np.linspace(0.2, 1.0, 256))),  # low roofs stay visible
+        vmin=0.0,
         vmax=max(1.0, float(city.heights_m.max())),
     )
     if colorbar:

@@ -33,7 +33,7 @@ def save_trajectories_png(
     destination_m: np.ndarray,
     title: str = "",
 ) -> None:
-    fig, ax = plt.subplots(figsize=(7.5, 7))
+    fig, ax = plt.subplots(figsize=(9.5, 7))
     draw_city(ax, city, serving=serving_bs)
     handles = []
     for k, (name, tr) in enumerate(traces.items()):
@@ -57,7 +57,7 @@ def save_trajectories_png(
         Line2D([], [], marker="X", color="k", ls="", label="destination"),
         Line2D([], [], marker="*", color="tab:blue", mec="k", ms=12, ls="", label="serving BS"),
     ]
-    ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.9)
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.25, 1.0), fontsize=8, framealpha=0.9)
     if title:
         ax.set_title(title)
     save_figure(fig, path)
