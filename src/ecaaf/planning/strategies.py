@@ -72,13 +72,10 @@ def _flat(xyz_m: FloatArray) -> tuple[FloatArray, tuple[int, ...]]:
 
 
 @dataclass(eq=False)
-class BaselineStrategy:
+class _ExploringBelief:
+    """Obstacles from the strategy's own explored map (Baseline and ECAAF)."""
+
     explored: ExploredMap
-    serving_bs_m: FloatArray
-    los_probability: LosProbability
-    uplink_capacity_bps: CapacityModel
-    speed_model: SpeedModel
-    name: str = "baseline"
 
     @property
     def cell_m(self) -> float:
@@ -96,6 +93,15 @@ class BaselineStrategy:
     def observed_mask(self) -> Any:
         """(nx, ny) cells with any evidence (the planner keeps its next stages inside them)."""
         return self.explored.observed
+
+
+@dataclass(eq=False)
+class BaselineStrategy(_ExploringBelief):
+    serving_bs_m: FloatArray
+    los_probability: LosProbability
+    uplink_capacity_bps: CapacityModel
+    speed_model: SpeedModel
+    name: str = "baseline"
 
     def los_probability_at(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
@@ -124,29 +130,11 @@ class BaselineStrategy:
 
 
 @dataclass(eq=False)
-class EcaafStrategy:
-    explored: ExploredMap
+class EcaafStrategy(_ExploringBelief):
     radio_map: Any  # RadioMapLike with update(explored, ix, iy) and apply_csi(b, xyz, los)
     serving_bs: int
     speed_model: SpeedModel
     name: str = "ecaaf"
-
-    @property
-    def cell_m(self) -> float:
-        return self.explored.cell_m
-
-    @property
-    def obstacle_heights_m(self) -> FloatArray:
-        return self.explored.lower_m
-
-    def cautious_heights_m(self, margin_m: float) -> FloatArray:
-        """The cautious raster of :func:`cautious_heights_m` (the planner uses it near the UAV)."""
-        return cautious_heights_m(self.explored, margin_m)
-
-    @property
-    def observed_mask(self) -> Any:
-        """(nx, ny) cells with any evidence (the planner keeps its next stages inside them)."""
-        return self.explored.observed
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
