@@ -11,6 +11,7 @@ trace per strategy (``trace_<name>.csv`` or ``.parquet``). Every file is written
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,6 +45,7 @@ class CaseStudy:
     missions: dict[str, Mission]
     results: dict[str, MissionResult]
     metrics: dict[str, MissionMetrics]
+    wall_s: dict[str, float]
 
     @property
     def serving_bs(self) -> int:
@@ -65,6 +67,22 @@ class CaseStudy:
         )
         return "\n".join(lines)
 
+    def timing(self) -> dict[str, Any]:
+        """Wall-clock statistics: MPC solve times and the missions' real-time factors."""
+        out: dict[str, Any] = {}
+        for name, r in self.results.items():
+            t = np.asarray(r.solver.solve_times_s)
+            out[name] = {
+                "solves": int(t.size),
+                "median_solve_s": float(np.median(t)) if t.size else None,
+                "p95_solve_s": float(np.percentile(t, 95)) if t.size else None,
+                "mission_wall_s": self.wall_s.get(name),
+                "real_time_factor": self.metrics[name].duration_s / self.wall_s[name]
+                if self.wall_s.get(name)
+                else None,
+            }
+        return out
+
     def to_json(self) -> str:
         doc: dict[str, Any] = {
             "ecaaf_version": __version__,
@@ -80,9 +98,7 @@ class CaseStudy:
                     "reason_text": r.reason_text,
                     "solver": {
                         "solves": len(r.solver.solve_times_s),
-                        "median_solve_s": float(np.median(r.solver.solve_times_s))
-                        if r.solver.solve_times_s
-                        else None,
+                        "iterations_total": int(sum(r.solver.iterations)),
                         "fallback_shifted": r.solver.fallback_shifted_count,
                         "fallback_brake": r.solver.fallback_brake_count,
                     },
@@ -97,9 +113,14 @@ def run_case_study(scenario: Scenario, city: City | None = None) -> CaseStudy:
     city = build_city(scenario) if city is None else city
     start, goal = mission_endpoints(scenario, city)
     missions = {name: Mission(scenario, city, start, goal, name) for name in scenario.mission.strategies}
-    results = {name: m.run() for name, m in missions.items()}
+    results: dict[str, MissionResult] = {}
+    wall: dict[str, float] = {}
+    for name, m in missions.items():
+        t0 = time.perf_counter()
+        results[name] = m.run()
+        wall[name] = time.perf_counter() - t0
     metrics = {name: compute_metrics(r, city) for name, r in results.items()}
-    return CaseStudy(scenario, city, start, goal, missions, results, metrics)
+    return CaseStudy(scenario, city, start, goal, missions, results, metrics, wall)
 
 
 def check_out_dir(out_dir: Path) -> None:
@@ -152,6 +173,9 @@ def write_case_study(cs: CaseStudy, out_dir: Path) -> list[Path]:
         rm_png = out_dir / "radiomap.png"
         save_figure(fig, rm_png)
         written.append(rm_png)
+    timing = out_dir / "timing.json"  # wall-clock: varies run to run, unlike metrics.json
+    atomic_write_text(timing, json.dumps(cs.timing(), indent=2, sort_keys=True))
+    written.append(timing)
     metrics = out_dir / "metrics.json"
     atomic_write_text(metrics, cs.to_json())
     written.append(metrics)
