@@ -8,7 +8,7 @@ from scipy import ndimage
 
 from ecaaf.config import Scenario
 from ecaaf.errors import InputError
-from ecaaf.experiments.endpoints import draw_endpoints, resolve_endpoints
+from ecaaf.experiments.endpoints import draw_endpoints, resolve_endpoints, valid_cells
 from ecaaf.world.city import City, build_city
 
 
@@ -85,8 +85,9 @@ def test_distance_beyond_area_is_an_input_error() -> None:
     city = build_city(Scenario(seed=0))
     with pytest.raises(InputError, match="exceeds the largest free-space span"):
         draw_endpoints(city, np.random.default_rng(0), 600.0, 700.0)
-    # Within the diagonal but (almost) impossible in this layout: still one clear error.
-    with pytest.raises(InputError, match="no start/destination pair"):
+    # Within the diagonal but impossible once the margin from buildings and the area's edge is
+    # kept: still one clear error.
+    with pytest.raises(InputError, match="no start/destination pair|exceeds the largest free-space span"):
         draw_endpoints(city, np.random.default_rng(0), 564.0, 564.0, clearance_m=3.0)
 
 
@@ -103,3 +104,10 @@ def test_valid_cells_bound_is_conservative() -> None:
     ok = valid_cells(city, 3.0)
     exact = ndimage.distance_transform_edt(city.heights_m <= 0) * city.cell_m
     assert ok.any() and np.all(exact[ok] >= 3.0)
+
+
+def test_endpoints_keep_the_margin_from_the_area_edge() -> None:
+    city = build_city(Scenario(seed=0))
+    ok = valid_cells(city, clearance_m=3.0)
+    assert not ok[:3].any() and not ok[-3:].any() and not ok[:, :3].any() and not ok[:, -3:].any()
+    assert ok[3:-3, 3:-3].any()

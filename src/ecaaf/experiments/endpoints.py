@@ -26,20 +26,22 @@ _MAX_BATCHES = 64
 
 
 def valid_cells(city: City, clearance_m: float = 0.0) -> NDArray[np.bool_]:
-    """Street cells every point of which is at least ``clearance_m`` from any building cell.
+    """Street cells every point of which is at least ``clearance_m`` from any building cell and
+    from the area's edge (the UAV must be able to keep its safety margin all round).
 
     Uses the centre-to-centre distance transform minus one cell diagonal (half a diagonal for
     the point's offset in its cell, half for the building cell's extent): conservative.
     """
     free = city.heights_m <= 0
-    if clearance_m <= 0:
+    if clearance_m <= 0 or not free.any():
         return free
-    if not free.any():
-        return free
+    edge = math.ceil(clearance_m / city.cell_m)
+    inner = np.zeros_like(free)
+    inner[edge : -edge or None, edge : -edge or None] = True
     if free.all():
-        return free
+        return free & inner
     dist_m = ndimage.distance_transform_edt(free) * city.cell_m
-    return np.asarray(dist_m - math.sqrt(2.0) * city.cell_m >= clearance_m)
+    return np.asarray((dist_m - math.sqrt(2.0) * city.cell_m >= clearance_m) & inner)
 
 
 def draw_endpoints(

@@ -90,6 +90,7 @@ class Mission:
         self.v = np.zeros(3)
         self.plan: Plan | None = None
         self._tau_s = 0.0  # how far along the current plan (plan time, s) the UAV has flown
+        self._scan_yaw_rad = 0.0  # camera heading while hovering with nowhere to go
         self._next_replan_s = 0.0
         self._frame_credit = 0.0
         self._next_render_s = 0.0
@@ -151,8 +152,7 @@ class Mission:
             return
         self._frame_credit = 0.0
         self._next_render_s = self.t_s + 1.0 / self.scenario.mission.mapping_frame_rate_hz
-        velocity = self.v if np.hypot(self.v[0], self.v[1]) > 1e-6 else self.goal_m - self.p
-        frame = self.camera.render(self.city, self.p, velocity_mps=velocity)
+        frame = self.camera.render(self.city, self.p, yaw_rad=self._camera_yaw())
         processor = self.edge if mode == "edge" else self.onboard
         features = processor.process(frame)
         if mode == "edge":
@@ -166,6 +166,25 @@ class Mission:
         else:
             latency = self.offload.local.latency_s
         self._in_flight.append(_InFlight(self.t_s + latency, features))
+
+    def _camera_yaw(self) -> float:
+        """Look along the velocity; when hovering, along the plan's intended direction, and
+        when the plan goes nowhere either, sweep (120 deg per frame) so that a UAV whose plan is
+        held back by unobserved space gets to observe it instead of waiting for ever."""
+        v = self.v
+        if np.hypot(v[0], v[1]) > 0.2:
+            return math.atan2(v[1], v[0])
+        if self.plan is not None:
+            moving = np.hypot(self.plan.velocity_mps[:, 0], self.plan.velocity_mps[:, 1]) > 0.2
+            if moving.any():
+                w = self.plan.velocity_mps[int(np.argmax(moving))]
+                return math.atan2(w[1], w[0])
+        if self.t_s == 0.0:
+            d = self.goal_m - self.p
+            self._scan_yaw_rad = math.atan2(d[1], d[0])
+        else:
+            self._scan_yaw_rad += 2 * math.pi / 3
+        return self._scan_yaw_rad
 
     def _receive_features(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
         changed: list[NDArray[np.intp]] = []
