@@ -87,7 +87,7 @@ def test_distance_beyond_area_is_an_input_error() -> None:
         draw_endpoints(city, np.random.default_rng(0), 600.0, 700.0)
     # Within the diagonal but impossible once the margin from buildings and the area's edge is
     # kept: still one clear error.
-    with pytest.raises(InputError, match="no start/destination pair|exceeds the largest free-space span"):
+    with pytest.raises(InputError, match=r"no start/destination pair|exceeds the largest free-space span"):
         draw_endpoints(city, np.random.default_rng(0), 564.0, 564.0, clearance_m=3.0)
 
 
