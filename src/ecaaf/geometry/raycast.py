@@ -70,6 +70,18 @@ class TraceScratch:
         return self._empty
 
 
+@njit(cache=True, inline="always")
+def first_crossing(i: int, o: float, d: float, cell_m: float) -> tuple[float, float]:
+    """Amanatides-Woo start along one axis: ray parameter of the first cell-boundary crossing
+    from origin coordinate ``o`` in cell ``i`` with direction component ``d``, and the parameter
+    step between crossings (both inf on an axis the ray does not move along)."""
+    if d > 0:
+        return ((i + 1) * cell_m - o) / d, cell_m / d
+    if d < 0:
+        return (i * cell_m - o) / d, -cell_m / d
+    return np.inf, np.inf
+
+
 @njit(cache=True)
 def touch_cell(flat: int, scratch_stamp, touched, n_touched: int) -> int:
     if scratch_stamp[flat] == 0:
@@ -146,24 +158,8 @@ def _trace_kernel(
         if not use_city:
             kind = end_kinds[r]
         # next boundary crossings; advanced incrementally by the per-cell step (no division per step)
-        if dx > 0:
-            tx = ((ix + 1) * cell_m - ox) / dx
-            tdx = cell_m / dx
-        elif dx < 0:
-            tx = (ix * cell_m - ox) / dx
-            tdx = -cell_m / dx
-        else:
-            tx = np.inf
-            tdx = np.inf
-        if dy > 0:
-            ty = ((iy + 1) * cell_m - oy) / dy
-            tdy = cell_m / dy
-        elif dy < 0:
-            ty = (iy * cell_m - oy) / dy
-            tdy = -cell_m / dy
-        else:
-            ty = np.inf
-            tdy = np.inf
+        tx, tdx = first_crossing(ix, ox, dx, cell_m)
+        ty, tdy = first_crossing(iy, oy, dy, cell_m)
         while True:
             t1 = min(tx, ty)
             flat = ix * ny + iy

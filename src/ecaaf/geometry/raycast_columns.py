@@ -34,6 +34,7 @@ from ecaaf.geometry.raycast import (
     KIND_WALL,
     TraceResult,
     TraceScratch,
+    first_crossing,
     gather_evidence,
     touch_cell,
 )
@@ -72,24 +73,8 @@ def _columns_kernel(
         iy = min(int(np.floor(oy / cell_m)), ny - 1)
         sx = 1 if ux > 0 else -1
         sy = 1 if uy > 0 else -1
-        if ux > 0:
-            tx = ((ix + 1) * cell_m - ox) / ux
-            tdx = cell_m / ux
-        elif ux < 0:
-            tx = (ix * cell_m - ox) / ux
-            tdx = -cell_m / ux
-        else:
-            tx = np.inf
-            tdx = np.inf
-        if uy > 0:
-            ty = ((iy + 1) * cell_m - oy) / uy
-            tdy = cell_m / uy
-        elif uy < 0:
-            ty = (iy * cell_m - oy) / uy
-            tdy = -cell_m / uy
-        else:
-            ty = np.inf
-            tdy = np.inf
+        tx, tdx = first_crossing(ix, ox, ux, cell_m)
+        ty, tdy = first_crossing(iy, oy, uy, cell_m)
         lo = 0
         hi = n_el
         s0 = 0.0
