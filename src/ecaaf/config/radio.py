@@ -1,0 +1,97 @@
+"""The radio sections: link budget and channel, CSI-based LoS inference, radio-map grid."""
+
+from __future__ import annotations
+
+from pydantic import Field, model_validator
+
+from ecaaf.config._base import _Section
+
+
+class RadioConfig(_Section):
+    carrier_ghz: float = Field(
+        2.0, gt=0.5, le=6.0, description="Carrier frequency, GHz (TR 36.777 / 38.901 UMa: 2 GHz)."
+    )
+    uplink_bandwidth_hz: float = Field(
+        1.08e6,
+        gt=0,
+        le=400e6,
+        description=(
+            "Uplink bandwidth given to the UAV, Hz: 6 LTE resource blocks x 180 kHz (a 1.4 MHz carrier),"
+            " calibrated so case-study capacities span ~5-24 Mbit/s, mean 14.5 (docs/calibration.md)."
+        ),
+    )
+    downlink_bandwidth_hz: float = Field(
+        10.0e6, gt=0, le=400e6, description="Downlink bandwidth, Hz (TR 36.814, assumed)."
+    )
+    noise_psd_dbm_per_hz: float = Field(
+        -174.0, ge=-200, le=-100, description="Thermal noise PSD, dBm/Hz (kT at 290 K)."
+    )
+    bs_noise_figure_db: float = Field(
+        5.0, ge=0, le=30, description="BS receiver noise figure, dB (TR 36.814, assumed)."
+    )
+    bs_tx_power_dbm: float = Field(
+        46.0,
+        ge=0,
+        le=70,
+        description="BS transmit power over downlink_bandwidth_hz, dBm (TR 36.814).",
+    )
+    uplink_interference_margin_db: float = Field(
+        0.0,
+        ge=0,
+        le=40,
+        description=(
+            "Interference-over-thermal at the serving BS from ground UEs, dB (assumed 0: the paper models"
+            " no uplink interference; docs/calibration.md)."
+        ),
+    )
+    bs_element_gain_dbi: float = Field(
+        8.0, ge=0, le=20, description="BS element maximum gain, dBi (TR 38.901 Table 7.3-1)."
+    )
+    bs_elements_vertical: int = Field(
+        8, ge=1, le=64, description="Vertical ULA size, elements (Zeng group's UAV setup)."
+    )
+    bs_downtilt_deg: float = Field(
+        10.0, ge=-90, le=90, description="Electrical downtilt, deg (Zeng group's UAV setup)."
+    )
+    bs_sector_boresights_deg: list[float] = Field(
+        default_factory=lambda: [0.0, 120.0, -120.0],
+        min_length=1,
+        description="Sector boresight azimuths, deg (3 sectors).",
+    )
+    shadow_fading: bool = Field(
+        False, description="Add TR 36.777 log-normal shadow fading to the true channel."
+    )
+    los_rician_k_db: float = Field(
+        15.0,
+        ge=-10,
+        le=40,
+        description="Rician K of LoS fast fading, dB (cellular-UAV literature).",
+    )
+
+
+class CsiConfig(_Section):
+    samples: int = Field(32, ge=2, le=100_000, description="CSI samples per LoS inference, 1 (assumed).")
+    k_threshold_db: float = Field(
+        3.0, ge=-20, le=30, description="K-factor threshold above which a link is declared LoS, dB."
+    )
+
+
+class RadioMapConfig(_Section):
+    xy_step_m: float = Field(
+        2.0, gt=0, le=50, description="Horizontal radio-map grid step, m (issue 3: 2 m)."
+    )
+    z_min_m: float = Field(10.0, ge=0, le=500, description="Lowest radio-map layer, m (issue 3: 10 m).")
+    z_max_m: float = Field(50.0, gt=0, le=500, description="Highest radio-map layer, m (issue 3: 50 m).")
+    z_step_m: float = Field(5.0, gt=0, le=100, description="Vertical radio-map step, m (issue 3: 5 m).")
+    nlos_azimuth_bin_deg: float = Field(
+        2.0, gt=0, le=90, description="Azimuth bin of sticky CSI-NLoS directions, deg."
+    )
+    nlos_elevation_bin_deg: float = Field(
+        2.0, gt=0, le=90, description="Elevation bin of sticky CSI-NLoS directions, deg."
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> RadioMapConfig:
+        if self.z_min_m >= self.z_max_m:
+            raise ValueError(f"z_min_m ({self.z_min_m}) must be below z_max_m ({self.z_max_m})")
+        return self
