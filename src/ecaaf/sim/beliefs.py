@@ -117,6 +117,8 @@ def predicted_state(strategy: Strategy, serving_bs: int, xyz_m: FloatArray) -> i
     radio_map = getattr(strategy, "radio_map", None)
     if isinstance(radio_map, PlanningRadioMap):
         p = np.clip(np.asarray(xyz_m, dtype=float).reshape(1, 3), radio_map._lo, radio_map._hi)
-        return int(radio_map.radio_map.query(serving_bs, p).state[0])
+        # the state of RadioMap.query (its exact per-point state) without the gain and
+        # capacity interpolations that query adds and the trace does not record
+        return int(radio_map.radio_map.exact_state(serving_bs, p)[0])
     nlos = float(np.asarray(strategy.predicted_nlos(np.asarray(xyz_m, dtype=float).reshape(1, 3))).ravel()[0])
     return NLOS if nlos >= 0.5 else LOS

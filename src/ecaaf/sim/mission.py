@@ -96,6 +96,7 @@ class Mission:
         self._next_render_s = 0.0
         self._feature_bits = 0.0  # size of the last feature message (0 before the first)
         self._in_flight: deque[_InFlight] = deque()
+        self._coverage = self.explored.coverage()  # refreshed by _receive_features after merges
 
     # -- the step, as in Fig. 4 -------------------------------------------------------------------
     def step(self) -> str | None:
@@ -192,9 +193,11 @@ class Mission:
         while self._in_flight and self._in_flight[0].arrival_s <= self.t_s + 1e-9:
             cx, cy = self.explored.merge(self._in_flight.popleft().features)
             changed.append(cx * ny + cy)
-        if not changed:
+        if not changed:  # nothing merged: the map (and its coverage) is as it was
             empty = np.empty(0, dtype=np.intp)
             return empty, empty
+        # the merge is the only writer of the explored map, so its coverage changes only here
+        self._coverage = self.explored.coverage()
         flat = np.unique(np.concatenate(changed))
         return flat // ny, flat % ny
 
@@ -220,11 +223,11 @@ class Mission:
             return
         limit = min(speed_limit_mps, self.scenario.uav.max_speed_mps, self._stop_before_unobserved_mps(plan))
         _, v_now = _plan_state(plan, self._tau_s)
-        speed = float(np.linalg.norm(v_now))
+        speed = _norm3(v_now)
         sigma = 1.0 if speed <= limit else limit / speed
         self._tau_s += sigma * dt
         p_new, v_new = _plan_state(plan, self._tau_s)
-        speed = float(np.linalg.norm(v_new))
+        speed = _norm3(v_new)
         if speed > limit:
             v_new = v_new * (limit / speed)
         self.p, self.v = p_new, v_new
@@ -236,7 +239,7 @@ class Mission:
         reach_m = v_max * v_max / (2 * a_max) + self.scenario.planning.safety_margin_m + 2 * self.city.cell_m
         horizon_s = plan.accel_mps2.shape[0] * plan.dt_s
         taus = np.minimum(self._tau_s + np.linspace(0.0, horizon_s, 81), horizon_s)
-        pts = np.array([_plan_state(plan, float(t))[0] for t in taus])
+        pts = _plan_positions(plan, taus)
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
         keep = arc <= reach_m
         pts, arc = pts[keep], arc[keep]
@@ -276,7 +279,7 @@ class Mission:
             mode=int(ProcessingMode.EDGE if mode == "edge" else ProcessingMode.LOCAL),
             update_rate_hz=float(rate_hz) if math.isfinite(rate_hz) else 0.0,
             speed_limit_mps=float(limit_mps),
-            coverage=self.explored.coverage(),
+            coverage=self._coverage,
             solver_status=int(status),
             fallback=bool(
                 replanned and status in (SolverStatus.FALLBACK_SHIFTED, SolverStatus.FALLBACK_BRAKE)
@@ -326,6 +329,26 @@ def _plan_state(plan: Plan, tau_s: float) -> tuple[FloatArray, FloatArray]:
     r = tau_s - k * plan.dt_s
     a = plan.accel_mps2[k]
     return plan.position_m[k] + plan.velocity_mps[k] * r + 0.5 * a * r * r, plan.velocity_mps[k] + a * r
+
+
+def _plan_positions(plan: Plan, taus_s: FloatArray) -> FloatArray:
+    """Positions ``(m, 3)`` at plan times ``taus_s``: :func:`_plan_state` for many times at once,
+    the same floating-point operations in the same order (so the same bits), without a Python
+    loop (the stop-before-unobserved check samples 81 times per step)."""
+    n = plan.accel_mps2.shape[0]
+    k = np.clip(np.floor(taus_s / plan.dt_s), 0, n).astype(np.intp)
+    inside = k < n
+    kk = np.minimum(k, n - 1) if n > 0 else k
+    r = (taus_s - k * plan.dt_s)[:, None]
+    a = plan.accel_mps2[kk] if n > 0 else np.zeros((k.size, 3))
+    moving = plan.position_m[kk] + plan.velocity_mps[kk] * r + 0.5 * a * r * r
+    return np.where(inside[:, None], moving, plan.position_m[k])
+
+
+def _norm3(v: FloatArray) -> float:
+    """``float(np.linalg.norm(v))`` of a 1-D vector, which numpy computes as ``sqrt(v . v)``
+    (same bits), without its per-call dispatch."""
+    return math.sqrt(float(v.dot(v)))
 
 
 def _status_of(plan: Plan) -> SolverStatus:

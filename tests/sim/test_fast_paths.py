@@ -1,0 +1,129 @@
+"""The per-step fast paths of the mission loop reproduce the plain computations bit for bit.
+
+Each fast path (vectorised plan sampling, the link budget without re-validation, the predicted
+state without the unused interpolations, the cached map coverage) is compared with the plain
+public-function computation it replaces, on random inputs and along real missions: a
+simulation result must not change by one bit because a step got cheaper.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ecaaf.comm.link import downlink_capacity_bps, downlink_sinr_db, uplink_capacity_bps
+from ecaaf.config import scenario_from_dict
+from ecaaf.planning.trajectory import Plan, simulate
+from ecaaf.sim.beliefs import PlanningRadioMap, predicted_state
+from ecaaf.sim.mission import Mission, _norm3, _plan_positions, _plan_state, mission_endpoints
+from ecaaf.sim.truth import TrueChannel
+from ecaaf.world.city import build_city
+
+
+def _random_plan(rng: np.random.Generator, n: int, dt: float) -> Plan:
+    acc = rng.normal(0.0, 2.0, size=(n, 3))
+    pos, vel = simulate(rng.uniform(0, 100, 3), rng.normal(0, 3, 3), acc, dt)
+    return Plan(0.0, dt, pos, vel, acc, "mpc", True, "", 0.0, 0.0, None)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_plan_positions_equal_the_scalar_plan_state(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    dt = float(rng.choice([0.1, 0.2, 0.25, 1.0 / 3.0]))
+    n = int(rng.integers(1, 60))
+    plan = _random_plan(rng, n, dt)
+    horizon = n * dt
+    # times inside, exactly on stage boundaries, at and beyond the end, and negative
+    taus = np.concatenate(
+        [
+            rng.uniform(0.0, horizon, 200),
+            np.arange(n + 1) * dt,
+            [horizon, horizon + 1e-12, horizon + 5.0, -0.05, 0.0],
+            np.minimum(rng.uniform(0, horizon) + np.linspace(0.0, horizon, 81), horizon),
+        ]
+    )
+    fast = _plan_positions(plan, taus)
+    slow = np.array([_plan_state(plan, float(t))[0] for t in taus])
+    assert fast.shape == slow.shape
+    assert np.array_equal(fast, slow)  # bit for bit, not approximately
+
+
+def test_norm3_is_numpy_norm_bit_for_bit() -> None:
+    rng = np.random.default_rng(0)
+    for v in rng.normal(0.0, 10.0, size=(2000, 3)) * rng.choice([1e-8, 1.0, 1e6], size=(2000, 1)):
+        assert _norm3(v) == float(np.linalg.norm(v))
+    assert _norm3(np.zeros(3)) == 0.0 and _norm3(np.array([3.0, 4.0, 12.0])) == 13.0
+
+
+def _scenario(seed: int, shadow: bool = False):
+    return scenario_from_dict(
+        {
+            "seed": seed,
+            "area": {"size_x_m": 200.0, "size_y_m": 200.0},
+            "mission": {"start_dest_distance_m": 110.0, "time_limit_s": 6.0},
+            "radio": {"shadow_fading": shadow},
+        }
+    )
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_true_link_equals_the_public_link_budget(seed: int) -> None:
+    s = _scenario(seed)
+    city = build_city(s)
+    rng = np.random.default_rng(seed)
+    for serving in range(len(city.stations)):
+        ch = TrueChannel(s, city, serving, s.rng("t"))
+        for _ in range(60):
+            p = np.array(
+                [*rng.uniform(0.0, 200.0, 2), rng.uniform(s.uav.min_altitude_m, s.uav.max_altitude_m)]
+            )
+            link = ch.link(p)
+            g = link.gain_db
+            assert link.uplink_bps == float(uplink_capacity_bps(g[serving], s))
+            sinr = float(downlink_sinr_db(g[serving], np.delete(g, serving), s))
+            assert link.downlink_sinr_db == sinr
+            assert link.downlink_bps == float(downlink_capacity_bps(sinr, s))
+
+
+def test_shadowed_link_draws_the_same_stream() -> None:
+    """With shadow fading the fast path must consume the generator exactly as before."""
+    s = _scenario(5, shadow=True)
+    city = build_city(s)
+    a = TrueChannel(s, city, 0, np.random.default_rng(9))
+    b = TrueChannel(s, city, 0, np.random.default_rng(9))
+    for z in (25.0, 40.0, 60.0):
+        la, lb = a.link(np.array([50.0, 60.0, z])), b.link(np.array([50.0, 60.0, z]))
+        assert np.array_equal(la.gain_db, lb.gain_db) and la.uplink_bps == lb.uplink_bps
+        assert la.downlink_sinr_db == float(downlink_sinr_db(la.gain_db[0], la.gain_db[1:], s))
+
+
+@pytest.mark.parametrize("strategy", ["baseline", "ecaaf", "globemap"])
+def test_mission_rows_match_the_plain_computations(strategy: str) -> None:
+    """Along a real mission: the cached coverage is the map's, the predicted state is the radio
+    map's full query state, and each step's link is the public link budget."""
+    s = _scenario(2)
+    city = build_city(s)
+    start, goal = mission_endpoints(s, city)
+    m = Mission(s, city, start, goal, strategy)
+    rm = getattr(m.strategy, "radio_map", None)
+    rows = 0
+    while True:
+        p_before = m.p.copy()
+        reason = m.step()
+        rows += 1
+        assert m._coverage == m.explored.coverage()
+        row = m.trace._rows[-1]
+        assert row[-3] == m._coverage  # coverage column
+        if isinstance(rm, PlanningRadioMap):
+            q = np.clip(p_before.reshape(1, 3), rm._lo, rm._hi)
+            assert row[9] == int(rm.radio_map.query(m.serving, q).state[0])
+        assert row[9] == predicted_state(m.strategy, m.serving, p_before)
+        if reason is not None:
+            break
+    assert rows > 10
+    tr = m.trace.freeze()
+    g = [TrueChannel(s, city, m.serving, s.rng("unused")).link(tr.positions_m[k]) for k in range(len(tr))]
+    assert np.array_equal(tr["uplink_bps"], [x.uplink_bps for x in g])
+    assert math.isfinite(float(tr["coverage"][-1]))
