@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -16,10 +17,15 @@ def finite_array(value: Any, name: str, lo: float = -np.inf, hi: float = np.inf)
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise InputError(f"{name} must be numeric; allowed: [{lo}, {hi}]") from None
-    if not np.all(np.isfinite(arr)):
+    if not arr.size:
+        return arr
+    # Two reductions decide everything (this runs tens of thousands of times per mission): a
+    # NaN propagates into both the minimum and the maximum, an infinity shows in one of them.
+    mn, mx = float(arr.min()), float(arr.max())
+    if not (math.isfinite(mn) and math.isfinite(mx)):
         raise InputError(f"{name} contains NaN or infinity; allowed: [{lo}, {hi}]")
-    if arr.size and (arr.min() < lo or arr.max() > hi):
-        bad = arr.min() if arr.min() < lo else arr.max()
+    if mn < lo or mx > hi:
+        bad = mn if mn < lo else mx
         raise InputError(f"{name} = {bad:g} is out of range; allowed: [{lo}, {hi}]")
     return arr
 

@@ -48,6 +48,16 @@ def element_gain_dbi(
     """TR 38.901 Table 7.3-1 element pattern, dBi; ``azimuth_deg`` relative to boresight."""
     phi = wrap_deg(finite_array(azimuth_deg, "azimuth_deg"))
     theta = finite_array(zenith_deg, "zenith_deg", 0.0, 180.0)
+    return _element_gain(phi, theta, max_gain_dbi, hpbw_deg)
+
+
+def _element_gain(
+    phi: NDArray[np.float64],
+    theta: NDArray[np.float64],
+    max_gain_dbi: float,
+    hpbw_deg: float = ELEMENT_HPBW_DEG,
+) -> NDArray[np.float64]:
+    """:func:`element_gain_dbi` on trusted arrays (wrapped azimuth, zenith in [0, 180] deg)."""
     a_v = -np.minimum(12.0 * ((theta - 90.0) / hpbw_deg) ** 2, ELEMENT_SLA_DB)
     a_h = -np.minimum(12.0 * (phi / hpbw_deg) ** 2, ELEMENT_SLA_DB)
     return np.asarray(max_gain_dbi - np.minimum(-(a_v + a_h), ELEMENT_SLA_DB))
@@ -59,7 +69,14 @@ def array_factor_db(zenith_deg: Any, n_elements: int, downtilt_deg: float) -> ND
     Closed form of the sum: |AF|^2 = sin^2(N psi/2) / (N sin^2(psi/2)),
     psi = pi (cos theta - cos theta_tilt); equals N (10 log10 N dB) at theta = theta_tilt.
     """
-    theta = np.radians(finite_array(zenith_deg, "zenith_deg", 0.0, 180.0))
+    return _array_factor(finite_array(zenith_deg, "zenith_deg", 0.0, 180.0), n_elements, downtilt_deg)
+
+
+def _array_factor(
+    zenith_deg: NDArray[np.float64], n_elements: int, downtilt_deg: float
+) -> NDArray[np.float64]:
+    """:func:`array_factor_db` on a trusted zenith array (degrees in [0, 180])."""
+    theta = np.radians(zenith_deg)
     psi = np.pi * (np.cos(theta) - np.cos(np.radians(90.0 + downtilt_deg)))
     half = psi / 2.0
     s = np.sin(half)
@@ -80,8 +97,13 @@ def bs_sector_gain_dbi(
 
 def direction_deg(from_xyz: Any, to_xyz: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(azimuth, zenith) in degrees of the direction from ``from_xyz`` to ``to_xyz``."""
-    a = positions(from_xyz, "from_xyz")
-    b = positions(to_xyz, "to_xyz")
+    return _direction(positions(from_xyz, "from_xyz"), positions(to_xyz, "to_xyz"))
+
+
+def _direction(
+    a: NDArray[np.float64], b: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`direction_deg` between trusted (finite, float64) positions."""
     d = b - a
     r = np.linalg.norm(d, axis=-1)
     if np.any(r <= 0):
@@ -93,11 +115,17 @@ def direction_deg(from_xyz: Any, to_xyz: Any) -> tuple[NDArray[np.float64], NDAr
 
 def bs_gain_dbi(bs_xyz: Any, ue_xyz: Any, radio: RadioConfig) -> NDArray[np.float64]:
     """Best-sector BS gain toward the UE, dBi, shape = broadcast of the leading axes."""
-    az, zen = direction_deg(bs_xyz, ue_xyz)
-    af = array_factor_db(zen, radio.bs_elements_vertical, radio.bs_downtilt_deg)
+    return _bs_gain(positions(bs_xyz, "bs_xyz"), positions(ue_xyz, "ue_xyz"), radio)
+
+
+def _bs_gain(bs: NDArray[np.float64], ue: NDArray[np.float64], radio: RadioConfig) -> NDArray[np.float64]:
+    """:func:`bs_gain_dbi` between trusted positions: the directions it derives (zenith from an
+    arccos, so within [0, 180] deg) need no re-validation in every sector's pattern."""
+    az, zen = _direction(bs, ue)
+    af = _array_factor(zen, radio.bs_elements_vertical, radio.bs_downtilt_deg)
     best = np.full(az.shape, -np.inf)
     for b in radio.bs_sector_boresights_deg:
-        best = np.maximum(best, element_gain_dbi(az - b, zen, radio.bs_element_gain_dbi))
+        best = np.maximum(best, _element_gain(wrap_deg(az - b), zen, radio.bs_element_gain_dbi))
     return np.asarray(best + af)
 
 
@@ -125,12 +153,15 @@ def directional_peak_gain_dbi(hpbw_deg: float, floor_db: float = ELEMENT_SLA_DB)
 
 def uav_gain_dbi(uav_xyz: Any, peer_xyz: Any, uav: UavConfig) -> NDArray[np.float64]:
     """UAV antenna gain toward its peer (BS), dBi: isotropic 0 dBi or downward directional."""
-    a = positions(uav_xyz, "uav_xyz")
-    b = positions(peer_xyz, "peer_xyz")
+    return _uav_gain(positions(uav_xyz, "uav_xyz"), positions(peer_xyz, "peer_xyz"), uav)
+
+
+def _uav_gain(a: NDArray[np.float64], b: NDArray[np.float64], uav: UavConfig) -> NDArray[np.float64]:
+    """:func:`uav_gain_dbi` between trusted positions."""
     shape = np.broadcast_shapes(a.shape, b.shape)[:-1]
     if uav.antenna == "isotropic":
         return np.zeros(shape)
-    _, zen = direction_deg(a, b)
+    _, zen = _direction(a, b)
     off_nadir = 180.0 - zen  # zenith 180 deg = straight down
     hpbw = uav.directional_beamwidth_deg
     g = -np.minimum(12.0 * (off_nadir / hpbw) ** 2, ELEMENT_SLA_DB)

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.comm._checks import finite_array, positions
-from ecaaf.comm.antenna import bs_gain_dbi, uav_gain_dbi
+from ecaaf.comm.antenna import _bs_gain, _uav_gain, bs_gain_dbi, uav_gain_dbi
 from ecaaf.comm.pathloss import (
     al_hourani_excess_db,
     al_hourani_los_probability,
@@ -49,7 +49,12 @@ def shannon_capacity_bps(snr_db: Any, bandwidth_hz: Any) -> NDArray[np.float64]:
     """Shannon capacity C = B log2(1 + 10^(SNR/10)), bit/s."""
     snr = finite_array(snr_db, "snr_db", -400.0, 400.0)
     b = finite_array(bandwidth_hz, "bandwidth_hz", 0.0, 1e12)
-    return np.asarray(b * np.log2(1.0 + 10.0 ** (snr / 10.0)))
+    return _shannon(snr, b)
+
+
+def _shannon(snr_db: Any, bandwidth_hz: Any) -> NDArray[np.float64]:
+    """:func:`shannon_capacity_bps` on trusted numbers (the same operations, unchecked)."""
+    return np.asarray(bandwidth_hz * np.log2(1.0 + 10.0 ** (snr_db / 10.0)))
 
 
 def channel_gain_db(bs_xyz: Any, uav_xyz: Any, los: Any, scenario: Scenario) -> NDArray[np.float64]:
@@ -58,7 +63,8 @@ def channel_gain_db(bs_xyz: Any, uav_xyz: Any, los: Any, scenario: Scenario) -> 
     uav = positions(uav_xyz, "uav_xyz")
     d2d = np.hypot(uav[..., 0] - bs[..., 0], uav[..., 1] - bs[..., 1])
     pl = uma_av_pathloss_db(d2d, uav[..., 2], los, scenario.radio.carrier_ghz, bs[..., 2])
-    return np.asarray(-pl + bs_gain_dbi(bs, uav, scenario.radio) + uav_gain_dbi(uav, bs, scenario.uav))
+    # the positions are validated above: the antenna gains need not check them again
+    return np.asarray(-pl + _bs_gain(bs, uav, scenario.radio) + _uav_gain(uav, bs, scenario.uav))
 
 
 def uplink_noise_dbm(scenario: Scenario) -> float:
@@ -71,7 +77,12 @@ def uplink_noise_dbm(scenario: Scenario) -> float:
 def uplink_snr_db(gain_db: Any, scenario: Scenario) -> NDArray[np.float64]:
     """Uplink SNR at the serving BS, dB: P_UAV + g - (N_BS + I_margin)."""
     g = finite_array(gain_db, "gain_db", -400.0, 100.0)
-    return np.asarray(scenario.uav.tx_power_dbm + g - uplink_noise_dbm(scenario))
+    return _uplink_snr(g, uplink_noise_dbm(scenario), scenario)
+
+
+def _uplink_snr(gain_db: Any, noise_dbm: float, scenario: Scenario) -> NDArray[np.float64]:
+    """:func:`uplink_snr_db` on a trusted gain with the noise computed once by the caller."""
+    return np.asarray(scenario.uav.tx_power_dbm + gain_db - noise_dbm)
 
 
 def uplink_capacity_bps(gain_db: Any, scenario: Scenario) -> NDArray[np.float64]:
@@ -83,18 +94,30 @@ def downlink_sinr_db(
     gain_serving_db: Any, gain_interferers_db: Any, scenario: Scenario
 ) -> NDArray[np.float64]:
     """Downlink SINR at the UAV, dB; ``gain_interferers_db`` has shape (n_interferers, ...)."""
-    r = scenario.radio
     gs = finite_array(gain_serving_db, "gain_serving_db", -400.0, 100.0)
     gi = np.asarray(gain_interferers_db, dtype=np.float64)
     if gi.size:
         gi = finite_array(gi, "gain_interferers_db", -400.0, 100.0)
         if gi.ndim == 0:
             gi = gi[None]
-    noise_mw = 10.0 ** (
+    return _downlink_sinr(gs, gi, downlink_noise_mw(scenario), scenario)
+
+
+def downlink_noise_mw(scenario: Scenario) -> Any:
+    """Thermal noise at the UAV over the downlink band, mW."""
+    r = scenario.radio
+    return 10.0 ** (
         noise_power_dbm(r.downlink_bandwidth_hz, scenario.uav.noise_figure_db, r.noise_psd_dbm_per_hz) / 10.0
     )
+
+
+def _downlink_sinr(
+    gs: Any, gi: NDArray[np.float64], noise_mw: Any, scenario: Scenario
+) -> NDArray[np.float64]:
+    """:func:`downlink_sinr_db` on trusted gains (``gi`` at least 1-D or empty), noise given."""
+    r = scenario.radio
     interference_mw = (
-        np.sum(10.0 ** ((r.bs_tx_power_dbm + gi) / 10.0), axis=0) if gi.size else np.zeros(gs.shape)
+        np.sum(10.0 ** ((r.bs_tx_power_dbm + gi) / 10.0), axis=0) if gi.size else np.zeros(np.shape(gs))
     )
     return np.asarray(r.bs_tx_power_dbm + gs - 10.0 * np.log10(interference_mw + noise_mw))
 

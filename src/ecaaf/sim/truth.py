@@ -19,10 +19,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.comm.link import (
+    _downlink_sinr,
+    _shannon,
+    _uplink_snr,
     channel_gain_db,
-    downlink_capacity_bps,
-    downlink_sinr_db,
-    uplink_capacity_bps,
+    downlink_noise_mw,
+    uplink_noise_dbm,
 )
 from ecaaf.comm.pathloss import draw_shadow_fading_db
 from ecaaf.config import Scenario
@@ -56,6 +58,14 @@ class TrueChannel:
         h = np.ascontiguousarray(city.heights_m, dtype=np.float64)
         self._heights = h
         self._bmax = block_maxima(h, h, BLOCK_CELLS)[0]  # the city is static: prepare once
+        # per-step link budget terms that depend on the configuration only, computed once with
+        # the comm functions themselves (so every step does the same arithmetic as calling them)
+        r = scenario.radio
+        self._ul_noise_dbm = uplink_noise_dbm(scenario)
+        self._dl_noise_mw = downlink_noise_mw(scenario)
+        self._ul_bandwidth_hz = np.asarray(r.uplink_bandwidth_hz, dtype=np.float64)
+        self._dl_bandwidth_hz = np.asarray(r.downlink_bandwidth_hz, dtype=np.float64)
+        self._interferers = np.array([b for b in range(len(self.bs_xyz)) if b != serving_bs], dtype=np.intp)
 
     def link(self, uav_xyz: NDArray[np.float64]) -> TrueLink:
         p = np.asarray(uav_xyz, dtype=np.float64).reshape(3)
@@ -76,11 +86,14 @@ class TrueChannel:
         gain = channel_gain_db(self.bs_xyz, np.broadcast_to(p, (n, 3)), los, self.scenario)
         if self.scenario.radio.shadow_fading:
             gain = gain - draw_shadow_fading_db(np.full(n, p[2]), los, self._rng)
-        s = self.serving
-        ul = float(uplink_capacity_bps(gain[s], self.scenario))
-        others = np.delete(gain, s)
-        sinr = float(downlink_sinr_db(gain[s], others, self.scenario))
-        dl = float(downlink_capacity_bps(sinr, self.scenario))
+        # The gains come from validated positions (channel_gain_db checks them and the path-loss
+        # validity ranges), so the capacities use the unchecked forms of uplink_capacity_bps,
+        # downlink_sinr_db and downlink_capacity_bps: same operations on the same (0-d array)
+        # operand types, hence the same bits (tests/sim/test_truth_fastpath.py compares them).
+        g_s = np.asarray(gain[self.serving], dtype=np.float64)
+        ul = float(_shannon(_uplink_snr(g_s, self._ul_noise_dbm, self.scenario), self._ul_bandwidth_hz))
+        sinr = float(_downlink_sinr(g_s, gain[self._interferers], self._dl_noise_mw, self.scenario))
+        dl = float(_shannon(np.asarray(sinr, dtype=np.float64), self._dl_bandwidth_hz))
         return TrueLink(los, gain, ul, sinr, dl)
 
 
