@@ -82,6 +82,10 @@ def _positive(name: str, value: float) -> float:
 
 def loss_probability(downlink_sinr_db: ArrayLike, threshold_db: float) -> float:
     """Fraction of feature messages lost: SINR samples strictly below the threshold."""
+    if type(downlink_sinr_db) is float:  # one value for every frame (the mission, each step)
+        if math.isnan(downlink_sinr_db):
+            raise InputError("downlink_sinr_db must hold at least one number and no NaN")
+        return 1.0 if downlink_sinr_db < threshold_db else 0.0  # = mean of one boolean
     s = np.asarray(downlink_sinr_db, dtype=np.float64).ravel()
     if s.size == 0 or np.any(np.isnan(s)):
         raise InputError("downlink_sinr_db must hold at least one number and no NaN")
