@@ -176,3 +176,22 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path: Path) -> None:
         atomic_write(target, half)
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["x.json"]
+
+
+def test_timings_are_kept_apart_from_the_records(tmp_path: Path) -> None:
+    """Wall time and worker peak RSS land in timing/ and timing.json, never in a record, so the
+    records stay byte-identical between runs while the timings differ."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    run_campaign(_scenario(tests=2), a, runner=RUNNER, workers=1, progress=False)
+    run_campaign(_scenario(tests=2), b, runner=RUNNER, workers=2, progress=False)
+    assert _outputs(a) == _outputs(b)
+    for out in (a, b):
+        for i in range(2):
+            assert "timing" not in json.loads(record_path(out, i).read_text())
+            t = json.loads((out / "timing" / f"test_{i:05d}.json").read_text())
+            assert t["test"] == i and t["wall_s"] > 0
+            # a worker holds at least the interpreter, numpy and the city: tens of MiB, not KiB or GiB
+            assert 20.0 <= t["worker_peak_rss_mib"] <= 4096.0
+        doc = json.loads((out / "timing.json").read_text())
+        assert doc["tests_timed"] == 2 and doc["tests_untimed"] == 0
+        assert doc["worker_peak_rss_mib_max"] == max(x["worker_peak_rss_mib"] for x in doc["tests"])

@@ -12,6 +12,8 @@ Output directory::
 
     manifest.json         config hash, runner, resolved scenario, package version
     tests/test_00007.json one record per finished test, written atomically the moment it ends
+    timing/test_00007.json wall time of the test and peak RSS of the worker that ran it
+    timing.json           those per-test timings gathered (wall clock: varies run to run)
     per_test.csv          tidy table: test, seed, strategy, metric columns
     summary.json          Table 1 with CIs and paired differences (ecaaf.experiments.report)
     table1.txt            the same as text, beside the paper's numbers
@@ -19,6 +21,11 @@ Output directory::
 A rerun with the same arguments skips finished tests; a different configuration (other seed,
 city, strategies, runner ...) in the same directory is refused, never mixed. The number of
 tests is not part of the hash: asking for more tests extends a finished campaign.
+
+Everything but ``timing/`` and ``timing.json`` is byte-identical for the same configuration;
+those two hold wall-clock and memory figures (issue 6: peak memory per worker <= 1 GiB), kept
+apart so that no measured time enters a record. A worker's peak RSS (``ru_maxrss``) is the
+high-water mark of its process so far, so it covers every test that worker ran before.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import io
 import json
 import multiprocessing
 import sys
+import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -38,6 +46,7 @@ from typing import Any
 
 from ecaaf.config import Scenario, scenario_from_dict
 from ecaaf.errors import EcaafError, InputError
+from ecaaf.experiments.campaign_timing import timing_path, worker_peak_rss_mib, write_timing_summary
 from ecaaf.experiments.endpoints import draw_endpoints
 from ecaaf.experiments.report import build_summary, format_table1
 from ecaaf.io import atomic_write_text
@@ -46,6 +55,7 @@ from ecaaf.sim.metrics import NUMERIC_METRICS, MissionMetrics
 DEFAULT_RUNNER = "ecaaf.sim.mission:run_campaign_test"
 FORMAT_VERSION = 1
 RunTest = Callable[[Scenario, int], dict[str, MissionMetrics]]
+TIMING_KEY = "timing"
 
 
 class CampaignIncomplete(EcaafError):
@@ -128,9 +138,11 @@ def derive_test_scenario(scenario: Scenario, index: int) -> Scenario:
 
 def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, Any]:
     """One test, in a worker: derive its scenario, run the runner, return a JSON-ready record."""
+    t0 = time.perf_counter()
     scenario = Scenario.model_validate_json(scenario_json)
     ts = derive_test_scenario(scenario, index)
     result = resolve_runner(runner_ref)(ts, index)
+    timing = {"wall_s": time.perf_counter() - t0, "worker_peak_rss_mib": worker_peak_rss_mib()}
     strategies = list(scenario.mission.strategies)
     if not isinstance(result, dict) or sorted(result) != sorted(strategies):
         got = sorted(result) if isinstance(result, dict) else type(result).__name__
@@ -152,6 +164,7 @@ def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, A
         "start_m": list(ts.mission.start_m),
         "destination_m": list(ts.mission.destination_m),
         "metrics": metrics,
+        TIMING_KEY: timing,  # taken out by the parent into timing/, never written into the record
     }
 
 
@@ -317,8 +330,11 @@ def run_campaign(
             if isinstance(rec, BaseException):
                 failures.append((i, rec))
                 continue
+            timing = rec.pop(TIMING_KEY, None)
             rec["config_hash"] = chash
             atomic_write_text(record_path(out, i), dumps(rec))
+            if timing is not None:
+                atomic_write_text(timing_path(out, i), dumps({"test": i, **timing}))
             records[i] = rec
             bar.update(1)
     finally:
@@ -361,6 +377,7 @@ def _finish(
     atomic_write_text(out / "summary.json", dumps(summary))
     text = format_table1(summary)
     atomic_write_text(out / "table1.txt", text + "\n")
+    write_timing_summary(out, sorted(records))
     return CampaignOutcome(out, ran, skipped, summary, text)
 
 
