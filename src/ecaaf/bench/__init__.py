@@ -11,4 +11,5 @@ BENCH_MODULES = [
     "ecaaf.bench.vision",
     "ecaaf.bench.radiomap",
     "ecaaf.bench.planning",
+    "ecaaf.bench.mission",
 ]

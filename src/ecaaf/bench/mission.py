@@ -1,0 +1,121 @@
+"""Mission benchmark: the closed loop's real-time factor per strategy and a worker's peak memory.
+
+Issue 6 targets: real-time factor (simulated s per wall s) >= 20 for every strategy, i.e. at
+``mission.dt_s = 0.1 s`` at most 5 ms of wall time per step on average, replanning included;
+peak memory of a campaign worker <= 1 GiB.
+
+The problem is fixed: campaign test 0 of the default scenario (its derived city, start and
+destination), each strategy flying the first :data:`SIM_S` simulated seconds (a shorter time
+limit; the loop is the campaign's). A case is one whole mission (construction included, as in
+the campaign); the strategies run in rotating order (:func:`ecaaf.bench.harness.compare`).
+Besides the median wall time each case reports the RTF, the mean wall time per step and the
+share of it spent in :meth:`OnlinePlanner.replan` (MPC, time-to-go field, radio-map queries;
+measured in the last repeat) against the rest of the step (true link, offloading decision,
+capture, map update, flight, trace row).
+
+Peak memory: the three missions are flown once more in a fresh spawned process (what a
+campaign worker is); its ``ru_maxrss`` after the imports and at the end are reported. A full
+campaign test flies longer missions; ``ecaaf campaign`` records every worker's real peak in
+``timing/``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import resource
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+from ecaaf.bench.harness import BenchResult, compare, register
+
+#: Simulated seconds per benchmark mission (the mission's time limit).
+SIM_S = 20.0
+STRATEGIES = ("baseline", "ecaaf", "globemap")
+RTF_TARGET = 20.0
+RSS_TARGET_MIB = 1024.0
+
+
+def _problem(sim_s: float) -> tuple[Any, Any, Any, Any]:
+    from ecaaf.config import load_scenario
+    from ecaaf.experiments.campaign import derive_test_scenario
+    from ecaaf.sim.mission import mission_endpoints
+    from ecaaf.world.city import build_city
+
+    base = load_scenario()
+    sc = derive_test_scenario(base, 0)
+    sc = sc.model_copy(update={"mission": sc.mission.model_copy(update={"time_limit_s": sim_s})})
+    city = build_city(sc)
+    start, goal = mission_endpoints(sc, city)
+    return sc, city, start, goal
+
+
+def _maxrss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+
+
+def _peak_rss_worker(sim_s: float) -> tuple[float, float]:
+    """In a fresh process: (peak RSS after the imports and the problem set-up, after the missions), MiB."""
+    from ecaaf.sim.mission import Mission
+
+    sc, city, start, goal = _problem(sim_s)
+    after_setup = _maxrss_mib()
+    for name in STRATEGIES:
+        Mission(sc, city, start, goal, name).run()
+    return after_setup, _maxrss_mib()
+
+
+@register(
+    "mission", f"closed-loop missions ({SIM_S:g} s simulated, campaign test 0): RTF per strategy, peak RSS"
+)
+def bench_mission(repeats: int) -> BenchResult:
+    from ecaaf.sim.mission import Mission
+
+    sc, city, start, goal = _problem(SIM_S)
+    last: dict[str, dict[str, float]] = {}
+
+    def fly(name: str) -> Callable[[], Any]:
+        def run() -> Any:
+            m = Mission(sc, city, start, goal, name)
+            replan = m.planner.replan
+            spent = {"replan_s": 0.0}
+
+            def timed(*a: Any, **k: Any) -> Any:
+                t0 = time.perf_counter()
+                try:
+                    return replan(*a, **k)
+                finally:
+                    spent["replan_s"] += time.perf_counter() - t0
+
+            m.planner.replan = timed  # type: ignore[method-assign]
+            t0 = time.perf_counter()
+            r = m.run()
+            wall = time.perf_counter() - t0
+            last[name] = {"steps": float(len(r.trace) - 1), "sim_s": m.t_s, "run_s": wall, **spent}
+            return r
+
+        return run
+
+    cases = compare({name: fly(name) for name in STRATEGIES}, repeats=max(1, repeats), warmup=1)
+    for c in cases:
+        info = last[c.name]
+        steps = max(info["steps"], 1.0)
+        c.extra["rtf"] = info["sim_s"] / c.median_s
+        c.extra["ms_per_step"] = 1e3 * c.median_s / steps
+        c.extra["replan_ms_per_step"] = 1e3 * info["replan_s"] / steps
+        c.extra["rest_ms_per_step"] = 1e3 * (info["run_s"] - info["replan_s"]) / steps
+        c.extra["setup_ms"] = 1e3 * max(c.median_s - info["run_s"], 0.0)
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        rss_setup, rss_peak = pool.submit(_peak_rss_worker, SIM_S).result()
+    notes = {
+        "sim_s_per_mission": SIM_S,
+        "dt_s": sc.mission.dt_s,
+        "rtf_target": RTF_TARGET,
+        "rtf_target_met": all(c.extra["rtf"] >= RTF_TARGET for c in cases),
+        "worker_peak_rss_after_setup_mib": rss_setup,
+        "worker_peak_rss_mib": rss_peak,
+        "rss_target_mib": RSS_TARGET_MIB,
+        "rss_target_met": rss_peak <= RSS_TARGET_MIB,
+    }
+    return BenchResult("mission", "closed-loop mission real-time factor and worker memory", cases, notes)

@@ -1,0 +1,28 @@
+"""The mission benchmark is registered and its memory probe reports MiB."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import ecaaf.bench.mission as bm
+from ecaaf.bench import BENCH_MODULES
+from ecaaf.bench.harness import _REGISTRY
+
+
+def test_mission_benchmark_registered() -> None:
+    assert "ecaaf.bench.mission" in BENCH_MODULES
+    assert "mission" in _REGISTRY
+    assert set(bm.STRATEGIES) == {"baseline", "ecaaf", "globemap"}
+
+
+def test_peak_rss_is_in_mib() -> None:
+    """A fresh process that touches 256 MiB reports a peak between 256 MiB and 256 MiB + its
+    interpreter (the unit conversion of ru_maxrss is what could be wrong)."""
+    code = (
+        "import numpy as np, ecaaf.bench.mission as bm; a = np.ones(256 * 2**20 // 8); "
+        "print(bm._maxrss_mib(), a.sum() > 0)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    peak_mib = float(out.stdout.split()[0])
+    assert 256.0 <= peak_mib <= 256.0 + 400.0
