@@ -192,6 +192,34 @@ def test_timings_are_kept_apart_from_the_records(tmp_path: Path) -> None:
             assert t["test"] == i and t["wall_s"] > 0
             # a worker holds at least the interpreter, numpy and the city: tens of MiB, not KiB or GiB
             assert 20.0 <= t["worker_peak_rss_mib"] <= 4096.0
+            if out == b:  # pool workers get their share of the cores
+                from ecaaf.experiments.campaign_worker import threads_per_worker
+
+                assert t["numba_threads"] == threads_per_worker(2)
         doc = json.loads((out / "timing.json").read_text())
         assert doc["tests_timed"] == 2 and doc["tests_untimed"] == 0
         assert doc["worker_peak_rss_mib_max"] == max(x["worker_peak_rss_mib"] for x in doc["tests"])
+
+
+def test_threads_per_worker_share_the_cores() -> None:
+    from ecaaf.experiments.campaign_worker import threads_per_worker
+
+    assert threads_per_worker(2, cores=2) == 1
+    assert threads_per_worker(3, cores=16) == 5  # floor: 3 x 5 = 15 <= 16
+    assert threads_per_worker(4, cores=1) == 1  # never 0
+    assert threads_per_worker(1, cores=8) == 8
+
+
+def test_init_worker_caps_numba_threads() -> None:
+    import numba
+
+    from ecaaf.experiments.campaign_worker import init_worker, numba_threads_in_use
+
+    before = numba.get_num_threads()
+    try:
+        init_worker(1)
+        assert numba_threads_in_use() == 1
+        init_worker(10_000)  # more than the pool: capped at the pool's size
+        assert numba_threads_in_use() == numba.config.NUMBA_NUM_THREADS
+    finally:
+        numba.set_num_threads(before)

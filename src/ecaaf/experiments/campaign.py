@@ -46,7 +46,14 @@ from typing import Any
 
 from ecaaf.config import Scenario, scenario_from_dict
 from ecaaf.errors import EcaafError, InputError
-from ecaaf.experiments.campaign_timing import timing_path, worker_peak_rss_mib, write_timing_summary
+from ecaaf.experiments.campaign_worker import (
+    init_worker,
+    numba_threads_in_use,
+    threads_per_worker,
+    timing_path,
+    worker_peak_rss_mib,
+    write_timing_summary,
+)
 from ecaaf.experiments.endpoints import draw_endpoints
 from ecaaf.experiments.report import build_summary, format_table1
 from ecaaf.io import atomic_write_text
@@ -142,7 +149,11 @@ def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, A
     scenario = Scenario.model_validate_json(scenario_json)
     ts = derive_test_scenario(scenario, index)
     result = resolve_runner(runner_ref)(ts, index)
-    timing = {"wall_s": time.perf_counter() - t0, "worker_peak_rss_mib": worker_peak_rss_mib()}
+    timing = {
+        "wall_s": time.perf_counter() - t0,
+        "worker_peak_rss_mib": worker_peak_rss_mib(),
+        "numba_threads": numba_threads_in_use(),
+    }
     strategies = list(scenario.mission.strategies)
     if not isinstance(result, dict) or sorted(result) != sorted(strategies):
         got = sorted(result) if isinstance(result, dict) else type(result).__name__
@@ -218,8 +229,12 @@ def _pool_results(tasks: list[tuple[str, int, str]], workers: int) -> Iterable[t
                 yield t[1], err
         return
     # spawn: no fork of a parent that holds threads (tqdm, Dask); same start method as Dask.
+    n = min(workers, len(tasks))
     with ProcessPoolExecutor(
-        min(workers, len(tasks)), mp_context=multiprocessing.get_context("spawn")
+        n,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=init_worker,
+        initargs=(threads_per_worker(n),),
     ) as pool:
         futures = {pool.submit(run_one_test, *t): t[1] for t in tasks}
         try:

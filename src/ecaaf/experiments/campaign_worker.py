@@ -1,4 +1,11 @@
-"""Wall-clock and memory figures of a campaign, kept apart from its byte-identical records.
+"""Campaign worker processes: their thread budget, and the wall-clock and memory figures of a
+campaign, kept apart from its byte-identical records.
+
+Threads: the numba kernels run parallel loops over independent elements or fixed chunks, so
+their results do not depend on the thread count; ``W`` worker processes on ``C`` cores each get
+``max(1, C // W)`` numba threads. More would oversubscribe the cores: a parallel call over the
+one to three segments of a step then waits for a descheduled thread (measured on 2 cores:
+~2 ms instead of ~0.1 ms per call, see :mod:`ecaaf.bench.mission`).
 
 ``timing/test_00007.json`` holds the wall time of one test and the peak resident memory of the
 worker process that ran it; ``timing.json`` gathers them (issue 6 targets: the 20-test campaign
@@ -9,6 +16,7 @@ process's high-water mark (``ru_maxrss``) so far, so it covers every test that w
 from __future__ import annotations
 
 import json
+import os
 import resource
 import statistics
 import sys
@@ -16,6 +24,29 @@ from pathlib import Path
 from typing import Any
 
 from ecaaf.io import atomic_write_text
+
+
+def available_cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def threads_per_worker(workers: int, cores: int | None = None) -> int:
+    """Numba threads for each of ``workers`` processes sharing ``cores`` cores (module doc)."""
+    return max(1, (available_cores() if cores is None else cores) // max(1, workers))
+
+
+def init_worker(numba_threads: int) -> None:
+    """Process-pool initializer: cap the worker's numba thread pool (results are unaffected)."""
+    import numba
+
+    ceiling = int(getattr(numba.config, "NUMBA_NUM_THREADS", numba_threads))  # the pool's size
+    numba.set_num_threads(max(1, min(numba_threads, ceiling)))
+
+
+def numba_threads_in_use() -> int:
+    import numba
+
+    return int(numba.get_num_threads())
 
 
 def worker_peak_rss_mib() -> float:
