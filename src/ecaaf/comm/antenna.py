@@ -120,13 +120,25 @@ def bs_gain_dbi(bs_xyz: Any, ue_xyz: Any, radio: RadioConfig) -> NDArray[np.floa
 
 def _bs_gain(bs: NDArray[np.float64], ue: NDArray[np.float64], radio: RadioConfig) -> NDArray[np.float64]:
     """:func:`bs_gain_dbi` between trusted positions: the directions it derives (zenith from an
-    arccos, so within [0, 180] deg) need no re-validation in every sector's pattern."""
+    arccos, so within [0, 180] deg) need no re-validation in every sector's pattern.
+
+    The same operations as the best of :func:`element_gain_dbi` over the sectors, minus the
+    repeats: the vertical cut ``A_V`` depends on the zenith only (computed once), and the best
+    sector's ``G - min(-(A_V + A_H), SLA)`` is ``G`` minus the smallest attenuation (rounding
+    is monotonic, so the maximum of the rounded differences is the rounded difference of the
+    minimum, bit for bit). This runs over every grid node of every radio-map table.
+    """
     az, zen = _direction(bs, ue)
     af = _array_factor(zen, radio.bs_elements_vertical, radio.bs_downtilt_deg)
-    best = np.full(az.shape, -np.inf)
+    a_v = -np.minimum(12.0 * ((zen - 90.0) / ELEMENT_HPBW_DEG) ** 2, ELEMENT_SLA_DB)
+    attenuation: NDArray[np.float64] | None = None
     for b in radio.bs_sector_boresights_deg:
-        best = np.maximum(best, _element_gain(wrap_deg(az - b), zen, radio.bs_element_gain_dbi))
-    return np.asarray(best + af)
+        a_h = -np.minimum(12.0 * (wrap_deg(az - b) / ELEMENT_HPBW_DEG) ** 2, ELEMENT_SLA_DB)
+        att = np.minimum(-(a_v + a_h), ELEMENT_SLA_DB)
+        attenuation = att if attenuation is None else np.minimum(attenuation, att)
+    if attenuation is None:  # no sector configured: no gain toward anything, as before
+        return np.asarray(np.full(az.shape, -np.inf) + af)
+    return np.asarray((radio.bs_element_gain_dbi - attenuation) + af)
 
 
 def serving_sector(bs_xyz: Any, ue_xyz: Any, radio: RadioConfig) -> NDArray[np.intp]:
