@@ -89,7 +89,7 @@ class TrueChannel:
         # The gains come from validated positions (channel_gain_db checks them and the path-loss
         # validity ranges), so the capacities use the unchecked forms of uplink_capacity_bps,
         # downlink_sinr_db and downlink_capacity_bps: same operations on the same (0-d array)
-        # operand types, hence the same bits (tests/sim/test_fast_paths.py compares them).
+        # operand types, hence the same bits (tests/sim/test_mission_fast_paths.py compares them).
         g_s = np.asarray(gain[self.serving], dtype=np.float64)
         ul = float(_shannon(_uplink_snr(g_s, self._ul_noise_dbm, self.scenario), self._ul_bandwidth_hz))
         sinr = float(_downlink_sinr(g_s, gain[self._interferers], self._dl_noise_mw, self.scenario))
