@@ -4,8 +4,9 @@ campaign, kept apart from its byte-identical records.
 Threads: the numba kernels run parallel loops over independent elements or fixed chunks, so
 their results do not depend on the thread count; ``W`` worker processes on ``C`` cores each get
 ``max(1, C // W)`` numba threads. More would oversubscribe the cores: a parallel call over the
-one to three segments of a step then waits for a descheduled thread (measured on 2 cores:
-~2 ms instead of ~0.1 ms per call, see :mod:`ecaaf.bench.mission`).
+one to three segments of a step then waits for a descheduled thread (measured on a loaded
+2-core machine, campaign test 8, ECAAF: the trace row's one-segment radio-map query took 1.7 to
+2.1 ms per step with 2 numba threads, 0.4 ms with 1).
 
 ``timing/test_00007.json`` holds the wall time of one test and the peak resident memory of the
 worker process that ran it; ``timing.json`` gathers them (issue 6 targets: the 20-test campaign
