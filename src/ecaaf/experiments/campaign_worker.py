@@ -1,0 +1,82 @@
+"""Campaign worker processes: their thread budget, and the wall-clock and memory figures of a
+campaign, kept apart from its byte-identical records.
+
+Threads: the numba kernels run parallel loops over independent elements or fixed chunks, so
+their results do not depend on the thread count; ``W`` worker processes on ``C`` cores each get
+``max(1, C // W)`` numba threads. More would oversubscribe the cores: a parallel call over the
+one to three segments of a step then waits for a descheduled thread (measured on a loaded
+2-core machine, campaign test 8, ECAAF: the trace row's one-segment radio-map query took 1.7 to
+2.1 ms per step with 2 numba threads, 0.4 ms with 1).
+
+``timing/test_00007.json`` holds the wall time of one test and the peak resident memory of the
+worker process that ran it; ``timing.json`` gathers them (issue 6 targets: the 20-test campaign
+with 2 workers <= 5 min, peak memory per worker <= 1 GiB). A worker's peak RSS is its
+process's high-water mark (``ru_maxrss``) so far, so it covers every test that worker ran.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import statistics
+import sys
+from pathlib import Path
+from typing import Any
+
+from ecaaf.io import atomic_write_text
+
+
+def available_cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def threads_per_worker(workers: int, cores: int | None = None) -> int:
+    """Numba threads for each of ``workers`` processes sharing ``cores`` cores (module doc)."""
+    return max(1, (available_cores() if cores is None else cores) // max(1, workers))
+
+
+def init_worker(numba_threads: int) -> None:
+    """Process-pool initializer: cap the worker's numba thread pool (results are unaffected)."""
+    import numba
+
+    ceiling = int(getattr(numba.config, "NUMBA_NUM_THREADS", numba_threads))  # the pool's size
+    numba.set_num_threads(max(1, min(numba_threads, ceiling)))
+
+
+def numba_threads_in_use() -> int:
+    import numba
+
+    return int(numba.get_num_threads())
+
+
+def worker_peak_rss_mib() -> float:
+    """Peak resident memory of this process so far, MiB (``ru_maxrss``: KiB on Linux, bytes on macOS)."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20 if sys.platform == "darwin" else peak / 1024.0
+
+
+def timing_path(out_dir: Path, index: int) -> Path:
+    return out_dir / "timing" / f"test_{index:05d}.json"
+
+
+def write_timing_summary(out: Path, indices: list[int]) -> None:
+    """``timing.json`` from the per-test timings on file (tests finished by an older version may
+    have none; they are left out and counted)."""
+    tests: list[dict[str, Any]] = []
+    for i in indices:
+        try:
+            tests.append(json.loads(timing_path(out, i).read_text(encoding="utf-8")))
+        except (OSError, ValueError):
+            continue
+    doc: dict[str, Any] = {
+        "tests": tests,
+        "tests_timed": len(tests),
+        "tests_untimed": len(indices) - len(tests),
+    }
+    if tests:
+        walls = [float(t["wall_s"]) for t in tests]
+        doc["test_wall_s_median"] = statistics.median(walls)
+        doc["test_wall_s_total"] = sum(walls)
+        doc["worker_peak_rss_mib_max"] = max(float(t["worker_peak_rss_mib"]) for t in tests)
+    atomic_write_text(out / "timing.json", json.dumps(doc, sort_keys=True, indent=2) + "\n")
