@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ecaaf.bench import planning_loop as _planning_loop  # noqa: F401  (registers planning-loop)
 from ecaaf.bench.harness import BenchResult, CaseResult, register
 from ecaaf.config import Scenario
 from ecaaf.mapping.explored import ExploredMap
@@ -31,6 +32,7 @@ SOLVERS: dict[str, MpcSettings] = {
     "fatrop, face": MpcSettings(),
     "ipopt, face": MpcSettings(solver="ipopt"),
     "fatrop, lse": MpcSettings(collision_model="lse"),
+    "fatrop, face, previous (VM, warm start as given)": MpcSettings(warm_start="given", compile_models=()),
 }
 
 

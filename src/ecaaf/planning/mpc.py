@@ -74,6 +74,7 @@ import casadi as ca
 import numpy as np
 
 from ecaaf.planning.belief import FloatArray
+from ecaaf.planning.mpc_backend import Backend, make_solver, solver_options
 
 #: IPOPT return statuses accepted as a converged solution.
 IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -98,7 +99,16 @@ class MpcSettings:
     warm_start_duals: bool = False
     solver: str = "fatrop"
     collision_model: str = "face"
-    jit: bool = False
+    #: Primal warm start. "consistent" re-integrates the caller's (speed-capped) velocities into
+    #: a dynamically feasible trajectory from x0 and applies the face rule to it;
+    #: "consistent_guess_only" does the same but keeps the faces of the caller's positions;
+    #: "given" uses the caller's arrays as they are (the behaviour before).
+    warm_start: str = "consistent"
+    #: Collision models whose NLP functions are compiled to C (cached on disk, see
+    #: :mod:`ecaaf.planning.mpc_backend`); others, or any model without a compiler, run on the VM.
+    compile_models: tuple[str, ...] = ("face",)
+    compiler: str | None = None  # default: $CC or gcc
+    cache_dir: str | None = None  # default: $ECAAF_MPC_CACHE or ~/.cache/ecaaf/mpc
 
 
 @dataclass(frozen=True)
@@ -244,12 +254,15 @@ class MpcProblem:
             ca.vec(n_grad),
             ca.vec(n_at),
         )
-        nlp = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*g)}
+        self._nlp = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*g)}
         self.solver_name = settings.solver
-        opts = _solver_options(settings, time_budget_s)
+        self._opts = solver_options(settings, time_budget_s)
         if settings.solver == "fatrop":
-            opts["equality"] = [lo == hi for lo, hi in zip(lbg, ubg, strict=True)]
-        self._solver = ca.nlpsol("ecaaf_mpc", settings.solver, nlp, opts)
+            self._opts["equality"] = [lo == hi for lo, hi in zip(lbg, ubg, strict=True)]
+        # The solver is made at the first solve: the planner's LSE retry problem is often never
+        # used in a mission, and building it (derivatives, structure detection) costs ~1 s.
+        self._solver_fn: ca.Function | None = None
+        self.backend: Backend | None = None
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
         # Variables: (x_k, u_k) interleaved; speed and acceleration boxes help IPOPT's scaling.
         self._idx_x = np.array([9 * k + np.arange(6) for k in range(N + 1)])
@@ -263,6 +276,40 @@ class MpcProblem:
             self._ubx[self._idx_x[:, 3:]] = max_speed_mps
         self._lam_x: FloatArray | None = None
         self._lam_g: FloatArray | None = None
+
+    @property
+    def _solver(self) -> ca.Function:
+        if self._solver_fn is None:
+            compile_it = self.settings.collision_model in self.settings.compile_models
+            name = f"ecaaf_mpc_{self.settings.collision_model}"
+            self._solver_fn, self.backend = make_solver(
+                name, self.settings, self._nlp, self._opts, compile_it
+            )
+        return self._solver_fn
+
+    def _consistent_warm_start(
+        self, x0: FloatArray, warm_v: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Positions, velocities, accelerations that satisfy the dynamics exactly from ``x0``.
+
+        The caller's warm start is a shifted plan whose velocities were capped to the new speed
+        limits, so its positions no longer integrate its velocities (gaps up to ~2 m, measured):
+        fatrop then spends its first iterations on the dynamics gaps with short steps. Here the
+        accelerations are the capped velocities' differences (clipped to a_max) integrated from
+        x0, so the dynamics hold exactly and the speeds follow the cap.
+        """
+        dt, n = self.dt, self.N
+        v_ref = np.array(warm_v, dtype=float)
+        v_ref[0] = x0[3:]
+        a = np.diff(v_ref, axis=0) / dt
+        norm = np.linalg.norm(a, axis=1)
+        a *= np.minimum(1.0, 0.99 * self.max_accel / np.maximum(norm, 1e-12))[:, None]
+        p, v = np.empty((n + 1, 3)), np.empty((n + 1, 3))
+        p[0], v[0] = x0[:3], x0[3:]
+        for k in range(n):
+            p[k + 1] = p[k] + v[k] * dt + a[k] * (dt**2 / 2)
+            v[k + 1] = v[k] + a[k] * dt
+        return p, v, a
 
     def _face_selection(self, boxes: FloatArray, p: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
         """(2N, B, 5) one-hot: per checked point of the warm start, each box's farthest face."""
@@ -295,6 +342,26 @@ class MpcProblem:
         boxes = np.array(data.boxes, dtype=float).reshape(-1, 5)[: self.B]
         if boxes.shape[0] < self.B:
             boxes = np.vstack([boxes, np.tile(FAR_BOX, (self.B - boxes.shape[0], 1))])
+        mode = self.settings.warm_start
+        if mode in ("consistent", "consistent_guess_only"):
+            init_p, init_v, init_a = self._consistent_warm_start(
+                np.asarray(data.x0, float), warm_velocity_mps
+            )
+        elif mode == "given":
+            init_p, init_v, init_a = warm_position_m, warm_velocity_mps, warm_accel_mps2
+        else:
+            raise ValueError(
+                f"unknown warm start {mode!r}; use 'consistent', 'consistent_guess_only' or 'given'"
+            )
+        # The face rule (farthest face of each box from each checked point of the warm start) is
+        # applied to the guess the solver starts from. Faces taken from the caller's positions
+        # while the guess sits elsewhere left the guess violating its own constraints by metres:
+        # most closed-loop solves then hit max_iter (measured: ``ecaaf bench planning-loop``).
+        face_p, face_v, face_a = (
+            (warm_position_m, warm_velocity_mps, warm_accel_mps2)
+            if mode == "consistent_guess_only"
+            else (init_p, init_v, init_a)
+        )
         par = np.concatenate(
             [
                 data.x0,
@@ -302,7 +369,7 @@ class MpcProblem:
                 data.margin_m,
                 data.nlos_fade,
                 boxes.ravel(),
-                self._face_selection(boxes, warm_position_m, warm_velocity_mps, warm_accel_mps2).ravel(),
+                self._face_selection(boxes, face_p, face_v, face_a).ravel(),
                 data.carrot_m.ravel(),
                 data.carrot_time_s,
                 data.carrot_speed_mps,
@@ -312,8 +379,8 @@ class MpcProblem:
             ]
         )
         w0 = np.empty(self._lbx.size)
-        w0[self._idx_x] = np.hstack([warm_position_m, warm_velocity_mps])
-        w0[self._idx_u] = warm_accel_mps2
+        w0[self._idx_x] = np.hstack([init_p, init_v])
+        w0[self._idx_u] = init_a
         w0[self._idx_x[0]] = data.x0
         w0 = np.clip(w0, self._lbx, self._ubx)
         args: dict[str, Any] = {
@@ -326,12 +393,18 @@ class MpcProblem:
         }
         if self._lam_x is not None and self.settings.warm_start_duals:
             args["lam_x0"], args["lam_g0"] = self._lam_x, self._lam_g
+        solver = self._solver
         t0 = time.perf_counter()
         try:
-            out = self._solver(**args)
-            st = self._solver.stats()
+            out = solver(**args)
+            st = solver.stats()
             status = str(st.get("return_status", "unknown"))
+            # fatrop's iter_count (and its own iterations_count) stop counting when the
+            # restoration phase starts; every iteration, restoration included, evaluates the
+            # exact Hessian once, so that count is the honest one (IPOPT's includes it already).
             iters = int(st.get("iter_count", -1))
+            if self.solver_name == "fatrop":
+                iters = max(iters, int(st.get("n_call_nlp_hess_l", -1)))
             ok = status in IPOPT_OK if self.solver_name == "ipopt" else bool(st.get("success", False))
         except RuntimeError as err:  # CasADi raises on evaluation errors (NaN in the model...)
             out, status, iters, ok = None, f"exception: {err}".splitlines()[0], -1, False
@@ -349,47 +422,3 @@ class MpcProblem:
         states, accel = w[self._idx_x], w[self._idx_u]
         stats = SolveStats(self.solver_name, status, ok, iters, wall, float(out["f"]))
         return MpcSolution(states[:, :3].copy(), states[:, 3:].copy(), accel, stats)
-
-
-def _solver_options(settings: MpcSettings, time_budget_s: float) -> dict[str, Any]:
-    """Solver options (measured choices; see ``ecaaf bench planning``)."""
-    opts: dict[str, Any] = {"print_time": False}
-    if settings.jit:
-        opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
-    if settings.solver == "ipopt":
-        opts.update(
-            {
-                "ipopt.print_level": 0,
-                "ipopt.sb": "yes",
-                "ipopt.max_iter": settings.max_iter,
-                "ipopt.tol": settings.tol,
-                "ipopt.acceptable_tol": 1e-2,
-                "ipopt.acceptable_iter": 3,
-                "ipopt.max_wall_time": float(time_budget_s),
-                "ipopt.mu_init": settings.mu_init,
-            }
-        )
-        if settings.warm_start_duals:
-            opts.update(
-                {
-                    "ipopt.warm_start_init_point": "yes",
-                    "ipopt.warm_start_bound_push": 1e-6,
-                    "ipopt.warm_start_mult_bound_push": 1e-6,
-                }
-            )
-    elif settings.solver == "fatrop":
-        opts.update(
-            {
-                "structure_detection": "auto",
-                "expand": True,
-                "fatrop.print_level": 0,
-                "fatrop.max_iter": settings.max_iter,
-                "fatrop.tol": settings.tol,
-                "fatrop.mu_init": settings.mu_init,
-            }
-        )
-        if settings.warm_start_duals:
-            opts["fatrop.warm_start_init_point"] = True
-    else:
-        raise ValueError(f"unknown MPC solver {settings.solver!r}; use 'ipopt' or 'fatrop'")
-    return opts

@@ -1,0 +1,141 @@
+"""Closed-loop MPC benchmark: every solve of whole campaign missions on explored maps (issue 5).
+
+``ecaaf bench planning`` flies the MPC on the *true* map (every building known). Here the
+missions are the campaign's own (``derive_test_scenario``: tests 0, 3 and 8 of the default
+scenario, Baseline and ECAAF strategies), so the belief is the explored map with its unknown
+space, its map updates and the speed limits of the real offloading model: the conditions under
+which the MPC actually runs. Each (test, strategy) mission is flown once per settings case, the
+cases in rotating order, so machine-load drift hits all alike; the cases are the current
+defaults and the previous ones (interpreted VM, caller's warm start as given), side by side in
+one run. Reported per case: solve wall time (median, p95; a solve retried with the LSE model
+counts both attempts, as the planner records it), fatrop iterations, solves not converged,
+LSE retries, fallbacks and unsafe steps, and each mission's wall time and real-time factor.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from ecaaf.bench.harness import BenchResult, CaseResult, register
+from ecaaf.config import load_scenario
+from ecaaf.experiments.campaign import derive_test_scenario
+from ecaaf.planning.mpc import MpcProblem, MpcSettings
+from ecaaf.planning.planner import OnlinePlanner
+from ecaaf.sim.metrics import compute_metrics
+from ecaaf.sim.mission import Mission, mission_endpoints
+from ecaaf.world.city import build_city
+
+TESTS = (0, 3, 8)
+STRATEGIES = ("baseline", "ecaaf")
+#: The default settings first (the reference), then the previous defaults.
+CASES: dict[str, MpcSettings] = {
+    "current defaults (compiled, consistent warm start)": MpcSettings(),
+    "previous (VM, warm start as given)": MpcSettings(warm_start="given", compile_models=()),
+}
+
+
+def use_settings(planner: OnlinePlanner, settings: MpcSettings) -> None:
+    """Rebuild a planner's MPC problems (primary and LSE retry) with other settings."""
+    old = planner.problem
+    u = planner.uav
+
+    def build(s: MpcSettings) -> MpcProblem:
+        return MpcProblem(
+            planner.N,
+            planner.dt,
+            planner.area_m,
+            (u.min_altitude_m, u.max_altitude_m),
+            u.max_speed_mps,
+            u.max_accel_mps2,
+            planner.planning.nlos_weight,
+            planner.planning.solver_time_budget_s,
+            s,
+        )
+
+    planner.settings = settings
+    planner.problem = build(settings)
+    if planner.retry_problem is not None:
+        planner.retry_problem = build(dataclasses.replace(settings, collision_model="lse"))
+    assert planner.problem.N == old.N
+
+
+def loop_mission(test: int, strategy: str, settings: MpcSettings) -> dict[str, Any]:
+    """Fly one campaign mission with the given MPC settings; its solve statistics and timing."""
+    sc = derive_test_scenario(load_scenario(), test)
+    city = build_city(sc)
+    start, goal = mission_endpoints(sc, city)
+    t0 = time.perf_counter()
+    m = Mission(sc, city, start, goal, strategy)
+    use_settings(m.planner, settings)
+    result = m.run()
+    wall = time.perf_counter() - t0
+    metrics = compute_metrics(result, city)
+    hist = m.planner.history
+    backend = m.planner.problem.backend
+    return {
+        "wall_s": wall,
+        "duration_s": float(metrics.duration_s),
+        "end": result.end_reason,
+        "solve_s": [h.wall_s for h in hist],
+        "iters": [h.iterations for h in hist],
+        "not_converged": sum(not h.success for h in hist),
+        "fallbacks": Counter(m.planner.fallbacks),
+        "backend": backend.kind if backend is not None else "unused",
+    }
+
+
+@register("planning-loop", "MPC solve time over whole campaign missions (explored maps), cases side by side")
+def bench_planning_loop(repeats: int) -> BenchResult:
+    tests = TESTS[: max(1, min(repeats, len(TESTS)))]
+    runs: dict[str, list[dict[str, Any]]] = {c: [] for c in CASES}
+    ends: dict[str, list[str]] = {c: [] for c in CASES}
+    for i, (test, strategy) in enumerate((t, s) for t in tests for s in STRATEGIES):
+        names = list(CASES)
+        for case in names[i % len(names) :] + names[: i % len(names)]:
+            r = loop_mission(test, strategy, CASES[case])
+            runs[case].append(r)
+            ends[case].append(f"{test}/{strategy}: {r['end']}, rtf {r['duration_s'] / r['wall_s']:.1f}")
+    cases = []
+    for case, rs in runs.items():
+        solve = np.concatenate([r["solve_s"] for r in rs])
+        iters = np.concatenate([r["iters"] for r in rs])
+        fb: Counter[str] = sum((r["fallbacks"] for r in rs), Counter())
+        wall = sum(r["wall_s"] for r in rs)
+        extra: dict[str, Any] = {
+            "solves": int(solve.size),
+            "solve_total_s": float(solve.sum()),
+            "mission_wall_s": float(wall),
+            "rtf": float(sum(r["duration_s"] for r in rs) / wall),
+            "iters_median": float(np.median(iters)),
+            "iters_p95": float(np.percentile(iters, 95)),
+            "not_converged": sum(r["not_converged"] for r in rs),
+            "lse_retries": fb.get("retry_lse", 0),
+            "shifted_or_brake": fb.get("shifted", 0) + fb.get("brake", 0),
+            "unsafe": fb.get("unsafe", 0),
+            "backend": ",".join(sorted({r["backend"] for r in rs})),
+        }
+        cases.append(
+            CaseResult(
+                f"mpc solve, {case}",
+                int(solve.size),
+                float(np.median(solve)),
+                float(np.percentile(solve, 95)),
+                float(solve.min()),
+                extra=extra,
+            )
+        )
+    ref = cases[0].median_s
+    for c in cases:
+        c.ratio_to_reference = c.median_s / ref if ref > 0 else float("nan")
+    notes: dict[str, Any] = {
+        "missions": f"tests {list(tests)} x {list(STRATEGIES)}, each once per case, rotating order",
+        "targets": "mpc median <= 10 ms, p95 <= 40 ms, 0 unsafe (issue 5)",
+    }
+    for case in CASES:
+        notes[f"ends, {case}"] = "; ".join(ends[case])
+    return BenchResult("planning-loop", "campaign missions on explored maps, every solve timed", cases, notes)
