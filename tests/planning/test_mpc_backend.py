@@ -122,6 +122,15 @@ def test_without_a_working_compiler_the_vm_gives_the_same_solution(
     assert not list(tmp_path.glob("*.so"))
 
 
+def test_compilation_can_be_switched_off_by_environment(tmp_path: Path, monkeypatch: Any) -> None:
+    monkeypatch.setenv("ECAAF_MPC_COMPILE", "0")
+    prob = _problem(MpcSettings(max_buildings=2, cache_dir=str(tmp_path)))
+    assert prob.solve(_data(X0), *_warm(X0)).stats.success
+    assert prob.backend is not None and prob.backend.kind == "interpreted"
+    assert "ECAAF_MPC_COMPILE" in prob.backend.detail
+    assert not list(tmp_path.glob("*.so"))
+
+
 def test_consistent_warm_start_integrates_the_capped_velocities() -> None:
     prob = _problem(MpcSettings(max_buildings=2, compile_models=()))
     x0 = np.array([30.0, 50.0, 30.0, 6.0, 0.0, 0.0])

@@ -24,6 +24,7 @@ import numpy as np
 from ecaaf.bench.harness import BenchResult, CaseResult, register
 from ecaaf.config import load_scenario
 from ecaaf.experiments.campaign import derive_test_scenario
+from ecaaf.planning import mpc_backend
 from ecaaf.planning.mpc import MpcProblem, MpcSettings
 from ecaaf.planning.planner import OnlinePlanner
 from ecaaf.sim.metrics import compute_metrics
@@ -92,6 +93,21 @@ def loop_mission(test: int, strategy: str, settings: MpcSettings) -> dict[str, A
 @register("planning-loop", "MPC solve time over whole campaign missions (explored maps), cases side by side")
 def bench_planning_loop(repeats: int) -> BenchResult:
     tests = TESTS[: max(1, min(repeats, len(TESTS)))]
+    # First-call cost, outside the missions: each case's face solver made with an empty
+    # per-process memo (compiled: loaded from the disk cache, built there first if missing;
+    # VM: derivatives and structure detection). The missions then reuse the memoised solvers,
+    # as a campaign worker does after its first mission.
+    build_s: dict[str, float] = {}
+    sc = derive_test_scenario(load_scenario(), tests[0])
+    city = build_city(sc)
+    start, goal = mission_endpoints(sc, city)
+    for case, settings in CASES.items():
+        mpc_backend._MEMO.clear()
+        planner = Mission(sc, city, start, goal, STRATEGIES[0]).planner
+        use_settings(planner, settings)
+        t0 = time.perf_counter()
+        planner.problem.solver_function()
+        build_s[case] = time.perf_counter() - t0
     runs: dict[str, list[dict[str, Any]]] = {c: [] for c in CASES}
     ends: dict[str, list[str]] = {c: [] for c in CASES}
     for i, (test, strategy) in enumerate((t, s) for t in tests for s in STRATEGIES):
@@ -137,5 +153,6 @@ def bench_planning_loop(repeats: int) -> BenchResult:
         "targets": "mpc median <= 10 ms, p95 <= 40 ms, 0 unsafe (issue 5)",
     }
     for case in CASES:
+        notes[f"first solver build, {case}"] = f"{build_s[case]:.3f} s"
         notes[f"ends, {case}"] = "; ".join(ends[case])
     return BenchResult("planning-loop", "campaign missions on explored maps, every solve timed", cases, notes)

@@ -48,15 +48,23 @@ L-infinity inflation the safety check uses). Two models (``MpcSettings.collision
   Its exact Hessian is ~150 k operations per evaluation (0.5 ms, most of a solve); the planner
   uses it only to retry when the face model fails (a fixed face can be infeasible near corners).
 
-Solvers (``MpcSettings.solver``), exact Hessian, primal warm start from the shifted previous
-solution; the variables and constraints are ordered stage by stage, so fatrop's structure
-detection applies. Measured with ``ecaaf bench planning`` (3 closed-loop case-study missions
-per case, rotating order, 2-core shared machine): face model + **fatrop** (default) median
-6.4 ms, p95 10.9 ms, 13 iterations; LSE model + fatrop 16.6 / 32.0 ms, 15 iterations; face
-model + **IPOPT** (MUMPS) 24.2 / 37.5 ms, 11 iterations (fewer, dearer iterations: IPOPT's
-per-solve setup dominates). No failures, fallbacks or unsafe steps in any case.
-Dual warm starts (``warm_start_duals``) saved ~1 ms but caused fallbacks; ``jit=True`` took
-55-70 s to build and the compiled Hessian ran no faster (0.57 ms vs 0.59 ms per call). Only IPOPT honours ``solver_time_budget_s`` inside the solve
+Solvers (``MpcSettings.solver``), exact Hessian; the variables and constraints are ordered
+stage by stage, so fatrop's structure detection applies. On the true map (``ecaaf bench
+planning``, development machine) face + **fatrop** ran at a median 6.4 ms, LSE + fatrop 16.6 ms
+and face + **IPOPT** (MUMPS) 24.2 ms. In the real closed loop (``ecaaf bench planning-loop``:
+campaign missions on explored maps) the shifted warm start with velocities capped by the
+planner violated its own dynamics by up to ~2 m, and the faces chosen from its positions were
+violated by the guess the solver started from: 60 % of solves ended unconverged at ``max_iter``
+and a third were retried with the LSE model. The warm start is therefore re-integrated into a
+dynamically consistent guess and the face rule applied to that guess
+(``warm_start="consistent"``, :mod:`.mpc_guess`); and the face model's NLP functions run as
+compiled C cached on disk (:mod:`.mpc_backend`; the VM when no compiler is available; the LSE
+model's 7 MB of C is not compiled by default). Old vs new side by side in one run, 6 missions:
+median 59.1 -> 18.7 ms, p95 213 -> 102 ms, unconverged 60 -> 26 %, LSE retries 253 -> 102,
+mission real-time factor 2.0 -> 2.8 (2-core machine shared with other jobs: noisy). Many of
+the remaining unconverged solves are infeasible NLPs (the UAV within the margin of a box the
+belief just revealed), each a full restoration phase. Dual warm starts (``warm_start_duals``)
+saved ~1 ms but caused fallbacks. Only IPOPT honours ``solver_time_budget_s`` inside the solve
 (``max_wall_time``); fatrop is bounded by ``max_iter`` and the planner rejects a late solution.
 Every solution is returned with its statistics; whether it may be flown is decided by the
 planner's exact raster check, never by the solver's status alone (the sqpmethod trap: a solver
@@ -75,6 +83,7 @@ import numpy as np
 
 from ecaaf.planning.belief import FloatArray
 from ecaaf.planning.mpc_backend import Backend, make_solver, solver_options
+from ecaaf.planning.mpc_guess import consistent_warm_start, face_selection
 
 #: IPOPT return statuses accepted as a converged solution.
 IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -279,6 +288,10 @@ class MpcProblem:
 
     @property
     def _solver(self) -> ca.Function:
+        return self.solver_function()
+
+    def solver_function(self) -> ca.Function:
+        """The nlpsol, made on first use (compiled or VM: :attr:`backend` says which)."""
         if self._solver_fn is None:
             compile_it = self.settings.collision_model in self.settings.compile_models
             name = f"ecaaf_mpc_{self.settings.collision_model}"
@@ -290,45 +303,10 @@ class MpcProblem:
     def _consistent_warm_start(
         self, x0: FloatArray, warm_v: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Positions, velocities, accelerations that satisfy the dynamics exactly from ``x0``.
-
-        The caller's warm start is a shifted plan whose velocities were capped to the new speed
-        limits, so its positions no longer integrate its velocities (gaps up to ~2 m, measured):
-        fatrop then spends its first iterations on the dynamics gaps with short steps. Here the
-        accelerations are the capped velocities' differences (clipped to a_max) integrated from
-        x0, so the dynamics hold exactly and the speeds follow the cap.
-        """
-        dt, n = self.dt, self.N
-        v_ref = np.array(warm_v, dtype=float)
-        v_ref[0] = x0[3:]
-        a = np.diff(v_ref, axis=0) / dt
-        norm = np.linalg.norm(a, axis=1)
-        a *= np.minimum(1.0, 0.99 * self.max_accel / np.maximum(norm, 1e-12))[:, None]
-        p, v = np.empty((n + 1, 3)), np.empty((n + 1, 3))
-        p[0], v[0] = x0[:3], x0[3:]
-        for k in range(n):
-            p[k + 1] = p[k] + v[k] * dt + a[k] * (dt**2 / 2)
-            v[k + 1] = v[k] + a[k] * dt
-        return p, v, a
+        return consistent_warm_start(x0, warm_v, self.dt, self.max_accel)
 
     def _face_selection(self, boxes: FloatArray, p: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
-        """(2N, B, 5) one-hot: per checked point of the warm start, each box's farthest face."""
-        dt = self.dt
-        pts = np.empty((2 * self.N, 3))
-        pts[0::2] = p[:-1] + v[:-1] * (dt / 2) + a * (dt**2 / 8)
-        pts[1::2] = p[1:]
-        b, q = boxes[None, :, :], pts[:, None, :]
-        s = np.stack(
-            [
-                b[..., 0] - q[..., 0],
-                q[..., 0] - b[..., 2],
-                b[..., 1] - q[..., 1],
-                q[..., 1] - b[..., 3],
-                q[..., 2] - b[..., 4],
-            ],
-            axis=-1,
-        )
-        return np.asarray(np.eye(5)[np.argmax(s, axis=-1)])
+        return face_selection(boxes, p, v, a, self.dt)
 
     def solve(
         self,

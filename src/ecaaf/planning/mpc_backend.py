@@ -10,7 +10,8 @@ Campaign workers therefore share one build per problem structure; a worker that 
 library being built waits on a file lock instead of compiling it again.
 
 Everything falls back to the interpreted VM (the previous behaviour) when no compiler is found,
-compilation fails, or loading fails: the caller gets the backend actually used and why. Solvers
+compilation fails, loading fails, or ``ECAAF_MPC_COMPILE=0`` is set (e.g. a CI machine that
+should not spend ~45 s per new problem structure): the caller gets the backend actually used and why. Solvers
 are also memoised per process (same key), so the missions a campaign worker runs one after the
 other build each solver once: an nlpsol is stateless between calls (warm starts are passed in).
 """
@@ -147,8 +148,13 @@ def make_solver(
     compile_it: bool,
 ) -> tuple[ca.Function, Backend]:
     """The nlpsol of ``nlp``: compiled (cached) when ``compile_it`` and possible, else the VM."""
-    key = structure_key(nlp, settings.solver, name + repr(sorted(opts.items(), key=str)))
+    # The library holds the NLP functions only (solver options are given when it is loaded), so
+    # the disk key leaves the options out; the memo holds whole solvers, so its key includes them.
+    key = structure_key(nlp, settings.solver, name)
+    disabled = os.environ.get("ECAAF_MPC_COMPILE", "1") == "0"
+    compile_it = compile_it and not disabled
     request = f"compiled {settings.compiler} {settings.cache_dir}" if compile_it else "interpreted"
+    request += repr(sorted(opts.items(), key=str))
     if (key, request) in _MEMO:
         return _MEMO[(key, request)]
 
@@ -159,7 +165,8 @@ def make_solver(
         cache = Path(settings.cache_dir) if settings.cache_dir else None
         made = compiled_solver(name, settings.solver, key, opts, interpreted, cache, settings.compiler)
     else:
-        made = interpreted(), Backend("interpreted", "compilation not requested")
+        why = "disabled by ECAAF_MPC_COMPILE=0" if disabled else "compilation not requested"
+        made = interpreted(), Backend("interpreted", why)
     _MEMO[(key, request)] = made
     return made
 
