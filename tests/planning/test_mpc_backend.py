@@ -131,6 +131,14 @@ def test_compilation_can_be_switched_off_by_environment(tmp_path: Path, monkeypa
     assert not list(tmp_path.glob("*.so"))
 
 
+@pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
+def test_environment_can_compile_every_model(tmp_path: Path, monkeypatch: Any) -> None:
+    monkeypatch.setenv("ECAAF_MPC_COMPILE", "all")
+    prob = _problem(MpcSettings(max_buildings=2, cache_dir=str(tmp_path), compile_models=()))
+    assert prob.solve(_data(X0), *_warm(X0)).stats.success
+    assert prob.backend is not None and prob.backend.kind == "compiled"
+
+
 def test_consistent_warm_start_integrates_the_capped_velocities() -> None:
     prob = _problem(MpcSettings(max_buildings=2, compile_models=()))
     x0 = np.array([30.0, 50.0, 30.0, 6.0, 0.0, 0.0])
@@ -201,3 +209,18 @@ def mpc_backend_far() -> np.ndarray:
     from ecaaf.planning.mpc import FAR_BOX
 
     return np.array(FAR_BOX)
+
+
+def test_memoised_solver_carries_no_state_between_problems() -> None:
+    """Campaign workers reuse one solver across missions: results must not depend on history."""
+    settings = MpcSettings(max_buildings=2, compile_models=())
+    first = _problem(settings)
+    ref = first.solve(_data(X0), *_warm(X0))
+    other_x0 = np.array([20.0, 30.0, 45.0, 0.0, 5.0, -1.0])
+    first.solve(_data(other_x0), *_warm(other_x0))  # a different solve in between
+    second = _problem(settings)  # a new mission's problem: same structure, memo hit
+    assert second.solver_function() is first.solver_function()
+    again = second.solve(_data(X0), *_warm(X0))
+    np.testing.assert_array_equal(again.position_m, ref.position_m)
+    np.testing.assert_array_equal(again.accel_mps2, ref.accel_mps2)
+    assert again.stats.iterations == ref.stats.iterations

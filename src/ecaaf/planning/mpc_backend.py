@@ -11,7 +11,9 @@ library being built waits on a file lock instead of compiling it again.
 
 Everything falls back to the interpreted VM (the previous behaviour) when no compiler is found,
 compilation fails, loading fails, or ``ECAAF_MPC_COMPILE=0`` is set (e.g. a CI machine that
-should not spend ~45 s per new problem structure): the caller gets the backend actually used and why. Solvers
+should not spend ~45 s per new problem structure); ``ECAAF_MPC_COMPILE=all`` compiles every
+collision model, the LSE retry model too (7 MB of C, ~3.5 min to build on the shared development
+machine; 29 % faster retries, measured on 80 recorded retries): the caller gets the backend actually used and why. Solvers
 are also memoised per process (same key), so the missions a campaign worker runs one after the
 other build each solver once: an nlpsol is stateless between calls (warm starts are passed in).
 """
@@ -151,8 +153,9 @@ def make_solver(
     # The library holds the NLP functions only (solver options are given when it is loaded), so
     # the disk key leaves the options out; the memo holds whole solvers, so its key includes them.
     key = structure_key(nlp, settings.solver, name)
-    disabled = os.environ.get("ECAAF_MPC_COMPILE", "1") == "0"
-    compile_it = compile_it and not disabled
+    switch = os.environ.get("ECAAF_MPC_COMPILE", "1")
+    disabled = switch == "0"
+    compile_it = (compile_it or switch == "all") and not disabled
     request = f"compiled {settings.compiler} {settings.cache_dir}" if compile_it else "interpreted"
     request += repr(sorted(opts.items(), key=str))
     if (key, request) in _MEMO:
