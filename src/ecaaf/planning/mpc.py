@@ -59,9 +59,12 @@ and a third were retried with the LSE model. The warm start is therefore re-inte
 dynamically consistent guess and the face rule applied to that guess
 (``warm_start="consistent"``, :mod:`.mpc_guess`); and the face model's NLP functions run as
 compiled C cached on disk (:mod:`.mpc_backend`; the VM when no compiler is available; the LSE
-model's 7 MB of C is not compiled by default). Old vs new side by side in one run, 6 missions:
-median 59.1 -> 18.7 ms, p95 213 -> 102 ms, unconverged 60 -> 26 %, LSE retries 253 -> 102,
-mission real-time factor 2.0 -> 2.8 (2-core machine shared with other jobs: noisy). Many of
+model's 7 MB of C is not compiled by default). Old vs new side by side in one run, 6 missions,
+two runs (2-core machine shared with other jobs, load 4-6: noisy): median 59.1 / 56.6 -> 18.7 /
+25.2 ms, p95 213 / 232 -> 102 / 154 ms, total solve time 2.1 / 2.0x lower, mission real-time
+factor 2.0 / 1.7 -> 2.8 / 2.2; unconverged 60 -> 26 %, LSE retries 253 -> 102 (counts are
+deterministic: equal in both runs), no unsafe step. Compiled and VM solutions agree bitwise
+in every comparison made (same IEEE operations; tested to 1e-6). Many of
 the remaining unconverged solves are infeasible NLPs (the UAV within the margin of a box the
 belief just revealed), each a full restoration phase. Dual warm starts (``warm_start_duals``)
 saved ~1 ms but caused fallbacks. Only IPOPT honours ``solver_time_budget_s`` inside the solve
