@@ -21,6 +21,12 @@ BOX = (40.0, 44.0, 60.0, 56.0, 80.0)  # a tall block on the straight line to the
 MARGIN = 2.0
 
 
+@pytest.fixture(autouse=True)
+def _compilation_on(monkeypatch: Any) -> None:
+    """The suite runs interpreted (tests/conftest.py); these tests exercise the compiled path."""
+    monkeypatch.setenv("ECAAF_MPC_COMPILE", "1")
+
+
 def _problem(settings: MpcSettings, dt_s: float = DT) -> MpcProblem:
     return MpcProblem(N, dt_s, AREA, ALT, VMAX, AMAX, 0.0, 1.0, settings)
 
