@@ -40,7 +40,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.errors import InputError
-from ecaaf.geometry.traversal import ASSUMED_LOS, BLOCK_CELLS, FINE_CELLS, LOS, NLOS, _segment_states_kernel
+from ecaaf.geometry.traversal import (
+    ASSUMED_LOS,
+    BLOCK_CELLS,
+    FINE_CELLS,
+    LOS,
+    NLOS,
+    _segment_states_kernel,
+    _segment_states_serial,
+)
 
 if TYPE_CHECKING:
     from ecaaf.world.city import City
@@ -58,6 +66,9 @@ __all__ = [
     "segment_states_prepared",
     "true_los",
 ]
+
+#: Fewer segments than this are traversed on the calling thread (no thread-pool wake-up).
+SERIAL_SEGMENTS = 64
 
 
 def check_bounds(
@@ -157,9 +168,8 @@ def segment_states_prepared(
     b2 = np.ascontiguousarray(b.reshape(-1, 3))
     out = np.empty(a2.shape[0], dtype=np.int8)
     if out.size:
-        _segment_states_kernel(
-            lo, up, float(cell_m), a2, b2, out, bmax_l, bmax_u, block_cells, fmax_l, fmax_u, fine_cells
-        )
+        kernel = _segment_states_serial if out.size < SERIAL_SEGMENTS else _segment_states_kernel
+        kernel(lo, up, float(cell_m), a2, b2, out, bmax_l, bmax_u, block_cells, fmax_l, fmax_u, fine_cells)
     return out.reshape(shape)
 
 

@@ -292,3 +292,28 @@ def _segment_states_kernel(
             fsz,
         )
         out[k] = s
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _segment_states_serial(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    p0: NDArray[np.float64],
+    p1: NDArray[np.float64],
+    out: NDArray[np.int8],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
+) -> None:
+    """:func:`_segment_states_kernel` on the calling thread (same ``_scan``, same results): for a
+    few segments, waking numba's thread pool costs more than the traversal."""
+    for k in range(p0.shape[0]):
+        s, _a, _b = _scan(
+            lower, upper, c, p0[k, 0], p0[k, 1], p0[k, 2], p1[k, 0], p1[k, 1], p1[k, 2],
+            _MODE_SEGMENT, 0.0, 0.0, bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
+        )  # fmt: skip
+        out[k] = s

@@ -48,14 +48,23 @@ from ecaaf.geometry.los import (
     FINE_CELLS,
     LOS,
     NLOS,
+    SERIAL_SEGMENTS,
     block_maxima,
     segment_states,
-    segment_states_prepared,
 )
+from ecaaf.geometry.traversal import _segment_states_kernel, _segment_states_serial
 from ecaaf.geometry.wedge import ColumnIndex
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.linkmodel import LinkModel
+from ecaaf.mapping.radiomap_axes import direction_bins, grid_axis
 from ecaaf.mapping.radiomap_kernel import recompute_columns, recompute_columns_serial, refresh_block_maxima
+from ecaaf.mapping.radiomap_query import (
+    POINTS_NONFINITE,
+    POINTS_OUTSIDE,
+    check_points,
+    interpolate_selected,
+    nearest_states,
+)
 from ecaaf.world.stations import BaseStation
 
 #: Column counts below this are recomputed on the calling thread (no thread-pool wake-up).
@@ -93,28 +102,6 @@ class CsiCorrection:
     bins_marked: int  # directions newly marked NLoS by this call
     points_corrected: int  # grid points turned from assumed LoS to NLoS
     reports_ignored: int  # NLoS verdicts at points the map proves LoS (estimator errors)
-
-
-def grid_axis(lo_m: float, hi_m: float, step_m: float) -> NDArray[np.float64]:
-    """lo, lo + step, ... up to hi (hi appended when the step does not divide the span)."""
-    n = math.floor((hi_m - lo_m) / step_m + 1e-9)
-    ax = lo_m + np.arange(n + 1, dtype=np.float64) * step_m
-    if hi_m - ax[-1] > 1e-9:
-        ax = np.append(ax, hi_m)
-    return ax
-
-
-def direction_bins(
-    bs_xyz: NDArray[np.float64], xyz: NDArray[np.float64], az_bin_deg: float, el_bin_deg: float
-) -> NDArray[np.int32]:
-    """Flat (azimuth, elevation) bin of each point seen from the BS: ia * n_el + ie."""
-    d = np.asarray(xyz, dtype=np.float64) - bs_xyz
-    az = np.degrees(np.arctan2(d[..., 1], d[..., 0])) % 360.0
-    el = np.degrees(np.arctan2(d[..., 2], np.hypot(d[..., 0], d[..., 1])))
-    n_az, n_el = math.ceil(360.0 / az_bin_deg), math.ceil(180.0 / el_bin_deg)
-    ia = np.minimum(np.floor(az / az_bin_deg), n_az - 1).astype(np.int32)
-    ie = np.minimum(np.floor((el + 90.0) / el_bin_deg), n_el - 1).astype(np.int32)
-    return (ia * n_el + ie).astype(np.int32)
 
 
 class RadioMap:
@@ -274,52 +261,59 @@ class RadioMap:
         return self.bs_xyz_m[int(b)]
 
     def _check_points(self, xyz: NDArray[np.float64], name: str, z_any: bool = False) -> NDArray[np.float64]:
+        """``xyz`` as float64 (..., 3), checked finite and inside the map (one compiled pass)."""
         p = np.asarray(xyz, dtype=np.float64)
         if p.shape[-1:] != (3,):
             raise InputError(f"{name} must have shape (..., 3), got {p.shape}")
-        if not np.all(np.isfinite(p)):
+        zlo, zhi = (0.0, math.inf) if z_any else (float(self.z_m[0]), float(self.z_m[-1]))
+        x, y = self.x_m, self.y_m
+        code = check_points(np.ascontiguousarray(p.reshape(-1, 3)), x[0], x[-1], y[0], y[-1], zlo, zhi)
+        if code == POINTS_NONFINITE:
             raise InputError(f"{name} contains NaN or infinity")
-        x, y, z = p[..., 0], p[..., 1], p[..., 2]
-        zlo, zhi = (0.0, math.inf) if z_any else (self.z_m[0], self.z_m[-1])
-        if (
-            np.any(x < self.x_m[0]) or np.any(x > self.x_m[-1]) or np.any(y < self.y_m[0])
-            or np.any(y > self.y_m[-1]) or np.any(z < zlo) or np.any(z > zhi)
-        ):  # fmt: skip
+        if code == POINTS_OUTSIDE:
             raise InputError(
-                f"{name} outside the radio map [{self.x_m[0]}, {self.x_m[-1]}] x [{self.y_m[0]}, {self.y_m[-1]}]"
-                f" x [{zlo}, {zhi}] m"
+                f"{name} outside the radio map [{x[0]}, {x[-1]}] x [{y[0]}, {y[-1]}] x [{zlo}, {zhi}] m"
             )
         return p
 
-    def _segments(self, p0: NDArray[np.float64], p1: NDArray[np.float64]) -> NDArray[np.int8]:
-        return segment_states_prepared(
-            self._lower, self._upper, self.cell_m, p0, p1,
+    def _segments(self, b: int, p: NDArray[np.float64]) -> NDArray[np.int8]:
+        """Map-based states of BS b -> checked points ``p`` (..., 3) (trusted: no re-validation)."""
+        p1 = np.ascontiguousarray(p.reshape(-1, 3))
+        p0 = np.empty_like(p1)
+        p0[:] = self.bs_xyz_m[b]
+        out = np.empty(p1.shape[0], dtype=np.int8)
+        kernel = _segment_states_serial if out.size < SERIAL_SEGMENTS else _segment_states_kernel
+        kernel(
+            self._lower, self._upper, self.cell_m, p0, p1, out,
             self._bmax_l, self._bmax_u, BLOCK_CELLS, self._fmax_l, self._fmax_u, FINE_CELLS,
         )  # fmt: skip
+        return out.reshape(p.shape[:-1])
 
     # -- queries --------------------------------------------------------------------------------
     def exact_state(self, b: int, xyz: NDArray[np.float64]) -> NDArray[np.int8]:
         """Map-based state at arbitrary points plus the points' own sticky CSI bins."""
         bs = self._bs(b)
         p = self._check_points(xyz, "xyz")
-        s = self._segments(np.broadcast_to(bs, p.shape), p)
+        s = self._segments(b, p)
         sticky = self.sticky_nlos[b][direction_bins(bs, p, self.az_bin_deg, self.el_bin_deg)]
         return np.where((s == ASSUMED_LOS) & sticky, np.int8(NLOS), s).astype(np.int8)
+
+    def _interpolate(self, b: int, p: NDArray[np.float64], state: NDArray[np.int8]) -> RadioQuery:
+        """Gain and capacity trilinear in the table ``state`` selects, at checked points ``p``."""
+        flat = np.ascontiguousarray(p.reshape(-1, 3))
+        gain = np.empty(flat.shape[0])
+        cap = np.empty(flat.shape[0])
+        interpolate_selected(
+            self.x_m, self.y_m, self.z_m, self.gain_los_db[b], self.gain_nlos_db[b],
+            self.capacity_los_bps[b], self.capacity_nlos_bps[b], flat, state.reshape(-1), gain, cap,
+        )  # fmt: skip
+        shape = p.shape[:-1]
+        return RadioQuery(state, gain.reshape(shape), cap.reshape(shape))
 
     def query(self, b: int, xyz: NDArray[np.float64]) -> RadioQuery:
         """State (exact), gain and capacity (trilinear in the state's table) at points (..., 3)."""
         state = self.exact_state(b, xyz)
-        p = np.asarray(xyz, dtype=np.float64)
-        nlos = state == NLOS
-        gain = np.where(
-            nlos, _trilinear(self, self.gain_nlos_db[b], p), _trilinear(self, self.gain_los_db[b], p)
-        )
-        cap = np.where(
-            nlos,
-            _trilinear(self, self.capacity_nlos_bps[b], p),
-            _trilinear(self, self.capacity_los_bps[b], p),
-        )
-        return RadioQuery(state, gain, cap)
+        return self._interpolate(b, np.asarray(xyz, dtype=np.float64), state)
 
     def query_table(self, b: int, xyz: NDArray[np.float64]) -> RadioQuery:
         """Fast query for planning: the state of the nearest grid node (CSI corrections
@@ -329,22 +323,12 @@ class RadioMap:
         planner sampling tens of thousands of points per replanning step can afford (the exact
         per-point traversal of :meth:`query` is kept for the UAV's own position).
         """
+        self._bs(b)
         p = self._check_points(xyz, "xyz")
-        idx = []
-        for axis, v in zip((self.x_m, self.y_m, self.z_m), (p[..., 0], p[..., 1], p[..., 2]), strict=True):
-            step = axis[1] - axis[0] if axis.size > 1 else 1.0
-            idx.append(np.clip(np.rint((v - axis[0]) / step).astype(np.intp), 0, axis.size - 1))
-        state = self.state[b][idx[0], idx[1], idx[2]]
-        nlos = state == NLOS
-        gain = np.where(
-            nlos, _trilinear(self, self.gain_nlos_db[b], p), _trilinear(self, self.gain_los_db[b], p)
-        )
-        cap = np.where(
-            nlos,
-            _trilinear(self, self.capacity_nlos_bps[b], p),
-            _trilinear(self, self.capacity_los_bps[b], p),
-        )
-        return RadioQuery(state, gain, cap)
+        flat = np.ascontiguousarray(p.reshape(-1, 3))
+        state = np.empty(flat.shape[0], dtype=np.int8)
+        nearest_states(self.x_m, self.y_m, self.z_m, self.state[b], flat, state)
+        return self._interpolate(b, p, state.reshape(p.shape[:-1]))
 
     # -- updates --------------------------------------------------------------------------------
     def update(
@@ -400,7 +384,7 @@ class RadioMap:
         p_nlos = p[~verdict]
         if p_nlos.size == 0:
             return CsiCorrection(0, 0, 0)
-        s = self._segments(np.broadcast_to(bs, p_nlos.shape), p_nlos)
+        s = self._segments(b, p_nlos)
         ignored = int(np.count_nonzero(s == LOS))
         bins = np.unique(direction_bins(bs, p_nlos[s != LOS], self.az_bin_deg, self.el_bin_deg))
         new = bins[~self.sticky_nlos[b][bins]]
@@ -412,19 +396,3 @@ class RadioMap:
         self.gain_db[b][hit] = self.gain_nlos_db[b][hit]
         self.capacity_bps[b][hit] = self.capacity_nlos_bps[b][hit]
         return CsiCorrection(int(new.size), int(np.count_nonzero(hit)), ignored)
-
-
-def _trilinear(rm: RadioMap, table: NDArray[np.float32], p: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Trilinear interpolation of one (nx, ny, nz) table at points (..., 3) inside the grid."""
-    idx, w = [], []
-    for axis, v in zip((rm.x_m, rm.y_m, rm.z_m), (p[..., 0], p[..., 1], p[..., 2]), strict=True):
-        i = np.clip(np.searchsorted(axis, v, side="right") - 1, 0, axis.size - 2)
-        idx.append(i)
-        w.append((v - axis[i]) / (axis[i + 1] - axis[i]))
-    out = np.zeros(p.shape[:-1])
-    for dx in (0, 1):
-        for dy in (0, 1):
-            for dz in (0, 1):
-                wt = (w[0] if dx else 1 - w[0]) * (w[1] if dy else 1 - w[1]) * (w[2] if dz else 1 - w[2])
-                out = out + wt * table[idx[0] + dx, idx[1] + dy, idx[2] + dz]
-    return out

@@ -1,0 +1,85 @@
+"""Compiled radio-map queries equal the former NumPy implementation bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ecaaf.errors import InputError
+from ecaaf.geometry.los import segment_states
+from ecaaf.mapping.explored import ExploredMap
+
+from .radiomap_reference import nearest_state, select
+from .test_radiomap import build, explore_frames, small
+
+
+def _points(rng: np.random.Generator, rm, n: int) -> np.ndarray:
+    """Random points plus the awkward ones: grid nodes, half-way ties, the far faces."""
+    p = np.column_stack([rng.uniform(rm.x_m[0], rm.x_m[-1], n), rng.uniform(rm.y_m[0], rm.y_m[-1], n),
+                         rng.uniform(rm.z_m[0], rm.z_m[-1], n)])  # fmt: skip
+    k = n // 4
+    p[:k, 0] = rng.choice(rm.x_m, k)
+    p[:k, 2] = rng.choice(rm.z_m, k)
+    p[k : 2 * k, 1] = rng.choice(rm.y_m[:-1], k) + 0.5 * (rm.y_m[1] - rm.y_m[0])  # rint ties
+    p[2 * k : 2 * k + 10, 0] = rm.x_m[-1]
+    p[2 * k + 10 : 2 * k + 20, 1] = rm.y_m[-1]
+    p[2 * k + 20 : 2 * k + 30, 2] = rm.z_m[-1]
+    return p
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_queries_equal_numpy_reference(seed: int) -> None:
+    sc, city = small()
+    rng = np.random.default_rng(seed)
+    explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
+    for _ in explore_frames(rng, city, explored, 12):
+        pass
+    rm = build(explored, sc, city)
+    for b in range(rm.n_bs):  # sticky NLoS directions make `state` differ from `map_state`
+        pts = _points(rng, rm, 200)
+        rm.apply_csi(b, pts[:40], np.zeros(40, dtype=bool))
+    for b in range(rm.n_bs):
+        p = _points(rng, rm, 4000)
+        q = rm.query_table(b, p)
+        ref_state = nearest_state(rm, b, p)
+        np.testing.assert_array_equal(q.state, ref_state)
+        g, c = select(rm, b, p, ref_state)
+        np.testing.assert_array_equal(q.gain_db, g)
+        np.testing.assert_array_equal(q.capacity_bps, c)
+        e = rm.query(b, p)
+        np.testing.assert_array_equal(e.state, rm.exact_state(b, p))
+        g, c = select(rm, b, p, e.state)
+        np.testing.assert_array_equal(e.gain_db, g)
+        np.testing.assert_array_equal(e.capacity_bps, c)
+        for k in range(0, 60, 7):  # single points (the serial segment path), also 1-D input
+            one = rm.query(b, p[k])
+            assert one.state.shape == () and one.gain_db.shape == ()
+            assert one.state == e.state[k] and one.gain_db == e.gain_db[k]
+            assert one.capacity_bps == e.capacity_bps[k]
+        grid = p[:1000].reshape(10, 100, 3)  # shapes are kept
+        assert rm.query_table(b, grid).gain_db.shape == (10, 100)
+        np.testing.assert_array_equal(rm.query_table(b, grid).gain_db, q.gain_db[:1000].reshape(10, 100))
+
+
+def test_serial_and_parallel_segment_paths_agree() -> None:
+    _sc, city = small()
+    rng = np.random.default_rng(3)
+    p0 = np.column_stack([rng.uniform(-5, 125, 500), rng.uniform(-5, 105, 500), rng.uniform(0, 40, 500)])
+    p1 = np.column_stack([rng.uniform(-5, 125, 500), rng.uniform(-5, 105, 500), rng.uniform(0, 40, 500)])
+    H = city.heights_m
+    full = segment_states(H, H, 1.0, p0, p1)  # >= SERIAL_SEGMENTS: parallel kernel
+    small_calls = np.concatenate(
+        [segment_states(H, H, 1.0, p0[k : k + 10], p1[k : k + 10]) for k in range(0, 500, 10)]
+    )
+    np.testing.assert_array_equal(full, small_calls)
+
+
+def test_query_table_rejects_bad_points() -> None:
+    sc, city = small()
+    rm = build(ExploredMap.from_truth(city.heights_m, city.cell_m), sc, city)
+    for bad, msg in (([np.nan, 1, 20], "NaN"), ([1, np.inf, 20], "NaN"), ([-1, 1, 20], "outside"),
+                     ([1, 1, 9.9], "outside"), ([1, 1, 20, 3], "shape")):  # fmt: skip
+        with pytest.raises(InputError, match=msg):
+            rm.query_table(0, np.array(bad, dtype=float))
+    with pytest.raises(InputError, match="index"):
+        rm.query_table(rm.n_bs, np.array([1.0, 1.0, 20.0]))
