@@ -1,0 +1,131 @@
+"""Per-BS bound fields: O(1) exact answers for most BS-anchored segment LoS queries.
+
+For a fixed BS ``b`` and a UAV point ``P = (x, y, z)``, LoS is monotone in ``z``
+(:mod:`ecaaf.geometry.clearance`). For every raster cell ``S`` (the *tile* holding the UAV's
+horizontal position) the field stores two altitudes:
+
+- ``nlos_below[S]`` (L): every ``P`` over the closed square S with ``z < L`` is NLoS (blocked
+  by ``lower_m``). Certificate: a cell ``k`` with ``h = lower[k]`` whose square shrunk by
+  ``CERT_PAD`` is crossed (positive length) by the segments to all four corners of S — the
+  set of far ends whose segment crosses a convex set is convex (the shadow of a convex set
+  from a point), so then every segment to S crosses it — and ``z`` below the segment's height
+  at the worst crossing point: ``L_k = z_b + (h - z_b) D_min / d_max(k)`` for ``h > z_b``,
+  ``z_b + (h - z_b) D_max / d_min(k)`` for ``h <= z_b`` (``D_min/max``: distances BS -> S,
+  ``d_min/max(k)``: BS -> cell k). L = the best such bound found among the cells along the
+  BS -> tile-centre ray (any candidate is safe: each is verified).
+- ``los_above[S]`` (U): every ``P`` over S with ``z >= U`` is LoS (not blocked by ``upper_m``).
+  Bound: the maximum over *every* cell whose closed square meets the convex hull of the BS and
+  S (dilated by ``HULL_PAD``: a superset of the cells any segment to S crosses) of
+  ``z_b + (h - z_b) D_max / d_min(k)`` (``h > z_b``) or ``z_b + (h - z_b) max(1, D_min /
+  d_max(k))`` (``h <= z_b``), using ``upper_m``; +inf once it exceeds ``z_cap_m``.
+
+Both bounds carry a margin (``1e-6 m`` plus 1e-12 relative) far above the float rounding of
+the traversal and of the bounds themselves, so a decided query equals the exact traversal
+(:func:`ecaaf.geometry.los.segment_states` with the BS as ``p0``) — at ties and grazing
+contacts the margin sends the query to the traversal. Everything else (the band ``L <= z <
+U``, points outside the raster) is traversed. Tested against the traversal on random cities,
+tie-heavy lattices and grazing points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.errors import InputError
+from ecaaf.geometry.bsfield_kernels import build_bound_field, field_states
+from ecaaf.geometry.los import BLOCK_CELLS, FINE_CELLS, _points, block_maxima, check_bounds, fine_maxima
+
+#: Default tile side, m, and window levels (certificate windows of 1, 2, ..., 2**(levels-1) cells).
+TILE_M = 2.0
+LEVELS = 5
+
+
+def window_minima(lower: NDArray[np.float64], levels: int = 4) -> NDArray[np.float64]:
+    """``mins[l, i, j]`` = min of ``lower`` over the ``2**l`` x ``2**l`` cells from (i, j);
+    -inf where the window leaves the raster (never a certificate)."""
+    nx, ny = lower.shape
+    out = np.full((levels, nx, ny), -np.inf)
+    out[0] = lower
+    for lev in range(1, levels):
+        k = 1 << lev
+        if k > nx or k > ny:
+            break
+        w = np.lib.stride_tricks.sliding_window_view(lower, k, axis=0).min(axis=-1)
+        w = np.lib.stride_tricks.sliding_window_view(w, k, axis=1).min(axis=-1)
+        out[lev, : nx - k + 1, : ny - k + 1] = w
+    return out
+
+
+@dataclass
+class BsLosField:
+    """Bound fields of one interval raster for a set of BS positions (see the module docstring).
+
+    ``nlos_below``/``los_above`` are (n_bs, mx, my) over tiles of side ``tile_m``; ``z_cap_m``:
+    altitudes above it are not decided by the field (U = +inf where it would exceed it), which
+    keeps the build short. ``last_traversed``: segments the last :meth:`states` call traversed.
+    """
+
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    cell_m: float
+    bs_xyz_m: NDArray[np.float64]
+    tile_m: float
+    z_cap_m: float
+    nlos_below: NDArray[np.float64]
+    los_above: NDArray[np.float64]
+    bmax: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int]
+    last_traversed: int = 0
+
+    @classmethod
+    def build(
+        cls,
+        lower_m: NDArray[np.float64],
+        upper_m: NDArray[np.float64],
+        cell_m: float,
+        bs_xyz_m: NDArray[np.float64],
+        z_cap_m: float,
+        tile_m: float = TILE_M,
+        levels: int = LEVELS,
+    ) -> BsLosField:
+        lo, up = check_bounds(lower_m, upper_m, cell_m)
+        bs = np.ascontiguousarray(_points(np.asarray(bs_xyz_m, dtype=np.float64).reshape(-1, 3), "bs_xyz_m"))
+        if not (np.isfinite(tile_m) and tile_m > 0):
+            raise InputError(f"tile_m must be positive and finite, got {tile_m}")
+        if not (z_cap_m >= 0 and levels >= 1):  # z_cap may be +inf (slow build)
+            raise InputError(f"need z_cap_m >= 0 and levels >= 1, got {z_cap_m}, {levels}")
+        nx, ny = lo.shape
+        mx, my = int(np.ceil(nx * cell_m / tile_m - 1e-9)), int(np.ceil(ny * cell_m / tile_m - 1e-9))
+        mins = window_minima(lo, levels)
+        L = np.empty((bs.shape[0], mx, my))
+        U = np.empty((bs.shape[0], mx, my))
+        for b in range(bs.shape[0]):
+            build_bound_field(mins, up, float(cell_m), bs[b], float(tile_m), float(z_cap_m), L[b], U[b])
+        bl, bu = block_maxima(lo, up, BLOCK_CELLS)
+        fl, fu, fsz = fine_maxima(lo, up, BLOCK_CELLS, FINE_CELLS)
+        return cls(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), L, U, (bl, bu, fl, fu, fsz))
+
+    def states(self, which: NDArray[np.integer], uav_xyz: NDArray[np.float64]) -> NDArray[np.int8]:
+        """Tri-state LoS of the segments BS ``which[k]`` -> ``uav_xyz[k]`` (shape (...,)).
+
+        Equal to :func:`ecaaf.geometry.los.segment_states` with the BS as ``p0``, point for
+        point (the field answers only where its certificates prove the state).
+        """
+        p = _points(uav_xyz, "uav_xyz")
+        w = np.asarray(which)
+        if not np.issubdtype(w.dtype, np.integer) or w.shape != p.shape[:-1]:
+            raise InputError(
+                f"which must be integer BS indices of shape {p.shape[:-1]}, got {w.dtype} {w.shape}"
+            )
+        if w.size and (w.min() < 0 or w.max() >= self.bs_xyz_m.shape[0]):
+            raise InputError(f"BS index outside 0..{self.bs_xyz_m.shape[0] - 1}")
+        flat = np.ascontiguousarray(p.reshape(-1, 3))
+        out = np.empty(flat.shape[0], dtype=np.int8)
+        bl, bu, fl, fu, fsz = self.bmax
+        self.last_traversed = field_states(
+            self.lower, self.upper, self.cell_m, self.bs_xyz_m, self.tile_m, self.nlos_below, self.los_above,
+            np.ascontiguousarray(w.reshape(-1), dtype=np.int64), flat, out, bl, bu, BLOCK_CELLS, fl, fu, fsz,
+        )  # fmt: skip
+        return out.reshape(p.shape[:-1])

@@ -1,0 +1,345 @@
+"""Compiled kernels of :mod:`ecaaf.geometry.bsfield` (the bounds and their certificates are
+stated there)."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from ecaaf.geometry.traversal import _MODE_SEGMENT, LOS, NLOS, _scan
+
+#: Shrink of a certifying cell's square (m per m of cell size; as :mod:`clearance`).
+CERT_PAD = 1e-7
+#: Dilation of the BS-tile hull when collecting the cells that can bound LoS, m.
+HULL_PAD = 1e-6
+#: Absolute margin of both bounds, m (plus 1e-12 relative).
+MARGIN_M = 1e-6
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def crosses_box(x0: float, y0: float, x1: float, y1: float, bx: float, by: float, x: float, y: float) -> bool:
+    """Does the horizontal segment (bx, by) -> (x, y) meet the open box (x0, x1) x (y0, y1)
+    with positive length?"""
+    dx = x - bx
+    dy = y - by
+    t_lo = 0.0
+    t_hi = 1.0
+    if dx == 0.0:
+        if not (x0 < bx < x1):
+            return False
+    else:
+        ta = (x0 - bx) / dx
+        tb = (x1 - bx) / dx
+        t_lo = max(t_lo, min(ta, tb))
+        t_hi = min(t_hi, max(ta, tb))
+    if dy == 0.0:
+        if not (y0 < by < y1):
+            return False
+    else:
+        ta = (y0 - by) / dy
+        tb = (y1 - by) / dy
+        t_lo = max(t_lo, min(ta, tb))
+        t_hi = min(t_hi, max(ta, tb))
+    return t_lo < t_hi
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def crosses_cell(c: float, ci: int, cj: int, bx: float, by: float, x: float, y: float) -> bool:
+    """Does the horizontal segment (bx, by) -> (x, y) cross the square of cell (ci, cj) shrunk
+    by ``CERT_PAD * max(1, c)`` with positive length? (Then the traversal crosses the open
+    cell with positive length whatever its rounding.)"""
+    e = CERT_PAD * max(1.0, c)
+    return crosses_box(ci * c + e, cj * c + e, (ci + 1) * c - e, (cj + 1) * c - e, bx, by, x, y)
+
+
+@numba.njit(cache=True, inline="always")
+def _dist_range(bx: float, by: float, x0: float, y0: float, x1: float, y1: float) -> tuple[float, float]:
+    """Min and max horizontal distance from (bx, by) to the closed box [x0, x1] x [y0, y1]."""
+    ex = max(x0 - bx, 0.0, bx - x1)
+    ey = max(y0 - by, 0.0, by - y1)
+    fx = max(abs(x0 - bx), abs(x1 - bx))
+    fy = max(abs(y0 - by), abs(y1 - by))
+    return math.hypot(ex, ey), math.hypot(fx, fy)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _cert_bound(
+    mins: NDArray[np.float64],
+    level: int,
+    i0: int,
+    j0: int,
+    c: float,
+    bx: float,
+    by: float,
+    zb: float,
+    x0: float,
+    y0: float,
+    x1: float,
+    y1: float,
+    dmin_s: float,
+    dmax_s: float,
+    best: float,
+) -> float:
+    """L of the window of ``2**level`` x ``2**level`` cells at (i0, j0) for the tile [x0, x1] x
+    [y0, y1] if it certifies and beats ``best``, else ``best``.
+
+    The window's cells all reach ``h = mins[level, i0, j0]`` (their minimum roof), so the
+    window's square up to h lies in the solid; a segment crossing the square's interior with
+    positive length below h passes through the solid's interior, and the traversal sees it in
+    the first open cell of that crossing (or as an edge with both neighbours >= h).
+    """
+    h = mins[level, i0, j0]
+    if not h > 0.0:
+        return best
+    k = 1 << level
+    wx0 = i0 * c
+    wy0 = j0 * c
+    wx1 = (i0 + k) * c
+    wy1 = (j0 + k) * c
+    dmin_k, dmax_k = _dist_range(bx, by, wx0, wy0, wx1, wy1)
+    if h > zb:
+        bound = zb + (h - zb) * (dmin_s / dmax_k)
+    else:
+        if dmin_k <= 0.0:
+            return best
+        bound = zb + (h - zb) * (dmax_s / dmin_k)
+    bound -= MARGIN_M + 1e-12 * abs(bound)
+    if bound <= best:
+        return best
+    e = CERT_PAD * max(1.0, c)
+    wx0 += e
+    wy0 += e
+    wx1 -= e
+    wy1 -= e
+    if (
+        crosses_box(wx0, wy0, wx1, wy1, bx, by, x0, y0)
+        and crosses_box(wx0, wy0, wx1, wy1, bx, by, x1, y0)
+        and crosses_box(wx0, wy0, wx1, wy1, bx, by, x0, y1)
+        and crosses_box(wx0, wy0, wx1, wy1, bx, by, x1, y1)
+    ):
+        return bound
+    return best
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _nlos_bound(
+    mins: NDArray[np.float64],
+    c: float,
+    bs: NDArray[np.float64],
+    ts: float,
+    ti: int,
+    tj: int,
+    z_cap: float,
+    hint: int,
+) -> tuple[float, int]:
+    """L of tile (ti, tj) (-inf if no certificate is found) and the certifying window (flat
+    ``(level * nx + i0) * ny + j0``, -1: none). Window ``hint`` (the previous tile's) is tried
+    first: it often certifies ``L >= z_cap`` at once; any hint is safe (verified). Then the
+    windows of every level around the cells sampled along the BS -> tile-centre ray."""
+    levels, nx, ny = mins.shape
+    bx, by, zb = bs[0], bs[1], bs[2]
+    x0, y0, x1, y1 = ti * ts, tj * ts, (ti + 1) * ts, (tj + 1) * ts
+    dmin_s, dmax_s = _dist_range(bx, by, x0, y0, x1, y1)
+    best = -math.inf
+    arg = -1
+    if 0 <= hint:
+        lev = hint // (nx * ny)
+        r = hint % (nx * ny)
+        best = _cert_bound(mins, lev, r // ny, r % ny, c, bx, by, zb, x0, y0, x1, y1, dmin_s, dmax_s, best)
+        if best > -math.inf:
+            arg = hint
+            if best >= z_cap:
+                return best, arg
+    cx, cy = (ti + 0.5) * ts, (tj + 0.5) * ts
+    ray = math.hypot(cx - bx, cy - by)
+    n = math.ceil(ray / (0.25 * c)) + 1
+    prev = -1
+    for s in range(n + 1):  # cells along the centre ray (sampled: candidates only)
+        t = s / n
+        ci = math.floor((bx + t * (cx - bx)) / c)
+        cj = math.floor((by + t * (cy - by)) / c)
+        if ci < 0 or cj < 0 or ci >= nx or cj >= ny or ci * ny + cj == prev:
+            continue
+        prev = ci * ny + cj
+        d_s = t * ray
+        for lev in range(levels):
+            k = 1 << lev
+            i0 = min(max(ci - (k - 1) // 2, 0), nx - k)
+            j0 = min(max(cj - (k - 1) // 2, 0), ny - k)
+            if i0 < 0 or j0 < 0:
+                break
+            h = mins[lev, i0, j0]
+            if not h > 0.0:
+                break  # larger windows hold this cell's lower minimum too
+            # Cheap pre-filter: the sample lies in the window, so d_max >= d_s >= d_min and
+            # L <= z_b + (h - z_b) * (D_min or D_max) / d_s; skip windows that cannot win.
+            if d_s > 0.0 and zb + (h - zb) * ((dmin_s if h > zb else dmax_s) / d_s) <= best:
+                continue
+            new = _cert_bound(mins, lev, i0, j0, c, bx, by, zb, x0, y0, x1, y1, dmin_s, dmax_s, best)
+            if new > best:
+                best = new
+                arg = (lev * nx + i0) * ny + j0
+                if best >= z_cap:
+                    return best, arg
+    return best, arg
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _los_bound(
+    upper: NDArray[np.float64], c: float, bs: NDArray[np.float64], ts: float, ti: int, tj: int, z_cap: float
+) -> float:
+    """U of tile (ti, tj): see the module docstring (+inf when it exceeds z_cap).
+
+    The hull of the BS and the tile is cut into cell strips across its longer axis ``u``
+    (``swap``: u = y); its extent ``v`` over a strip is attained on its boundary, i.e. on the
+    BS -> corner segments or the tile's own edges. A cell is skipped when a bound of its
+    bound cannot beat the running maximum (``d_min(k) >=`` the strip's distance along u).
+    """
+    nx, ny = upper.shape
+    bx, by, zb = bs[0], bs[1], bs[2]
+    x0, y0, x1, y1 = ti * ts, tj * ts, (ti + 1) * ts, (tj + 1) * ts
+    dmin_s, dmax_s = _dist_range(bx, by, x0, y0, x1, y1)
+    swap = abs((tj + 0.5) * ts - by) > abs((ti + 0.5) * ts - bx)
+    if swap:
+        bu, bv, u0, u1, v0, v1, nu, nv = by, bx, y0, y1, x0, x1, ny, nx
+    else:
+        bu, bv, u0, u1, v0, v1, nu, nv = bx, by, x0, x1, y0, y1, nx, ny
+    cus = (u0, u1, u1, u0)
+    cvs = (v0, v0, v1, v1)
+    slope = np.empty(4)  # dv/du of the BS -> corner lines (unused where vertical)
+    for a in range(4):
+        slope[a] = (cvs[a] - bv) / (cus[a] - bu) if cus[a] != bu else 0.0
+    ul = min(bu, u0) - HULL_PAD
+    ur = max(bu, u1) + HULL_PAD
+    i_lo = max(math.floor(ul / c), 0)
+    i_hi = min(math.floor(ur / c), nu - 1)
+    best = -math.inf
+    for ci in range(i_lo, i_hi + 1):
+        sa = max(ci * c, ul)
+        sb = min((ci + 1) * c, ur)
+        vlo = math.inf
+        vhi = -math.inf
+        if sa <= u1 and sb >= u0:  # the tile itself
+            vlo = v0
+            vhi = v1
+        for a in range(4):
+            qu = cus[a]
+            qv = cvs[a]
+            lo = max(min(bu, qu), sa)
+            hi = min(max(bu, qu), sb)
+            if lo > hi:
+                continue
+            if bu == qu:
+                vlo = min(vlo, bv, qv)
+                vhi = max(vhi, bv, qv)
+                continue
+            va = bv + slope[a] * (lo - bu)
+            vb = bv + slope[a] * (hi - bu)
+            vlo = min(vlo, va, vb)
+            vhi = max(vhi, va, vb)
+        if vlo > vhi:
+            continue
+        j_lo = max(math.floor((vlo - HULL_PAD) / c), 0)
+        j_hi = min(math.floor((vhi + HULL_PAD) / c), nv - 1)
+        du = max(ci * c - bu, 0.0, bu - (ci + 1) * c)
+        ratio = dmax_s / du if du > 0.0 else math.inf
+        for cj in range(j_lo, j_hi + 1):
+            h = upper[cj, ci] if swap else upper[ci, cj]
+            if not h > 0.0:
+                continue
+            if h > zb:
+                if zb + (h - zb) * ratio <= best:
+                    continue
+            elif h <= best:
+                continue
+            ki, kj = (cj, ci) if swap else (ci, cj)
+            dmin_k, dmax_k = _dist_range(bx, by, ki * c, kj * c, (ki + 1) * c, (kj + 1) * c)
+            if h > zb:
+                if dmin_k <= 0.0:
+                    return math.inf
+                bound = zb + (h - zb) * (dmax_s / dmin_k)
+            else:
+                bound = zb + (h - zb) * max(1.0, dmin_s / dmax_k)
+            if bound > best:
+                best = bound
+                if best > z_cap:
+                    return math.inf
+    if best == -math.inf:  # no roof above the ground near any segment to the tile
+        return best
+    return best + MARGIN_M + 1e-12 * abs(best)
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def build_bound_field(
+    mins: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    bs: NDArray[np.float64],
+    ts: float,
+    z_cap: float,
+    nlos_below: NDArray[np.float64],
+    los_above: NDArray[np.float64],
+) -> None:
+    """Fill L and U (mx, my) for the tiles of side ``ts`` (tile (ti, tj) = [ti ts, (ti + 1) ts]
+    x [tj ts, (tj + 1) ts]); U is skipped (+inf) where L >= z_cap."""
+    mx, my = nlos_below.shape
+    for ti in numba.prange(mx):  # rows: the certifying cell of one tile is the next one's hint
+        hint = -1
+        for tj in range(my):
+            L, arg = _nlos_bound(mins, c, bs, ts, ti, tj, z_cap, hint)
+            if arg >= 0:
+                hint = arg
+            nlos_below[ti, tj] = L
+            los_above[ti, tj] = math.inf if L >= z_cap else _los_bound(upper, c, bs, ts, ti, tj, z_cap)
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def field_states(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    bs_all: NDArray[np.float64],
+    ts: float,
+    nlos_below: NDArray[np.float64],
+    los_above: NDArray[np.float64],
+    which: NDArray[np.int64],
+    p: NDArray[np.float64],
+    out: NDArray[np.int8],
+    bmax_l: NDArray[np.float64],
+    bmax_u: NDArray[np.float64],
+    bsz: int,
+    fmax_l: NDArray[np.float64],
+    fmax_u: NDArray[np.float64],
+    fsz: int,
+) -> int:
+    """States of segments BS ``which[k]`` -> ``p[k]``: field answers, else the traversal.
+
+    ``nlos_below``/``los_above`` are (n_bs, nx, ny). Returns how many were traversed.
+    """
+    _b, mx, my = nlos_below.shape
+    n = p.shape[0]
+    traversed = np.zeros(n, dtype=np.int8)
+    for k in numba.prange(n):
+        b = which[k]
+        x = p[k, 0]
+        y = p[k, 1]
+        z = p[k, 2]
+        if 0.0 <= x <= mx * ts and 0.0 <= y <= my * ts:
+            ti = min(int(x / ts), mx - 1)
+            tj = min(int(y / ts), my - 1)
+            if z < nlos_below[b, ti, tj]:
+                out[k] = NLOS
+                continue
+            if z >= los_above[b, ti, tj]:
+                out[k] = LOS
+                continue
+        s, _a, _b = _scan(
+            lower, upper, c, bs_all[b, 0], bs_all[b, 1], bs_all[b, 2], x, y, z,
+            _MODE_SEGMENT, 0.0, 0.0, bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
+        )  # fmt: skip
+        out[k] = s
+        traversed[k] = 1
+    return int(traversed.sum())
