@@ -1,8 +1,10 @@
 """Benchmarks of the LoS engine and the radio map (issue 3), peers side by side.
 
 - ``los_segments``: 1.2 M UAV-point -> BS segments on the default city (truth), ecaaf's exact
-  traversal vs Open3D's Embree ``RaycastingScene.test_occlusions`` on the same building boxes
-  as triangles (tfar = 1 with unnormalised directions), same thread count; agreement counts.
+  traversal and its per-BS bound fields (:mod:`ecaaf.geometry.bsfield`; prebuilt, build +
+  queries, build alone) vs Open3D's Embree ``RaycastingScene.test_occlusions`` on the same
+  building boxes as triangles (tfar = 1 with unnormalised directions; Embree's BVH is built
+  before timing), same thread count; agreement counts.
 - ``radiomap_grid``: LoS + gain tables for 3 BSs on the default grid (201 x 201 x 9) vs GDAL's
   ``gdal_viewshed -om DEM`` (the minimum visible elevation per raster cell, i.e. every altitude
   layer in one run) on the same 1 m raster, one run per BS; agreement of the per-layer states at
@@ -34,6 +36,7 @@ from numpy.typing import NDArray
 
 from ecaaf.bench.harness import BenchResult, CaseResult, compare, register
 from ecaaf.config import Scenario
+from ecaaf.geometry.bsfield import BsLosField
 from ecaaf.geometry.clearance import min_clear_altitude
 from ecaaf.geometry.los import LOS, segment_states
 from ecaaf.mapping.explored import ExploredMap
@@ -79,12 +82,37 @@ def bench_segments(repeats: int) -> BenchResult:
     rng = sc.rng("bench", "los_segments")
     n = 1_200_000
     uav = np.column_stack([rng.uniform(0, 400, (n, 2)), rng.uniform(10, 50, n)])
-    bs = np.array([s.position_m for s in city.stations])[rng.integers(0, len(city.stations), n)]
+    which = rng.integers(0, len(city.stations), n)
+    bs = np.array([s.position_m for s in city.stations])[which]
     H = city.heights_m
     threads = numba.get_num_threads()
     ours = segment_states(H, H, city.cell_m, uav, bs) == LOS
-    cases: dict[str, Any] = {"ecaaf segment_states": lambda: segment_states(H, H, city.cell_m, uav, bs)}
-    notes: dict[str, Any] = {"segments": n, "threads": threads, "buildings": len(city.boxes)}
+    stations = np.array([s.position_m for s in city.stations])
+    z_cap = 50.0  # the UAV altitudes' upper end: the field decides nothing above it
+
+    def build() -> BsLosField:
+        return BsLosField.build(H, H, city.cell_m, stations, z_cap_m=z_cap)
+
+    field = build()
+    via_field = field.states(which, uav)
+    cases: dict[str, Any] = {
+        "ecaaf segment_states": lambda: segment_states(H, H, city.cell_m, uav, bs),
+        "ecaaf BsLosField.states (fields prebuilt)": lambda: field.states(which, uav),
+        "ecaaf BsLosField build + states": lambda: build().states(which, uav),
+        "ecaaf BsLosField.build only (3 BS)": build,
+    }
+    notes: dict[str, Any] = {
+        "segments": n,
+        "threads": threads,
+        "buildings": len(city.boxes),
+        "field_tile_m": field.tile_m,
+        "field_z_cap_m": z_cap,
+        "field_traversed": field.last_traversed,
+        "field_equals_traversal_bs_first": bool(
+            np.array_equal(via_field, segment_states(H, H, city.cell_m, bs, uav))
+        ),
+        "field_agrees_uav_first": int(np.count_nonzero((via_field == LOS) == ours)),
+    }
     o3d: Any = None
     try:
         o3d = importlib.import_module("open3d")
@@ -109,10 +137,16 @@ def bench_segments(repeats: int) -> BenchResult:
             ecaaf_nlos_open3d_clear=int(np.count_nonzero(~ours & theirs)),
         )
     res = compare(cases, repeats=repeats)
+    by_name = {c.name: c for c in res}
     for c in res:
-        c.extra["Mqueries_per_s"] = n / c.median_s / 1e6
-    if len(res) > 1:
-        notes["speedup_vs_open3d"] = res[1].median_s / res[0].median_s
+        if "build only" not in c.name:
+            c.extra["Mqueries_per_s"] = n / c.median_s / 1e6
+    peer = by_name.get("open3d RaycastingScene.test_occlusions")
+    if peer is not None:
+        for name, key in (("ecaaf segment_states", "speedup_vs_open3d_traversal"),
+                          ("ecaaf BsLosField.states (fields prebuilt)", "speedup_vs_open3d_field_prebuilt"),
+                          ("ecaaf BsLosField build + states", "speedup_vs_open3d_field_incl_build")):  # fmt: skip
+            notes[key] = peer.median_s / by_name[name].median_s
     return BenchResult("los_segments", "segment LoS, default city, truth", res, notes)
 
 

@@ -40,7 +40,7 @@ from ecaaf.geometry.los import BLOCK_CELLS, FINE_CELLS, _points, block_maxima, c
 
 #: Default tile side, m, and window levels (certificate windows of 1, 2, ..., 2**(levels-1) cells).
 TILE_M = 2.0
-LEVELS = 5
+LEVELS = 3
 
 
 def window_minima(lower: NDArray[np.float64], levels: int = 4) -> NDArray[np.float64]:
