@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.errors import InputError
+from ecaaf.geometry.bsfield_kernels import CERT_PAD, crosses_cell  # noqa: F401  (CERT_PAD re-exported)
 from ecaaf.geometry.los import block_maxima, check_bounds, fine_maxima
 from ecaaf.geometry.traversal import (
     _MODE_CLEARANCE,
@@ -92,10 +93,6 @@ def _clearance_kernel(
         z_upper[i, j] = zu
 
 
-#: Inward margin of the square a certificate ray must cross, m per m of cell size.
-CERT_PAD = 1e-7
-
-
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def blocked_by(
     lower: NDArray[np.float64],
@@ -124,35 +121,12 @@ def blocked_by(
     h = lower[ci, cj]
     if not h > z0:
         return False
-    e = CERT_PAD * max(1.0, c)
-    x0 = ci * c + e
-    x1 = (ci + 1) * c - e
-    y0 = cj * c + e
-    y1 = (cj + 1) * c - e
+    if not crosses_cell(c, ci, cj, bs[0], bs[1], x, y):
+        return False
     bx = bs[0]
     by = bs[1]
     dx = x - bx
     dy = y - by
-    t_lo = 0.0
-    t_hi = 1.0
-    if dx == 0.0:
-        if not (x0 < bx < x1):
-            return False
-    else:
-        ta = (x0 - bx) / dx
-        tb = (x1 - bx) / dx
-        t_lo = max(t_lo, min(ta, tb))
-        t_hi = min(t_hi, max(ta, tb))
-    if dy == 0.0:
-        if not (y0 < by < y1):
-            return False
-    else:
-        ta = (y0 - by) / dy
-        tb = (y1 - by) / dy
-        t_lo = max(t_lo, min(ta, tb))
-        t_hi = min(t_hi, max(ta, tb))
-    if not t_lo < t_hi:
-        return False
     d_max = math.hypot(
         max(abs(ci * c - bx), abs((ci + 1) * c - bx)), max(abs(cj * c - by), abs((cj + 1) * c - by))
     )
