@@ -17,6 +17,8 @@ CERT_PAD = 1e-7
 HULL_PAD = 1e-6
 #: Absolute margin of both bounds, m (plus 1e-12 relative).
 MARGIN_M = 1e-6
+#: Tile rows per parallel work item of the build (hints carry within a band).
+BAND_ROWS = 8
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -134,28 +136,32 @@ def _nlos_bound(
     tj: int,
     z_cap: float,
     hint: int,
+    hint2: int,
 ) -> tuple[float, int]:
     """L of tile (ti, tj) (-inf if no certificate is found) and the certifying window (flat
-    ``(level * nx + i0) * ny + j0``, -1: none). Window ``hint`` (the previous tile's) is tried
-    first: it often certifies ``L >= z_cap`` at once; any hint is safe (verified). Then the
-    windows of every level around the cells sampled along the BS -> tile-centre ray."""
+    ``(level * nx + i0) * ny + j0``, -1: none). Windows ``hint`` and ``hint2`` (neighbouring
+    tiles') are tried first: they often certify ``L >= z_cap`` at once; any hint is safe
+    (verified). Then the windows of every level around the cells sampled along the BS ->
+    tile-centre ray."""
     levels, nx, ny = mins.shape
     bx, by, zb = bs[0], bs[1], bs[2]
     x0, y0, x1, y1 = ti * ts, tj * ts, (ti + 1) * ts, (tj + 1) * ts
     dmin_s, dmax_s = _dist_range(bx, by, x0, y0, x1, y1)
     best = -math.inf
     arg = -1
-    if 0 <= hint:
-        lev = hint // (nx * ny)
-        r = hint % (nx * ny)
-        best = _cert_bound(mins, lev, r // ny, r % ny, c, bx, by, zb, x0, y0, x1, y1, dmin_s, dmax_s, best)
-        if best > -math.inf:
-            arg = hint
-            if best >= z_cap:
-                return best, arg
+    for hh in (hint, hint2):
+        if hh >= 0:
+            lev = hh // (nx * ny)
+            r = hh % (nx * ny)
+            new = _cert_bound(mins, lev, r // ny, r % ny, c, bx, by, zb, x0, y0, x1, y1, dmin_s, dmax_s, best)
+            if new > best:
+                best = new
+                arg = hh
+                if best >= z_cap:
+                    return best, arg
     cx, cy = (ti + 0.5) * ts, (tj + 0.5) * ts
     ray = math.hypot(cx - bx, cy - by)
-    n = math.ceil(ray / (0.25 * c)) + 1
+    n = math.ceil(ray / (0.5 * c)) + 1
     prev = -1
     for s in range(n + 1):  # cells along the centre ray (sampled: candidates only)
         t = s / n
@@ -286,14 +292,20 @@ def build_bound_field(
     """Fill L and U (mx, my) for the tiles of side ``ts`` (tile (ti, tj) = [ti ts, (ti + 1) ts]
     x [tj ts, (tj + 1) ts]); U is skipped (+inf) where L >= z_cap."""
     mx, my = nlos_below.shape
-    for ti in numba.prange(mx):  # rows: the certifying cell of one tile is the next one's hint
-        hint = -1
-        for tj in range(my):
-            L, arg = _nlos_bound(mins, c, bs, ts, ti, tj, z_cap, hint)
-            if arg >= 0:
-                hint = arg
-            nlos_below[ti, tj] = L
-            los_above[ti, tj] = math.inf if L >= z_cap else _los_bound(upper, c, bs, ts, ti, tj, z_cap)
+    n_bands = (mx + BAND_ROWS - 1) // BAND_ROWS
+    for band in numba.prange(n_bands):
+        # Within a band of rows, the certifying windows of the left and the lower neighbour
+        # are the next tile's hints.
+        below = np.full(my, -1, dtype=np.int64)
+        for ti in range(band * BAND_ROWS, min(mx, (band + 1) * BAND_ROWS)):
+            hint = -1
+            for tj in range(my):
+                L, arg = _nlos_bound(mins, c, bs, ts, ti, tj, z_cap, hint, below[tj])
+                if arg >= 0:
+                    hint = arg
+                    below[tj] = arg
+                nlos_below[ti, tj] = L
+                los_above[ti, tj] = math.inf if L >= z_cap else _los_bound(upper, c, bs, ts, ti, tj, z_cap)
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
