@@ -5,14 +5,18 @@ For a fixed BS ``b`` and a UAV point ``P = (x, y, z)``, LoS is monotone in ``z``
 horizontal position) the field stores two altitudes:
 
 - ``nlos_below[S]`` (L): every ``P`` over the closed square S with ``z < L`` is NLoS (blocked
-  by ``lower_m``). Certificate: a cell ``k`` with ``h = lower[k]`` whose square shrunk by
-  ``CERT_PAD`` is crossed (positive length) by the segments to all four corners of S — the
-  set of far ends whose segment crosses a convex set is convex (the shadow of a convex set
-  from a point), so then every segment to S crosses it — and ``z`` below the segment's height
-  at the worst crossing point: ``L_k = z_b + (h - z_b) D_min / d_max(k)`` for ``h > z_b``,
+  by ``lower_m``). Certificate: a window of ``2**l x 2**l`` cells (``l < levels``) with
+  minimum roof ``h`` whose square shrunk by ``CERT_PAD`` is crossed (positive length) by the
+  segments to all four corners of S — the set of far ends whose segment crosses a convex set
+  is convex (the shadow of a convex set from a point), so then every segment to S crosses it
+  — and ``z`` below the segment's height at the worst crossing point:
+  ``L_k = z_b + (h - z_b) D_min / d_max(k)`` for ``h > z_b``,
   ``z_b + (h - z_b) D_max / d_min(k)`` for ``h <= z_b`` (``D_min/max``: distances BS -> S,
-  ``d_min/max(k)``: BS -> cell k). L = the best such bound found among the cells along the
-  BS -> tile-centre ray (any candidate is safe: each is verified).
+  ``d_min/max(k)``: BS -> window k). The window lies in the solid up to h, so such a segment
+  passes through the solid's interior and the traversal sees it in the first open cell of the
+  crossing (or on an edge between two cells >= h). L = the best bound found among the
+  neighbouring tiles' certificates and the windows around the cells sampled along the BS ->
+  tile-centre ray (any candidate is safe: each is verified).
 - ``los_above[S]`` (U): every ``P`` over S with ``z >= U`` is LoS (not blocked by ``upper_m``).
   Bound: the maximum over *every* cell whose closed square meets the convex hull of the BS and
   S (dilated by ``HULL_PAD``: a superset of the cells any segment to S crosses) of
