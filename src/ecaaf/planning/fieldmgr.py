@@ -1,0 +1,185 @@
+"""Field management of the online planner: this step's belief, obstacles and time-to-go field.
+
+- the *step belief*: the belief's cautious raster near the UAV, the optimistic lower bounds
+  beyond (:meth:`FieldManager._step_belief`);
+- the inflated raster and the building boxes near the UAV, cached while the raster is unchanged
+  (:meth:`FieldManager._obstacles`);
+- the time-to-go field, reused between replans unless it is stale (:meth:`FieldManager._field_stale`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from ecaaf.config import PlanningConfig, UavConfig
+from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m
+from ecaaf.planning.mpc import MpcProblem, MpcSettings
+from ecaaf.planning.obstacles import building_boxes
+from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, blocked_layers, compute_time_to_go
+from ecaaf.planning.trajectory import Plan
+
+
+class _PlannerState:
+    """Attributes the planner's mixins share (set by :class:`ecaaf.planning.planner.OnlinePlanner`)."""
+
+    planning: PlanningConfig
+    uav: UavConfig
+    area_m: tuple[float, float]
+    goal_m: FloatArray
+    grid: FieldGrid
+    N: int
+    dt: float
+    settings: MpcSettings
+    problem: MpcProblem
+    speed_floor_mps: float
+    current_limit_horizon_s: float
+    field_refresh_every: int
+    route_check_m: float
+    box_window_m: float
+    field_vertical_extra_m: float
+    cautious_radius_m: float
+    field: TimeToGoField | None
+    field_recomputes: int
+    _prev: Plan | None
+    _field_age: int
+    _field_cache: dict[str, object]
+    _box_cache: tuple[FloatArray, FloatArray, tuple[int, int, int, int] | None, FloatArray | None] | None
+
+
+@dataclass(eq=False)
+class _StepBelief:
+    """A belief with this step's obstacle raster; everything else from the strategy."""
+
+    base: PlannerBelief
+    obstacle_heights_m: FloatArray
+
+    @property
+    def cell_m(self) -> float:
+        return self.base.cell_m
+
+    @property
+    def observed_mask(self) -> object:
+        return getattr(self.base, "observed_mask", None)
+
+    def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
+        return self.base.predicted_speed_limit_mps(xyz_m)
+
+    def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
+        return self.base.predicted_nlos(xyz_m)
+
+
+class FieldManager(_PlannerState):
+    """Belief, obstacle and field pieces of :class:`ecaaf.planning.planner.OnlinePlanner`."""
+
+    def _obstacles(self, belief: PlannerBelief, p0: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(inflated raster, building boxes within ``box_window_m`` of the UAV), cached.
+
+        Boxes are only needed for the B nearest to the horizon's path; labelling the window
+        instead of the whole map is ~4x cheaper. A component cut by the window's edge still
+        covers its cells inside it, which is all the MPC needs there.
+        """
+        lower = np.asarray(belief.obstacle_heights_m, dtype=float)
+        c = belief.cell_m
+        r = round(self.box_window_m / c)
+        ix, iy = int(p0[0] // c), int(p0[1] // c)
+        win = (
+            max(ix - r, 0),
+            min(ix + r + 1, lower.shape[0]),
+            max(iy - r, 0),
+            min(iy + r + 1, lower.shape[1]),
+        )
+        cache = self._box_cache
+        if cache is None or not np.array_equal(cache[0], lower):
+            infl = inflated_heights_m(lower, c, self.planning.safety_margin_m)
+            self._box_cache = cache = (lower.copy(), infl, None, None)
+        if cache[2] != win:
+            relevant = self.uav.min_altitude_m - self.planning.safety_margin_m
+            boxes = building_boxes(lower[win[0] : win[1], win[2] : win[3]], c, relevant)
+            boxes[:, [0, 2]] += win[0] * c
+            boxes[:, [1, 3]] += win[2] * c
+            self._box_cache = cache = (cache[0], cache[1], win, boxes)
+        assert cache[3] is not None
+        return cache[1], cache[3]
+
+    def _step_belief(self, belief: PlannerBelief, p0: FloatArray) -> PlannerBelief:
+        """The belief with its cautious raster (``cautious_heights_m``, when it has one) within
+        ``cautious_radius_m`` of the UAV and the optimistic lower bounds beyond.
+
+        Near the UAV an observed cell counts up to its upper bound (a wall whose top was never
+        seen is not overflown; see :func:`ecaaf.planning.strategies.cautious_heights_m`). Far
+        away the same rule enclosed the destination in columns merely crossed above (the field
+        then had no free cell around the goal), so there the paper's optimism holds.
+        """
+        cautious = getattr(belief, "cautious_heights_m", None)
+        if cautious is None:
+            return belief
+        lower = np.array(belief.obstacle_heights_m, dtype=float)
+        c, r = belief.cell_m, self.cautious_radius_m
+        i0, i1 = max(int((p0[0] - r) // c), 0), min(int((p0[0] + r) // c) + 1, lower.shape[0])
+        j0, j1 = max(int((p0[1] - r) // c), 0), min(int((p0[1] + r) // c) + 1, lower.shape[1])
+        lower[i0:i1, j0:j1] = np.asarray(cautious(self.planning.safety_margin_m), dtype=float)[i0:i1, j0:j1]
+        return _StepBelief(belief, lower)
+
+    def _field_stale(self, belief: PlannerBelief, infl: FloatArray, p0: FloatArray, escaping: bool) -> bool:
+        """Whether the time-to-go field must be recomputed this step.
+
+        Recomputing costs a speed query at all 50 k cells plus fast marching (most of a replan),
+        and the belief changes little in one period; the field is reused, at most
+        ``field_refresh_every - 1`` steps in a row, unless the UAV is escaping, the previous step
+        fell back, or a newly blocked cell lies on the descent path ``-grad T`` from the UAV
+        (up to ``route_check_m``: the whole route): then the stale field would lead into a new wall. The MPC's
+        collision constraints and the safety gate always use the current belief.
+        """
+        fld, prev = self.field, self._prev
+        if fld is None or escaping or self._field_age + 1 >= self.field_refresh_every:
+            return True
+        if prev is None or prev.source != "mpc":
+            return True
+        key = self._field_cache.get("blocked_key")
+        blocked = blocked_layers(
+            belief.obstacle_heights_m,
+            belief.cell_m,
+            self.planning.safety_margin_m,
+            self.grid,
+            infl,
+            self.field_vertical_extra_m,
+        )
+        new = blocked & ~fld.blocked
+        if key is not None and not new.any():
+            return False
+        new = ndimage.binary_dilation(new, iterations=1)
+        i, j, l = fld.cell_index(fld.descent_path(p0, self.route_check_m, self.grid.xy_step_m))
+        return bool(new[i, j, l].any())
+
+    def _update_field(
+        self, belief: PlannerBelief, infl_full: FloatArray, p0: FloatArray, escaping: bool
+    ) -> tuple[TimeToGoField, float]:
+        """This step's time-to-go field (recomputed when :meth:`_field_stale`) and its wall time."""
+        t_field = time.perf_counter()
+        if self._field_stale(belief, infl_full, p0, escaping):
+            # Only the periodic refresh re-reads the belief's speed field (radio map, CSI); a
+            # recompute triggered by new obstacles or a fallback reuses the last one.
+            periodic = self.field is None or self._field_age + 1 >= self.field_refresh_every
+            fld = compute_time_to_go(
+                belief,
+                self.goal_m,
+                self.grid,
+                self.planning.safety_margin_m,
+                self.uav.max_speed_mps,
+                self.speed_floor_mps,
+                self._field_cache,
+                infl_full,
+                self.field_vertical_extra_m,
+                None if periodic or self.field is None else self.field.speed_mps,
+            )
+            self.field, self._field_age = fld, 0
+            self.field_recomputes += 1
+        else:
+            assert self.field is not None
+            fld, self._field_age = self.field, self._field_age + 1
+        field_wall = time.perf_counter() - t_field
+        return fld, field_wall
