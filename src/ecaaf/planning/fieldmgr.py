@@ -98,7 +98,9 @@ class FieldManager(_PlannerState):
             self._box_cache = cache = (lower.copy(), infl, None, None)
         if cache[2] != win:
             relevant = self.uav.min_altitude_m - self.planning.safety_margin_m
-            boxes = building_boxes(lower[win[0] : win[1], win[2] : win[3]], c, relevant)
+            # Walls the UAV cannot overfly once inflated form one height band (see building_boxes).
+            wall = self.uav.max_altitude_m - self.planning.safety_margin_m
+            boxes = building_boxes(lower[win[0] : win[1], win[2] : win[3]], c, relevant, wall_height_m=wall)
             boxes[:, [0, 2]] += win[0] * c
             boxes[:, [1, 3]] += win[2] * c
             self._box_cache = cache = (cache[0], cache[1], win, boxes)

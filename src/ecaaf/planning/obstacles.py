@@ -11,6 +11,7 @@ decomposition into hundreds of slivers; one box per building keeps "the ~8 neare
 from __future__ import annotations
 
 import hashlib
+import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,7 +27,12 @@ def raster_key(lower_m: FloatArray) -> str:
 
 
 def building_boxes(
-    lower_m: FloatArray, cell_m: float, min_height_m: float = 0.0, min_fill: float = 1.0
+    lower_m: FloatArray,
+    cell_m: float,
+    min_height_m: float = 0.0,
+    min_fill: float = 1.0,
+    wall_height_m: float = math.inf,
+    band_m: float = 5.0,
 ) -> FloatArray:
     """(n, 5) boxes ``(x0, y0, x1, y1, h)``, m, covering every cell with ``lower_m > min_height_m``.
 
@@ -38,44 +44,69 @@ def building_boxes(
     is split into rectangles (runs of cells merged across rows) so that no box covers free
     space: at 0.7 an 84 m x 81 m box of blocks joined by cells crossed above held the UAV in
     its street (small city, seed 3: every solve infeasible).
+
+    Height bands: a box's height is the highest cell it covers, so a box must not join cells of
+    very different heights. A component whose heights span more than one band of ``band_m``
+    (heights at or above ``wall_height_m`` count as one band: no altitude flies over them) is
+    split into rectangles within one band each, so no box raises a cell it covers by more than
+    ``band_m`` (or above a wall). Without it the street cells only crossed above (the cautious
+    raster: ``upper - margin``, 7-36 m) joined the walls of unseen height (150 m) on both
+    sides into rectangles 150 m high across the street; the MPC saw the street closed and the
+    UAV hovered until the stall window ran out (campaign tests 8 ECAAF, 6 Baseline).
     """
     lower = np.asarray(lower_m, dtype=float)
     occupied = lower > max(min_height_m, 0.0)
     labels, n = ndimage.label(occupied)
     if n == 0:
         return np.zeros((0, 5))
+    band = np.floor(np.minimum(lower, wall_height_m) / band_m).astype(np.int64)
+    band = np.where(lower >= wall_height_m, np.iinfo(np.int64).max, band)
     flat = labels.ravel()
     count = np.bincount(flat, minlength=n + 1)
     top = np.zeros(n + 1)
     np.maximum.at(top, flat, lower.ravel())
+    band_lo = np.full(n + 1, np.iinfo(np.int64).max)
+    np.minimum.at(band_lo, flat, band.ravel())
+    band_hi = np.full(n + 1, np.iinfo(np.int64).min)
+    np.maximum.at(band_hi, flat, band.ravel())
     out: list[tuple[float, float, float, float, float]] = []
     for k, sl in enumerate(ndimage.find_objects(labels)):
         assert sl is not None
         ox, oy = sl[0].start, sl[1].start
         area = (sl[0].stop - ox) * (sl[1].stop - oy)
-        if count[k + 1] >= min_fill * area:
+        if count[k + 1] >= min_fill * area and band_lo[k + 1] == band_hi[k + 1]:
             out.append(
                 (ox * cell_m, oy * cell_m, sl[0].stop * cell_m, sl[1].stop * cell_m, float(top[k + 1]))
             )
             continue
         mask = labels[sl] == k + 1
         sub = np.where(mask, lower[sl], 0.0)
-        for i0, i1, j0, j1 in _rectangles(mask):
+        for i0, i1, j0, j1 in _rectangles(mask, band[sl]):
             h = float(sub[i0:i1, j0:j1].max())
             out.append(((ox + i0) * cell_m, (oy + j0) * cell_m, (ox + i1) * cell_m, (oy + j1) * cell_m, h))
     return np.asarray(out, dtype=float).reshape(-1, 5)
 
 
-def _rectangles(mask: NDArray[np.bool_]) -> list[tuple[int, int, int, int]]:
-    """Exact cover of a mask by rectangles ``(i0, i1, j0, j1)``: runs along j, merged across i."""
+def _rectangles(
+    mask: NDArray[np.bool_], band: NDArray[np.int64] | None = None
+) -> list[tuple[int, int, int, int]]:
+    """Exact cover of a mask by rectangles ``(i0, i1, j0, j1)``: runs along j of one ``band``
+    value (all one when None), merged across i while run and band stay the same."""
+    if band is None:
+        band = np.zeros(mask.shape, dtype=np.int64)
     done: list[tuple[int, int, int, int]] = []
-    open_: dict[tuple[int, int], int] = {}  # (j0, j1) -> i0
+    open_: dict[tuple[int, int, int], int] = {}  # (j0, j1, band) -> i0
     for i in range(mask.shape[0] + 1):
-        runs: set[tuple[int, int]] = set()
+        runs: set[tuple[int, int, int]] = set()
         if i < mask.shape[0]:
-            row = np.concatenate([[False], mask[i], [False]])
-            edges = np.flatnonzero(row[1:] != row[:-1])
-            runs = {(int(a), int(b)) for a, b in zip(edges[0::2], edges[1::2], strict=True)}
+            m, b = mask[i], band[i]
+            # A run starts where the mask starts or the band changes inside the mask.
+            start = m & np.concatenate([[True], ~m[:-1] | (b[1:] != b[:-1])])
+            stop = m & np.concatenate([~m[1:] | (b[1:] != b[:-1]), [True]])
+            runs = {
+                (int(a), int(e) + 1, int(b[a]))
+                for a, e in zip(np.flatnonzero(start), np.flatnonzero(stop), strict=True)
+            }
         for run in [r for r in open_ if r not in runs]:
             done.append((open_.pop(run), i, run[0], run[1]))
         for run in runs:

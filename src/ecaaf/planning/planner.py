@@ -39,6 +39,7 @@ from ecaaf.planning.belief import (
     check_point_free,
     collision_mask,
     escape_margin,
+    inflated_heights_m,
 )
 from ecaaf.planning.fieldmgr import FieldManager
 from ecaaf.planning.gate import SafetyGate
@@ -152,12 +153,16 @@ class OnlinePlanner(FieldManager, SafetyGate):
         if not np.all(np.isfinite(v0)):
             raise InputError("velocity contains NaN or infinity")
         self._check_in_volume("position", p0)
+        # Proven matter only (the belief's lower bounds), before the cautious raster replaces it
+        # near the UAV: a column merely crossed above is no building (see below).
+        proven_m = np.asarray(belief.obstacle_heights_m, dtype=float)
         belief = self._step_belief(belief, p0)
         infl, boxes = self._obstacles(belief, p0)
         first = self._prev is None
         if first:
             check_point_free("start", p0, infl, belief.cell_m)
-            check_point_free("destination", self.goal_m, infl, belief.cell_m)
+            proven_infl = inflated_heights_m(proven_m, belief.cell_m, self.planning.safety_margin_m)
+            check_point_free("destination", self.goal_m, proven_infl, belief.cell_m)
         margin, note, infl_full = self.planning.safety_margin_m, "", infl
         if collision_mask(p0[None], infl, belief.cell_m)[0]:
             # A building mapped after the UAV came this close: plan this step with the largest
@@ -177,8 +182,10 @@ class OnlinePlanner(FieldManager, SafetyGate):
         # Only a destination inside a mapped building itself ends the mission: endpoints are
         # drawn with a clearance equal to the safety margin, so a wall mapped one cell off put the
         # goal inside the *inflated* raster (seed 1, ECAAF); the goal ball stays open in the field.
-        raw = np.asarray(belief.obstacle_heights_m, dtype=float)
-        if collision_mask(self.goal_m[None], raw, belief.cell_m)[0]:
+        # The proven lower bounds decide, not the cautious raster: within its radius a goal
+        # column crossed above at 36 m counts 33 m high, and the mission ended 50 m short of
+        # a free destination (campaign tests 16 and 18, ECAAF).
+        if collision_mask(self.goal_m[None], proven_m, belief.cell_m)[0]:
             reason = "destination lies inside a mapped building"
         elif not fld.is_reachable(p0, search):
             reason = (

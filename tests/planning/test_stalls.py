@@ -1,0 +1,127 @@
+"""Stall mechanisms of the 20-test campaign (issues 5/6), reproduced in small hand-built scenes.
+
+Each test rebuilds one mechanism that ended a campaign mission "unreachable" although the
+destination was reachable in the true city; the notes name the campaign case.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from ecaaf.planning.belief import FloatArray
+from ecaaf.planning.obstacles import building_boxes, face_distance_m
+
+from ._scenes import fly, small_planner
+
+
+@dataclass(eq=False)
+class CautiousBelief:
+    """An exploring belief: proven lower bounds plus the cautious raster the planner uses near
+    the UAV (as ``ecaaf.planning.strategies._ExploringBelief`` provides), all cells observed."""
+
+    cell_m: float
+    obstacle_heights_m: FloatArray
+    cautious_m: FloatArray
+    speed_mps: float = 10.0
+
+    def cautious_heights_m(self, margin_m: float) -> FloatArray:
+        return self.cautious_m
+
+    @property
+    def observed_mask(self) -> FloatArray:
+        return np.ones(self.obstacle_heights_m.shape, dtype=bool)
+
+    def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
+        return np.full(np.asarray(xyz_m).shape[:-1], self.speed_mps)
+
+    def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
+        return np.zeros(np.asarray(xyz_m).shape[:-1])
+
+
+def _street_with_crossed_ramp() -> tuple[FloatArray, FloatArray]:
+    """A 20 m street (y in [22, 42)) between two blocks whose facing walls were hit at 48 m
+    (top never seen: the cautious raster holds them at the 150 m prior). The street ahead of
+    the UAV (x in [60, 100)) was only crossed above by camera rays, never its ground: its
+    cautious height is ``upper - margin``, a ramp 8..20 m (campaign tests 8 ECAAF, 6 Baseline).
+    """
+    lower = np.zeros((160, 64))
+    lower[:, 21] = lower[:, 42] = 48.0
+    cautious = lower.copy()
+    cautious[:, 21] = cautious[:, 42] = 150.0
+    x = np.arange(60, 100)
+    cautious[60:100, 22:42] = (8.0 + 0.3 * (x - 60))[:, None]
+    return lower, cautious
+
+
+def test_boxes_do_not_join_walls_and_crossed_street_cells() -> None:
+    _, cautious = _street_with_crossed_ramp()
+    boxes = building_boxes(cautious, 1.0, min_height_m=7.0)
+    # The UAV flies 17 m above the ramp's top: no box closes the street there ...
+    over = np.array([[x, 32.0, 37.0] for x in range(55, 105, 5)])
+    assert face_distance_m(boxes, over).min() >= 3.0
+    # ... and no box reaches into the street cells that are free (x < 60).
+    west = np.array([[50.0, 32.0, 10.0]])
+    assert face_distance_m(boxes, west).min() >= 10.0
+
+
+def test_street_crossed_above_is_flown_over_not_parked_at() -> None:
+    """Before the height bands, a 150 m box spanning the street over the ramp closed it to the
+    MPC while the field led through it: the UAV parked or every solve failed (campaign test 6,
+    Baseline: 60 s at (163, 174, 49.6); test 8, ECAAF: 60 s at (313, 56))."""
+    lower, cautious = _street_with_crossed_ramp()
+    belief = CautiousBelief(1.0, lower, cautious)
+    planner = small_planner((160.0, 64.0), np.array([20.0, 32.0, 30.0]))
+    start = np.array([115.0, 32.0, 37.0])
+    path, plans = fly(planner, belief, start, steps=16)
+    assert path[-1][0] < 55.0, (path[-1], [p.reason for p in plans[-3:]])
+    assert all(p.safe for p in plans)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_band_rectangles_cover_exactly_and_never_raise_a_cell_much(seed: int) -> None:
+    """Random rasters of walls, crossed ramps and free cells: the boxes cover every occupied
+    cell (clearing them clears the raster), no free cell, and raise no cell by more than one
+    band unless it is a wall the UAV cannot overfly anyway."""
+    rng = np.random.default_rng(seed)
+    h = np.zeros((40, 30))
+    for _ in range(6):
+        i, j = rng.integers(0, 35), rng.integers(0, 25)
+        h[i : i + rng.integers(2, 8), j : j + rng.integers(2, 8)] = rng.choice([12.0, 25.0, 44.0, 150.0])
+    ramp = rng.uniform(0, 30, size=h.shape)
+    h = np.where((h == 0) & (rng.random(h.shape) < 0.5), ramp, h)
+    band, wall, floor = 5.0, 47.0, 7.0
+    boxes = building_boxes(h, 1.0, min_height_m=floor, wall_height_m=wall, band_m=band)
+    cover = np.zeros(h.shape, dtype=int)
+    raised = np.zeros(h.shape)
+    for x0, y0, x1, y1, top in boxes:
+        sl = (slice(int(x0), int(x1)), slice(int(y0), int(y1)))
+        cover[sl] += 1
+        raised[sl] = top
+    occupied = h > floor
+    assert np.array_equal(cover, occupied.astype(int))  # exact cover, no overlaps, no free cell
+    assert np.all(raised[occupied] >= h[occupied])
+    over = raised - h
+    tall = h >= wall
+    assert np.all(over[occupied & ~tall] < band), over[occupied & ~tall].max()
+    assert np.all(raised[tall] >= wall)
+
+
+def test_destination_under_a_column_crossed_above_is_not_a_building() -> None:
+    """The goal's column crossed by rays at 36 m (cautious 33 m > the goal's 30 m) within the
+    cautious radius ended the mission "destination lies inside a mapped building" 50 m short of
+    a free destination (campaign tests 16 and 18, ECAAF)."""
+    lower = np.zeros((120, 120))
+    cautious = lower.copy()
+    cautious[80:100, 80:100] = 33.0
+    belief = CautiousBelief(1.0, lower, cautious)
+    planner = small_planner((120.0, 120.0), np.array([90.0, 90.0, 30.0]))
+    plan = planner.replan(belief, np.array([60.0, 60.0, 45.0]), np.zeros(3), 0.0)  # type: ignore[arg-type]
+    assert not plan.unreachable, plan.reason
+    assert plan.source == "mpc" and plan.safe
+    # A destination inside proven matter still ends the mission cleanly.
+    lower[88:93, 88:93] = 40.0
+    plan = planner.replan(belief, plan.position_m[1], plan.velocity_mps[1], 0.5)  # type: ignore[arg-type]
+    assert plan.unreachable and "inside a mapped building" in plan.reason
