@@ -125,3 +125,45 @@ def test_destination_under_a_column_crossed_above_is_not_a_building() -> None:
     lower[88:93, 88:93] = 40.0
     plan = planner.replan(belief, plan.position_m[1], plan.velocity_mps[1], 0.5)  # type: ignore[arg-type]
     assert plan.unreachable and "inside a mapped building" in plan.reason
+
+
+@dataclass(eq=False)
+class ObservedBelief(CautiousBelief):
+    """A CautiousBelief with an explicit observed mask (the camera's evidence, fixed here)."""
+
+    observed: FloatArray = None  # type: ignore[assignment]
+
+    @property
+    def observed_mask(self) -> FloatArray:
+        return self.observed
+
+
+def _hidden_block() -> ObservedBelief:
+    """A block (x in [30, 62), y in [28, 52)) whose street-facing cell column x = 62 the noisy
+    onboard SLAM mapped as ground: the camera's rays end on it, so the cells behind it stay
+    unobserved however long the UAV looks (campaign test 8, Baseline)."""
+    lower = np.zeros((120, 80))
+    observed = np.ones((120, 80), dtype=bool)
+    observed[30:62, 28:52] = False
+    return ObservedBelief(1.0, lower, lower.copy(), 3.0, observed)
+
+
+def test_unknown_space_that_stays_unobserved_is_routed_around() -> None:
+    belief = _hidden_block()
+    planner = small_planner((120.0, 80.0), np.array([10.0, 40.0, 30.0]))
+    path, plans = fly(planner, belief, np.array([66.0, 36.0, 18.0]), steps=140)
+    assert not plans[-1].unreachable, plans[-1].reason
+    assert np.linalg.norm(path[-1] - planner.goal_m) < 3.0, (path[-1], plans[-1].reason)
+    # Never inside the unobserved block: the gate's rule holds throughout.
+    inside = (path[:, 0] >= 30) & (path[:, 0] < 62) & (path[:, 1] >= 28) & (path[:, 1] < 52)
+    assert not inside.any()
+    assert any("taken as matter" in p.reason for p in plans)
+
+
+def test_unknown_space_is_not_presumed_while_the_uav_moves_on() -> None:
+    """No presumption from a brief hold: the optimistic field stands while the map can grow."""
+    belief = _hidden_block()
+    belief.observed[30:62, 28:52] = True  # the camera saw the block's street: nothing held back
+    planner = small_planner((120.0, 80.0), np.array([10.0, 40.0, 30.0]))
+    _, plans = fly(planner, belief, np.array([66.0, 40.0, 18.0]), steps=12)
+    assert planner._presumed is None and not any("taken as matter" in p.reason for p in plans)

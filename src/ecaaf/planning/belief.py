@@ -120,6 +120,21 @@ def collision_mask(points_m: FloatArray, inflated_m: FloatArray, cell_m: float) 
     return hit
 
 
+def segments_clear(
+    a_m: FloatArray, b_m: FloatArray, inflated_m: FloatArray, cell_m: float
+) -> NDArray[np.bool_]:
+    """Whether each straight segment ``a -> b`` ((n, 3) each) stays out of the inflated
+    obstacles and inside the raster, sampled at most ``cell_m / 2`` apart."""
+    a = np.asarray(a_m, dtype=float).reshape(-1, 3)
+    b = np.asarray(b_m, dtype=float).reshape(-1, 3)
+    length = float(np.linalg.norm(b - a, axis=1).max()) if a.shape[0] else 0.0
+    k = max(1, math.ceil(length / (0.5 * cell_m)))
+    t = np.linspace(0.0, 1.0, k + 1)
+    pts = a[:, None, :] + (b - a)[:, None, :] * t[None, :, None]
+    hit = collision_mask(pts.reshape(-1, 3), inflated_m, cell_m).reshape(a.shape[0], k + 1)
+    return np.asarray(~hit.any(axis=1))
+
+
 def check_point_free(name: str, xyz_m: FloatArray, inflated_m: FloatArray, cell_m: float) -> None:
     """Raise :class:`InputError` when a point is outside the area or inside an inflated building."""
     p = np.asarray(xyz_m, dtype=float).reshape(3)

@@ -9,10 +9,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import ndimage
 
 from ecaaf.config import PlanningConfig, UavConfig
@@ -42,6 +44,12 @@ class _PlannerState:
     box_window_m: float
     field_vertical_extra_m: float
     cautious_radius_m: float
+    presume_after_s: float
+    presume_radius_m: float
+    _best_ttg: tuple[float, float] | None
+    _presumed: NDArray[np.bool_] | None
+    _unobserved_at_m: FloatArray | None
+    _held_since_s: float | None
     field: TimeToGoField | None
     field_recomputes: int
     _prev: Plan | None
@@ -115,16 +123,66 @@ class FieldManager(_PlannerState):
         seen is not overflown; see :func:`ecaaf.planning.strategies.cautious_heights_m`). Far
         away the same rule enclosed the destination in columns merely crossed above (the field
         then had no free cell around the goal), so there the paper's optimism holds.
+
+        Cells presumed unobservable (:meth:`_presume_unobservable`) and still unobserved count
+        as walls the UAV cannot overfly.
         """
         cautious = getattr(belief, "cautious_heights_m", None)
-        if cautious is None:
+        presumed = self._presumed
+        if presumed is not None:
+            observed = getattr(belief, "observed_mask", None)
+            presumed = presumed & ~np.asarray(observed, dtype=bool) if observed is not None else presumed
+        if cautious is None and (presumed is None or not presumed.any()):
             return belief
         lower = np.array(belief.obstacle_heights_m, dtype=float)
-        c, r = belief.cell_m, self.cautious_radius_m
-        i0, i1 = max(int((p0[0] - r) // c), 0), min(int((p0[0] + r) // c) + 1, lower.shape[0])
-        j0, j1 = max(int((p0[1] - r) // c), 0), min(int((p0[1] + r) // c) + 1, lower.shape[1])
-        lower[i0:i1, j0:j1] = np.asarray(cautious(self.planning.safety_margin_m), dtype=float)[i0:i1, j0:j1]
+        if cautious is not None:
+            c, r = belief.cell_m, self.cautious_radius_m
+            i0, i1 = max(int((p0[0] - r) // c), 0), min(int((p0[0] + r) // c) + 1, lower.shape[0])
+            j0, j1 = max(int((p0[1] - r) // c), 0), min(int((p0[1] + r) // c) + 1, lower.shape[1])
+            cau = np.asarray(cautious(self.planning.safety_margin_m), dtype=float)
+            lower[i0:i1, j0:j1] = cau[i0:i1, j0:j1]
+        if presumed is not None:
+            lower[presumed] = np.maximum(lower[presumed], self.uav.max_altitude_m)
         return _StepBelief(belief, lower)
+
+    def _presume_unobservable(self, plan: Plan, belief: PlannerBelief, v0: FloatArray, t_s: float) -> Plan:
+        """Take unknown cells the UAV keeps waiting at as matter (in this planner's belief only).
+
+        The time-to-go field treats unknown cells as free (optimistic, paper Sec. IV-C), but the
+        safety gate never lets the UAV enter one: it waits until the camera has observed it. A
+        cell that stays unobserved while the UAV hovers next to it, held back by it, for
+        ``presume_after_s`` (the camera sweeps meanwhile) lies behind matter the camera sees
+        first: the field's route there can never be flown. Campaign test 8, Baseline: the noisy
+        onboard SLAM mapped a 33 m wall's face cell as ground; the field led through the unseen
+        building behind it and the UAV hovered 1.5 m from the wall until the stall window ran
+        out. The unobserved cells within ``presume_radius_m`` of where the plan met unknown space
+        become walls for the field, the MPC and the gate until they are observed (then the
+        belief's evidence counts again); the stall clock restarts, since the route changed.
+        """
+        q = self._unobserved_at_m
+        if plan.source == "mpc" or q is None or float(np.linalg.norm(v0)) > 0.5:
+            self._held_since_s = None
+            return plan
+        if self._held_since_s is None:
+            self._held_since_s = t_s
+        observed = getattr(belief, "observed_mask", None)
+        if observed is None or t_s - self._held_since_s < self.presume_after_s - 1e-9:
+            return plan
+        obs = np.asarray(observed, dtype=bool)
+        c = belief.cell_m
+        x = (np.arange(obs.shape[0]) + 0.5) * c
+        y = (np.arange(obs.shape[1]) + 0.5) * c
+        near = (x[:, None] - q[0]) ** 2 + (y[None, :] - q[1]) ** 2 <= self.presume_radius_m**2
+        new = near & ~obs
+        if self._presumed is None:
+            self._presumed = np.zeros(obs.shape, dtype=bool)
+        if (new & ~self._presumed).any():
+            self._presumed |= new
+            self._best_ttg = None
+        self._held_since_s = None
+        return dataclasses.replace(
+            plan, reason=f"{plan.reason}; unobservable cells near ({q[0]:.1f}, {q[1]:.1f}) taken as matter"
+        )
 
     def _field_stale(self, belief: PlannerBelief, infl: FloatArray, p0: FloatArray, escaping: bool) -> bool:
         """Whether the time-to-go field must be recomputed this step.

@@ -101,6 +101,7 @@ class SafetyGate(WarmStart):
         if not ok[0] or ok.all():
             return ""
         q = path[int(np.argmin(ok))]
+        self._unobserved_at_m = q
         return f"path enters unobserved space at ({q[0]:.1f}, {q[1]:.1f}) before the next replan"
 
     def violation(

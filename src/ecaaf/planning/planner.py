@@ -30,6 +30,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ecaaf.config import PlanningConfig, UavConfig
 from ecaaf.errors import InputError
@@ -69,6 +70,8 @@ class OnlinePlanner(FieldManager, SafetyGate):
     box_window_m: float = 120.0
     field_vertical_extra_m: float = 2.5
     cautious_radius_m: float = 40.0
+    presume_after_s: float = 4.0
+    presume_radius_m: float = 8.0
     fallbacks: Counter[str] = field(
         default_factory=Counter
     )  # shifted | brake | unsafe | unreachable | retry_lse
@@ -118,6 +121,9 @@ class OnlinePlanner(FieldManager, SafetyGate):
         self._field_age = 0
         self.field_recomputes = 0
         self._field_cache: dict[str, object] = {}
+        self._presumed: NDArray[np.bool_] | None = None  # unobservable cells taken as matter
+        self._unobserved_at_m: FloatArray | None = None  # where this step's plan met unknown space
+        self._held_since_s: float | None = None  # hovering, held back by unknown space, since
 
     def _check_in_volume(self, name: str, p: FloatArray) -> None:
         if not np.all(np.isfinite(p)):
@@ -156,6 +162,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
         # Proven matter only (the belief's lower bounds), before the cautious raster replaces it
         # near the UAV: a column merely crossed above is no building (see below).
         proven_m = np.asarray(belief.obstacle_heights_m, dtype=float)
+        self._unobserved_at_m = None
         belief = self._step_belief(belief, p0)
         infl, boxes = self._obstacles(belief, p0)
         first = self._prev is None
@@ -197,7 +204,9 @@ class OnlinePlanner(FieldManager, SafetyGate):
             return self._finish(self._brake(p0, v0, t_s, infl, belief, reason, ttg, field_wall, None, True))
 
         warm_p, warm_v, warm_a = self._warm_start(belief, fld, p0, v0, t_s, current_speed_limit_mps)
-        data = self._stage_data(belief, fld, p0, v0, warm_p, warm_v, boxes, margin, current_speed_limit_mps)
+        data = self._stage_data(
+            belief, fld, p0, v0, warm_p, warm_v, boxes, margin, current_speed_limit_mps, infl
+        )
         # The shifted plan was made under the previous limits: scale its velocities into this
         # step's (a warm start 3-7 m/s over the limit cost fatrop its whole iteration budget).
         sp = np.linalg.norm(warm_v[1:], axis=1)
@@ -224,8 +233,9 @@ class OnlinePlanner(FieldManager, SafetyGate):
         if plan is not None:
             if not sol.stats.success:
                 self.fallbacks["unconverged_accepted"] += 1
-            return self._finish(plan)
-        return self._finish(self._fallback(p0, v0, t_s, infl, belief, why, ttg, field_wall, sol.stats))
+            return self._finish(self._presume_unobservable(plan, belief, v0, t_s))
+        plan = self._fallback(p0, v0, t_s, infl, belief, why, ttg, field_wall, sol.stats)
+        return self._finish(self._presume_unobservable(plan, belief, v0, t_s))
 
     def _stalled(self, ttg: float, t_s: float) -> bool:
         if self._best_ttg is None or ttg < self._best_ttg[0] - 1.0:

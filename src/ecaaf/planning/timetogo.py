@@ -36,6 +36,7 @@ of jumping to infinity; cells that fast marching cannot reach get ``unreachable_
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -207,7 +208,12 @@ class TimeToGoField:
         return bool(np.any(self.reached & near))
 
     def carrots(
-        self, points_m: FloatArray, lookahead_m: float, step_m: float, speed_bounds_mps: tuple[float, float]
+        self,
+        points_m: FloatArray,
+        lookahead_m: float,
+        step_m: float,
+        speed_bounds_mps: tuple[float, float],
+        clear: Callable[[FloatArray, FloatArray], NDArray[np.bool_]] | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Local cone models of ``T`` for the MPC: ``T(p) ~ T(a) + |p - a| / s`` near each point.
 
@@ -216,12 +222,19 @@ class TimeToGoField:
         ends, ``s`` = path length / time saved along it (clipped to ``speed_bounds_mps``). The
         cone is exact along the descent path of a straight field and convex everywhere, unlike
         the grid interpolant (piecewise linear: IPOPT stalls on its kinks).
+
+        ``clear(a, b)``: whether the straight segments ``a -> b`` (n, 3) avoid the obstacles. With
+        it, each carrot is the farthest descent point (at least the first step) still in sight
+        of its start: the cone pulls straight at its apex, so an apex round a corner pulled the
+        MPC into the wall, where it parked at a local minimum (campaign test 8, Baseline).
         """
         p = self.grid.clamp(np.asarray(points_m, dtype=float).reshape(-1, 3))
+        start = p.copy()
         t_start = self.query(p)[0]
         length = np.zeros(p.shape[0])
         done = np.linalg.norm(p - self.goal_m, axis=1) <= step_m
-        for _ in range(max(1, round(lookahead_m / step_m))):
+        best_p, best_len, sighted = p.copy(), length.copy(), np.ones(p.shape[0], dtype=bool)
+        for k in range(max(1, round(lookahead_m / step_m))):
             _, g = self.query(p)
             gn = np.linalg.norm(g, axis=1)
             move = ~done & (gn > 1e-9)
@@ -229,6 +242,12 @@ class TimeToGoField:
             p = self.grid.clamp(p + d)
             length += np.where(move, step_m, 0.0)
             done |= np.linalg.norm(p - self.goal_m, axis=1) <= step_m
+            if clear is not None:
+                # Keep the last point in sight (the first step always): once out of sight, stop.
+                ok = sighted & (np.asarray(clear(start, p), dtype=bool) | (k == 0))
+                best_p[ok], best_len[ok], sighted = p[ok], length[ok], ok
+        if clear is not None:
+            p, length = best_p, best_len
         at_goal = np.linalg.norm(p - self.goal_m, axis=1) <= step_m
         p[at_goal] = self.goal_m
         t_end = np.where(at_goal, 0.0, self.query(p)[0])
