@@ -97,3 +97,30 @@ def test_low_building_is_overflown() -> None:
     assert fld.is_reachable(np.array([50.0, 100.0, 40.0]))
     assert t == pytest.approx(10.0, rel=0.03)
     assert fld.blocked[25, 25, :2].all() and not fld.blocked[25, 25, 3]
+
+
+def test_carrots_stay_in_sight_round_a_corner() -> None:
+    """An L-shaped route round a wall corner: the plain 30 m carrot lies round the corner (its
+    segment from the start crosses the wall); the sighted carrot is the farthest descent point
+    still in sight, and the cone's speed is consistent with the path to it."""
+    from ecaaf.planning.belief import inflated_heights_m, segments_clear
+
+    heights = np.zeros((200, 200))
+    heights[60:140, 100:104] = 100.0  # a wall across y = 100..104 from x = 60 to 140
+    belief = const_belief(heights, 10.0)
+    goal = np.array([100.0, 180.0, 30.0])
+    fld = compute_time_to_go(belief, goal, _grid(), MARGIN_M, 15.0)
+    infl = inflated_heights_m(heights, 1.0, MARGIN_M)
+    start = np.array([[132.0, 92.0, 30.0]])  # 8 m in front of the wall near its end, goal behind
+
+    def clear(a, b):
+        return segments_clear(a, b, infl, 1.0)
+
+    plain = fld.carrots(start, 30.0, 2.0, (0.5, 15.0))
+    sighted = fld.carrots(start, 30.0, 2.0, (0.5, 15.0), clear)
+    assert not clear(start, plain[0])[0]  # the apex of the plain cone is behind the wall
+    assert clear(start, sighted[0])[0]
+    # Farther along the route than the start, and no farther than the plain carrot.
+    t0 = fld.query(start)[0][0]
+    assert plain[1][0] < sighted[1][0] < t0 - 1.0
+    assert 0.5 <= sighted[2][0] <= 15.0

@@ -6,6 +6,9 @@ obstacle cell of its component, so clearing the boxes clears the raster (conserv
 the rectangular buildings of a Manhattan city; for L-shaped GeoJSON footprints the box also
 covers the notch). Wall-hit lower bounds vary cell by cell, which would shatter an exact box
 decomposition into hundreds of slivers; one box per building keeps "the ~8 nearest" meaningful.
+A component whose cells span several height bands (the cautious raster joins walls of unseen
+height with street cells crossed above) is split into rectangles of one band each, so that no
+box raises the cells it covers by more than a band (see :func:`building_boxes`).
 """
 
 from __future__ import annotations

@@ -9,6 +9,7 @@ Each call of :meth:`OnlinePlanner.replan` (every ``PlanningConfig.replan_period_
    measured state, its tail extended by following ``-grad T`` (first call: that rollout only);
 3. per-stage data from the warm start: speed limit (floored by braking), collision margin
    (safety margin + distance flown between checked samples), NLoS fade; the 8 nearest boxes;
+   the cone models of ``T`` with apexes along ``-grad T`` kept in sight of their stage;
 4. solve the MPC (:mod:`ecaaf.planning.mpc`): the linear face model, retried once with the
    smooth-max model when it fails;
 5. safety gate: the accelerations are re-simulated exactly from the measured state and the
@@ -16,7 +17,10 @@ Each call of :meth:`OnlinePlanner.replan` (every ``PlanningConfig.replan_period_
    plus the speed, acceleration, altitude and area bounds. A plan that fails, a solver failure
    or a solve over ``solver_time_budget_s`` triggers the fallback: the shifted previous plan
    (ending in a brake) if it still passes the same gate, else braking to hover at maximum
-   deceleration. Every fallback is counted in :attr:`OnlinePlanner.fallbacks`.
+   deceleration. Every fallback is counted in :attr:`OnlinePlanner.fallbacks`;
+6. unknown space the UAV keeps hovering at, held back by the gate, for ``presume_after_s`` is
+   presumed matter from then on (until observed), so that the field routes round it instead
+   of into a place the gate never lets the UAV enter.
 
 The pieces live in mixins by responsibility: :mod:`ecaaf.planning.fieldmgr` (step belief,
 obstacles, field reuse), :mod:`ecaaf.planning.warmstart` (warm start, stage data) and
