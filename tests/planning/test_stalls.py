@@ -167,3 +167,22 @@ def test_unknown_space_is_not_presumed_while_the_uav_moves_on() -> None:
     planner = small_planner((120.0, 80.0), np.array([10.0, 40.0, 30.0]))
     _, plans = fly(planner, belief, np.array([66.0, 40.0, 18.0]), steps=12)
     assert planner._presumed is None and not any("taken as matter" in p.reason for p in plans)
+
+
+def test_goal_ringed_by_columns_crossed_above_is_still_reachable() -> None:
+    """Within the cautious radius, street columns round the goal crossed above at 49 m (cautious
+    46 m) closed the goal ball in every field layer: "destination unreachable" 40 m short of a
+    free goal (campaign test 5, ECAAF, after the box fix changed its route). Only proven matter
+    may make the destination unreachable; the gate still keeps the cautious raster."""
+    lower = np.zeros((120, 120))
+    lower[:, 50] = lower[:, 70] = 48.0  # street y in (50, 70), walls of unseen height
+    cautious = lower.copy()
+    cautious[:, 50] = cautious[:, 70] = 150.0
+    x, y = np.meshgrid(np.arange(120) + 0.5, np.arange(120) + 0.5, indexing="ij")
+    ring = (np.hypot(x - 90.0, y - 60.0) > 8.0) & (x > 70) & (x < 110) & (y > 51) & (y < 70)
+    cautious[ring] = 46.0
+    belief = CautiousBelief(1.0, lower, cautious)
+    planner = small_planner((120.0, 120.0), np.array([90.0, 60.0, 30.0]))
+    plan = planner.replan(belief, np.array([62.0, 60.0, 40.0]), np.zeros(3), 0.0)  # type: ignore[arg-type]
+    assert not plan.unreachable, plan.reason
+    assert plan.safe and plan.time_to_go_s < 30.0

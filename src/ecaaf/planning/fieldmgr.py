@@ -55,6 +55,7 @@ class _PlannerState:
     _prev: Plan | None
     _field_age: int
     _field_cache: dict[str, object]
+    _optimistic_cache: dict[str, object]
     _box_cache: tuple[FloatArray, FloatArray, tuple[int, int, int, int] | None, FloatArray | None] | None
 
 
@@ -243,3 +244,32 @@ class FieldManager(_PlannerState):
             fld, self._field_age = self.field, self._field_age + 1
         field_wall = time.perf_counter() - t_field
         return fld, field_wall
+
+    def _optimistic_field(self, base: PlannerBelief, proven_m: FloatArray) -> tuple[TimeToGoField, float]:
+        """The field on the belief's proven lower bounds alone (no cautious raster, no presumed
+        cells), used when the step belief's field cannot reach the UAV.
+
+        The cautious raster counts columns merely crossed above up to ``upper - margin``; within
+        its radius such columns round a destination in a narrow street enclosed the goal ball
+        (campaign test 5, ECAAF: "destination unreachable" 40 m short of a free goal). Unknown
+        and partly known space is optimistic for the field (paper Sec. IV-C): only proven matter
+        may make the destination unreachable. The gate keeps checking the cautious raster, so
+        the UAV still never enters what it cannot prove free; it approaches, observes, replans.
+        """
+        t0 = time.perf_counter()
+        infl = inflated_heights_m(proven_m, base.cell_m, self.planning.safety_margin_m)
+        fld = compute_time_to_go(
+            base,
+            self.goal_m,
+            self.grid,
+            self.planning.safety_margin_m,
+            self.uav.max_speed_mps,
+            self.speed_floor_mps,
+            self._optimistic_cache,
+            infl,
+            self.field_vertical_extra_m,
+            None if self.field is None else self.field.speed_mps,
+        )
+        self.field, self._field_age = fld, 0
+        self.field_recomputes += 1
+        return fld, time.perf_counter() - t0

@@ -46,7 +46,7 @@ from ecaaf.planning.belief import (
     escape_margin,
     inflated_heights_m,
 )
-from ecaaf.planning.fieldmgr import FieldManager
+from ecaaf.planning.fieldmgr import FieldManager, _StepBelief
 from ecaaf.planning.gate import SafetyGate
 from ecaaf.planning.mpc import MpcProblem, MpcSettings, SolveStats
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField
@@ -125,6 +125,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
         self._field_age = 0
         self.field_recomputes = 0
         self._field_cache: dict[str, object] = {}
+        self._optimistic_cache: dict[str, object] = {}  # the proven-bounds field's cache
         self._presumed: NDArray[np.bool_] | None = None  # unobservable cells taken as matter
         self._unobserved_at_m: FloatArray | None = None  # where this step's plan met unknown space
         self._held_since_s: float | None = None  # hovering, held back by unknown space, since
@@ -183,13 +184,16 @@ class OnlinePlanner(FieldManager, SafetyGate):
             )
             note = f"inside the safety margin of a newly mapped building: margin {margin:.0f} m this step"
         fld, field_wall = self._update_field(belief, infl_full, p0, bool(note))
+        search = 3 + (int(np.ceil(self.planning.safety_margin_m / self.grid.xy_step_m)) if note else 0)
+        if isinstance(belief, _StepBelief) and not fld.is_reachable(p0, search):
+            fld, extra_s = self._optimistic_field(belief.base, proven_m)
+            field_wall += extra_s
         ttg = float(fld.query(p0)[0])
         reason = ""
         # Escaping UAVs sit in blocked field cells: look for reached cells beyond the margin.
         # The coarse blocking (any fine cell of a 4 m cell) also closes narrow streets next to the
         # UAV in the field while the exact raster leaves them open: search 3 cells before
         # declaring the destination unreachable (1 cell ended seed 0 / baseline at 10 m).
-        search = 3 + (int(np.ceil(self.planning.safety_margin_m / self.grid.xy_step_m)) if note else 0)
         # Only a destination inside a mapped building itself ends the mission: endpoints are
         # drawn with a clearance equal to the safety margin, so a wall mapped one cell off put the
         # goal inside the *inflated* raster (seed 1, ECAAF); the goal ball stays open in the field.
