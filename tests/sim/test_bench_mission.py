@@ -17,12 +17,15 @@ def test_mission_benchmark_registered() -> None:
 
 
 def test_peak_rss_is_in_mib() -> None:
-    """A fresh process that touches 256 MiB reports a peak between 256 MiB and 256 MiB + its
-    interpreter (the unit conversion of ru_maxrss is what could be wrong)."""
+    """The probe equals the kernel's own peak-RSS counter (VmHWM, KiB in /proc/self/status) in
+    MiB, read right after touching 256 MiB (the unit conversion of ru_maxrss is what could be
+    wrong; the absolute peak depends on whether numba compiled at import, so it is not fixed)."""
     code = (
         "import numpy as np, ecaaf.bench.mission as bm; a = np.ones(256 * 2**20 // 8); "
-        "print(bm._maxrss_mib(), a.sum() > 0)"
+        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]; "
+        "print(bm._maxrss_mib(), int(hwm) / 1024, a.sum() > 0)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    peak_mib = float(out.stdout.split()[0])
-    assert 256.0 <= peak_mib <= 256.0 + 400.0
+    peak_mib, hwm_mib = (float(v) for v in out.stdout.split()[:2])
+    assert peak_mib >= 256.0
+    assert abs(peak_mib - hwm_mib) <= 4.0
