@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import math
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
@@ -72,22 +73,34 @@ def building_boxes(
     np.minimum.at(band_lo, flat, band.ravel())
     band_hi = np.full(n + 1, np.iinfo(np.int64).min)
     np.maximum.at(band_hi, flat, band.ravel())
-    out: list[tuple[float, float, float, float, float]] = []
-    for k, sl in enumerate(ndimage.find_objects(labels)):
+    whole: list[int] = []  # components that are one filled rectangle of one band
+    parts: list[FloatArray] = []  # (m, 5) split components, in cells
+    part_of: list[NDArray[np.intp]] = []
+    slices = ndimage.find_objects(labels)
+    for k, sl in enumerate(slices):
         assert sl is not None
-        ox, oy = sl[0].start, sl[1].start
-        area = (sl[0].stop - ox) * (sl[1].stop - oy)
+        area = (sl[0].stop - sl[0].start) * (sl[1].stop - sl[1].start)
         if count[k + 1] >= min_fill * area and band_lo[k + 1] == band_hi[k + 1]:
-            out.append(
-                (ox * cell_m, oy * cell_m, sl[0].stop * cell_m, sl[1].stop * cell_m, float(top[k + 1]))
-            )
+            whole.append(k)
             continue
-        mask = labels[sl] == k + 1
-        sub = np.where(mask, lower[sl], 0.0)
-        for i0, i1, j0, j1 in _rectangles(mask, band[sl]):
-            h = float(sub[i0:i1, j0:j1].max())
-            out.append(((ox + i0) * cell_m, (oy + j0) * cell_m, (ox + i1) * cell_m, (oy + j1) * cell_m, h))
-    return np.asarray(out, dtype=float).reshape(-1, 5)
+        rects, heights = _band_rectangles(
+            labels[sl] == k + 1, np.ascontiguousarray(band[sl]), np.ascontiguousarray(lower[sl])
+        )
+        offset = np.array([sl[0].start, sl[0].start, sl[1].start, sl[1].start])
+        parts.append(np.column_stack([rects + offset, heights]))
+        part_of.append(np.full(rects.shape[0], k))
+    # In component order (a stable sort: the nearest-box selection breaks ties by position).
+    sl_arr = np.array(
+        [[slices[k][0].start, slices[k][0].stop, slices[k][1].start, slices[k][1].stop] for k in whole],
+        dtype=float,
+    ).reshape(-1, 4)
+    cells = np.vstack([np.column_stack([sl_arr, top[np.asarray(whole, dtype=np.intp) + 1]]), *parts])
+    cells = cells[np.argsort(np.concatenate([np.asarray(whole, dtype=np.intp), *part_of]), kind="stable")]
+    boxes = np.empty_like(cells)
+    boxes[:, [0, 2]] = cells[:, [0, 1]] * cell_m
+    boxes[:, [1, 3]] = cells[:, [2, 3]] * cell_m
+    boxes[:, 4] = cells[:, 4]
+    return boxes
 
 
 def _rectangles(
@@ -97,24 +110,70 @@ def _rectangles(
     value (all one when None), merged across i while run and band stay the same."""
     if band is None:
         band = np.zeros(mask.shape, dtype=np.int64)
-    done: list[tuple[int, int, int, int]] = []
-    open_: dict[tuple[int, int, int], int] = {}  # (j0, j1, band) -> i0
-    for i in range(mask.shape[0] + 1):
-        runs: set[tuple[int, int, int]] = set()
-        if i < mask.shape[0]:
-            m, b = mask[i], band[i]
-            # A run starts where the mask starts or the band changes inside the mask.
-            start = m & np.concatenate([[True], ~m[:-1] | (b[1:] != b[:-1])])
-            stop = m & np.concatenate([~m[1:] | (b[1:] != b[:-1]), [True]])
-            runs = {
-                (int(a), int(e) + 1, int(b[a]))
-                for a, e in zip(np.flatnonzero(start), np.flatnonzero(stop), strict=True)
-            }
-        for run in [r for r in open_ if r not in runs]:
-            done.append((open_.pop(run), i, run[0], run[1]))
-        for run in runs:
-            open_.setdefault(run, i)
-    return done
+    rects, _ = _band_rectangles(
+        np.ascontiguousarray(mask, dtype=np.bool_),
+        np.ascontiguousarray(band, dtype=np.int64),
+        np.zeros(mask.shape),
+    )
+    return [(int(a), int(b), int(c), int(d)) for a, b, c, d in rects]
+
+
+@numba.njit(cache=True)
+def _band_rectangles(
+    mask: NDArray[np.bool_], band: NDArray[np.int64], height: FloatArray
+) -> tuple[NDArray[np.int64], FloatArray]:
+    """:func:`_rectangles` compiled, with each rectangle's highest ``height`` (per replan the
+    planner covers a few hundred components; the row-by-row NumPy version cost ~25 ms).
+
+    Row by row: a run is a maximal stretch of masked cells of one band; the previous row's runs
+    are the open rectangles (disjoint, sorted by j0), and one continues while the next row has
+    the identical run. Output order: by closing row, then j0.
+    """
+    ni, nj = mask.shape
+    out = np.empty((ni * nj, 4), dtype=np.int64)
+    top = np.empty(ni * nj)
+    n_out = 0
+    o_j0 = np.empty(nj + 1, dtype=np.int64)  # open runs: j0, j1, band, first row
+    o_j1 = np.empty(nj + 1, dtype=np.int64)
+    o_b = np.empty(nj + 1, dtype=np.int64)
+    o_i0 = np.empty(nj + 1, dtype=np.int64)
+    c_j0 = np.empty(nj + 1, dtype=np.int64)  # this row's runs
+    c_j1 = np.empty(nj + 1, dtype=np.int64)
+    c_b = np.empty(nj + 1, dtype=np.int64)
+    c_i0 = np.empty(nj + 1, dtype=np.int64)
+    n_open = 0
+    for i in range(ni + 1):
+        n_cur = 0
+        if i < ni:
+            j = 0
+            while j < nj:
+                if mask[i, j]:
+                    a = j
+                    while j + 1 < nj and mask[i, j + 1] and band[i, j + 1] == band[i, a]:
+                        j += 1
+                    c_j0[n_cur], c_j1[n_cur], c_b[n_cur], c_i0[n_cur] = a, j + 1, band[i, a], i
+                    n_cur += 1
+                j += 1
+        # Two pointers over both sorted run lists: an identical run continues its rectangle.
+        q = 0
+        for r in range(n_open):
+            while q < n_cur and c_j0[q] < o_j0[r]:
+                q += 1
+            if q < n_cur and c_j0[q] == o_j0[r] and c_j1[q] == o_j1[r] and c_b[q] == o_b[r]:
+                c_i0[q] = o_i0[r]
+                continue
+            i0, j0, j1 = o_i0[r], o_j0[r], o_j1[r]
+            h = -np.inf
+            for ii in range(i0, i):
+                for jj in range(j0, j1):
+                    h = max(h, height[ii, jj])
+            out[n_out, 0], out[n_out, 1], out[n_out, 2], out[n_out, 3] = i0, i, j0, j1
+            top[n_out] = h
+            n_out += 1
+        for q in range(n_cur):
+            o_j0[q], o_j1[q], o_b[q], o_i0[q] = c_j0[q], c_j1[q], c_b[q], c_i0[q]
+        n_open = n_cur
+    return out[:n_out], top[:n_out]
 
 
 def face_distance_m(boxes: FloatArray, points_m: FloatArray) -> FloatArray:
