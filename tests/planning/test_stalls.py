@@ -6,6 +6,7 @@ destination was reachable in the true city; the notes name the campaign case.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -186,3 +187,41 @@ def test_goal_ringed_by_columns_crossed_above_is_still_reachable() -> None:
     plan = planner.replan(belief, np.array([62.0, 60.0, 40.0]), np.zeros(3), 0.0)  # type: ignore[arg-type]
     assert not plan.unreachable, plan.reason
     assert plan.safe and plan.time_to_go_s < 30.0
+
+
+@pytest.mark.parametrize("measured_vx", [-2.9, -5.0, -0.5])
+def test_braking_plan_is_not_re_simulated_into_reverse_flight(measured_vx: float) -> None:
+    """After a braking fallback the UAV was flown time-scaled: its measured speed is lower than
+    the braking plan's. Campaign test 6, ECAAF: the limit fell from 10.7 to 3 m/s at the edge of
+    the NLoS zone; the braking plan from -8.4 m/s, shifted and re-simulated from -2.9 m/s,
+    became a 3-5 m/s drift 46 m *away* from the goal, and the MPC followed that warm start.
+    The warm start and the shifted fallback must brake the measured velocity to hover."""
+    from ecaaf.planning.trajectory import braking_accels, simulate
+
+    from ._scenes import const_belief
+
+    planner = small_planner((200.0, 60.0), np.array([10.0, 30.0, 30.0]))
+    belief = const_belief(np.zeros((200, 60)), 10.0)
+    p_brake = np.array([150.0, 30.0, 30.0])
+    v_brake = np.array([-8.4, 0.0, 0.0])
+    first = planner.replan(belief, p_brake, v_brake, 0.0)  # builds the field, sets _prev
+    a_max = planner.uav.max_accel_mps2
+    acc = braking_accels(v_brake, planner.N, planner.dt, a_max)
+    pos, vel = simulate(p_brake, v_brake, acc, planner.dt)
+    planner._prev = dataclasses.replace(
+        first, position_m=pos, velocity_mps=vel, accel_mps2=acc, source="brake"
+    )
+    # half a period later, time-scaled: slower than the plan and a little short of its stage 1
+    v0 = np.array([measured_vx, 0.0, 0.0])
+    p0 = p_brake + np.array([-2.5, 0.0, 0.0])
+    assert planner.field is not None
+    _, wv, _ = planner._warm_start(belief, planner.field, p0, v0, 0.5)
+    head = planner._shifted_accels(0.5, p0, v0)
+    assert head is not None
+    _, hv = simulate(p0, v0, head, planner.dt)
+    # braking never reverses the velocity, ends at hover, at most a_max
+    assert (hv[:, 0] <= 1e-9).all(), hv[:, 0].max()
+    assert np.linalg.norm(hv[-1]) < 1e-9
+    assert np.linalg.norm(head, axis=1).max() <= a_max + 1e-9
+    # the warm start (braking + -grad T tail towards the goal in -x) never flies away east
+    assert (wv[:, 0] <= 1e-6).all(), wv[:, 0].max()

@@ -128,7 +128,7 @@ class SafetyGate(WarmStart):
         field_wall: float,
         stats: SolveStats | None,
     ) -> Plan:
-        head = self._shifted_accels(t_s, p0)
+        head = self._shifted_accels(t_s, p0, v0)
         if head is not None and head.shape[0] > 0:
             _, hv = simulate(p0, v0, head, self.dt)
             acc = np.vstack(

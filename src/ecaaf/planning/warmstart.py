@@ -66,12 +66,21 @@ class WarmStart(_PlannerState):
             p[k + 1, 2] = np.clip(p[k + 1, 2], u.min_altitude_m, u.max_altitude_m)
         return p, v, acc
 
-    def _shifted_accels(self, t_s: float, p0: FloatArray) -> FloatArray | None:
+    def _shifted_accels(self, t_s: float, p0: FloatArray, v0: FloatArray) -> FloatArray | None:
         """The previous plan's accelerations from the stage the UAV has reached.
 
         The mission flies plans time-scaled (slower than planned where the actual speed limit is
         lower), so the elapsed time overestimates the progress: the shift is the plan stage
         nearest to the measured position among those up to the elapsed time.
+
+        A braking plan is braking *of its own initial velocity*: re-simulated from a measured
+        velocity that the time scaling has already lowered, its decelerations overshoot into
+        reverse flight, which then drifts on for the rest of the horizon. Its remaining stages
+        are therefore braking from the measured velocity (campaign test 6, ECAAF: at the edge of
+        the NLoS zone the speed limit fell from 10.7 to 3 m/s, the shifted brake plan from
+        -8.4 m/s applied to -2.9 m/s became a 3-5 m/s drift 46 m back east; the MPC followed that
+        warm start away from the goal, every time the UAV reached the edge, until the stall
+        window ran out).
         """
         prev = self._prev
         if prev is None or prev.unreachable:
@@ -83,6 +92,8 @@ class WarmStart(_PlannerState):
         last = min(elapsed, n - 1)
         d = np.linalg.norm(prev.position_m[: last + 1] - p0, axis=1)
         shift = int(np.argmin(d))
+        if prev.source == "brake":
+            return braking_accels(v0, n - shift, self.dt, self.uav.max_accel_mps2)
         return np.asarray(prev.accel_mps2[shift:], dtype=float)
 
     def _warm_start(
@@ -94,7 +105,7 @@ class WarmStart(_PlannerState):
         t_s: float,
         current_limit: float | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        head = self._shifted_accels(t_s, p0)
+        head = self._shifted_accels(t_s, p0, v0)
         if head is None or head.shape[0] == 0:
             # Cold start: brake to hover. A -grad T rollout as the first guess left fatrop without
             # convergence (100+ iterations) on the injected-failure scene; from hover it takes ~30.
