@@ -16,16 +16,14 @@ def test_mission_benchmark_registered() -> None:
     assert set(bm.STRATEGIES) == {"baseline", "ecaaf", "globemap"}
 
 
-def test_peak_rss_is_in_mib() -> None:
-    """The probe equals the kernel's own peak-RSS counter (VmHWM, KiB in /proc/self/status) in
-    MiB, read right after touching 256 MiB (the unit conversion of ru_maxrss is what could be
-    wrong; the absolute peak depends on whether numba compiled at import, so it is not fixed)."""
+def test_peak_rss_is_in_mib_and_not_inherited() -> None:
+    """A fresh process that touches 256 MiB reports a peak between 256 MiB and 256 MiB + its
+    interpreter and imports, although its parent (this pytest process) is larger: Linux carries
+    ``ru_maxrss`` over fork + exec, which made a spawned worker report its parent's peak."""
     code = (
         "import numpy as np, ecaaf.bench.mission as bm; a = np.ones(256 * 2**20 // 8); "
-        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]; "
-        "print(bm._maxrss_mib(), int(hwm) / 1024, a.sum() > 0)"
+        "print(bm._maxrss_mib(), a.sum() > 0)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    peak_mib, hwm_mib = (float(v) for v in out.stdout.split()[:2])
-    assert peak_mib >= 256.0
-    assert abs(peak_mib - hwm_mib) <= 4.0
+    peak_mib = float(out.stdout.split()[0])
+    assert 256.0 <= peak_mib <= 256.0 + 400.0

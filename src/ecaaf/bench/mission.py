@@ -14,7 +14,7 @@ measured in the last repeat) against the rest of the step (true link, offloading
 capture, map update, flight, trace row).
 
 Peak memory: the three missions are flown once more in a fresh spawned process (what a
-campaign worker is); its ``ru_maxrss`` after the imports and at the end are reported. A full
+campaign worker is); its peak RSS (``VmHWM``) after the imports and at the end are reported. A full
 campaign test flies longer missions; ``ecaaf campaign`` records every worker's real peak in
 ``timing/``.
 """
@@ -22,13 +22,13 @@ campaign test flies longer missions; ``ecaaf campaign`` records every worker's r
 from __future__ import annotations
 
 import multiprocessing
-import resource
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from ecaaf.bench.harness import BenchResult, compare, register
+from ecaaf.experiments.campaign_worker import worker_peak_rss_mib
 
 #: Simulated seconds per benchmark mission (the mission's time limit).
 SIM_S = 20.0
@@ -52,7 +52,7 @@ def _problem(sim_s: float) -> tuple[Any, Any, Any, Any]:
 
 
 def _maxrss_mib() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+    return worker_peak_rss_mib()
 
 
 def _peak_rss_worker(sim_s: float) -> tuple[float, float]:

@@ -51,7 +51,20 @@ def numba_threads_in_use() -> int:
 
 
 def worker_peak_rss_mib() -> float:
-    """Peak resident memory of this process so far, MiB (``ru_maxrss``: KiB on Linux, bytes on macOS)."""
+    """Peak resident memory of this process so far, MiB.
+
+    Linux: ``VmHWM`` of /proc/self/status, the high-water mark of this process's own memory.
+    Not ``ru_maxrss``: Linux carries it over from the parent through fork + exec, so a worker
+    spawned by a 700 MiB parent reported 700 MiB after touching 300. Elsewhere ``ru_maxrss``
+    (bytes on macOS, KiB otherwise).
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return peak / 2**20 if sys.platform == "darwin" else peak / 1024.0
 
