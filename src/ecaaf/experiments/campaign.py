@@ -24,7 +24,7 @@ tests is not part of the hash: asking for more tests extends a finished campaign
 
 Everything but ``timing/`` and ``timing.json`` is byte-identical for the same configuration;
 those two hold wall-clock and memory figures (issue 6: peak memory per worker <= 1 GiB), kept
-apart so that no measured time enters a record. A worker's peak RSS (``ru_maxrss``) is the
+apart so that no measured time enters a record. A worker's peak RSS (``VmHWM``) is the
 high-water mark of its process so far, so it covers every test that worker ran before.
 """
 

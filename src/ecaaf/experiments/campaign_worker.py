@@ -11,7 +11,7 @@ one to three segments of a step then waits for a descheduled thread (measured on
 ``timing/test_00007.json`` holds the wall time of one test and the peak resident memory of the
 worker process that ran it; ``timing.json`` gathers them (issue 6 targets: the 20-test campaign
 with 2 workers <= 5 min, peak memory per worker <= 1 GiB). A worker's peak RSS is its
-process's high-water mark (``ru_maxrss``) so far, so it covers every test that worker ran.
+process's own high-water mark (``VmHWM``; see :func:`worker_peak_rss_mib`) so far, so it covers every test that worker ran.
 """
 
 from __future__ import annotations
