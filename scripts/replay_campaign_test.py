@@ -16,10 +16,9 @@ import pstats
 import time
 
 from ecaaf.config import load_scenario
-from ecaaf.experiments.campaign import derive_test_scenario
+from ecaaf.experiments.campaign import campaign_test_case
 from ecaaf.sim.metrics import compute_metrics
-from ecaaf.sim.mission import Mission, mission_endpoints
-from ecaaf.world.city import build_city
+from ecaaf.sim.mission import Mission
 
 
 def main() -> None:
@@ -29,9 +28,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--profile", action="store_true")
     args = ap.parse_args()
-    scenario = derive_test_scenario(load_scenario(seed=args.seed), args.test)
-    city = build_city(scenario)
-    start, goal = mission_endpoints(scenario, city)
+    scenario, city, start, goal = campaign_test_case(load_scenario(seed=args.seed), args.test)
     mission = Mission(scenario, city, start, goal, args.strategy)
     t0 = time.perf_counter()
     if args.profile:

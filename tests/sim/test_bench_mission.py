@@ -21,8 +21,8 @@ def test_peak_rss_is_in_mib_and_not_inherited() -> None:
     interpreter and imports, although its parent (this pytest process) is larger: Linux carries
     ``ru_maxrss`` over fork + exec, which made a spawned worker report its parent's peak."""
     code = (
-        "import numpy as np, ecaaf.bench.mission as bm; a = np.ones(256 * 2**20 // 8); "
-        "print(bm._maxrss_mib(), a.sum() > 0)"
+        "import numpy as np, ecaaf.experiments.campaign_worker as cw; a = np.ones(256 * 2**20 // 8); "
+        "print(cw.worker_peak_rss_mib(), a.sum() > 0)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     peak_mib = float(out.stdout.split()[0])

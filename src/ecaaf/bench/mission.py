@@ -39,20 +39,12 @@ RSS_TARGET_MIB = 1024.0
 
 def _problem(sim_s: float) -> tuple[Any, Any, Any, Any]:
     from ecaaf.config import load_scenario
-    from ecaaf.experiments.campaign import derive_test_scenario
-    from ecaaf.sim.mission import mission_endpoints
-    from ecaaf.world.city import build_city
+    from ecaaf.experiments.campaign import campaign_test_case
 
-    base = load_scenario()
-    sc = derive_test_scenario(base, 0)
+    sc, city, start, goal = campaign_test_case(load_scenario(), 0)
+    # The time limit shapes neither the city nor the endpoints.
     sc = sc.model_copy(update={"mission": sc.mission.model_copy(update={"time_limit_s": sim_s})})
-    city = build_city(sc)
-    start, goal = mission_endpoints(sc, city)
     return sc, city, start, goal
-
-
-def _maxrss_mib() -> float:
-    return worker_peak_rss_mib()
 
 
 def _peak_rss_worker(sim_s: float) -> tuple[float, float]:
@@ -60,10 +52,10 @@ def _peak_rss_worker(sim_s: float) -> tuple[float, float]:
     from ecaaf.sim.mission import Mission
 
     sc, city, start, goal = _problem(sim_s)
-    after_setup = _maxrss_mib()
+    after_setup = worker_peak_rss_mib()
     for name in STRATEGIES:
         Mission(sc, city, start, goal, name).run()
-    return after_setup, _maxrss_mib()
+    return after_setup, worker_peak_rss_mib()
 
 
 @register(

@@ -23,13 +23,12 @@ import numpy as np
 
 from ecaaf.bench.harness import BenchResult, CaseResult, register
 from ecaaf.config import load_scenario
-from ecaaf.experiments.campaign import derive_test_scenario
+from ecaaf.experiments.campaign import campaign_test_case
 from ecaaf.planning import mpc_backend
 from ecaaf.planning.mpc import MpcProblem, MpcSettings
 from ecaaf.planning.planner import OnlinePlanner
 from ecaaf.sim.metrics import compute_metrics
-from ecaaf.sim.mission import Mission, mission_endpoints
-from ecaaf.world.city import build_city
+from ecaaf.sim.mission import Mission
 
 TESTS = (0, 3, 8)
 STRATEGIES = ("baseline", "ecaaf")
@@ -67,9 +66,7 @@ def use_settings(planner: OnlinePlanner, settings: MpcSettings) -> None:
 
 def loop_mission(test: int, strategy: str, settings: MpcSettings) -> dict[str, Any]:
     """Fly one campaign mission with the given MPC settings; its solve statistics and timing."""
-    sc = derive_test_scenario(load_scenario(), test)
-    city = build_city(sc)
-    start, goal = mission_endpoints(sc, city)
+    sc, city, start, goal = campaign_test_case(load_scenario(), test)
     t0 = time.perf_counter()
     m = Mission(sc, city, start, goal, strategy)
     use_settings(m.planner, settings)
@@ -98,9 +95,7 @@ def bench_planning_loop(repeats: int) -> BenchResult:
     # VM: derivatives and structure detection). The missions then reuse the memoised solvers,
     # as a campaign worker does after its first mission.
     build_s: dict[str, float] = {}
-    sc = derive_test_scenario(load_scenario(), tests[0])
-    city = build_city(sc)
-    start, goal = mission_endpoints(sc, city)
+    sc, city, start, goal = campaign_test_case(load_scenario(), tests[0])
     for case, settings in CASES.items():
         mpc_backend._MEMO.clear()
         planner = Mission(sc, city, start, goal, STRATEGIES[0]).planner

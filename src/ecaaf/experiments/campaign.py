@@ -42,7 +42,7 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ecaaf.config import Scenario, scenario_from_dict
 from ecaaf.errors import EcaafError, InputError
@@ -58,6 +58,12 @@ from ecaaf.experiments.endpoints import draw_endpoints
 from ecaaf.experiments.report import build_summary, format_table1
 from ecaaf.io import atomic_write_text
 from ecaaf.sim.metrics import NUMERIC_METRICS, MissionMetrics
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from ecaaf.world.city import City
 
 DEFAULT_RUNNER = "ecaaf.sim.mission:run_campaign_test"
 FORMAT_VERSION = 1
@@ -141,6 +147,19 @@ def derive_test_scenario(scenario: Scenario, index: int) -> Scenario:
     data["mission"]["start_m"] = [float(v) for v in start]
     data["mission"]["destination_m"] = [float(v) for v in dest]
     return scenario_from_dict(data)
+
+
+def campaign_test_case(
+    scenario: Scenario, index: int
+) -> tuple[Scenario, City, NDArray[np.float64], NDArray[np.float64]]:
+    """Test ``index``'s (scenario, city, start, destination), as the campaign flies it."""
+    from ecaaf.sim.mission import mission_endpoints
+    from ecaaf.world.city import build_city
+
+    derived = derive_test_scenario(scenario, index)
+    city = build_city(derived)
+    start, goal = mission_endpoints(derived, city)
+    return derived, city, start, goal
 
 
 def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, Any]:
