@@ -17,7 +17,7 @@ from ecaaf.comm.link import downlink_capacity_bps, downlink_sinr_db, uplink_capa
 from ecaaf.config import scenario_from_dict
 from ecaaf.planning.trajectory import Plan, simulate
 from ecaaf.sim.beliefs import PlanningRadioMap, predicted_state
-from ecaaf.sim.mission import Mission, _norm3, _plan_positions, _plan_state, mission_endpoints
+from ecaaf.sim.mission import Mission, _norm3, _plan_state, _plan_states, mission_endpoints
 from ecaaf.sim.truth import TrueChannel
 from ecaaf.world.city import build_city
 
@@ -28,8 +28,19 @@ def _random_plan(rng: np.random.Generator, n: int, dt: float) -> Plan:
     return Plan(0.0, dt, pos, vel, acc, "mpc", True, "", 0.0, 0.0, None)
 
 
+def _scalar_plan_state(plan: Plan, tau_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The plain per-time evaluation the mission used before (the reference)."""
+    n = plan.accel_mps2.shape[0]
+    k = min(max(math.floor(tau_s / plan.dt_s), 0), n)
+    if k >= n:
+        return plan.position_m[n].copy(), plan.velocity_mps[n].copy()
+    r = tau_s - k * plan.dt_s
+    a = plan.accel_mps2[k]
+    return plan.position_m[k] + plan.velocity_mps[k] * r + 0.5 * a * r * r, plan.velocity_mps[k] + a * r
+
+
 @pytest.mark.parametrize("seed", range(20))
-def test_plan_positions_equal_the_scalar_plan_state(seed: int) -> None:
+def test_plan_states_equal_the_scalar_plan_state(seed: int) -> None:
     rng = np.random.default_rng(seed)
     dt = float(rng.choice([0.1, 0.2, 0.25, 1.0 / 3.0]))
     n = int(rng.integers(1, 60))
@@ -44,10 +55,16 @@ def test_plan_positions_equal_the_scalar_plan_state(seed: int) -> None:
             np.minimum(rng.uniform(0, horizon) + np.linspace(0.0, horizon, 81), horizon),
         ]
     )
-    fast = _plan_positions(plan, taus)
-    slow = np.array([_plan_state(plan, float(t))[0] for t in taus])
+    fast, fast_v = _plan_states(plan, taus)
+    slow = np.array([_scalar_plan_state(plan, float(t))[0] for t in taus])
+    slow_v = np.array([_scalar_plan_state(plan, float(t))[1] for t in taus])
     assert fast.shape == slow.shape
     assert np.array_equal(fast, slow)  # bit for bit, not approximately
+    assert np.array_equal(fast_v, slow_v)
+    for t in taus[:: max(1, taus.size // 20)]:
+        p1, v1 = _plan_state(plan, float(t))
+        p0, v0 = _scalar_plan_state(plan, float(t))
+        assert np.array_equal(p1, p0) and np.array_equal(v1, v0)
 
 
 def test_norm3_is_numpy_norm_bit_for_bit() -> None:

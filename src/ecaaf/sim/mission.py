@@ -239,7 +239,7 @@ class Mission:
         reach_m = v_max * v_max / (2 * a_max) + self.scenario.planning.safety_margin_m + 2 * self.city.cell_m
         horizon_s = plan.accel_mps2.shape[0] * plan.dt_s
         taus = np.minimum(self._tau_s + np.linspace(0.0, horizon_s, 81), horizon_s)
-        pts = _plan_positions(plan, taus)
+        pts, _ = _plan_states(plan, taus)
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
         keep = arc <= reach_m
         pts, arc = pts[keep], arc[keep]
@@ -320,29 +320,25 @@ class Mission:
         )
 
 
-def _plan_state(plan: Plan, tau_s: float) -> tuple[FloatArray, FloatArray]:
-    """Exact double-integrator state ``tau_s`` into the plan (held at its end)."""
-    n = plan.accel_mps2.shape[0]
-    k = min(max(math.floor(tau_s / plan.dt_s), 0), n)
-    if k >= n:
-        return plan.position_m[n].copy(), plan.velocity_mps[n].copy()
-    r = tau_s - k * plan.dt_s
-    a = plan.accel_mps2[k]
-    return plan.position_m[k] + plan.velocity_mps[k] * r + 0.5 * a * r * r, plan.velocity_mps[k] + a * r
-
-
-def _plan_positions(plan: Plan, taus_s: FloatArray) -> FloatArray:
-    """Positions ``(m, 3)`` at plan times ``taus_s``: :func:`_plan_state` for many times at once,
-    the same floating-point operations in the same order (so the same bits), without a Python
-    loop (the stop-before-unobserved check samples 81 times per step)."""
+def _plan_states(plan: Plan, taus_s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Exact double-integrator positions and velocities ``(m, 3)`` at plan times ``taus_s``
+    (held at the plan's end; one vectorised evaluation serves the flight step and the
+    stop-before-unobserved check, which samples 81 times per step)."""
     n = plan.accel_mps2.shape[0]
     k = np.clip(np.floor(taus_s / plan.dt_s), 0, n).astype(np.intp)
-    inside = k < n
+    inside = (k < n)[:, None]
     kk = np.minimum(k, n - 1) if n > 0 else k
     r = (taus_s - k * plan.dt_s)[:, None]
     a = plan.accel_mps2[kk] if n > 0 else np.zeros((k.size, 3))
-    moving = plan.position_m[kk] + plan.velocity_mps[kk] * r + 0.5 * a * r * r
-    return np.where(inside[:, None], moving, plan.position_m[k])
+    moving_p = plan.position_m[kk] + plan.velocity_mps[kk] * r + 0.5 * a * r * r
+    moving_v = plan.velocity_mps[kk] + a * r
+    return np.where(inside, moving_p, plan.position_m[k]), np.where(inside, moving_v, plan.velocity_mps[k])
+
+
+def _plan_state(plan: Plan, tau_s: float) -> tuple[FloatArray, FloatArray]:
+    """:func:`_plan_states` at one time."""
+    pos, vel = _plan_states(plan, np.array([tau_s]))
+    return pos[0], vel[0]
 
 
 def _norm3(v: FloatArray) -> float:
