@@ -30,10 +30,8 @@ high-water mark of its process so far, so it covers every test that worker ran b
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import importlib
-import io
 import json
 import multiprocessing
 import sys
@@ -46,6 +44,13 @@ from typing import TYPE_CHECKING, Any
 
 from ecaaf.config import Scenario, scenario_from_dict
 from ecaaf.errors import EcaafError, InputError
+from ecaaf.experiments.campaign_store import (
+    check_manifest,
+    check_out_dir,
+    load_record,
+    record_path,
+    tidy_csv,
+)
 from ecaaf.experiments.campaign_worker import (
     init_worker,
     numba_threads_in_use,
@@ -57,7 +62,7 @@ from ecaaf.experiments.campaign_worker import (
 from ecaaf.experiments.endpoints import draw_endpoints
 from ecaaf.experiments.report import build_summary, format_table1
 from ecaaf.io import atomic_write_text
-from ecaaf.sim.metrics import NUMERIC_METRICS, MissionMetrics
+from ecaaf.sim.metrics import MissionMetrics
 
 if TYPE_CHECKING:
     import numpy as np
@@ -198,46 +203,6 @@ def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, A
     }
 
 
-def record_path(out_dir: Path, index: int) -> Path:
-    return out_dir / "tests" / f"test_{index:05d}.json"
-
-
-def _load_record(path: Path, index: int, chash: str) -> dict[str, Any]:
-    try:
-        rec = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
-        raise InputError(f"{path}: unreadable test record ({err}); delete it to rerun that test") from None
-    if not isinstance(rec, dict) or rec.get("config_hash") != chash or rec.get("test") != index:
-        raise InputError(
-            f"{path} was written by a different campaign configuration; use another --out directory"
-        )
-    return rec
-
-
-def _check_manifest(out_dir: Path, chash: str) -> None:
-    path = out_dir / "manifest.json"
-    if path.exists():
-        try:
-            old = json.loads(path.read_text(encoding="utf-8")).get("config_hash")
-        except (OSError, ValueError, AttributeError):
-            raise InputError(f"{path} is not a campaign manifest; use another --out directory") from None
-        if old != chash:
-            raise InputError(
-                f"{out_dir} holds results of a different configuration (hash {str(old)[:12]} != "
-                f"{chash[:12]}); use another --out directory or delete it"
-            )
-    elif (out_dir / "tests").exists():
-        raise InputError(f"{out_dir}/tests exists without a manifest.json; use another --out directory")
-
-
-def _check_out_dir(out_dir: Path) -> None:
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError(f"output directory {out_dir} is a file")
-    for p in (out_dir / "tests", out_dir / "manifest.json"):
-        if p.exists() and p.is_dir() != (p.name == "tests"):
-            raise InputError(f"{p} has the wrong type for a campaign output")
-
-
 def _pool_results(tasks: list[tuple[str, int, str]], workers: int) -> Iterable[tuple[int, Any]]:
     """(index, record or exception) as tests finish, on a local process pool (in-process for 1)."""
     if workers == 1 or len(tasks) <= 1:
@@ -319,17 +284,17 @@ def run_campaign(
         raise InputError(f"workers must be >= 1, got {workers}")
     if bootstrap_resamples < 0:
         raise InputError(f"bootstrap_resamples must be >= 0, got {bootstrap_resamples}")
-    _check_out_dir(out)
+    check_out_dir(out)
     ref = runner_reference(runner)
     resolve_runner(ref)  # fail here, with one line, before any work
     chash = config_hash(scenario, ref)
-    _check_manifest(out, chash)
+    check_manifest(out, chash)
     n = scenario.campaign.tests
     records: dict[int, dict[str, Any]] = {}
     for i in range(n):
         p = record_path(out, i)
         if p.exists():
-            records[i] = _load_record(p, i, chash)
+            records[i] = load_record(p, i, chash)
     skipped = tuple(sorted(records))
     pending = [i for i in range(n) if i not in records]
     if pending:
@@ -418,21 +383,3 @@ def _finish(
 def _first_line(err: BaseException) -> str:
     text = str(err).strip()
     return text.splitlines()[0] if text else "(no message)"
-
-
-def tidy_csv(records: list[dict[str, Any]], strategies: list[str]) -> str:
-    """One row per (test, strategy); floats as exact round-trip reprs."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["test", "seed", "strategy", "end_reason", *NUMERIC_METRICS])
-    for r in records:
-        for s in strategies:
-            m = r["metrics"][s]
-            w.writerow([r["test"], r["seed"], s, m["end_reason"], *(_cell(m[k]) for k in NUMERIC_METRICS)])
-    return buf.getvalue()
-
-
-def _cell(v: Any) -> str:
-    if isinstance(v, bool):
-        return str(int(v))
-    return repr(v)
