@@ -6,9 +6,11 @@
   building boxes as triangles (tfar = 1 with unnormalised directions; Embree's BVH is built
   before timing), same thread count; agreement counts.
 - ``radiomap_grid``: LoS + gain tables for 3 BSs on the default grid (201 x 201 x 9) vs GDAL's
-  ``gdal_viewshed -om DEM`` (the minimum visible elevation per raster cell, i.e. every altitude
-  layer in one run) on the same 1 m raster, one run per BS; agreement of the per-layer states at
-  the raster's cell centres (GDAL samples heights at cell centres, an approximation).
+  viewshed with ``-om DEM`` (the minimum visible elevation per raster cell, i.e. every altitude
+  layer in one run) on the same 1 m raster, one run per BS, twice: the ``gdal_viewshed`` CLI
+  (incl. its process start) and the library call on the same thread count
+  (:mod:`ecaaf.bench.gdal_peer`); agreement of the per-layer states at the raster's cell centres
+  (GDAL samples heights at cell centres, an approximation).
 - ``radiomap_update``: incremental update after one camera frame's worth of new cells (a
   120 deg x 150 m sector minus the sectors seen over the previous 20 m at 2 frames/m; all
   observed cells exact, occlusion ignored; the BS sites known within 20 m). Each timed update
@@ -34,6 +36,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from ecaaf.bench.gdal_peer import LibraryViewshed, cli_min_visible, gdal_python, write_dem_asc
 from ecaaf.bench.harness import BenchResult, CaseResult, compare, register
 from ecaaf.config import Scenario
 from ecaaf.geometry.bsfield import BsLosField
@@ -150,26 +153,13 @@ def bench_segments(repeats: int) -> BenchResult:
     return BenchResult("los_segments", "segment LoS, default city, truth", res, notes)
 
 
-def _gdal_layers(
-    city: City, bs_xy: NDArray[np.float64], bs_h_m: float, work: Path, k: int
-) -> NDArray[np.float64]:
-    """gdal_viewshed -om DEM: minimum visible elevation per cell, as [ix, iy]."""
-    nx, ny = city.shape
-    dst = work / f"vs{k}.img"
-    subprocess.run(
-        ["gdal_viewshed", "-q", "-ox", str(bs_xy[0]), "-oy", str(bs_xy[1]), "-oz", str(bs_h_m),
-         "-om", "DEM", "-cc", "0", "-of", "ENVI", str(work / "dem.asc"), str(dst)],
-        check=True,
-    )  # fmt: skip
-    return np.fromfile(dst, dtype="<f8").reshape(ny, nx)[::-1].T
-
-
-@register("radiomap_grid", "whole-grid LoS + gain for 3 BSs vs gdal_viewshed")
+@register("radiomap_grid", "whole-grid LoS + gain for 3 BSs vs gdal_viewshed (CLI and library)")
 def bench_grid(repeats: int) -> BenchResult:
     sc, city, link, link_name = _setup()
     truth = ExploredMap.from_truth(city.heights_m, city.cell_m)
     rm = RadioMap.build(truth, city.stations, sc, link=link)
     cols = np.arange(rm.x_m.size * rm.y_m.size, dtype=np.int64)
+    threads = numba.get_num_threads()
 
     def states_and_gain() -> None:
         for b in range(rm.n_bs):
@@ -182,47 +172,75 @@ def bench_grid(repeats: int) -> BenchResult:
     notes: dict[str, Any] = {
         "grid_points": int(rm.state.size),
         "link_model": link_name,
-        "threads": numba.get_num_threads(),
+        "threads": threads,
         "nbytes_MB": rm.nbytes / 1e6,
     }
-    exe = shutil.which("gdal_viewshed")
     tmp = tempfile.TemporaryDirectory(prefix="ecaaf-viewshed-")
     work = Path(tmp.name)
-    if exe is None:
+    nx, ny = city.shape
+    # The observer height is above the DEM cell under the BS (gdal's -oz convention).
+    observers = [
+        (float(s.x_m), float(s.y_m), float(s.z_m - city.height_at(s.position_m[:2]))) for s in city.stations
+    ]
+    peers: dict[str, NDArray[np.float64]] = {}
+    cli_name = "gdal_viewshed CLI -om DEM (3 BS)"
+    lib_name = f"GDAL ViewshedGenerate library ({threads} thr, 3 BS)"
+    if shutil.which("gdal_viewshed") is None:
         notes["gdal_viewshed"] = "skipped: not installed (Debian package gdal-bin)"
     else:
-        nx, ny = city.shape
-        header = f"ncols {nx}\nnrows {ny}\nxllcorner 0\nyllcorner 0\ncellsize {city.cell_m}\n"
-        with open(work / "dem.asc", "w") as fh:
-            fh.write(header)
-            np.savetxt(fh, city.heights_m.T[::-1], fmt="%.6f")
+        write_dem_asc(city.heights_m, city.cell_m, work / "dem.asc")
 
-        def gdal() -> list[NDArray[np.float64]]:
+        def gdal_cli() -> list[NDArray[np.float64]]:
             return [
-                _gdal_layers(city, s.position_m[:2], s.z_m - float(city.height_at(s.position_m[:2])), work, k)
-                for k, s in enumerate(city.stations)
+                cli_min_visible(work / "dem.asc", (nx, ny), np.array(o[:2]), o[2], work, k)
+                for k, o in enumerate(observers)
             ]
 
-        cases["gdal_viewshed -om DEM (3 BS)"] = gdal
-        gz = gdal()
+        cases[cli_name] = gdal_cli
+        peers["cli"] = np.array(gdal_cli())
+        notes["gdal_version"] = _gdal_version()
+    lib: LibraryViewshed | None = None
+    py = gdal_python()
+    if py is None:
+        notes["gdal_library"] = "skipped: no Python with osgeo.gdal (Debian package python3-gdal)"
+    else:
+        lib = LibraryViewshed(py, city.heights_m, city.cell_m, observers, work, threads)
+        cases[lib_name] = lib.run
+        peers["library"] = lib.results(work / "lib.npy")
+        notes["gdal_library_version"] = lib.version
+    if peers:
         cx = (np.arange(nx, dtype=np.float64) + 0.5) * city.cell_m
         cy = (np.arange(ny, dtype=np.float64) + 0.5) * city.cell_m
-        agree = total = 0
-        for k, s in enumerate(city.stations):
-            zl, _ = min_clear_altitude(city.heights_m, city.heights_m, city.cell_m, s.position_m, cx, cy)
-            g_abs = np.maximum(gz[k], city.heights_m)  # 0 means "visible at the surface"
-            for z in rm.z_m:
-                ours_nlos, gdal_nlos = z < zl, z < g_abs
-                agree += int(np.count_nonzero(ours_nlos == gdal_nlos))
-                total += ours_nlos.size
-        notes.update(gdal_version=_gdal_version(), gdal_layer_agreement=agree / total, gdal_compared=total)
+        z_lower = [
+            min_clear_altitude(city.heights_m, city.heights_m, city.cell_m, s.position_m, cx, cy)[0]
+            for s in city.stations
+        ]
+        for key, gz in peers.items():
+            agree = total = 0
+            for k in range(len(observers)):
+                g_abs = np.maximum(gz[k], city.heights_m)  # 0 means "visible at the surface"
+                for z in rm.z_m:
+                    agree += int(np.count_nonzero((z < z_lower[k]) == (z < g_abs)))
+                    total += g_abs.size
+            notes[f"gdal_{key}_layer_agreement"] = agree / total
+        notes["gdal_compared_points"] = total
+        if len(peers) == 2:
+            notes["gdal_cli_vs_library_max_abs_m"] = float(np.max(np.abs(peers["cli"] - peers["library"])))
         notes["gdal_note"] = (
-            "GDAL computes all 400x400 cells (ours: 201x201 columns x 9 layers); timing includes process start"
+            "GDAL computes all 400x400 cells (ours: 201x201 columns x 9 layers) with an approximate "
+            "sweep; the CLI time includes process start, DEM parsing and file output, the library "
+            "time a pipe round trip"
         )
-    res = compare(cases, repeats=repeats)
-    tmp.cleanup()
-    if "gdal_viewshed -om DEM (3 BS)" in cases:
-        notes["speedup_vs_gdal"] = res[2].median_s / res[0].median_s
+    try:
+        res = compare(cases, repeats=repeats)
+    finally:
+        if lib is not None:
+            lib.close()
+        tmp.cleanup()
+    by_name = {c.name: c for c in res}
+    for name, key in ((cli_name, "speedup_vs_gdal_cli"), (lib_name, "speedup_vs_gdal_library")):
+        if name in by_name:
+            notes[key] = by_name[name].median_s / res[0].median_s
     return BenchResult("radiomap_grid", "radio map, 3 BSs, default grid, truth", res, notes)
 
 
