@@ -164,3 +164,34 @@ def test_blocked_certificates_are_sound_and_hints_change_nothing(seed: int) -> N
                 layer_states(lower, upper, c, bs, g, g, gz, block_cells=block_cells, hints=True),
                 layer_states(lower, upper, c, bs, g, g, gz, block_cells=block_cells, hints=False),
             )
+
+
+def test_default_city_grid_equals_segment_queries_and_plain_traversal() -> None:
+    """The benchmark's workload: the default city (roofs up to ~4x the 25 m BS height), its three
+    BSs and the default 2 m x 5 m grid. The layered states with block jumps and hints equal
+    per-point segment queries; the clear altitudes with block jumps equal the plain traversal's
+    bit for bit. A block-skip or certificate bound that is too small shows up here, since most
+    columns are decided by a skipped block or a hinted certificate."""
+    from ecaaf.config import Scenario
+    from ecaaf.mapping.radiomap_axes import grid_axis
+    from ecaaf.world.city import generate_manhattan
+
+    sc = Scenario()
+    city = generate_manhattan(sc)
+    h, c = city.heights_m, city.cell_m
+    rc, area = sc.radiomap, sc.area
+    gx = grid_axis(0.0, area.size_x_m, rc.xy_step_m)
+    gy = grid_axis(0.0, area.size_y_m, rc.xy_step_m)
+    gz = grid_axis(rc.z_min_m, rc.z_max_m, rc.z_step_m)
+    assert h.max() > 3 * city.stations[0].z_m
+    for st in city.stations:
+        bs = np.asarray(st.position_m, dtype=float)
+        got = layer_states(h, h, c, bs, gx, gy, gz)
+        np.testing.assert_array_equal(got, grid_queries(h, h, c, bs, gx, gy, gz))
+        zl, zu = min_clear_altitude(h, h, c, bs, gx, gy)
+        zl0, zu0 = min_clear_altitude(h, h, c, bs, gx, gy, block_cells=0)
+        np.testing.assert_array_equal(zl, zl0)
+        np.testing.assert_array_equal(zu, zu0)
+        blocked = np.all(got == NLOS, axis=-1)
+        clear = np.all(got == LOS, axis=-1)
+        assert 0.5 < blocked.mean() < 0.95 and 0.05 < clear.mean() and (~blocked & ~clear).any()
