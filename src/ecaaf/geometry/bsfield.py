@@ -39,7 +39,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.errors import InputError
-from ecaaf.geometry.bsfield_kernels import build_bound_field, field_states
+from ecaaf.geometry.bsfield_band import (
+    LIST_MAX,
+    build_band_lists,
+    build_nlos_field,
+    field_states,
+    start_cell_ok,
+)
 from ecaaf.geometry.los import BLOCK_CELLS, FINE_CELLS, _points, block_maxima, check_bounds, fine_maxima
 
 #: Default tile side, m, and window levels (certificate windows of 1, 2, ..., 2**(levels-1) cells).
@@ -63,6 +69,14 @@ def window_minima(lower: NDArray[np.float64], levels: int = 4) -> NDArray[np.flo
     return out
 
 
+def _round32(a: NDArray[np.float64], toward: float) -> NDArray[np.float32]:
+    """``a`` as float32, rounded toward ``toward`` where the conversion moved it the other way
+    (a smaller L / larger U stays a valid bound)."""
+    r = a.astype(np.float32)
+    moved = (r > a) if toward < 0 else (r < a)
+    return np.where(moved, np.nextafter(r, np.float32(toward)), r)
+
+
 @dataclass
 class BsLosField:
     """Bound fields of one interval raster for a set of BS positions (see the module docstring).
@@ -81,7 +95,19 @@ class BsLosField:
     nlos_below: NDArray[np.float64]
     los_above: NDArray[np.float64]
     bmax: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int]
+    #: (n_bs, mx, my, 2) float32: (L, U) rounded outwards (the query reads one 8-byte pair).
+    bounds32: NDArray[np.float32]
+    #: (n_bs, mx, my) int32: the tile's band-list slot, -1: none (L >= z_cap).
+    slot: NDArray[np.int32]
+    #: Per slot and direction (0: z >= z_b, 1: z < z_b): listed cells (flat i * ny + j),
+    #: their margined bounds (decreasing) and the count (-1: too many, traverse).
+    band_cells: NDArray[np.int32]
+    band_bounds: NDArray[np.float64]
+    band_counts: NDArray[np.int32]
+    #: Per BS: may the band lists be used (:func:`~ecaaf.geometry.bsfield_band.start_cell_ok`)?
+    bs_ok: NDArray[np.bool_]
     last_traversed: int = 0
+    last_listed: int = 0
 
     @classmethod
     def build(
@@ -103,13 +129,28 @@ class BsLosField:
         nx, ny = lo.shape
         mx, my = int(np.ceil(nx * cell_m / tile_m - 1e-9)), int(np.ceil(ny * cell_m / tile_m - 1e-9))
         mins = window_minima(lo, levels)
-        L = np.empty((bs.shape[0], mx, my))
-        U = np.empty((bs.shape[0], mx, my))
-        for b in range(bs.shape[0]):
-            build_bound_field(mins, up, float(cell_m), bs[b], float(tile_m), float(z_cap_m), L[b], U[b])
+        nb = bs.shape[0]
+        L = np.empty((nb, mx, my))
+        for b in range(nb):
+            build_nlos_field(mins, float(cell_m), bs[b], float(tile_m), float(z_cap_m), L[b])
+        U = np.full((nb, mx, my), np.inf)
+        tiles = np.argwhere(L < z_cap_m).astype(np.int64)
+        n_slots = tiles.shape[0]
+        cells = np.empty((n_slots, 2, LIST_MAX), dtype=np.int32)
+        band_bounds = np.empty((n_slots, 2, LIST_MAX))
+        counts = np.empty((n_slots, 2), dtype=np.int32)
+        build_band_lists(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), tiles, L, U, cells,
+                         band_bounds, counts)  # fmt: skip
+        slot = np.full((nb, mx, my), -1, dtype=np.int32)
+        slot[tiles[:, 0], tiles[:, 1], tiles[:, 2]] = np.arange(n_slots, dtype=np.int32)
+        b32 = np.empty((nb, mx, my, 2), dtype=np.float32)
+        b32[..., 0] = _round32(L, -np.inf)
+        b32[..., 1] = _round32(U, np.inf)
+        bs_ok = np.array([start_cell_ok(float(cell_m), nx, ny, s) for s in bs], dtype=bool)
         bl, bu = block_maxima(lo, up, BLOCK_CELLS)
         fl, fu, fsz = fine_maxima(lo, up, BLOCK_CELLS, FINE_CELLS)
-        return cls(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), L, U, (bl, bu, fl, fu, fsz))
+        return cls(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), L, U, (bl, bu, fl, fu, fsz),
+                   b32, slot, cells, band_bounds, counts, bs_ok)  # fmt: skip
 
     def states(self, which: NDArray[np.integer], uav_xyz: NDArray[np.float64]) -> NDArray[np.int8]:
         """Tri-state LoS of the segments BS ``which[k]`` -> ``uav_xyz[k]`` (shape (...,)).
@@ -128,8 +169,9 @@ class BsLosField:
         flat = np.ascontiguousarray(p.reshape(-1, 3))
         out = np.empty(flat.shape[0], dtype=np.int8)
         bl, bu, fl, fu, fsz = self.bmax
-        self.last_traversed = field_states(
-            self.lower, self.upper, self.cell_m, self.bs_xyz_m, self.tile_m, self.nlos_below, self.los_above,
+        self.last_listed, self.last_traversed = field_states(
+            self.lower, self.upper, self.cell_m, self.bs_xyz_m, self.tile_m, self.bounds32, self.slot,
+            self.band_cells, self.band_bounds, self.band_counts, self.bs_ok,
             np.ascontiguousarray(w.reshape(-1), dtype=np.int64), flat, out, bl, bu, BLOCK_CELLS, fl, fu, fsz,
         )  # fmt: skip
         return out.reshape(p.shape[:-1])

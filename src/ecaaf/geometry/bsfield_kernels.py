@@ -9,16 +9,12 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from ecaaf.geometry.traversal import _MODE_SEGMENT, LOS, NLOS, _scan
-
 #: Shrink of a certifying cell's square (m per m of cell size; as :mod:`clearance`).
 CERT_PAD = 1e-7
 #: Dilation of the BS-tile hull when collecting the cells that can bound LoS, m.
 HULL_PAD = 1e-6
 #: Absolute margin of both bounds, m (plus 1e-12 relative).
 MARGIN_M = 1e-6
-#: Tile rows per parallel work item of the build (hints carry within a band).
-BAND_ROWS = 8
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -194,17 +190,35 @@ def _nlos_bound(
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _los_bound(
-    upper: NDArray[np.float64], c: float, bs: NDArray[np.float64], ts: float, ti: int, tj: int, z_cap: float
-) -> float:
-    """U of tile (ti, tj): see the module docstring (+inf when it exceeds z_cap).
+def hull_scan(
+    upper: NDArray[np.float64],
+    c: float,
+    bs: NDArray[np.float64],
+    ts: float,
+    ti: int,
+    tj: int,
+    z_cap: float,
+    thr: float,
+    idx: NDArray[np.int64],
+    bnd: NDArray[np.float64],
+) -> tuple[float, int]:
+    """U of tile (ti, tj) (see the module docstring of :mod:`ecaaf.geometry.bsfield`) and,
+    when ``idx`` has room (``idx.size > 0``), the *candidate* cells: every cell of the hull
+    with a roof whose margined bound exceeds ``thr`` (flat ``i * ny + j`` in ``idx``, margined
+    bound in ``bnd``). Returns (U, count); count -1: more candidates than ``idx`` holds.
+
+    Bound only (``idx.size == 0``): U = max bound + margin, +inf once above z_cap; a cell is
+    skipped when a bound of its bound cannot beat the running maximum. Collecting: U = max
+    over the candidates (-inf: none; a point at z >= thr is then blocked by no cell), cells
+    skipped when a bound of their bound cannot exceed ``thr``; no early stop at z_cap.
 
     The hull of the BS and the tile is cut into cell strips across its longer axis ``u``
     (``swap``: u = y); its extent ``v`` over a strip is attained on its boundary, i.e. on the
-    BS -> corner segments or the tile's own edges. A cell is skipped when a bound of its
-    bound cannot beat the running maximum (``d_min(k) >=`` the strip's distance along u).
+    BS -> corner segments or the tile's own edges (``d_min(k) >=`` the strip's distance along u).
     """
     nx, ny = upper.shape
+    collect = idx.shape[0] > 0
+    count = 0
     bx, by, zb = bs[0], bs[1], bs[2]
     x0, y0, x1, y1 = ti * ts, tj * ts, (ti + 1) * ts, (tj + 1) * ts
     dmin_s, dmax_s = _dist_range(bx, by, x0, y0, x1, y1)
@@ -223,6 +237,8 @@ def _los_bound(
     i_lo = max(math.floor(ul / c), 0)
     i_hi = min(math.floor(ur / c), nu - 1)
     best = -math.inf
+    # collecting: a cell matters iff its margined bound exceeds thr (margin <= 2 MARGIN_M here)
+    floor_ = thr - 2.0 * MARGIN_M - 1e-12 * abs(thr) if collect else -math.inf
     for ci in range(i_lo, i_hi + 1):
         sa = max(ci * c, ul)
         sb = min((ci + 1) * c, ur)
@@ -252,106 +268,48 @@ def _los_bound(
         j_hi = min(math.floor((vhi + HULL_PAD) / c), nv - 1)
         du = max(ci * c - bu, 0.0, bu - (ci + 1) * c)
         ratio = dmax_s / du if du > 0.0 else math.inf
+        skip_below = floor_ if collect else best
         for cj in range(j_lo, j_hi + 1):
             h = upper[cj, ci] if swap else upper[ci, cj]
             if not h > 0.0:
                 continue
             if h > zb:
-                if zb + (h - zb) * ratio <= best:
+                if zb + (h - zb) * ratio <= skip_below:
                     continue
-            elif h <= best:
+            elif h <= skip_below:
                 continue
             ki, kj = (cj, ci) if swap else (ci, cj)
             dmin_k, dmax_k = _dist_range(bx, by, ki * c, kj * c, (ki + 1) * c, (kj + 1) * c)
             if h > zb:
-                if dmin_k <= 0.0:
-                    return math.inf
-                bound = zb + (h - zb) * (dmax_s / dmin_k)
+                bound = math.inf if dmin_k <= 0.0 else zb + (h - zb) * (dmax_s / dmin_k)
             else:
                 bound = zb + (h - zb) * max(1.0, dmin_s / dmax_k)
-            if bound > best:
+            if collect:
+                mb = bound + MARGIN_M + 1e-12 * abs(bound)
+                if not mb > thr:
+                    continue
+                if count == idx.shape[0]:
+                    return math.inf, -1
+                idx[count] = ki * ny + kj
+                bnd[count] = mb
+                count += 1
+                best = max(best, bound)
+                skip_below = floor_
+            elif bound > best:
+                if bound == math.inf:
+                    return math.inf, 0
                 best = bound
+                skip_below = best
                 if best > z_cap:
-                    return math.inf
-    if best == -math.inf:  # no roof above the ground near any segment to the tile
-        return best
-    return best + MARGIN_M + 1e-12 * abs(best)
+                    return math.inf, 0
+    if best == -math.inf:  # no roof above the ground near any segment to the tile (above thr)
+        return best, count
+    return best + MARGIN_M + 1e-12 * abs(best), count
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def build_bound_field(
-    mins: NDArray[np.float64],
-    upper: NDArray[np.float64],
-    c: float,
-    bs: NDArray[np.float64],
-    ts: float,
-    z_cap: float,
-    nlos_below: NDArray[np.float64],
-    los_above: NDArray[np.float64],
-) -> None:
-    """Fill L and U (mx, my) for the tiles of side ``ts`` (tile (ti, tj) = [ti ts, (ti + 1) ts]
-    x [tj ts, (tj + 1) ts]); U is skipped (+inf) where L >= z_cap."""
-    mx, my = nlos_below.shape
-    n_bands = (mx + BAND_ROWS - 1) // BAND_ROWS
-    for band in numba.prange(n_bands):
-        # Within a band of rows, the certifying windows of the left and the lower neighbour
-        # are the next tile's hints.
-        below = np.full(my, -1, dtype=np.int64)
-        for ti in range(band * BAND_ROWS, min(mx, (band + 1) * BAND_ROWS)):
-            hint = -1
-            for tj in range(my):
-                L, arg = _nlos_bound(mins, c, bs, ts, ti, tj, z_cap, hint, below[tj])
-                if arg >= 0:
-                    hint = arg
-                    below[tj] = arg
-                nlos_below[ti, tj] = L
-                los_above[ti, tj] = math.inf if L >= z_cap else _los_bound(upper, c, bs, ts, ti, tj, z_cap)
-
-
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def field_states(
-    lower: NDArray[np.float64],
-    upper: NDArray[np.float64],
-    c: float,
-    bs_all: NDArray[np.float64],
-    ts: float,
-    nlos_below: NDArray[np.float64],
-    los_above: NDArray[np.float64],
-    which: NDArray[np.int64],
-    p: NDArray[np.float64],
-    out: NDArray[np.int8],
-    bmax_l: NDArray[np.float64],
-    bmax_u: NDArray[np.float64],
-    bsz: int,
-    fmax_l: NDArray[np.float64],
-    fmax_u: NDArray[np.float64],
-    fsz: int,
-) -> int:
-    """States of segments BS ``which[k]`` -> ``p[k]``: field answers, else the traversal.
-
-    ``nlos_below``/``los_above`` are (n_bs, nx, ny). Returns how many were traversed.
-    """
-    _b, mx, my = nlos_below.shape
-    n = p.shape[0]
-    traversed = np.zeros(n, dtype=np.int8)
-    for k in numba.prange(n):
-        b = which[k]
-        x = p[k, 0]
-        y = p[k, 1]
-        z = p[k, 2]
-        if 0.0 <= x <= mx * ts and 0.0 <= y <= my * ts:
-            ti = min(int(x / ts), mx - 1)
-            tj = min(int(y / ts), my - 1)
-            if z < nlos_below[b, ti, tj]:
-                out[k] = NLOS
-                continue
-            if z >= los_above[b, ti, tj]:
-                out[k] = LOS
-                continue
-        s, _a, _b = _scan(
-            lower, upper, c, bs_all[b, 0], bs_all[b, 1], bs_all[b, 2], x, y, z,
-            _MODE_SEGMENT, 0.0, 0.0, bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
-        )  # fmt: skip
-        out[k] = s
-        traversed[k] = 1
-    return int(traversed.sum())
+@numba.njit(cache=True, error_model="numpy")
+def _los_bound(
+    upper: NDArray[np.float64], c: float, bs: NDArray[np.float64], ts: float, ti: int, tj: int, z_cap: float
+) -> float:
+    """U of tile (ti, tj) alone (:func:`hull_scan` without candidates)."""
+    return hull_scan(upper, c, bs, ts, ti, tj, z_cap, -math.inf, np.empty(0, np.int64), np.empty(0))[0]
