@@ -141,3 +141,43 @@ def test_field_at_exact_bound_ties(tile_m: float) -> None:
         p = p[np.isfinite(p[:, 2]) & (p[:, 2] >= 0)]
         which = np.full(len(p), b)
         np.testing.assert_array_equal(f.states(which, p), segment_states(lower, lower, 1.0, bs[which], p))
+
+
+def _band_points(f: BsLosField, b: int, xy: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    """Points over ``xy`` (tile-relative jitter) at altitudes inside each tile's band [L, U)."""
+    ti = np.minimum((xy[:, 0] / f.tile_m).astype(int), f.nlos_below.shape[1] - 1)
+    tj = np.minimum((xy[:, 1] / f.tile_m).astype(int), f.nlos_below.shape[2] - 1)
+    lo = np.maximum(f.nlos_below[b, ti, tj], 0.0)
+    hi = np.minimum(f.los_above[b, ti, tj], 60.0)
+    z = lo + rng.random(len(xy)) * np.maximum(hi - lo, 0.0)
+    return np.column_stack([xy, z])[:k]
+
+
+def test_band_lists_keep_the_bs_cell_and_roof_steps() -> None:
+    """Cells the list test must not drop: the BS's own cell (an unknown cell whose possible
+    roof is above the BS, behind it higher unknown cells — a dominance "predecessor" that no
+    segment crosses), a BS on a roof corner, and roof steps up / down along the rays."""
+    n = 48
+    lower = np.zeros((n, n))
+    upper = np.zeros((n, n))
+    upper[9:12, 9:12] = 30.0
+    upper[10, 10] = 20.0  # the BS cell: lower 0, upper above the BS, near-side neighbours higher
+    for k in range(14, 40, 5):  # walls stepping up and down across the rays' directions
+        lower[k : k + 2, 12:44] = upper[k : k + 2, 12:44] = 6.0 + (k % 3) * 7.0
+        lower[k + 1, 20:30] = upper[k + 1, 20:30] = 25.0
+    lower[30:34, 30:34] = 2.0
+    upper[30:34, 30:34] = 27.0  # unknown block: assumed-LoS territory
+    bs = np.array([[10.5, 10.5, 5.0], [12.0, 12.0, 18.0], [24.25, 6.75, 9.0]])
+    f = BsLosField.build(lower, upper, 1.0, bs, z_cap_m=45.0, tile_m=1.0, levels=3)
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(0, n, (20000, 2))
+    xy[:2000] = np.round(xy[:2000] * 4) / 4  # lattice: edge and corner ties
+    seen: set[int] = set()
+    for b in range(3):
+        p = _band_points(f, b, xy, 20000, rng)
+        which = np.full(len(p), b)
+        want = segment_states(lower, upper, 1.0, bs[which], p)
+        np.testing.assert_array_equal(f.states(which, p), want)
+        assert f.last_listed > 0.5 * len(p)  # the lists answer most band points
+        seen |= set(np.unique(want).tolist())
+    assert seen == {LOS, ASSUMED_LOS, NLOS}

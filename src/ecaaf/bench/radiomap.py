@@ -3,8 +3,10 @@
 - ``los_segments``: 1.2 M UAV-point -> BS segments on the default city (truth), ecaaf's exact
   traversal and its per-BS bound fields (:mod:`ecaaf.geometry.bsfield`; prebuilt, build +
   queries, build alone) vs Open3D's Embree ``RaycastingScene.test_occlusions`` on the same
-  building boxes as triangles (tfar = 1 with unnormalised directions; Embree's BVH is built
-  before timing), same thread count; agreement counts.
+  building boxes as triangles (tfar = 1 with unnormalised directions), same thread count;
+  agreement counts. Embree's queries alone (scene built before timing) and with its build
+  (``RaycastingScene()`` + ``add_triangles`` + a first one-ray query, where the BVH is built)
+  side by side with the field's, so "build + queries" compares like with like.
 - ``radiomap_grid``: LoS + gain tables for 3 BSs on the default grid (201 x 201 x 9) vs GDAL's
   ``gdal_viewshed -om DEM`` (the minimum visible elevation per raster cell, i.e. every altitude
   layer in one run) on the same 1 m raster, one run per BS; agreement of the per-layer states at
@@ -107,6 +109,7 @@ def bench_segments(repeats: int) -> BenchResult:
         "buildings": len(city.boxes),
         "field_tile_m": field.tile_m,
         "field_z_cap_m": z_cap,
+        "field_listed": field.last_listed,
         "field_traversed": field.last_traversed,
         "field_equals_traversal_bs_first": bool(
             np.array_equal(via_field, segment_states(H, H, city.cell_m, bs, uav))
@@ -120,13 +123,26 @@ def bench_segments(repeats: int) -> BenchResult:
         notes["open3d"] = f"skipped: {type(err).__name__}: {err}"
     if o3d is not None:
         verts, tris = box_mesh(city.boxes)
-        scene = o3d.t.geometry.RaycastingScene(nthreads=threads)
-        scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))
+        vt, tt = o3d.core.Tensor(verts), o3d.core.Tensor(tris)
         rays = o3d.core.Tensor(np.hstack([uav, bs - uav]).astype(np.float32))
+
+        def scene_build() -> Any:
+            """Scene + triangles + a first one-ray query (Embree builds its BVH lazily there)."""
+            sc_ = o3d.t.geometry.RaycastingScene(nthreads=threads)
+            sc_.add_triangles(vt, tt)
+            sc_.test_occlusions(rays[:1], tnear=0.0, tfar=1.0, nthreads=threads)
+            return sc_
+
+        scene = scene_build()
 
         def embree() -> Any:
             return scene.test_occlusions(rays, tnear=0.0, tfar=1.0, nthreads=threads).numpy()
 
+        def embree_with_build() -> Any:
+            return scene_build().test_occlusions(rays, tnear=0.0, tfar=1.0, nthreads=threads).numpy()
+
+        cases["open3d scene build + test_occlusions"] = embree_with_build
+        cases["open3d scene build only"] = scene_build
         theirs = ~embree()
         cases["open3d RaycastingScene.test_occlusions"] = embree
         notes.update(
@@ -139,7 +155,7 @@ def bench_segments(repeats: int) -> BenchResult:
     res = compare(cases, repeats=repeats)
     by_name = {c.name: c for c in res}
     for c in res:
-        if "build only" not in c.name:
+        if "only" not in c.name:
             c.extra["Mqueries_per_s"] = n / c.median_s / 1e6
     peer = by_name.get("open3d RaycastingScene.test_occlusions")
     if peer is not None:
@@ -147,6 +163,10 @@ def bench_segments(repeats: int) -> BenchResult:
                           ("ecaaf BsLosField.states (fields prebuilt)", "speedup_vs_open3d_field_prebuilt"),
                           ("ecaaf BsLosField build + states", "speedup_vs_open3d_field_incl_build")):  # fmt: skip
             notes[key] = peer.median_s / by_name[name].median_s
+        notes["speedup_incl_build_both"] = (
+            by_name["open3d scene build + test_occlusions"].median_s
+            / by_name["ecaaf BsLosField build + states"].median_s
+        )
     return BenchResult("los_segments", "segment LoS, default city, truth", res, notes)
 
 
