@@ -43,6 +43,7 @@ from ecaaf.geometry.bsfield_band import (
     LIST_MAX,
     build_band_lists,
     build_nlos_field,
+    compact_lists,
     field_states,
     start_cell_ok,
 )
@@ -99,8 +100,10 @@ class BsLosField:
     bounds32: NDArray[np.float32]
     #: (n_bs, mx, my) int32: the tile's band-list slot, -1: none (L >= z_cap).
     slot: NDArray[np.int32]
-    #: Per slot and direction (0: z >= z_b, 1: z < z_b): listed cells (flat i * ny + j),
-    #: their margined bounds (decreasing) and the count (-1: too many, traverse).
+    #: Per slot and direction (0: z >= z_b, 1: z < z_b): the list's offset into ``band_cells``
+    #: (flat i * ny + j) and ``band_bounds`` (margined, decreasing) and its count (-1: too
+    #: many, traverse).
+    band_offsets: NDArray[np.int32]
     band_cells: NDArray[np.int32]
     band_bounds: NDArray[np.float64]
     band_counts: NDArray[np.int32]
@@ -136,11 +139,12 @@ class BsLosField:
         U = np.full((nb, mx, my), np.inf)
         tiles = np.argwhere(L < z_cap_m).astype(np.int64)
         n_slots = tiles.shape[0]
-        cells = np.empty((n_slots, 2, LIST_MAX), dtype=np.int32)
-        band_bounds = np.empty((n_slots, 2, LIST_MAX))
+        cells_t = np.empty((n_slots, 2, LIST_MAX), dtype=np.int32)
+        bounds_t = np.empty((n_slots, 2, LIST_MAX))
         counts = np.empty((n_slots, 2), dtype=np.int32)
-        build_band_lists(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), tiles, L, U, cells,
-                         band_bounds, counts)  # fmt: skip
+        build_band_lists(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), tiles, L, U, cells_t,
+                         bounds_t, counts)  # fmt: skip
+        offsets, cells, band_bounds = compact_lists(cells_t, bounds_t, counts)
         slot = np.full((nb, mx, my), -1, dtype=np.int32)
         slot[tiles[:, 0], tiles[:, 1], tiles[:, 2]] = np.arange(n_slots, dtype=np.int32)
         b32 = np.empty((nb, mx, my, 2), dtype=np.float32)
@@ -150,7 +154,7 @@ class BsLosField:
         bl, bu = block_maxima(lo, up, BLOCK_CELLS)
         fl, fu, fsz = fine_maxima(lo, up, BLOCK_CELLS, FINE_CELLS)
         return cls(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), L, U, (bl, bu, fl, fu, fsz),
-                   b32, slot, cells, band_bounds, counts, bs_ok)  # fmt: skip
+                   b32, slot, offsets, cells, band_bounds, counts, bs_ok)  # fmt: skip
 
     def states(self, which: NDArray[np.integer], uav_xyz: NDArray[np.float64]) -> NDArray[np.int8]:
         """Tri-state LoS of the segments BS ``which[k]`` -> ``uav_xyz[k]`` (shape (...,)).
@@ -158,20 +162,24 @@ class BsLosField:
         Equal to :func:`ecaaf.geometry.los.segment_states` with the BS as ``p0``, point for
         point (the field answers only where its certificates prove the state).
         """
-        p = _points(uav_xyz, "uav_xyz")
+        p = np.asarray(uav_xyz, dtype=np.float64)
+        if p.shape[-1:] != (3,):
+            raise InputError(f"uav_xyz must have shape (..., 3), got {p.shape}")
         w = np.asarray(which)
         if not np.issubdtype(w.dtype, np.integer) or w.shape != p.shape[:-1]:
             raise InputError(
                 f"which must be integer BS indices of shape {p.shape[:-1]}, got {w.dtype} {w.shape}"
             )
-        if w.size and (w.min() < 0 or w.max() >= self.bs_xyz_m.shape[0]):
-            raise InputError(f"BS index outside 0..{self.bs_xyz_m.shape[0] - 1}")
         flat = np.ascontiguousarray(p.reshape(-1, 3))
         out = np.empty(flat.shape[0], dtype=np.int8)
         bl, bu, fl, fu, fsz = self.bmax
-        self.last_listed, self.last_traversed = field_states(
+        listed, traversed, bad = field_states(
             self.lower, self.upper, self.cell_m, self.bs_xyz_m, self.tile_m, self.bounds32, self.slot,
-            self.band_cells, self.band_bounds, self.band_counts, self.bs_ok,
+            self.band_offsets, self.band_cells, self.band_bounds, self.band_counts, self.bs_ok,
             np.ascontiguousarray(w.reshape(-1), dtype=np.int64), flat, out, bl, bu, BLOCK_CELLS, fl, fu, fsz,
         )  # fmt: skip
+        if bad:  # the kernel validated in its pass; name the first problem as los._points does
+            _points(flat, "uav_xyz")
+            raise InputError(f"BS index outside 0..{self.bs_xyz_m.shape[0] - 1}")
+        self.last_listed, self.last_traversed = listed, traversed
         return out.reshape(p.shape[:-1])

@@ -14,7 +14,7 @@ the exit height. Exclusions keep the predecessor / successor real: near-side pru
 for cells apart from the BS (entered at ``t > 0``), far-side only for cells apart from the
 tile (left at ``t < 1``), none for tiles straddling the BS's row or column. Each direction's
 undominated candidates, sorted by decreasing bound, form the tile's list (at most
-``LIST_MAX``; more: the tile's band is traversed).
+``LIST_MAX``; more: the tile's band is traversed), stored compactly (offsets into one array).
 
 A band query tests the listed cells with the traversal's own arithmetic: the crossing of
 cell (i, j) is ``(max(entry_x, entry_y), min(exit_x, exit_y, 1))`` with ``entry/exit =
@@ -45,7 +45,7 @@ BAND_ROWS = 8
 #: Candidate cells per tile before pruning (scratch size); more: the band is traversed.
 CAND_MAX = 2048
 #: Cells kept per tile and direction; more: that direction's band is traversed.
-LIST_MAX = 24
+LIST_MAX = 64
 #: Relative distance to a roof below which a listed cell's test defers to the traversal.
 NEAR_TIE = 1e-9
 
@@ -107,7 +107,7 @@ def _store_lists(
     s: int,
 ) -> None:
     """Slot ``s``: the undominated candidates per direction (0: z >= z_b, 1: z < z_b), by
-    decreasing bound; count -1 where more than ``LIST_MAX``."""
+    decreasing bound; count -1 where more than ``cells.shape[2]``."""
     ny = lower.shape[1]
     bx, by = bs[0], bs[1]
     x0, y0, x1, y1 = ti * ts, tj * ts, (ti + 1) * ts, (tj + 1) * ts
@@ -138,7 +138,7 @@ def _store_lists(
                     prune = apart and _dominated(lower, upper, i, j, sx, sy)
             if prune:
                 continue
-            if m == LIST_MAX:
+            if m == cells.shape[2]:
                 m = -1
                 break
             cells[s, d, m] = f
@@ -179,6 +179,30 @@ def build_band_lists(
         _store_lists(lower, upper, c, bs_all[b], ts, ti, tj, idx, bnd, n, cells, bounds, counts, s)
 
 
+@numba.njit(cache=True, error_model="numpy")
+def compact_lists(
+    cells_t: NDArray[np.int32], bounds_t: NDArray[np.float64], counts: NDArray[np.int32]
+) -> tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.float64]]:
+    """The fixed-capacity lists of :func:`build_band_lists` packed: (offsets (S, 2), cells,
+    bounds); slot s, direction d holds ``counts[s, d]`` entries from ``offsets[s, d]``."""
+    n_slots = counts.shape[0]
+    offsets = np.zeros((n_slots, 2), dtype=np.int32)
+    total = 0
+    for s in range(n_slots):
+        for d in range(2):
+            offsets[s, d] = total
+            total += max(counts[s, d], 0)
+    cells = np.empty(total, dtype=np.int32)
+    bounds = np.empty(total)
+    for s in range(n_slots):
+        for d in range(2):
+            o = offsets[s, d]
+            for q in range(max(counts[s, d], 0)):
+                cells[o + q] = cells_t[s, d, q]
+                bounds[o + q] = bounds_t[s, d, q]
+    return offsets, cells, bounds
+
+
 def start_cell_ok(c: float, nx: int, ny: int, bs: NDArray[np.float64]) -> bool:
     """Is the BS strictly inside the raster with a start cell (as the traversal rounds it) for
     either step direction whose entry boundary is at or before it and exit after it? Then
@@ -209,6 +233,7 @@ def _list_state(
     x: float,
     y: float,
     z: float,
+    offsets: NDArray[np.int32],
     cells: NDArray[np.int32],
     bounds: NDArray[np.float64],
     counts: NDArray[np.int32],
@@ -223,12 +248,13 @@ def _list_state(
     m = counts[s, d]
     if m < 0:
         return -1
+    o = offsets[s, d]
     ny = lower.shape[1]
     assumed = False
     for q in range(m):
-        if z >= bounds[s, d, q]:
+        if z >= bounds[o + q]:
             break
-        f = cells[s, d, q]
+        f = cells[o + q]
         i = f // ny
         j = f % ny
         # entry / exit parameters exactly as the traversal computes them
@@ -271,6 +297,7 @@ def field_states(
     ts: float,
     bounds32: NDArray[np.float32],
     slot: NDArray[np.int32],
+    offsets: NDArray[np.int32],
     cells: NDArray[np.int32],
     bounds: NDArray[np.float64],
     counts: NDArray[np.int32],
@@ -284,26 +311,35 @@ def field_states(
     fmax_l: NDArray[np.float64],
     fmax_u: NDArray[np.float64],
     fsz: int,
-) -> tuple[int, int]:
+) -> tuple[int, int, int]:
     """States of segments BS ``which[k]`` -> ``p[k]``: the tile's bounds (``bounds32[b, ti,
     tj] = (L, U)`` rounded outwards to float32), else its band list, else the traversal.
 
-    Returns (answered by a list, traversed).
+    Returns (answered by a list, traversed, invalid inputs: a BS index outside the set, a
+    non-finite coordinate or z < 0 — checked here, in the one pass over the points).
     """
-    _b, mx, my, _two = bounds32.shape
+    n_bs, mx, my, _two = bounds32.shape
     n = p.shape[0]
-    how = np.zeros(n, dtype=np.int8)  # 1: list, 2: traversal
+    # Tile index: x * (1 / ts) is x / ts exactly when ts is a power of two (the default 2 m).
+    inv_ts = 1.0 / ts
+    exact_inv = ts == 2.0 ** round(math.log2(ts))
+    listed = 0
+    traversed = 0
+    bad = 0
     for k in numba.prange(n):
         b = which[k]
         x = p[k, 0]
         y = p[k, 1]
         z = p[k, 2]
+        if not (0 <= b < n_bs and z >= 0.0 and math.isfinite(x) and math.isfinite(y) and z < math.inf):
+            bad += 1  # the caller raises; out[k] is left unset
+            continue
         bx = bs_all[b, 0]
         by = bs_all[b, 1]
         zb = bs_all[b, 2]
         if 0.0 <= x <= mx * ts and 0.0 <= y <= my * ts:
-            ti = min(int(x / ts), mx - 1)
-            tj = min(int(y / ts), my - 1)
+            ti = min(int(x * inv_ts if exact_inv else x / ts), mx - 1)
+            tj = min(int(y * inv_ts if exact_inv else y / ts), my - 1)
             if z < bounds32[b, ti, tj, 0]:
                 out[k] = NLOS
                 continue
@@ -312,20 +348,15 @@ def field_states(
                 continue
             s = slot[b, ti, tj]
             if s >= 0 and bs_ok[b]:
-                r = _list_state(lower, upper, c, bx, by, zb, x, y, z, cells, bounds, counts, s)
+                r = _list_state(lower, upper, c, bx, by, zb, x, y, z, offsets, cells, bounds, counts, s)
                 if r >= 0:
                     out[k] = r
-                    how[k] = 1
+                    listed += 1
                     continue
         st, _a, _b = _scan(
             lower, upper, c, bx, by, zb, x, y, z,
             _MODE_SEGMENT, 0.0, 0.0, bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
         )  # fmt: skip
         out[k] = st
-        how[k] = 2
-    listed = 0
-    traversed = 0
-    for k in range(n):
-        listed += how[k] == 1
-        traversed += how[k] == 2
-    return listed, traversed
+        traversed += 1
+    return listed, traversed, bad
