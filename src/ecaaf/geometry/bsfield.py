@@ -142,7 +142,8 @@ class BsLosField:
         cells_t = np.empty((n_slots, 2, LIST_MAX), dtype=np.int32)
         bounds_t = np.empty((n_slots, 2, LIST_MAX))
         counts = np.empty((n_slots, 2), dtype=np.int32)
-        build_band_lists(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), tiles, L, U, cells_t,
+        bs_ok = np.array([start_cell_ok(float(cell_m), nx, ny, s) for s in bs], dtype=bool)
+        build_band_lists(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), tiles, bs_ok, L, U, cells_t,
                          bounds_t, counts)  # fmt: skip
         offsets, cells, band_bounds = compact_lists(cells_t, bounds_t, counts)
         slot = np.full((nb, mx, my), -1, dtype=np.int32)
@@ -150,7 +151,6 @@ class BsLosField:
         b32 = np.empty((nb, mx, my, 2), dtype=np.float32)
         b32[..., 0] = _round32(L, -np.inf)
         b32[..., 1] = _round32(U, np.inf)
-        bs_ok = np.array([start_cell_ok(float(cell_m), nx, ny, s) for s in bs], dtype=bool)
         bl, bu = block_maxima(lo, up, BLOCK_CELLS)
         fl, fu, fsz = fine_maxima(lo, up, BLOCK_CELLS, FINE_CELLS)
         return cls(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), L, U, (bl, bu, fl, fu, fsz),

@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from ecaaf.geometry.bsfield_kernels import _los_bound, _nlos_bound, hull_scan
 from ecaaf.geometry.traversal import _MODE_SEGMENT, ASSUMED_LOS, LOS, NLOS, _scan
-from ecaaf.geometry.traversal_steps import _h, _z_at
+from ecaaf.geometry.traversal_steps import _z_at
 
 #: Tile rows per parallel work item of the build (hints carry within a band).
 BAND_ROWS = 8
@@ -76,28 +76,8 @@ def build_nlos_field(
                 nlos_below[ti, tj] = L
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _dominated(
-    lower: NDArray[np.float64], upper: NDArray[np.float64], i: int, j: int, si: int, sj: int
-) -> bool:
-    """Do cells (i + si, j), (i, j + sj), (i + si, j + sj) all reach both roofs of (i, j)?"""
-    hl = lower[i, j]
-    hu = upper[i, j]
-    for a, b in ((i + si, j), (i, j + sj), (i + si, j + sj)):
-        if _h(lower, a, b) < hl or _h(upper, a, b) < hu:
-            return False
-    return True
-
-
 @numba.njit(cache=True, error_model="numpy")
 def _store_lists(
-    lower: NDArray[np.float64],
-    upper: NDArray[np.float64],
-    c: float,
-    bs: NDArray[np.float64],
-    ts: float,
-    ti: int,
-    tj: int,
     idx: NDArray[np.int64],
     bnd: NDArray[np.float64],
     n: int,
@@ -106,42 +86,19 @@ def _store_lists(
     counts: NDArray[np.int32],
     s: int,
 ) -> None:
-    """Slot ``s``: the undominated candidates per direction (0: z >= z_b, 1: z < z_b), by
-    decreasing bound; count -1 where more than ``cells.shape[2]``."""
-    ny = lower.shape[1]
-    bx, by = bs[0], bs[1]
-    x0, y0, x1, y1 = ti * ts, tj * ts, (ti + 1) * ts, (tj + 1) * ts
-    sx = 1 if x0 > bx else (-1 if x1 < bx else 0)
-    sy = 1 if y0 > by else (-1 if y1 < by else 0)
-    pad = 1e-6 * max(1.0, c)
+    """Slot ``s``: the kept candidates (``idx = 4 flat + mask``) per direction (0: z >= z_b,
+    mask bit 1; 1: z < z_b, bit 2), by decreasing bound; count -1 where more than
+    ``cells.shape[2]``."""
     order = np.argsort(-bnd[:n])
     for d in range(2):
         m = 0
         for q in order:
-            f = idx[q]
-            i = f // ny
-            j = f % ny
-            prune = False
-            if sx != 0 and sy != 0:
-                if d == 0:
-                    near_bs = (
-                        i * c - pad <= bx <= (i + 1) * c + pad and j * c - pad <= by <= (j + 1) * c + pad
-                    )
-                    prune = not near_bs and _dominated(lower, upper, i, j, -sx, -sy)
-                else:
-                    apart = (
-                        (i + 1) * c + pad < x0
-                        or i * c - pad > x1
-                        or (j + 1) * c + pad < y0
-                        or j * c - pad > y1
-                    )
-                    prune = apart and _dominated(lower, upper, i, j, sx, sy)
-            if prune:
+            if not idx[q] & (1 << d):
                 continue
             if m == cells.shape[2]:
                 m = -1
                 break
-            cells[s, d, m] = f
+            cells[s, d, m] = idx[q] >> 2
             bounds[s, d, m] = bnd[q]
             m += 1
         counts[s, d] = m
@@ -156,6 +113,7 @@ def build_band_lists(
     ts: float,
     z_cap: float,
     tiles: NDArray[np.int64],
+    bs_ok: NDArray[np.bool_],
     nlos_below: NDArray[np.float64],
     los_above: NDArray[np.float64],
     cells: NDArray[np.int32],
@@ -169,14 +127,14 @@ def build_band_lists(
         idx = np.empty(CAND_MAX, dtype=np.int64)
         bnd = np.empty(CAND_MAX)
         L = nlos_below[b, ti, tj]
-        U, n = hull_scan(upper, c, bs_all[b], ts, ti, tj, z_cap, L, idx, bnd)
+        U, n = hull_scan(lower, upper, c, bs_all[b], ts, ti, tj, z_cap, L, idx, bnd, bs_ok[b])
         if n < 0:
             los_above[b, ti, tj] = _los_bound(upper, c, bs_all[b], ts, ti, tj, z_cap)
             counts[s, 0] = -1
             counts[s, 1] = -1
             continue
         los_above[b, ti, tj] = U
-        _store_lists(lower, upper, c, bs_all[b], ts, ti, tj, idx, bnd, n, cells, bounds, counts, s)
+        _store_lists(idx, bnd, n, cells, bounds, counts, s)
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -190,7 +190,57 @@ def _nlos_bound(
 
 
 @numba.njit(cache=True, error_model="numpy")
+def keep_mask(
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    c: float,
+    bx: float,
+    by: float,
+    x0: float,
+    y0: float,
+    x1: float,
+    y1: float,
+    i: int,
+    j: int,
+) -> int:
+    """Which band lists of tile [x0, x1] x [y0, y1] need cell (i, j) (module docstring of
+    :mod:`ecaaf.geometry.bsfield_band`): bit 1 the rising list (0: its near-side neighbours
+    dominate it and the BS is apart from it), bit 2 the descending one (far side, the cell
+    apart from the tile). Both bits where the tile straddles the BS's row or column."""
+    sx = 1 if x0 > bx else (-1 if x1 < bx else 0)
+    sy = 1 if y0 > by else (-1 if y1 < by else 0)
+    if sx == 0 or sy == 0:
+        return 3
+    pad = 1e-6 * max(1.0, c)
+    mask = 3
+    near_bs = i * c - pad <= bx <= (i + 1) * c + pad and j * c - pad <= by <= (j + 1) * c + pad
+    if not near_bs and _dominated(lower, upper, i, j, -sx, -sy):
+        mask &= 2
+    apart = (i + 1) * c + pad < x0 or i * c - pad > x1 or (j + 1) * c + pad < y0 or j * c - pad > y1
+    if apart and _dominated(lower, upper, i, j, sx, sy):
+        mask &= 1
+    return mask
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _dominated(
+    lower: NDArray[np.float64], upper: NDArray[np.float64], i: int, j: int, si: int, sj: int
+) -> bool:
+    """Do cells (i + si, j), (i, j + sj), (i + si, j + sj) all reach both roofs of (i, j)?
+    (Bare ground outside the raster.)"""
+    nx, ny = lower.shape
+    hl = lower[i, j]
+    hu = upper[i, j]
+    for a, b in ((i + si, j), (i, j + sj), (i + si, j + sj)):
+        inside = 0 <= a < nx and 0 <= b < ny
+        if (lower[a, b] if inside else 0.0) < hl or (upper[a, b] if inside else 0.0) < hu:
+            return False
+    return True
+
+
+@numba.njit(cache=True, error_model="numpy")
 def hull_scan(
+    lower: NDArray[np.float64],
     upper: NDArray[np.float64],
     c: float,
     bs: NDArray[np.float64],
@@ -201,16 +251,19 @@ def hull_scan(
     thr: float,
     idx: NDArray[np.int64],
     bnd: NDArray[np.float64],
+    prune: bool,
 ) -> tuple[float, int]:
     """U of tile (ti, tj) (see the module docstring of :mod:`ecaaf.geometry.bsfield`) and,
     when ``idx`` has room (``idx.size > 0``), the *candidate* cells: every cell of the hull
-    with a roof whose margined bound exceeds ``thr`` (flat ``i * ny + j`` in ``idx``, margined
-    bound in ``bnd``). Returns (U, count); count -1: more candidates than ``idx`` holds.
+    with a roof whose margined bound exceeds ``thr`` and, with ``prune``, that some band list
+    keeps (:func:`keep_mask`; ``idx = 4 (i * ny + j) + mask``, margined bound in ``bnd``). Returns (U, count); count -1: more candidates than ``idx`` holds.
 
     Bound only (``idx.size == 0``): U = max bound + margin, +inf once above z_cap; a cell is
     skipped when a bound of its bound cannot beat the running maximum. Collecting: U = max
-    over the candidates (-inf: none; a point at z >= thr is then blocked by no cell), cells
-    skipped when a bound of their bound cannot exceed ``thr``; no early stop at z_cap.
+    over the kept candidates (-inf: none; a point at z >= thr is then blocked by no cell) —
+    enough: a blocking cell implies a kept one on the same segment that blocks or nearly
+    blocks it (:mod:`ecaaf.geometry.bsfield_band`), whose bound then exceeds z; cells skipped
+    when a bound of their bound cannot exceed ``thr``; no early stop at z_cap.
 
     The hull of the BS and the tile is cut into cell strips across its longer axis ``u``
     (``swap``: u = y); its extent ``v`` over a strip is attained on its boundary, i.e. on the
@@ -279,6 +332,11 @@ def hull_scan(
             elif h <= skip_below:
                 continue
             ki, kj = (cj, ci) if swap else (ci, cj)
+            mask = 3
+            if collect and prune:
+                mask = keep_mask(lower, upper, c, bx, by, x0, y0, x1, y1, ki, kj)
+                if mask == 0:  # dominated both ways: it never decides a point over the tile
+                    continue
             dmin_k, dmax_k = _dist_range(bx, by, ki * c, kj * c, (ki + 1) * c, (kj + 1) * c)
             if h > zb:
                 bound = math.inf if dmin_k <= 0.0 else zb + (h - zb) * (dmax_s / dmin_k)
@@ -288,13 +346,12 @@ def hull_scan(
                 mb = bound + MARGIN_M + 1e-12 * abs(bound)
                 if not mb > thr:
                     continue
+                best = max(best, bound)
                 if count == idx.shape[0]:
                     return math.inf, -1
-                idx[count] = ki * ny + kj
+                idx[count] = 4 * (ki * ny + kj) + mask
                 bnd[count] = mb
                 count += 1
-                best = max(best, bound)
-                skip_below = floor_
             elif bound > best:
                 if bound == math.inf:
                     return math.inf, 0
@@ -312,4 +369,6 @@ def _los_bound(
     upper: NDArray[np.float64], c: float, bs: NDArray[np.float64], ts: float, ti: int, tj: int, z_cap: float
 ) -> float:
     """U of tile (ti, tj) alone (:func:`hull_scan` without candidates)."""
-    return hull_scan(upper, c, bs, ts, ti, tj, z_cap, -math.inf, np.empty(0, np.int64), np.empty(0))[0]
+    return hull_scan(
+        upper, upper, c, bs, ts, ti, tj, z_cap, -math.inf, np.empty(0, np.int64), np.empty(0), False
+    )[0]
