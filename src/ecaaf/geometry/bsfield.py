@@ -17,18 +17,24 @@ horizontal position) the field stores two altitudes:
   crossing (or on an edge between two cells >= h). L = the best bound found among the
   neighbouring tiles' certificates and the windows around the cells sampled along the BS ->
   tile-centre ray (any candidate is safe: each is verified).
-- ``los_above[S]`` (U): every ``P`` over S with ``z >= U`` is LoS (not blocked by ``upper_m``).
-  Bound: the maximum over *every* cell whose closed square meets the convex hull of the BS and
-  S (dilated by ``HULL_PAD``: a superset of the cells any segment to S crosses) of
-  ``z_b + (h - z_b) D_max / d_min(k)`` (``h > z_b``) or ``z_b + (h - z_b) max(1, D_min /
-  d_max(k))`` (``h <= z_b``), using ``upper_m``; +inf once it exceeds ``z_cap_m``.
+- ``los_above[S]`` (U, for ``z >= L``): every ``P`` over S with ``L <= z`` and ``z >= U`` is
+  LoS (not blocked by ``upper_m``). Bound: the maximum over the cells whose closed square
+  meets the convex hull of the BS and S (dilated by ``HULL_PAD``: a superset of the cells any
+  segment to S crosses) of ``z_b + (h - z_b) D_max / d_min(k)`` (``h > z_b``) or
+  ``z_b + (h - z_b) max(1, D_min / d_max(k))`` (``h <= z_b``), using ``upper_m``, taken over
+  the band-list candidates (cells whose bound exceeds L, less those dominated both ways:
+  :mod:`ecaaf.geometry.bsfield_band`); +inf where ``L >= z_cap_m``.
+- Band lists for ``L <= z < U``: per tile and direction (rising / descending segment) the few
+  cells that can decide, tested with the traversal's own arithmetic
+  (:mod:`ecaaf.geometry.bsfield_band`).
 
 Both bounds carry a margin (``1e-6 m`` plus 1e-12 relative) far above the float rounding of
 the traversal and of the bounds themselves, so a decided query equals the exact traversal
 (:func:`ecaaf.geometry.los.segment_states` with the BS as ``p0``) — at ties and grazing
-contacts the margin sends the query to the traversal. Everything else (the band ``L <= z <
-U``, points outside the raster) is traversed. Tested against the traversal on random cities,
-tie-heavy lattices and grazing points.
+contacts the margin sends the query to the traversal. The band goes to the lists (near-ties,
+axis-parallel segments and overfull lists to the traversal), points outside the raster to
+the traversal. Tested against the traversal on random cities, tie-heavy lattices, grazing
+points and band points around stepped roofs and a BS in an unknown cell.
 """
 
 from __future__ import annotations
