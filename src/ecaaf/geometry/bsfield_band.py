@@ -46,6 +46,8 @@ BAND_ROWS = 8
 CAND_MAX = 2048
 #: Cells kept per tile and direction; more: that direction's band is traversed.
 LIST_MAX = 64
+#: Band tiles per parallel work item of the list build (one scratch allocation each).
+SLOT_CHUNK = 64
 #: Relative distance to a roof below which a listed cell's test defers to the traversal.
 NEAR_TIE = 1e-9
 
@@ -122,19 +124,21 @@ def build_band_lists(
 ) -> None:
     """U and the lists of the band tiles ``tiles[s] = (b, ti, tj)`` (slot s); a tile with
     more than ``CAND_MAX`` candidates gets the plain U and no lists (count -1)."""
-    for s in numba.prange(tiles.shape[0]):
-        b, ti, tj = tiles[s, 0], tiles[s, 1], tiles[s, 2]
-        idx = np.empty(CAND_MAX, dtype=np.int64)
+    n_slots = tiles.shape[0]
+    for ch in numba.prange((n_slots + SLOT_CHUNK - 1) // SLOT_CHUNK):
+        idx = np.empty(CAND_MAX, dtype=np.int64)  # scratch, once per chunk of slots
         bnd = np.empty(CAND_MAX)
-        L = nlos_below[b, ti, tj]
-        U, n = hull_scan(lower, upper, c, bs_all[b], ts, ti, tj, z_cap, L, idx, bnd, bs_ok[b])
-        if n < 0:
-            los_above[b, ti, tj] = _los_bound(upper, c, bs_all[b], ts, ti, tj, z_cap)
-            counts[s, 0] = -1
-            counts[s, 1] = -1
-            continue
-        los_above[b, ti, tj] = U
-        _store_lists(idx, bnd, n, cells, bounds, counts, s)
+        for s in range(ch * SLOT_CHUNK, min(n_slots, (ch + 1) * SLOT_CHUNK)):
+            b, ti, tj = tiles[s, 0], tiles[s, 1], tiles[s, 2]
+            L = nlos_below[b, ti, tj]
+            U, n = hull_scan(lower, upper, c, bs_all[b], ts, ti, tj, z_cap, L, idx, bnd, bs_ok[b])
+            if n < 0:
+                los_above[b, ti, tj] = _los_bound(upper, c, bs_all[b], ts, ti, tj, z_cap)
+                counts[s, 0] = -1
+                counts[s, 1] = -1
+                continue
+            los_above[b, ti, tj] = U
+            _store_lists(idx, bnd, n, cells, bounds, counts, s)
 
 
 @numba.njit(cache=True, error_model="numpy")
