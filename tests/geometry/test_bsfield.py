@@ -181,3 +181,19 @@ def test_band_lists_keep_the_bs_cell_and_roof_steps() -> None:
         assert f.last_listed > 0.5 * len(p)  # the lists answer most band points
         seen |= set(np.unique(want).tolist())
     assert seen == {LOS, ASSUMED_LOS, NLOS}
+
+
+def test_float32_bounds_round_outwards() -> None:
+    """L is read as the largest float32 <= L, U as the smallest float32 >= U (still bounds)."""
+    from ecaaf.geometry.bsfield import _round32
+
+    a = np.array([0.1, -0.1, 1.0, 33.000000001, -np.inf, np.inf, 1e-40])
+    lo, hi = _round32(a, -np.inf), _round32(a, np.inf)
+    assert lo.dtype == hi.dtype == np.float32
+    assert np.all(lo.astype(np.float64) <= a) and np.all(hi.astype(np.float64) >= a)
+    # tight: one float32 step further would cross a (exact values stay exact)
+    assert np.all(np.nextafter(lo, np.float32(np.inf)).astype(np.float64)[np.isfinite(a)] > a[np.isfinite(a)])
+    assert np.all(
+        np.nextafter(hi, np.float32(-np.inf)).astype(np.float64)[np.isfinite(a)] < a[np.isfinite(a)]
+    )
+    assert lo[2] == hi[2] == 1.0 and lo[4] == -np.inf and hi[5] == np.inf
