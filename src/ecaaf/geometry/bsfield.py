@@ -17,18 +17,24 @@ horizontal position) the field stores two altitudes:
   crossing (or on an edge between two cells >= h). L = the best bound found among the
   neighbouring tiles' certificates and the windows around the cells sampled along the BS ->
   tile-centre ray (any candidate is safe: each is verified).
-- ``los_above[S]`` (U): every ``P`` over S with ``z >= U`` is LoS (not blocked by ``upper_m``).
-  Bound: the maximum over *every* cell whose closed square meets the convex hull of the BS and
-  S (dilated by ``HULL_PAD``: a superset of the cells any segment to S crosses) of
-  ``z_b + (h - z_b) D_max / d_min(k)`` (``h > z_b``) or ``z_b + (h - z_b) max(1, D_min /
-  d_max(k))`` (``h <= z_b``), using ``upper_m``; +inf once it exceeds ``z_cap_m``.
+- ``los_above[S]`` (U, for ``z >= L``): every ``P`` over S with ``L <= z`` and ``z >= U`` is
+  LoS (not blocked by ``upper_m``). Bound: the maximum over the cells whose closed square
+  meets the convex hull of the BS and S (dilated by ``HULL_PAD``: a superset of the cells any
+  segment to S crosses) of ``z_b + (h - z_b) D_max / d_min(k)`` (``h > z_b``) or
+  ``z_b + (h - z_b) max(1, D_min / d_max(k))`` (``h <= z_b``), using ``upper_m``, taken over
+  the band-list candidates (cells whose bound exceeds L, less those dominated both ways:
+  :mod:`ecaaf.geometry.bsfield_band`); +inf where ``L >= z_cap_m``.
+- Band lists for ``L <= z < U``: per tile and direction (rising / descending segment) the few
+  cells that can decide, tested with the traversal's own arithmetic
+  (:mod:`ecaaf.geometry.bsfield_band`).
 
 Both bounds carry a margin (``1e-6 m`` plus 1e-12 relative) far above the float rounding of
 the traversal and of the bounds themselves, so a decided query equals the exact traversal
 (:func:`ecaaf.geometry.los.segment_states` with the BS as ``p0``) — at ties and grazing
-contacts the margin sends the query to the traversal. Everything else (the band ``L <= z <
-U``, points outside the raster) is traversed. Tested against the traversal on random cities,
-tie-heavy lattices and grazing points.
+contacts the margin sends the query to the traversal. The band goes to the lists (near-ties,
+axis-parallel segments and overfull lists to the traversal), points outside the raster to
+the traversal. Tested against the traversal on random cities, tie-heavy lattices, grazing
+points and band points around stepped roofs and a BS in an unknown cell.
 """
 
 from __future__ import annotations
@@ -39,7 +45,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.errors import InputError
-from ecaaf.geometry.bsfield_kernels import build_bound_field, field_states
+from ecaaf.geometry.bsfield_band import (
+    LIST_MAX,
+    build_band_lists,
+    build_nlos_field,
+    compact_lists,
+    field_states,
+    start_cell_ok,
+)
 from ecaaf.geometry.los import BLOCK_CELLS, FINE_CELLS, _points, block_maxima, check_bounds, fine_maxima
 
 #: Default tile side, m, and window levels (certificate windows of 1, 2, ..., 2**(levels-1) cells).
@@ -63,6 +76,14 @@ def window_minima(lower: NDArray[np.float64], levels: int = 4) -> NDArray[np.flo
     return out
 
 
+def _round32(a: NDArray[np.float64], toward: float) -> NDArray[np.float32]:
+    """``a`` as float32, rounded toward ``toward`` where the conversion moved it the other way
+    (a smaller L / larger U stays a valid bound)."""
+    r = a.astype(np.float32)
+    moved = (r > a) if toward < 0 else (r < a)
+    return np.where(moved, np.nextafter(r, np.float32(toward)), r)
+
+
 @dataclass
 class BsLosField:
     """Bound fields of one interval raster for a set of BS positions (see the module docstring).
@@ -81,7 +102,21 @@ class BsLosField:
     nlos_below: NDArray[np.float64]
     los_above: NDArray[np.float64]
     bmax: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int]
+    #: (n_bs, mx, my, 2) float32: (L, U) rounded outwards (the query reads one 8-byte pair).
+    bounds32: NDArray[np.float32]
+    #: (n_bs, mx, my) int32: the tile's band-list slot, -1: none (L >= z_cap).
+    slot: NDArray[np.int32]
+    #: Per slot and direction (0: z >= z_b, 1: z < z_b): the list's offset into ``band_cells``
+    #: (flat i * ny + j) and ``band_bounds`` (margined, decreasing) and its count (-1: too
+    #: many, traverse).
+    band_offsets: NDArray[np.int32]
+    band_cells: NDArray[np.int32]
+    band_bounds: NDArray[np.float64]
+    band_counts: NDArray[np.int32]
+    #: Per BS: may the band lists be used (:func:`~ecaaf.geometry.bsfield_band.start_cell_ok`)?
+    bs_ok: NDArray[np.bool_]
     last_traversed: int = 0
+    last_listed: int = 0
 
     @classmethod
     def build(
@@ -103,13 +138,29 @@ class BsLosField:
         nx, ny = lo.shape
         mx, my = int(np.ceil(nx * cell_m / tile_m - 1e-9)), int(np.ceil(ny * cell_m / tile_m - 1e-9))
         mins = window_minima(lo, levels)
-        L = np.empty((bs.shape[0], mx, my))
-        U = np.empty((bs.shape[0], mx, my))
-        for b in range(bs.shape[0]):
-            build_bound_field(mins, up, float(cell_m), bs[b], float(tile_m), float(z_cap_m), L[b], U[b])
+        nb = bs.shape[0]
+        L = np.empty((nb, mx, my))
+        for b in range(nb):
+            build_nlos_field(mins, float(cell_m), bs[b], float(tile_m), float(z_cap_m), L[b])
+        U = np.full((nb, mx, my), np.inf)
+        tiles = np.argwhere(L < z_cap_m).astype(np.int64)
+        n_slots = tiles.shape[0]
+        cells_t = np.empty((n_slots, 2, LIST_MAX), dtype=np.int32)
+        bounds_t = np.empty((n_slots, 2, LIST_MAX))
+        counts = np.empty((n_slots, 2), dtype=np.int32)
+        bs_ok = np.array([start_cell_ok(float(cell_m), nx, ny, s) for s in bs], dtype=bool)
+        build_band_lists(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), tiles, bs_ok, L, U, cells_t,
+                         bounds_t, counts)  # fmt: skip
+        offsets, cells, band_bounds = compact_lists(cells_t, bounds_t, counts)
+        slot = np.full((nb, mx, my), -1, dtype=np.int32)
+        slot[tiles[:, 0], tiles[:, 1], tiles[:, 2]] = np.arange(n_slots, dtype=np.int32)
+        b32 = np.empty((nb, mx, my, 2), dtype=np.float32)
+        b32[..., 0] = _round32(L, -np.inf)
+        b32[..., 1] = _round32(U, np.inf)
         bl, bu = block_maxima(lo, up, BLOCK_CELLS)
         fl, fu, fsz = fine_maxima(lo, up, BLOCK_CELLS, FINE_CELLS)
-        return cls(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), L, U, (bl, bu, fl, fu, fsz))
+        return cls(lo, up, float(cell_m), bs, float(tile_m), float(z_cap_m), L, U, (bl, bu, fl, fu, fsz),
+                   b32, slot, offsets, cells, band_bounds, counts, bs_ok)  # fmt: skip
 
     def states(self, which: NDArray[np.integer], uav_xyz: NDArray[np.float64]) -> NDArray[np.int8]:
         """Tri-state LoS of the segments BS ``which[k]`` -> ``uav_xyz[k]`` (shape (...,)).
@@ -117,19 +168,24 @@ class BsLosField:
         Equal to :func:`ecaaf.geometry.los.segment_states` with the BS as ``p0``, point for
         point (the field answers only where its certificates prove the state).
         """
-        p = _points(uav_xyz, "uav_xyz")
+        p = np.asarray(uav_xyz, dtype=np.float64)
+        if p.shape[-1:] != (3,):
+            raise InputError(f"uav_xyz must have shape (..., 3), got {p.shape}")
         w = np.asarray(which)
         if not np.issubdtype(w.dtype, np.integer) or w.shape != p.shape[:-1]:
             raise InputError(
                 f"which must be integer BS indices of shape {p.shape[:-1]}, got {w.dtype} {w.shape}"
             )
-        if w.size and (w.min() < 0 or w.max() >= self.bs_xyz_m.shape[0]):
-            raise InputError(f"BS index outside 0..{self.bs_xyz_m.shape[0] - 1}")
         flat = np.ascontiguousarray(p.reshape(-1, 3))
         out = np.empty(flat.shape[0], dtype=np.int8)
         bl, bu, fl, fu, fsz = self.bmax
-        self.last_traversed = field_states(
-            self.lower, self.upper, self.cell_m, self.bs_xyz_m, self.tile_m, self.nlos_below, self.los_above,
+        listed, traversed, bad = field_states(
+            self.lower, self.upper, self.cell_m, self.bs_xyz_m, self.tile_m, self.bounds32, self.slot,
+            self.band_offsets, self.band_cells, self.band_bounds, self.band_counts, self.bs_ok,
             np.ascontiguousarray(w.reshape(-1), dtype=np.int64), flat, out, bl, bu, BLOCK_CELLS, fl, fu, fsz,
         )  # fmt: skip
+        if bad:  # the kernel validated in its pass; name the first problem as los._points does
+            _points(flat, "uav_xyz")
+            raise InputError(f"BS index outside 0..{self.bs_xyz_m.shape[0] - 1}")
+        self.last_listed, self.last_traversed = listed, traversed
         return out.reshape(p.shape[:-1])
