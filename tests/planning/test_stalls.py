@@ -225,3 +225,27 @@ def test_braking_plan_is_not_re_simulated_into_reverse_flight(measured_vx: float
     assert np.linalg.norm(head, axis=1).max() <= a_max + 1e-9
     # the warm start (braking + -grad T tail towards the goal in -x) never flies away east
     assert (wv[:, 0] <= 1e-6).all(), wv[:, 0].max()
+
+
+@pytest.mark.parametrize("time_only_field", [True, False])
+def test_route_crossing_nlos_is_flown_not_hung_back_before(time_only_field: bool) -> None:
+    """A corridor whose only route crosses an NLoS stretch (60 m, every altitude, same speed),
+    NLoS weight 3. With a time-only field the NLoS was charged only while inside the horizon:
+    entering it cost 3 s per second, the terminal time-to-go saved only 1 s per second, so the
+    MPC hung back in LoS just short of it, solve after solve (campaign tests 8 / Baseline, 13
+    and 18 / ECAAF stalled this way). With the field's slowness (1 + w n) / v the terminal cost
+    charges the NLoS any route pays, and the UAV crosses at once: 230 m at ~10 m/s."""
+    from ecaaf.planning.belief import FunctionBelief
+
+    nlos = lambda p: ((p[..., 0] > 100.0) & (p[..., 0] < 160.0)).astype(float)  # noqa: E731
+    belief = FunctionBelief(1.0, np.zeros((300, 40)), lambda p: np.full(p.shape[:-1], 10.0), nlos)
+    planner = small_planner((300.0, 40.0), np.array([20.0, 20.0, 30.0]), nlos_weight=3.0)
+    if time_only_field:
+        planner.field_nlos_weight = 0.0
+    path, _ = fly(planner, belief, np.array([250.0, 20.0, 30.0]), steps=50)
+    if time_only_field:
+        # 10 s in, the UAV still lingers at the LoS edge (x ~ 160-168 from 12 s to 25 s).
+        assert path[20:50, 0].min() > 155.0, path[::5, 0]
+    else:
+        assert path[30, 0] < 125.0, path[::5, 0]  # past the NLoS stretch's middle (130 m) by 15 s
+        assert np.linalg.norm(path[-1] - planner.goal_m) < 3.0

@@ -124,3 +124,58 @@ def test_carrots_stay_in_sight_round_a_corner() -> None:
     t0 = fld.query(start)[0][0]
     assert plain[1][0] < sighted[1][0] < t0 - 1.0
     assert 0.5 <= sighted[2][0] <= 15.0
+
+
+def test_nlos_weight_charges_predicted_nlos_time_along_the_route() -> None:
+    """With weight w the field is the cost-to-go of time + w x NLoS time (the MPC's objective).
+
+    Hand-computed: speed 8 m/s everywhere, NLoS (n = 1) in the slab 80 <= x < 120 at every
+    altitude, goal (180, 100, 30), point (20, 100, 30): 160 m at 8 m/s = 20 s, of which 40 m
+    (5 s) in NLoS, so T = 20 + w 5 s; the slab's NLoS can't be avoided, so the route is the
+    same and only the charge grows. The stored speed stays the flight speed (the warm start's
+    speed limit), not the slowed march speed."""
+    from ecaaf.planning.belief import FunctionBelief
+
+    grid = _grid()
+    goal = np.array([180.0, 100.0, 30.0])
+    nlos = lambda p: ((p[..., 0] >= 80.0) & (p[..., 0] < 120.0)).astype(float)  # noqa: E731
+    belief = FunctionBelief(1.0, np.zeros((200, 200)), lambda p: np.full(p.shape[:-1], 8.0), nlos)
+    p = np.array([20.0, 100.0, 30.0])
+    for w in (0.0, 1.0, 3.0):
+        fld = compute_time_to_go(belief, goal, grid, MARGIN_M, 15.0, nlos_weight=w)
+        # the slab's edges lie on the 4 m grid's cell faces (centres at 2 + 4 i): exact to 2 %
+        assert fld.query(p)[0] == pytest.approx(20.0 + 5.0 * w, rel=0.02), w
+        assert fld.speed_mps is not None and np.all(fld.speed_mps == 8.0)
+        assert (fld.nlos_prob is None) == (w == 0.0)
+    # Reusing the stored speed and NLoS arrays gives the same field bit for bit.
+    fld = compute_time_to_go(belief, goal, grid, MARGIN_M, 15.0, nlos_weight=3.0)
+    again = compute_time_to_go(
+        belief, goal, grid, MARGIN_M, 15.0, speed_mps=fld.speed_mps, nlos_weight=3.0, nlos_prob=fld.nlos_prob
+    )
+    assert np.array_equal(fld.time_s, again.time_s)
+
+
+def test_nlos_weight_prefers_a_los_detour_only_when_it_pays() -> None:
+    """NLoS in the band 84 <= y < 116 for 60 <= x < 140 at all altitudes, speed 8 m/s. From
+    (20, 96, 30) the straight 160 m (20 s) crosses 80 m of NLoS (10 s): T = 20 + 10 w. The
+    detour round the band's near side (via (60, 82) and (140, 82)) is 41.8 + 80 + 43.9 = 165.7 m
+    (20.7 s, no NLoS). Time-only (w = 0): the field crosses the band; w = 1: it goes round,
+    T ~ 20.7 s (not 30 s)."""
+    from ecaaf.planning.belief import FunctionBelief
+
+    grid = _grid()
+    goal = np.array([180.0, 100.0, 30.0])
+
+    def nlos(q: np.ndarray) -> np.ndarray:
+        box = (q[..., 0] >= 60.0) & (q[..., 0] < 140.0) & (q[..., 1] >= 84.0) & (q[..., 1] < 116.0)
+        return box.astype(float)
+
+    belief = FunctionBelief(1.0, np.zeros((200, 200)), lambda q: np.full(q.shape[:-1], 8.0), nlos)
+    start = np.array([20.0, 96.0, 30.0])
+    for w, crosses, t_s in ((0.0, True, 160.1 / 8.0), (1.0, False, 165.7 / 8.0)):
+        fld = compute_time_to_go(belief, goal, grid, MARGIN_M, 15.0, nlos_weight=w)
+        assert fld.query(start)[0] == pytest.approx(t_s, rel=0.03), w
+        path = fld.descent_path(start, 220.0, 2.0)
+        mid = path[np.argmin(np.abs(path[:, 0] - 100.0))]
+        assert abs(mid[0] - 100.0) < 2.0
+        assert (84.0 <= mid[1] < 116.0) == crosses, (w, mid)

@@ -46,6 +46,7 @@ class _PlannerState:
     cautious_radius_m: float
     presume_after_s: float
     presume_radius_m: float
+    field_nlos_weight: float | None
     _best_ttg: tuple[float, float] | None
     _presumed: NDArray[np.bool_] | None
     _unobserved_at_m: FloatArray | None
@@ -57,6 +58,10 @@ class _PlannerState:
     _field_cache: dict[str, object]
     _optimistic_cache: dict[str, object]
     _box_cache: tuple[FloatArray, FloatArray, tuple[int, int, int, int] | None, FloatArray | None] | None
+
+    def _field_nlos_weight(self) -> float:
+        """The NLoS weight of the field's slowness: the MPC's own unless overridden (0 = time only)."""
+        return self.planning.nlos_weight if self.field_nlos_weight is None else self.field_nlos_weight
 
 
 @dataclass(eq=False)
@@ -236,6 +241,8 @@ class FieldManager(_PlannerState):
                 infl_full,
                 self.field_vertical_extra_m,
                 None if periodic or self.field is None else self.field.speed_mps,
+                self._field_nlos_weight(),
+                None if periodic or self.field is None else self.field.nlos_prob,
             )
             self.field, self._field_age = fld, 0
             self.field_recomputes += 1
@@ -269,6 +276,8 @@ class FieldManager(_PlannerState):
             infl,
             self.field_vertical_extra_m,
             None if self.field is None else self.field.speed_mps,
+            self._field_nlos_weight(),
+            None if self.field is None else self.field.nlos_prob,
         )
         self.field, self._field_age = fld, 0
         self.field_recomputes += 1

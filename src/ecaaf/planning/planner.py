@@ -76,6 +76,9 @@ class OnlinePlanner(FieldManager, SafetyGate):
     cautious_radius_m: float = 40.0
     presume_after_s: float = 4.0
     presume_radius_m: float = 8.0
+    #: NLoS weight of the time-to-go field's slowness (1 + w n) / s; None = ``planning.nlos_weight``,
+    #: which makes T the cost-to-go of the MPC's own objective (see timetogo); 0 = time only.
+    field_nlos_weight: float | None = None
     fallbacks: Counter[str] = field(
         default_factory=Counter
     )  # shifted | brake | unsafe | unreachable | retry_lse

@@ -7,7 +7,17 @@ is the viscosity solution of the eikonal equation
 
 with ``s(p)`` the belief's predicted speed limit clipped to ``[speed_floor_mps, v_max]``
 (a zero speed would make a cell a wall; the floor keeps ``T`` finite where the link is lost
-but the local SLAM still allows slow flight). Obstacles are the known buildings (lower bounds)
+but the local SLAM still allows slow flight), divided by ``1 + w n(p)`` when the NLoS weight
+``w = PlanningConfig.nlos_weight`` is given (``n`` = the belief's predicted NLoS, in [0, 1]).
+
+Why the weight. The MPC minimises ``T(p_N) + w * (predicted NLoS time inside the horizon)``
+(:mod:`ecaaf.planning.mpc`). With a time-only ``T`` the NLoS that every route to the goal
+must cross was charged only while it lay inside the horizon: hovering in LoS before it looked
+cheaper than entering it, solve after solve, and the UAV hung back until the stall window ran
+out (campaign tests 8 / Baseline, 13 and 18 / ECAAF). With slowness ``(1 + w n) / s``, ``T``
+is the cost-to-go of the MPC's own objective (time + w x NLoS time, in seconds): a route's
+NLoS is charged whether it lies inside the horizon or beyond, and hanging back only adds
+time. A detour into LoS is still preferred whenever it saves more than it costs. Obstacles are the known buildings (lower bounds)
 inflated by ``PlanningConfig.safety_margin_m`` (see :mod:`ecaaf.planning.belief`); unknown cells
 are free (optimistic; the field is recomputed at every replanning step as the map grows).
 
@@ -110,6 +120,7 @@ class TimeToGoField:
     reached: NDArray[np.bool_]  # (nx, ny, nz) free and connected to the goal
     unreachable_time_s: float
     speed_mps: FloatArray | None = None  # (nx, ny, nz) the clipped speed field it was solved with
+    nlos_prob: FloatArray | None = None  # (nx, ny, nz) predicted NLoS it was charged with (w > 0)
 
     def speed_at(self, xyz_m: FloatArray) -> FloatArray:
         """The field's speed at the nearest cell of points (..., 3) (cheap; for warm starts)."""
@@ -297,12 +308,16 @@ def compute_time_to_go(
     inflated_m: FloatArray | None = None,
     vertical_extra_m: float = 0.0,
     speed_mps: FloatArray | None = None,
+    nlos_weight: float = 0.0,
+    nlos_prob: FloatArray | None = None,
 ) -> TimeToGoField:
     """Solve the eikonal equation above on ``grid`` for the belief and the goal.
 
     ``speed_mps``: a speed field (clipped, on ``grid``) to reuse instead of querying the belief
     at every cell (the query is about half the cost; the planner reuses it when only the
-    obstacles changed).
+    obstacles changed). ``nlos_weight`` > 0 makes ``T`` the cost-to-go of the MPC's objective
+    (slowness ``(1 + w n) / s``, see the module docstring); ``nlos_prob`` is the predicted NLoS
+    on ``grid`` to reuse with ``speed_mps`` (queried from the belief when None).
 
     ``cache`` (a dict the caller keeps between replanning steps) reuses the blocked layers and
     the nearest-free-cell transform while the obstacle raster is unchanged (~17 ms of ~45 ms).
@@ -324,6 +339,15 @@ def compute_time_to_go(
     if speed.shape != blocked.shape:
         raise InputError(f"predicted_speed_limit_mps returned shape {speed.shape}, expected {blocked.shape}")
     speed = np.clip(np.nan_to_num(speed, nan=speed_floor_mps), speed_floor_mps, max_speed_mps)
+    nlos = None
+    march = speed
+    if nlos_weight > 0:
+        nlos = np.asarray(belief.predicted_nlos(centres) if nlos_prob is None else nlos_prob, dtype=float)
+        if nlos.shape != blocked.shape:
+            raise InputError(f"predicted_nlos returned shape {nlos.shape}, expected {blocked.shape}")
+        nlos = np.clip(np.nan_to_num(nlos, nan=1.0), 0.0, 1.0)
+        # Cost per metre = (1 + w n) / s: the march speed is the speed over that factor.
+        march = speed / (1.0 + nlos_weight * nlos)
     # Goal ball radius: large enough that the zero contour is resolved on the coarse grid.
     r_goal = 0.75 * max(grid.xy_step_m, grid.z_step_m)
     dist = np.linalg.norm(centres - goal, axis=-1)
@@ -335,10 +359,10 @@ def compute_time_to_go(
         r_goal = float(dist[nearest]) + 1e-6
         phi = dist - r_goal
     mask = blocked & ~inside
-    v_goal = float(speed[np.unravel_index(np.argmin(dist), dist.shape)])
+    v_goal = float(march[np.unravel_index(np.argmin(dist), dist.shape)])
     try:
         t = skfmm.travel_time(
-            np.ma.MaskedArray(phi, mask), speed, dx=[grid.xy_step_m, grid.xy_step_m, grid.z_step_m], order=2
+            np.ma.MaskedArray(phi, mask), march, dx=[grid.xy_step_m, grid.xy_step_m, grid.z_step_m], order=2
         )
         tt = np.ma.filled(t, np.inf).astype(float)
     except ValueError:  # no zero contour: the goal ball is enclosed by blocked cells
@@ -367,4 +391,4 @@ def compute_time_to_go(
         filled = np.where(~reached & ~mask, unreachable, filled)
         if not reached.any():
             filled = np.full(tt.shape, unreachable)
-    return TimeToGoField(grid, goal, filled, blocked, reached, unreachable, speed)
+    return TimeToGoField(grid, goal, filled, blocked, reached, unreachable, speed, nlos)

@@ -177,7 +177,8 @@ class WarmStart(_PlannerState):
             warm,
             self.settings.carrot_lookahead_m,
             0.5 * self.grid.xy_step_m,
-            (self.speed_floor_mps, u.max_speed_mps),
+            # The field's march speed is the speed over 1 + w n (see timetogo), down to floor / (1 + w).
+            (self.speed_floor_mps / (1.0 + self._field_nlos_weight()), u.max_speed_mps),
             None if infl is None else lambda a, b: segments_clear(a, b, infl, belief.cell_m),
         )
         n = np.clip(np.nan_to_num(np.asarray(belief.predicted_nlos(probe), dtype=float)), 0.0, 1.0)
