@@ -83,8 +83,13 @@ def test_los_corridor_is_taken_when_faster(name: str, takes_corridor: bool) -> N
     reached_y = path[:, 1].max()
     if takes_corridor:
         assert reached_y > BAND[0], reached_y
-        # The field's route is the corridor's: T(start) well below the 67 s straight NLoS flight.
-        assert plans[0].time_to_go_s < 0.7 * (200.0 / 3.0)
+        # The field's route is the corridor's. T is the cost-to-go of time + w x NLoS time
+        # (w = nlos_weight = 1): the corridor costs (1 + w) 2 x 30 m / 3 m/s + 200 m / 15 m/s
+        # = 53.3 s (sideways legs in NLoS), the straight NLoS flight (1 + w) 200 / 3 = 133 s.
+        w = planner.planning.nlos_weight
+        corridor_s = (1 + w) * 2 * 30.0 / 3.0 + 200.0 / 15.0
+        assert plans[0].time_to_go_s == pytest.approx(corridor_s, rel=0.1)
+        assert plans[0].time_to_go_s < 0.5 * (1 + w) * 200.0 / 3.0
     else:
         assert reached_y < START[1] + 10.0, reached_y
         assert path[-1, 0] > START[0] + 30.0  # it flew straight on, towards the goal

@@ -11,7 +11,8 @@ Decision variables: states ``x_k = (p_k, v_k)`` (k = 0..N) and accelerations ``a
                x_0 = measured state
                |a_k|^2 <= a_max^2,  |v_k|^2 <= vlim_k^2                 (speed limit of the belief)
                0 <= x_k <= Lx, 0 <= y_k <= Ly, z_min <= z_k <= z_max
-               s_b(p) >= m_k  for the B nearest boxes b, at every p_k and every stage midpoint
+               s_b(p) >= m_k - sigma_k  for the B nearest boxes b, at every p_k and every stage
+                                         midpoint; sigma_k >= 0 (soft: + W sum sigma_k in the cost)
 
 Local models (parameters, recomputed from the warm start at every solve, so the NLP is built
 once and is pure SX: no grid lookup inside the solver):
@@ -35,6 +36,22 @@ through the NLoS zone ``w_nlos`` per second). With it, wherever ``f_k < 1`` the 
 ``tau <= T <= N dt`` at most ``(1 + rho) T tau / (N dt) <= (1 + rho) T``: going never costs more
 than parking, for any weight (tested with w_nlos = 3, where a 30 m distance fade still parked);
 ``m_k`` = safety margin + the distance a point can travel between checked samples.
+
+Soft collision constraints (``MpcSettings.soft_collision_weight`` W > 0; opt-in): one
+slack ``sigma_k >= 0`` per stage (a fourth control: every constraint stays in its stage, as
+fatrop needs) relaxes its midpoint's and end point's clearances to ``s(p) >= m_k - sigma_k``;
+the cost gains ``W sum sigma_k``, an exact L1 penalty: where the hard NLP is feasible and W
+exceeds the multipliers (cost seconds per margin metre, ~(1 + rho) / s from the cones: 0.2 at
+10 m/s) the solution is the same (tested). W = 10 s/m (100 left fatrop at its iteration cap on
+the infeasible-start test scene). Why: with the UAV within the margin of a box the map just
+revealed, the hard NLP is infeasible and fatrop ran restoration to its cap (ECAAF's p95 71 ms
+in the case study, doubled by the LSE retry); now the least-violating plan comes from a normal
+solve and the safety gate (exact, against the inflated raster) decides whether it is flown.
+Not the default: in the case-study ECAAF mission (2-core machine, load 3-5, side by side) it
+cut unconverged solves 58 -> 20, LSE retries 75 -> 44 and fallbacks 48 -> 26, but not the p95
+(256 -> 303 ms, noisy; most remaining retries follow a converged face solve that the gate
+rejects), and it moved the small-city closed-loop test (Baseline) into a stall: a plan that
+descends into space the mission does not yet prove free holds the UAV without a fallback.
 
 Collision: a box ``(x0, y0, x1, y1, h)`` is cleared with margin ``m`` when the largest face
 distance ``max(s)``, ``s = (x0 - x, x - x1, y0 - y, y - y1, z - h)``, is at least ``m`` (the
@@ -86,7 +103,7 @@ import numpy as np
 
 from ecaaf.planning.belief import FloatArray
 from ecaaf.planning.mpc_backend import Backend, make_solver, solver_options
-from ecaaf.planning.mpc_guess import consistent_warm_start, face_selection
+from ecaaf.planning.mpc_guess import consistent_warm_start, face_selection, initial_slack
 
 #: IPOPT return statuses accepted as a converged solution.
 IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -120,6 +137,10 @@ class MpcSettings:
     #: :mod:`ecaaf.planning.mpc_backend`); others, or any model without a compiler, run on the VM.
     compile_models: tuple[str, ...] = ("face",)
     compiler: str | None = None  # default: $CC or gcc
+    #: Exact L1 penalty (s per m of violation) of one slack per stage shared by that stage's
+    #: collision constraints (midpoint and end point, all boxes); 0 = hard constraints. See
+    #: "Soft collision constraints" in the module docstring.
+    soft_collision_weight: float = 0.0
     cache_dir: str | None = None  # default: $ECAAF_MPC_CACHE or ~/.cache/ecaaf/mpc
 
 
@@ -131,6 +152,7 @@ class SolveStats:
     iterations: int
     wall_s: float
     objective: float
+    max_slack_m: float = 0.0  # largest collision slack of the solution (soft constraints)
 
 
 @dataclass(frozen=True)
@@ -177,8 +199,10 @@ class MpcProblem:
         self.settings, self.B = settings, settings.max_buildings
         self.max_speed, self.max_accel = float(max_speed_mps), float(max_accel_mps2)
         N, B, dt = self.N, self.B, self.dt
+        soft = settings.soft_collision_weight > 0
+        self.soft, nu = soft, 4 if soft else 3
         xs = [ca.SX.sym(f"x{k}", 6) for k in range(N + 1)]
-        us = [ca.SX.sym(f"u{k}", 3) for k in range(N)]
+        us = [ca.SX.sym(f"u{k}", nu) for k in range(N)]  # acceleration (and the stage's slack)
         x0 = ca.SX.sym("x0", 6)
         vlim, marg, fade = ca.SX.sym("vlim", N), ca.SX.sym("marg", N), ca.SX.sym("fade", N)
         boxes = ca.SX.sym("boxes", 5, B)
@@ -230,14 +254,15 @@ class MpcProblem:
         for k in range(N + 1):
             p, v = xs[k][:3], xs[k][3:]
             if k < N:
-                a = us[k]
+                a = us[k][:3]
                 add(xs[k + 1] - ca.vertcat(p + v * dt + a * (dt**2 / 2), v + a * dt), 0.0, 0.0)
             if k == 0:
                 add(xs[0] - x0, 0.0, 0.0)
             else:
                 add(p, p_lo, p_hi)
                 add(ca.sumsqr(v) - vlim[k - 1] ** 2, -ca.inf, 0.0)
-                add(clearance(p, 2 * (k - 1) + 1) - marg[k - 1], 0.0, ca.inf)
+                if not soft:
+                    add(clearance(p, 2 * (k - 1) + 1) - marg[k - 1], 0.0, ca.inf)
                 dn = p - n_at[:, k - 1]
                 nlos = n_ref[k - 1] + ca.dot(n_grad[:, k - 1], dn) * ca.exp(-ca.sumsqr(dn) / (2 * rho2))
                 cost += settings.progress_weight / N * time_to_go(p, k - 1)
@@ -247,7 +272,17 @@ class MpcProblem:
             add(ca.sumsqr(a), -ca.inf, self.max_accel**2)
             mid = p + v * (dt / 2) + a * (dt**2 / 8)
             add(mid, p_lo, p_hi)
-            add(clearance(mid, 2 * k) - marg[k], 0.0, ca.inf)
+            if soft:
+                # Stage k's slack relaxes its midpoint and its end point p_k+1, written as the
+                # stage's own dynamics so that every constraint stays in its stage (fatrop).
+                sig = us[k][3]
+                end = p + v * dt + a * (dt**2 / 2)
+                add(clearance(mid, 2 * k) - marg[k] + sig, 0.0, ca.inf)
+                add(clearance(end, 2 * k + 1) - marg[k] + sig, 0.0, ca.inf)
+                add(sig, 0.0, ca.inf)
+                cost += settings.soft_collision_weight * sig
+            else:
+                add(clearance(mid, 2 * k) - marg[k], 0.0, ca.inf)
             cost += settings.accel_weight * dt * ca.sumsqr(a)
         cost += time_to_go(xs[N][:3], N - 1)
 
@@ -277,9 +312,11 @@ class MpcProblem:
         self.backend: Backend | None = None
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
         # Variables: (x_k, u_k) interleaved; speed and acceleration boxes help IPOPT's scaling.
-        self._idx_x = np.array([9 * k + np.arange(6) for k in range(N + 1)])
-        self._idx_u = np.array([9 * k + 6 + np.arange(3) for k in range(N)])
-        n_w = 9 * N + 6
+        stride = 6 + nu
+        self._idx_x = np.array([stride * k + np.arange(6) for k in range(N + 1)])
+        self._idx_u = np.array([stride * k + 6 + np.arange(3) for k in range(N)])
+        self._idx_s = np.array([stride * k + 9 for k in range(N)], dtype=np.intp) if soft else None
+        n_w = stride * N + 6
         self._lbx, self._ubx = np.full(n_w, -np.inf), np.full(n_w, np.inf)
         if settings.solver == "ipopt":
             self._lbx[self._idx_u] = -max_accel_mps2
@@ -343,6 +380,7 @@ class MpcProblem:
             if mode == "consistent_guess_only"
             else (init_p, init_v, init_a)
         )
+        sel = self._face_selection(boxes, face_p, face_v, face_a)
         par = np.concatenate(
             [
                 data.x0,
@@ -350,7 +388,7 @@ class MpcProblem:
                 data.margin_m,
                 data.nlos_fade,
                 boxes.ravel(),
-                self._face_selection(boxes, face_p, face_v, face_a).ravel(),
+                sel.ravel(),
                 data.carrot_m.ravel(),
                 data.carrot_time_s,
                 data.carrot_speed_mps,
@@ -363,6 +401,15 @@ class MpcProblem:
         w0[self._idx_x] = np.hstack([init_p, init_v])
         w0[self._idx_u] = init_a
         w0[self._idx_x[0]] = data.x0
+        if self._idx_s is not None:
+            w0[self._idx_s] = initial_slack(
+                boxes,
+                sel if self.settings.collision_model == "face" else None,
+                (init_p, init_v, init_a),
+                np.asarray(data.margin_m, dtype=float),
+                self.dt,
+                self.settings.lse_sharpness_per_m,
+            )
         w0 = np.clip(w0, self._lbx, self._ubx)
         args: dict[str, Any] = {
             "x0": w0,
@@ -401,5 +448,6 @@ class MpcProblem:
         else:
             self._lam_x = self._lam_g = None
         states, accel = w[self._idx_x], w[self._idx_u]
-        stats = SolveStats(self.solver_name, status, ok, iters, wall, float(out["f"]))
+        slack = float(np.max(w[self._idx_s], initial=0.0)) if self._idx_s is not None else 0.0
+        stats = SolveStats(self.solver_name, status, ok, iters, wall, float(out["f"]), slack)
         return MpcSolution(states[:, :3].copy(), states[:, 3:].copy(), accel, stats)

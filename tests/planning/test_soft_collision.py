@@ -1,0 +1,144 @@
+"""Soft collision constraints of the MPC (exact L1 penalty on one slack per stage).
+
+When the UAV cannot keep the margin of a box the map just revealed (too fast, too close), the
+hard NLP is infeasible and fatrop spends its whole iteration budget in restoration. With the
+slacks the NLP is always feasible: the solver returns the least-violating plan quickly, and the
+planner's safety gate (exact re-simulation against the inflated raster) decides whether it may
+be flown. Where the hard problem is feasible the exact penalty has the same solution.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ecaaf.planning import mpc_backend
+from ecaaf.planning.mpc import MpcProblem, MpcSettings, StageData
+
+N, DT, AMAX, VMAX = 4, 0.5, 4.0, 10.0
+AREA, ALT = (100.0, 100.0), (10.0, 60.0)
+BOX = (40.0, 44.0, 60.0, 56.0, 80.0)  # a tall block (above the ceiling) across the path
+MARGIN = 2.0
+SOFT = MpcSettings(soft_collision_weight=10.0)
+HARD = MpcSettings()  # the default: hard constraints
+
+
+@pytest.fixture(autouse=True)
+def _fresh_memo() -> Any:
+    mpc_backend._MEMO.clear()
+    yield
+    mpc_backend._MEMO.clear()
+
+
+def _data(x0: np.ndarray) -> StageData:
+    goal = np.array([90.0, 50.0, 30.0])
+    return StageData(
+        x0=x0,
+        speed_limit_mps=np.full(N, VMAX),
+        margin_m=np.full(N, MARGIN),
+        nlos_fade=np.ones(N),
+        boxes=np.array([BOX]),
+        carrot_m=np.tile(goal, (N, 1)),
+        carrot_time_s=np.zeros(N),
+        carrot_speed_mps=np.full(N, VMAX),
+        nlos_ref=np.zeros(N),
+        nlos_grad_per_m=np.zeros((N, 3)),
+        nlos_at_m=np.tile(goal, (N, 1)),
+    )
+
+
+def _solve(settings: MpcSettings, x0: np.ndarray) -> Any:
+    prob = MpcProblem(N, DT, AREA, ALT, VMAX, AMAX, 0.0, 1.0, settings)
+    warm = (np.tile(x0[:3], (N + 1, 1)), np.tile(x0[3:], (N + 1, 1)), np.zeros((N, 3)))
+    return prob.solve(_data(x0), *warm)
+
+
+def _clearance(sol: Any) -> np.ndarray:
+    """L-inf clearance from the box of every checked point (midpoints and end points)."""
+    p, v, a = sol.position_m, sol.velocity_mps, sol.accel_mps2
+    pts = np.vstack([p[1:], p[:-1] + v[:-1] * DT / 2 + a * DT**2 / 8])
+    x0, y0, x1, y1, h = BOX
+    s = np.stack([x0 - pts[:, 0], pts[:, 0] - x1, y0 - pts[:, 1], pts[:, 1] - y1, pts[:, 2] - h], axis=1)
+    return np.asarray(s.max(axis=1))
+
+
+def _assert_dynamics_and_bounds(sol: Any, x0: np.ndarray, tol: float = 1e-4) -> None:
+    p, v, a = sol.position_m, sol.velocity_mps, sol.accel_mps2
+    np.testing.assert_allclose(np.hstack([p[0], v[0]]), x0, atol=tol)
+    np.testing.assert_allclose(p[1:], p[:-1] + v[:-1] * DT + a * DT**2 / 2, atol=tol)
+    np.testing.assert_allclose(v[1:], v[:-1] + a * DT, atol=tol)
+    assert np.linalg.norm(a, axis=1).max() <= AMAX + tol
+    assert np.linalg.norm(v[1:], axis=1).max() <= VMAX + tol
+
+
+@pytest.mark.parametrize("model", ["face", "lse"])
+def test_exact_penalty_keeps_the_hard_solution_where_it_is_feasible(model: str) -> None:
+    """10 m before the block at 6 m/s (braking needs 4.5 m: feasible): same plan, no slack."""
+    x0 = np.array([30.0, 50.0, 30.0, 6.0, 0.0, 0.0])
+    hard = _solve(MpcSettings(collision_model=model, soft_collision_weight=0.0), x0)
+    soft = _solve(MpcSettings(collision_model=model, soft_collision_weight=10.0), x0)
+    assert hard.stats.success and soft.stats.success
+    assert soft.stats.max_slack_m < 1e-3
+    # Same optimum: equal objectives; positions agree to what the solver tolerance (1e-3)
+    # leaves free along this flat braking valley (measured up to 3.6 cm).
+    assert soft.stats.objective == pytest.approx(hard.stats.objective, rel=1e-3, abs=1e-3)
+    np.testing.assert_allclose(soft.position_m, hard.position_m, atol=5e-2)
+    _assert_dynamics_and_bounds(soft, x0)
+    tol = 1e-3 if model == "face" else 1e-3 + np.log(5) / MpcSettings().lse_sharpness_per_m
+    assert _clearance(soft).min() >= MARGIN - tol
+
+
+def test_infeasible_start_is_solved_quickly_and_reports_its_slack() -> None:
+    """4 m before the block at 10 m/s: every plan violates the 2 m margin, the hard NLP is
+    infeasible. Hand-computed: braking straight on at a_max covers 10 t - 2 t^2 = 4.5 m in the
+    first 0.5 s, and sideways the UAV gains at most a_max t^2 / 2 = 0.5 m of the 6 m to the
+    block's side: the first stage's end point lies inside the block itself. The soft NLP is
+    solved (converged) in fewer iterations than the hard one spends failing, and its slack
+    bounds the true violation (the face model's fixed face is conservative)."""
+    x0 = np.array([36.0, 50.0, 30.0, 10.0, 0.0, 0.0])
+    hard = _solve(HARD, x0)
+    soft = _solve(SOFT, x0)
+    assert not hard.stats.success
+    assert soft.stats.success, soft.stats.status
+    assert soft.stats.iterations < hard.stats.iterations
+    _assert_dynamics_and_bounds(soft, x0)
+    worst = MARGIN - _clearance(soft).min()
+    assert worst > MARGIN  # inside the block itself: no plan can avoid that from this state
+    assert worst <= soft.stats.max_slack_m + 1e-3
+
+
+@pytest.mark.parametrize("soft", [True, False])
+def test_block_revealed_late_is_avoided_by_a_gated_soft_plan(soft: bool) -> None:
+    """The planner first sees a block (x 120..130 m, above the ceiling) 23 m ahead, at 14 m/s:
+    braking needs 14^2 / (2 a_max) = 19.6 m, the safety-inflated face is 20 m away, the MPC's
+    margin (safety + sampling allowance, 5 m here) leaves 18 m: the hard NLP is infeasible.
+    Hard: fatrop runs to its cap, the LSE retry too, and the planner brakes (a fallback). Soft:
+    a converged plan that dips 1.7 m into the sampling allowance, turns round the block, and
+    passes the gate; independently re-integrated, it never enters the inflated block."""
+    from ecaaf.config import PlanningConfig, UavConfig
+    from ecaaf.planning.planner import OnlinePlanner
+
+    from ._scenes import assert_plan_safe, const_belief
+
+    lower = np.zeros((200, 60))
+    lower[120:130, 10:50] = 60.0
+    settings = SOFT if soft else HARD
+    planner = OnlinePlanner(
+        PlanningConfig(), UavConfig(), (200.0, 60.0), np.array([180.0, 30.0, 30.0]), settings=settings
+    )
+    plan = planner.replan(
+        const_belief(lower, 15.0), np.array([97.0, 30.0, 30.0]), np.array([14.0, 0, 0]), 0.0
+    )
+    assert plan.stats is not None
+    boxes = np.array([[120.0, 10.0, 130.0, 50.0, 60.0]])
+    assert_plan_safe(plan, boxes, planner.planning.safety_margin_m, planner.uav, planner.area_m)
+    if soft:
+        assert plan.source == "mpc" and plan.stats.success, plan.reason
+        assert 0.5 < plan.stats.max_slack_m < 3.0
+        assert plan.stats.iterations <= 40
+        assert not planner.fallbacks
+    else:
+        assert plan.source == "brake" and not plan.stats.success
+        assert plan.stats.iterations > 40 and planner.fallbacks["retry_lse"] == 1
