@@ -30,7 +30,7 @@ obstacles, field reuse), :mod:`ecaaf.planning.warmstart` (warm start, stage data
 from __future__ import annotations
 
 import dataclasses
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -123,7 +123,8 @@ class OnlinePlanner(FieldManager, SafetyGate):
         self._box_cache: (
             tuple[FloatArray, FloatArray, tuple[int, int, int, int] | None, FloatArray | None] | None
         ) = None
-        self._best_ttg: tuple[float, float] | None = None  # (best T seen, time it was seen)
+        # (t, position) at each replan over the last stall window: progress is judged in the current field
+        self._recent: deque[tuple[float, FloatArray]] = deque()
         self.field: TimeToGoField | None = None
         self._field_age = 0
         self.field_recomputes = 0
@@ -209,7 +210,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
             reason = (
                 "destination unreachable in the current belief: known buildings enclose the UAV or the goal"
             )
-        elif self._stalled(ttg, t_s):
+        elif self._stalled(fld, p0, ttg, t_s):
             reason = f"no progress towards the destination for {self.stall_window_s:.0f} s"
         if reason:
             return self._finish(self._brake(p0, v0, t_s, infl, belief, reason, ttg, field_wall, None, True))
@@ -248,11 +249,25 @@ class OnlinePlanner(FieldManager, SafetyGate):
         plan = self._fallback(p0, v0, t_s, infl, belief, why, ttg, field_wall, sol.stats)
         return self._finish(self._presume_unobservable(plan, belief, v0, t_s))
 
-    def _stalled(self, ttg: float, t_s: float) -> bool:
-        if self._best_ttg is None or ttg < self._best_ttg[0] - 1.0:
-            self._best_ttg = (ttg, t_s)
-            return False
-        return t_s - self._best_ttg[1] > self.stall_window_s
+    def _stalled(self, fld: TimeToGoField, p0: FloatArray, ttg: float, t_s: float) -> bool:
+        """No progress for ``stall_window_s``, judged in the *current* field.
+
+        Progress means the current position's T is at least 1 s below the T, in the same field,
+        of the position one window ago. A record of the best T ever seen instead compared the
+        present route with an optimistic one through space the map has since filled: T rose as
+        buildings appeared, never fell back below the stale record, and the window ran out while
+        the UAV was still flying its longer, real route (campaign tests 12 and 13, ECAAF).
+        Hovering, or oscillating between two ways round, still stalls.
+        """
+        recent = self._recent
+        recent.append((t_s, np.array(p0, dtype=float)))
+        start_s = t_s - self.stall_window_s
+        while len(recent) >= 2 and recent[1][0] <= start_s:
+            recent.popleft()
+        if recent[0][0] > start_s:
+            return False  # the window has not been observed whole yet
+        then_ttg = float(fld.query(recent[0][1])[0])
+        return not ttg < then_ttg - 1.0
 
     def _finish(self, plan: Plan) -> Plan:
         if plan.unreachable:
