@@ -251,44 +251,36 @@ def test_route_crossing_nlos_is_flown_not_hung_back_before(time_only_field: bool
         assert np.linalg.norm(path[-1] - planner.goal_m) < 3.0
 
 
-class _JumpField:
-    """T = distance to x = 300 m along x, plus ``extra_s`` once the map revealed a detour."""
-
-    def __init__(self) -> None:
-        self.extra_s = 0.0
-
-    def query(self, xyz_m: FloatArray) -> tuple[FloatArray, FloatArray]:
-        p = np.asarray(xyz_m, dtype=float)  # (..., 3) -> T of shape (...), as TimeToGoField.query
-        return 300.0 - p[..., 0] + self.extra_s, np.zeros_like(p)
-
-
-def _stall_times(path_x_m, reveal_at_s: float | None, window_s: float = 60.0) -> list[float]:
-    """Replans every 1 s along ``path_x_m(t)``; the times at which the stall rule fires."""
-    from collections import deque
+def _stall_times(path_xy_m, detour_at_s: float | None = None, window_s: float = 60.0) -> list[float]:
+    """Replans every 1 s along ``path_xy_m(t)``; T = distance to (300, 50) m at 1 m/s, plus
+    150 s once the map revealed a detour at ``detour_at_s``. The times the stall rule fires."""
     from types import SimpleNamespace
 
     from ecaaf.planning.planner import OnlinePlanner
 
-    fld = _JumpField()
-    me = SimpleNamespace(_recent=deque(), stall_window_s=window_s)
+    me = SimpleNamespace(_best_ttg=None, _ground=set(), stall_window_s=window_s, stall_ground_cell_m=10.0)
     fired = []
-    for t in np.arange(0.0, 240.0, 1.0):
-        if reveal_at_s is not None and t >= reveal_at_s:
-            fld.extra_s = 150.0  # the optimistic route through unknown space was a dead end
-        p = np.array([path_x_m(t), 50.0, 30.0])
-        ttg = float(fld.query(p)[0])
-        if OnlinePlanner._stalled(me, fld, p, ttg, float(t)):  # type: ignore[arg-type]
+    for t in np.arange(0.0, 300.0, 1.0):
+        p = np.array([*path_xy_m(t), 30.0])
+        ttg = float(np.hypot(300.0 - p[0], 50.0 - p[1])) + (
+            150.0 if detour_at_s and t >= detour_at_s else 0.0
+        )
+        if OnlinePlanner._stalled(me, p, ttg, float(t)):  # type: ignore[arg-type]
             fired.append(float(t))
     return fired
 
 
-def test_stall_rule_judges_progress_in_the_current_field() -> None:
-    """A UAV that keeps flying its (longer) real route is not stalled when the map reveals a
-    detour and T jumps above every value seen before (campaign tests 12 and 13 / ECAAF: the
-    best-T-ever record never fell back and the window ran out in flight); a hovering or an
-    oscillating UAV still is, one window after it stopped progressing."""
-    assert _stall_times(lambda t: 1.0 * t, reveal_at_s=20.0) == []
-    hover = _stall_times(lambda t: min(t, 30.0), reveal_at_s=None)
-    assert hover and 88.0 <= hover[0] <= 91.0  # hovering since 30 s; < 1 s progress in 60 s
-    swing = _stall_times(lambda t: 100.0 + 40.0 * np.sin(2 * np.pi * t / 60.0), reveal_at_s=None)
-    assert swing and swing[0] <= 61.0
+def test_stall_rule_counts_progress_and_new_ground() -> None:
+    """A UAV that flies on over new ground is not stalled when the map reveals a detour and T
+    jumps above every value seen before (campaign tests 12 and 13 / ECAAF: the best-T-ever
+    record never fell back and the window ran out in flight), nor when it turns back out of a
+    dead end (T rises); hovering, or shuttling over ground already flown (test 12 / ECAAF
+    shuttled along one street for 10 min), stalls one window after the last progress."""
+    assert _stall_times(lambda t: (1.0 * t, 50.0 + 0.5 * t), detour_at_s=20.0) == []
+    assert _stall_times(lambda t: (min(t, 100.0), 50.0 + max(t - 100.0, 0.0)), detour_at_s=100.0) == []
+    hover = _stall_times(lambda t: (min(t, 30.0), 50.0))
+    assert hover and 88.0 <= hover[0] <= 91.0  # still since 30 s: < 1 s progress in 60 s
+    shuttle = _stall_times(lambda t: (100.0 + 40.0 * np.sin(2 * np.pi * t / 80.0), 50.0))
+    # New ground ends at x = 60 m (t = 60 s); the pass back to x = 140 m still sets new bests
+    # (to t = 100 s); one window later it stalls, although it keeps moving.
+    assert shuttle and 158.0 <= shuttle[0] <= 162.0

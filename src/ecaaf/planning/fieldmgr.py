@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,7 +47,7 @@ class _PlannerState:
     presume_after_s: float
     presume_radius_m: float
     field_nlos_weight: float | None
-    _recent: deque[tuple[float, FloatArray]]
+    _best_ttg: tuple[float, float] | None
     _presumed: NDArray[np.bool_] | None
     _unobserved_at_m: FloatArray | None
     _held_since_s: float | None
@@ -185,7 +184,7 @@ class FieldManager(_PlannerState):
             self._presumed = np.zeros(obs.shape, dtype=bool)
         if (new & ~self._presumed).any():
             self._presumed |= new
-            self._recent.clear()  # the route changed: restart the stall clock
+            self._best_ttg = None  # the route changed: restart the stall clock
         self._held_since_s = None
         return dataclasses.replace(
             plan, reason=f"{plan.reason}; unobservable cells near ({q[0]:.1f}, {q[1]:.1f}) taken as matter"

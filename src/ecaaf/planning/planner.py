@@ -30,7 +30,7 @@ obstacles, field reuse), :mod:`ecaaf.planning.warmstart` (warm start, stage data
 from __future__ import annotations
 
 import dataclasses
-from collections import Counter, deque
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,6 +68,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
     speed_floor_mps: float = 0.5
     settings: MpcSettings = field(default_factory=MpcSettings)
     stall_window_s: float = 60.0
+    stall_ground_cell_m: float = 10.0
     current_limit_horizon_s: float = 2.0
     field_refresh_every: int = 6
     route_check_m: float = 600.0
@@ -123,8 +124,8 @@ class OnlinePlanner(FieldManager, SafetyGate):
         self._box_cache: (
             tuple[FloatArray, FloatArray, tuple[int, int, int, int] | None, FloatArray | None] | None
         ) = None
-        # (t, position) at each replan over the last stall window: progress is judged in the current field
-        self._recent: deque[tuple[float, FloatArray]] = deque()
+        self._best_ttg: tuple[float, float] | None = None  # (best T since the stall clock started, when)
+        self._ground: set[tuple[int, int]] = set()  # squares the UAV has been over (see _stalled)
         self.field: TimeToGoField | None = None
         self._field_age = 0
         self.field_recomputes = 0
@@ -210,8 +211,8 @@ class OnlinePlanner(FieldManager, SafetyGate):
             reason = (
                 "destination unreachable in the current belief: known buildings enclose the UAV or the goal"
             )
-        elif self._stalled(fld, p0, ttg, t_s):
-            reason = f"no progress towards the destination for {self.stall_window_s:.0f} s"
+        elif self._stalled(p0, ttg, t_s):
+            reason = f"no progress towards the destination and no new ground for {self.stall_window_s:.0f} s"
         if reason:
             return self._finish(self._brake(p0, v0, t_s, infl, belief, reason, ttg, field_wall, None, True))
 
@@ -249,25 +250,27 @@ class OnlinePlanner(FieldManager, SafetyGate):
         plan = self._fallback(p0, v0, t_s, infl, belief, why, ttg, field_wall, sol.stats)
         return self._finish(self._presume_unobservable(plan, belief, v0, t_s))
 
-    def _stalled(self, fld: TimeToGoField, p0: FloatArray, ttg: float, t_s: float) -> bool:
-        """No progress for ``stall_window_s``, judged in the *current* field.
+    def _stalled(self, p0: FloatArray, ttg: float, t_s: float) -> bool:
+        """No progress and no new ground for ``stall_window_s``.
 
-        Progress means the current position's T is at least 1 s below the T, in the same field,
-        of the position one window ago. A record of the best T ever seen instead compared the
-        present route with an optimistic one through space the map has since filled: T rose as
-        buildings appeared, never fell back below the stale record, and the window ran out while
-        the UAV was still flying its longer, real route (campaign tests 12 and 13, ECAAF).
-        Hovering, or oscillating between two ways round, still stalls.
+        The clock restarts when T falls 1 s below its best since the last restart (progress),
+        and when the UAV enters a ``stall_ground_cell_m`` square it has never been over
+        (exploration). With progress alone the best T, set on an optimistic route through
+        unknown space, stayed out of reach once the map filled that space, and the window ran
+        out while the UAV flew its real, longer route (campaign tests 12, 13 / ECAAF). Judging
+        by the belief instead (T changing at a past position) failed the other way: the
+        cautious raster near the UAV moves with it, so a UAV shuttling along one street
+        "learned" at every replan. New ground is finite, so exploration cannot keep the clock
+        going forever; hovering or shuttling over known ground stalls after one window.
         """
-        recent = self._recent
-        recent.append((t_s, np.array(p0, dtype=float)))
-        start_s = t_s - self.stall_window_s
-        while len(recent) >= 2 and recent[1][0] <= start_s:
-            recent.popleft()
-        if recent[0][0] > start_s:
-            return False  # the window has not been observed whole yet
-        then_ttg = float(fld.query(recent[0][1])[0])
-        return not ttg < then_ttg - 1.0
+        cell = self.stall_ground_cell_m
+        square = (int(np.floor(p0[0] / cell)), int(np.floor(p0[1] / cell)))
+        new_ground = square not in self._ground
+        self._ground.add(square)
+        if self._best_ttg is None or new_ground or ttg < self._best_ttg[0] - 1.0:
+            self._best_ttg = (ttg, t_s)
+            return False
+        return t_s - self._best_ttg[1] > self.stall_window_s
 
     def _finish(self, plan: Plan) -> Plan:
         if plan.unreachable:
