@@ -95,7 +95,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -104,80 +103,14 @@ import numpy as np
 from ecaaf.planning.belief import FloatArray
 from ecaaf.planning.mpc_backend import Backend, make_solver, solver_options
 from ecaaf.planning.mpc_guess import consistent_warm_start, face_selection, initial_slack
+from ecaaf.planning.mpc_types import MpcSettings, MpcSolution, SolveStats, StageData
+
+__all__ = ["FAR_BOX", "IPOPT_OK", "MpcProblem", "MpcSettings", "MpcSolution", "SolveStats", "StageData"]
 
 #: IPOPT return statuses accepted as a converged solution.
 IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: A box that never constrains (unused building slots).
 FAR_BOX = (-1.0e4, -1.0e4, -0.9e4, -0.9e4, 1.0)
-
-
-@dataclass(frozen=True)
-class MpcSettings:
-    """Algorithm constants of the MPC (design choices, documented in the module docstring)."""
-
-    max_buildings: int = 8
-    lse_sharpness_per_m: float = 4.0
-    progress_weight: float = 1.0
-    accel_weight: float = 1.0e-3
-    nlos_radius_m: float = 10.0
-    cone_smoothing_m: float = 1.0
-    carrot_lookahead_m: float = 30.0
-    max_iter: int = 40
-    tol: float = 1.0e-3
-    mu_init: float = 1.0e-1
-    warm_start_duals: bool = False
-    solver: str = "fatrop"
-    collision_model: str = "face"
-    #: Primal warm start. "consistent" re-integrates the caller's (speed-capped) velocities into
-    #: a dynamically feasible trajectory from x0 and applies the face rule to it;
-    #: "consistent_guess_only" does the same but keeps the faces of the caller's positions;
-    #: "given" uses the caller's arrays as they are (the behaviour before).
-    warm_start: str = "consistent"
-    #: Collision models whose NLP functions are compiled to C (cached on disk, see
-    #: :mod:`ecaaf.planning.mpc_backend`); others, or any model without a compiler, run on the VM.
-    compile_models: tuple[str, ...] = ("face",)
-    compiler: str | None = None  # default: $CC or gcc
-    #: Exact L1 penalty (s per m of violation) of one slack per stage shared by that stage's
-    #: collision constraints (midpoint and end point, all boxes); 0 = hard constraints. See
-    #: "Soft collision constraints" in the module docstring.
-    soft_collision_weight: float = 0.0
-    cache_dir: str | None = None  # default: $ECAAF_MPC_CACHE or ~/.cache/ecaaf/mpc
-
-
-@dataclass(frozen=True)
-class SolveStats:
-    solver: str
-    status: str
-    success: bool
-    iterations: int
-    wall_s: float
-    objective: float
-    max_slack_m: float = 0.0  # largest collision slack of the solution (soft constraints)
-
-
-@dataclass(frozen=True)
-class MpcSolution:
-    position_m: FloatArray  # (N+1, 3)
-    velocity_mps: FloatArray  # (N+1, 3)
-    accel_mps2: FloatArray  # (N, 3)
-    stats: SolveStats
-
-
-@dataclass(frozen=True)
-class StageData:
-    """Per-solve parameters of the NLP (all numpy, shapes for N stages and B boxes)."""
-
-    x0: FloatArray  # (6,) measured position and velocity
-    speed_limit_mps: FloatArray  # (N,) for stages 1..N
-    margin_m: FloatArray  # (N,) collision margin of stage k's segment and end point
-    nlos_fade: FloatArray  # (N,) in [0, 1]
-    boxes: FloatArray  # (B, 5) x0, y0, x1, y1, h
-    carrot_m: FloatArray  # (N, 3) cone apex of T_k
-    carrot_time_s: FloatArray  # (N,) T at the apex
-    carrot_speed_mps: FloatArray  # (N,) cone speed s_k
-    nlos_ref: FloatArray  # (N,) predicted NLoS at the warm-start points
-    nlos_grad_per_m: FloatArray  # (N, 3) its gradient
-    nlos_at_m: FloatArray  # (N, 3) the warm-start points
 
 
 class MpcProblem:
