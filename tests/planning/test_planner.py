@@ -204,3 +204,33 @@ def test_face_model_failure_is_retried_with_the_smooth_max_model() -> None:
     assert plan.source == "mpc" and plan.safe and plan.stats is not None
     assert plan.stats.status.startswith("face: injected failure; lse: ")
     assert planner.fallbacks["retry_lse"] == 1
+
+
+def test_converged_plan_cutting_a_box_is_retried_with_faces_from_itself() -> None:
+    """A converged face solve that cuts the corner of an inflated box (its fixed faces looked
+    elsewhere) is solved again with the faces re-chosen from that plan, before the LSE model."""
+    from ecaaf.planning.trajectory import simulate
+
+    heights = np.zeros((200, 200))
+    heights[100:120, 80:103] = 150.0  # a block the straight line y = 100 cuts near its north face
+    planner = small_planner((200.0, 200.0), np.array([190.0, 100.0, 30.0]))
+    real_solve, calls = planner.problem.solve, []
+    p0 = np.array([60.0, 100.0, 30.0])
+    accel = np.zeros((planner.N, 3))
+    accel[:6, 0] = 3.0  # straight east into the block at ~9 m/s
+    straight, vel = simulate(p0, np.zeros(3), accel, planner.dt)
+
+    def straight_then_real(data, warm_p, warm_v, warm_a):
+        calls.append(warm_p.copy())
+        if len(calls) > 1:
+            return real_solve(data, warm_p, warm_v, warm_a)
+        return MpcSolution(straight, vel, accel, SolveStats("injected", "0", True, 5, 0.0, 1.0))
+
+    planner.problem.solve = straight_then_real  # type: ignore[method-assign]
+    plan = planner.replan(const_belief(heights, 10.0), p0, np.zeros(3), 0.0)
+    assert len(calls) == 2 and planner.fallbacks["retry_face"] == 1
+    assert np.array_equal(calls[1], straight)  # the retry starts from the rejected plan
+    assert plan.source == "mpc" and plan.safe and "face again" in plan.stats.status
+    assert planner.fallbacks["retry_lse"] == 0
+    boxes = np.array([[100.0, 80.0, 120.0, 103.0, 150.0]])
+    assert_plan_safe(plan, boxes, planner.planning.safety_margin_m, planner.uav, (200.0, 200.0))

@@ -48,9 +48,9 @@ from ecaaf.planning.belief import (
 )
 from ecaaf.planning.fieldmgr import FieldManager, _StepBelief
 from ecaaf.planning.gate import SafetyGate
-from ecaaf.planning.mpc import MpcProblem, MpcSettings, SolveStats
+from ecaaf.planning.mpc import MpcProblem, MpcSettings, MpcSolution, SolveStats
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField
-from ecaaf.planning.trajectory import BOUND_TOL, Plan, braking_accels, simulate
+from ecaaf.planning.trajectory import BOUND_TOL, INFLATED_WHY, Plan, braking_accels, simulate
 
 __all__ = ["OnlinePlanner", "Plan", "braking_accels", "simulate"]
 
@@ -69,6 +69,9 @@ class OnlinePlanner(FieldManager, SafetyGate):
     settings: MpcSettings = field(default_factory=MpcSettings)
     stall_window_s: float = 60.0
     stall_ground_cell_m: float = 10.0
+    #: Retry a converged face solve that the gate rejects for an inflated box with faces re-chosen
+    #: from its own solution, before the LSE model.
+    face_reselect_retry: bool = True
     current_limit_horizon_s: float = 2.0
     field_refresh_every: int = 6
     route_check_m: float = 600.0
@@ -82,7 +85,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
     field_nlos_weight: float | None = None
     fallbacks: Counter[str] = field(
         default_factory=Counter
-    )  # shifted | brake | unsafe | unreachable | retry_lse
+    )  # shifted | brake | unsafe | unreachable | retry_face | retry_lse
     history: list[SolveStats] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -228,19 +231,21 @@ class OnlinePlanner(FieldManager, SafetyGate):
         warm_v[1:] *= np.minimum(1.0, cap / np.maximum(sp, 1e-9))[:, None]
         sol = self.problem.solve(data, warm_p, warm_v, warm_a)
         plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
+        if plan is None and self.face_reselect_retry and sol.stats.success and INFLATED_WHY in why:
+            # A converged face plan that cuts an inflated box crossed it where its fixed faces
+            # did not look: the faces re-chosen from that plan fence it off, in the compiled face
+            # model (a fraction of the LSE retry's cost on the VM).
+            first_try = sol.stats
+            sol = self.problem.solve(data, sol.position_m, sol.velocity_mps, sol.accel_mps2)
+            self.fallbacks["retry_face"] += 1
+            sol = _after_retry(sol, f"face: {first_try.status}", first_try, "face again")
+            plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
         if plan is None and self.retry_problem is not None:
             first_try = sol.stats
             sol = self.retry_problem.solve(data, warm_p, warm_v, warm_a)
             self.fallbacks["retry_lse"] += 1
-            sol = dataclasses.replace(
-                sol,
-                stats=dataclasses.replace(
-                    sol.stats,
-                    status=f"face: {first_try.status}; lse: {sol.stats.status}",
-                    iterations=first_try.iterations + sol.stats.iterations,
-                    wall_s=first_try.wall_s + sol.stats.wall_s,
-                ),
-            )
+            earlier = first_try.status if "face again" in first_try.status else f"face: {first_try.status}"
+            sol = _after_retry(sol, earlier, first_try, "lse")
             plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
         self.history.append(sol.stats)
         if plan is not None:
@@ -281,3 +286,14 @@ class OnlinePlanner(FieldManager, SafetyGate):
             self.fallbacks["unsafe"] += 1
         self._prev = plan
         return plan
+
+
+def _after_retry(sol: MpcSolution, earlier: str, first_try: SolveStats, label: str) -> MpcSolution:
+    """The retry's solution with statistics that count every solve (status, time, iterations)."""
+    stats = dataclasses.replace(
+        sol.stats,
+        status=f"{earlier}; {label}: {sol.stats.status}",
+        iterations=first_try.iterations + sol.stats.iterations,
+        wall_s=first_try.wall_s + sol.stats.wall_s,
+    )
+    return dataclasses.replace(sol, stats=stats)

@@ -45,6 +45,10 @@ class Plan:
         return np.asarray(self.accel_mps2[k], dtype=float)
 
 
+#: How a plan that enters an inflated obstacle (or leaves the area) is named.
+INFLATED_WHY = "path enters an inflated obstacle"
+
+
 def simulate(p0: FloatArray, v0: FloatArray, accel: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
     """Exact double-integrator states (n+1, 3) under piecewise-constant accelerations (n, 3)."""
     n = accel.shape[0]
@@ -99,5 +103,5 @@ def trajectory_violation(
     hit = collision_mask(path, inflated_m, cell_m)
     if np.any(hit):
         q = path[int(np.argmax(hit))]
-        return f"path enters an inflated obstacle or leaves the area at ({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f})"
+        return f"{INFLATED_WHY} or leaves the area at ({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f})"
     return ""
