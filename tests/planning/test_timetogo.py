@@ -117,7 +117,7 @@ def test_carrots_stay_in_sight_round_a_corner() -> None:
         return segments_clear(a, b, infl, 1.0)
 
     plain = fld.carrots(start, 30.0, 2.0, (0.5, 15.0))
-    sighted = fld.carrots(start, 30.0, 2.0, (0.5, 15.0), clear)
+    sighted = fld.carrots(start, 30.0, 2.0, (0.5, 15.0), (infl, 1.0))
     assert not clear(start, plain[0])[0]  # the apex of the plain cone is behind the wall
     assert clear(start, sighted[0])[0]
     # Farther along the route than the start, and no farther than the plain carrot.

@@ -21,7 +21,7 @@ from ecaaf.config import PlanningConfig, UavConfig
 from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m
 from ecaaf.planning.mpc import MpcProblem, MpcSettings
 from ecaaf.planning.obstacles import building_boxes
-from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, blocked_layers, compute_time_to_go
+from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, cached_blocked_layers, compute_time_to_go
 from ecaaf.planning.trajectory import Plan
 
 
@@ -200,17 +200,18 @@ class FieldManager(_PlannerState):
             return True
         if prev is None or prev.source != "mpc":
             return True
-        key = self._field_cache.get("blocked_key")
-        blocked = blocked_layers(
-            belief.obstacle_heights_m,
-            belief.cell_m,
+        computed = bool(self._field_cache.get("computed"))  # a field was ever solved with this cache
+        # Shared with the recompute that may follow (same raster, same cache entry).
+        blocked = cached_blocked_layers(
+            self._field_cache,
+            belief,
             self.planning.safety_margin_m,
             self.grid,
             infl,
             self.field_vertical_extra_m,
         )
         new = blocked & ~fld.blocked
-        if key is not None and not new.any():
+        if computed and not new.any():
             return False
         new = ndimage.binary_dilation(new, iterations=1)
         i, j, l = fld.cell_index(fld.descent_path(p0, self.route_check_m, self.grid.xy_step_m))

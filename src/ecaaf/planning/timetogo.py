@@ -35,8 +35,8 @@ of jumping to infinity; cells that fast marching cannot reach get ``unreachable_
 
 from __future__ import annotations
 
+import hashlib
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,6 +47,7 @@ from scipy import ndimage
 
 from ecaaf.errors import InputError
 from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m
+from ecaaf.planning import timetogo_kernels as kernels
 from ecaaf.planning.obstacles import raster_key
 
 
@@ -145,11 +146,36 @@ class TimeToGoField:
         grad = np.stack([gx, gy, gz], axis=-1)
         return val, grad
 
+    def _axes(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(first centre, last centre, step) per axis, as the compiled kernels take them."""
+        ax = (self.grid.x_m, self.grid.y_m, self.grid.z_m)
+        return (
+            np.array([a[0] for a in ax], dtype=np.float64),
+            np.array([a[-1] for a in ax], dtype=np.float64),
+            np.array([a[1] - a[0] for a in ax], dtype=np.float64),
+        )
+
     def descent_path(self, xyz_m: FloatArray, length_m: float, step_m: float) -> FloatArray:
         """Points (k, 3) along ``-grad T`` from a point, ``step_m`` apart, up to ``length_m``.
 
-        Scalar loop (one point: numpy's per-call overhead would dominate; ~10 us per step).
+        Compiled (:func:`ecaaf.planning.timetogo_kernels.descent_path`, same bits as
+        :meth:`_descent_path_py`); the Python loop decides when the distance to the goal is
+        within 1e-9 of ``step_m``, since ``math.dist`` may round differently from the kernel's
+        ``sqrt`` there.
         """
+        lo, hi, st = self._axes()
+        n_steps = max(1, round(length_m / step_m))
+        p0 = np.asarray(xyz_m, dtype=np.float64).reshape(3)
+        out = kernels.descent_path(
+            np.ascontiguousarray(self.time_s, dtype=np.float64), lo, hi, st, p0, self.goal_m, n_steps, step_m
+        )
+        d = np.linalg.norm(out - self.goal_m, axis=1)
+        if bool(np.any(np.abs(d - step_m) <= 1e-9 * max(step_m, 1.0))):
+            return self._descent_path_py(p0, n_steps, step_m)
+        return out
+
+    def _descent_path_py(self, xyz_m: FloatArray, n_steps: int, step_m: float) -> FloatArray:
+        """The descent as a scalar Python loop (the reference the kernel reproduces)."""
         g, T = self.grid, self.time_s
         ax = (g.x_m, g.y_m, g.z_m)
         lo = [float(a[0]) for a in ax]
@@ -161,7 +187,7 @@ class TimeToGoField:
             min(max(float(v), lo[k]), hi[k]) for k, v in enumerate(np.asarray(xyz_m, dtype=float).reshape(3))
         ]
         out = [tuple(p)]
-        for _ in range(max(1, round(length_m / step_m))):
+        for _ in range(n_steps):
             if math.dist(p, (gx_, gy_, gz_)) <= step_m:
                 break
             u = [(p[k] - lo[k]) / st[k] for k in range(3)]
@@ -213,7 +239,7 @@ class TimeToGoField:
         lookahead_m: float,
         step_m: float,
         speed_bounds_mps: tuple[float, float],
-        clear: Callable[[FloatArray, FloatArray], NDArray[np.bool_]] | None = None,
+        sight: tuple[FloatArray, float] | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Local cone models of ``T`` for the MPC: ``T(p) ~ T(a) + |p - a| / s`` near each point.
 
@@ -223,38 +249,36 @@ class TimeToGoField:
         cone is exact along the descent path of a straight field and convex everywhere, unlike
         the grid interpolant (piecewise linear: IPOPT stalls on its kinks).
 
-        ``clear(a, b)``: whether the straight segments ``a -> b`` (n, 3) avoid the obstacles. With
-        it, each carrot is the farthest descent point (at least the first step) still in sight
-        of its start: the cone pulls straight at its apex, so an apex round a corner pulled the
-        MPC into the wall, where it parked at a local minimum (campaign test 8, Baseline).
+        ``sight = (inflated raster, cell_m)``: each carrot is the farthest descent point (at
+        least the first step) whose straight segment from its start avoids the inflated
+        obstacles (:func:`ecaaf.planning.belief.segments_clear`): the cone pulls straight at
+        its apex, so an apex round a corner pulled the MPC into the wall, where it parked at a
+        local minimum (campaign test 8, Baseline). The walk is compiled
+        (:func:`ecaaf.planning.timetogo_kernels.carrots`; same bits as the vectorised formula).
         """
-        p = self.grid.clamp(np.asarray(points_m, dtype=float).reshape(-1, 3))
-        start = p.copy()
-        t_start = self.query(p)[0]
-        length = np.zeros(p.shape[0])
-        done = np.linalg.norm(p - self.goal_m, axis=1) <= step_m
-        best_p, best_len, sighted = p.copy(), length.copy(), np.ones(p.shape[0], dtype=bool)
-        for k in range(max(1, round(lookahead_m / step_m))):
-            _, g = self.query(p)
-            gn = np.linalg.norm(g, axis=1)
-            move = ~done & (gn > 1e-9)
-            d = np.where(move[:, None], -g / np.maximum(gn, 1e-12)[:, None] * step_m, 0.0)
-            p = self.grid.clamp(p + d)
-            length += np.where(move, step_m, 0.0)
-            done |= np.linalg.norm(p - self.goal_m, axis=1) <= step_m
-            if clear is not None:
-                # Keep the last point in sight (the first step always): once out of sight, stop.
-                ok = sighted & (np.asarray(clear(start, p), dtype=bool) | (k == 0))
-                best_p[ok], best_len[ok], sighted = p[ok], length[ok], ok
-        if clear is not None:
-            p, length = best_p, best_len
+        lo, hi, st = self._axes()
+        pts = np.ascontiguousarray(np.asarray(points_m, dtype=np.float64).reshape(-1, 3))
+        infl, cell_m = (np.zeros((1, 1)), 1.0) if sight is None else sight
+        p, length, t_start = kernels.carrots(
+            np.ascontiguousarray(self.time_s, dtype=np.float64),
+            lo,
+            hi,
+            st,
+            pts,
+            self.goal_m,
+            max(1, round(lookahead_m / step_m)),
+            float(step_m),
+            np.ascontiguousarray(infl, dtype=np.float64),
+            float(cell_m),
+            sight is not None,
+        )
         at_goal = np.linalg.norm(p - self.goal_m, axis=1) <= step_m
         p[at_goal] = self.goal_m
         t_end = np.where(at_goal, 0.0, self.query(p)[0])
         saved = t_start - t_end
-        lo, hi = speed_bounds_mps
-        s = np.where(saved > 1e-6, length / np.maximum(saved, 1e-6), hi)
-        return p, t_end, np.clip(s, lo, hi)
+        lo_s, hi_s = speed_bounds_mps
+        s = np.where(saved > 1e-6, length / np.maximum(saved, 1e-6), hi_s)
+        return p, t_end, np.clip(s, lo_s, hi_s)
 
 
 def blocked_layers(
@@ -305,25 +329,34 @@ def compute_time_to_go(
     obstacles changed).
 
     ``cache`` (a dict the caller keeps between replanning steps) reuses the blocked layers and
-    the nearest-free-cell transform while the obstacle raster is unchanged (~17 ms of ~45 ms).
+    the nearest-free-cell transform while the obstacle raster is unchanged (~17 ms of ~45 ms),
+    and the whole field while its inputs (blocked layers, clipped speeds, goal) are unchanged:
+    fast marching is deterministic, so that is the field it would compute again (GlobeMap's
+    periodic refresh found the same inputs 29 times out of 30 in the case study).
     """
     goal = np.asarray(goal_m, dtype=float).reshape(3)
-    centres = grid.centres_m()
     cache = {} if cache is None else cache
-    key = raster_key(belief.obstacle_heights_m) + f"{margin_m} {vertical_extra_m}"
-    if cache.get("blocked_key") != key:
-        cache["blocked_key"] = key
-        cache["blocked"] = blocked_layers(
-            belief.obstacle_heights_m, belief.cell_m, margin_m, grid, inflated_m, vertical_extra_m
-        )
-        cache.pop("edt_key", None)
-    blocked = cache["blocked"]
+    cache["computed"] = True
+    blocked = cached_blocked_layers(cache, belief, margin_m, grid, inflated_m, vertical_extra_m)
+    key = cache["blocked_key"]
+    centres = grid.centres_m()
     speed = np.asarray(
         belief.predicted_speed_limit_mps(centres) if speed_mps is None else speed_mps, dtype=float
     )
     if speed.shape != blocked.shape:
         raise InputError(f"predicted_speed_limit_mps returned shape {speed.shape}, expected {blocked.shape}")
     speed = np.clip(np.nan_to_num(speed, nan=speed_floor_mps), speed_floor_mps, max_speed_mps)
+    field_key = (
+        key,
+        hashlib.blake2b(np.ascontiguousarray(speed).tobytes(), digest_size=16).hexdigest(),
+        goal.tobytes(),
+        float(max_speed_mps),
+        float(speed_floor_mps),
+        grid.shape,
+    )
+    if cache.get("field_key") == field_key:
+        field: TimeToGoField = cache["field"]
+        return field
     # Goal ball radius: large enough that the zero contour is resolved on the coarse grid.
     r_goal = 0.75 * max(grid.xy_step_m, grid.z_step_m)
     dist = np.linalg.norm(centres - goal, axis=-1)
@@ -367,4 +400,29 @@ def compute_time_to_go(
         filled = np.where(~reached & ~mask, unreachable, filled)
         if not reached.any():
             filled = np.full(tt.shape, unreachable)
-    return TimeToGoField(grid, goal, filled, blocked, reached, unreachable, speed)
+    field = TimeToGoField(grid, goal, filled, blocked, reached, unreachable, speed)
+    cache["field_key"], cache["field"] = field_key, field
+    return field
+
+
+def cached_blocked_layers(
+    cache: dict[str, Any],
+    belief: PlannerBelief,
+    margin_m: float,
+    grid: FieldGrid,
+    inflated_m: FloatArray | None = None,
+    vertical_extra_m: float = 0.0,
+) -> NDArray[np.bool_]:
+    """:func:`blocked_layers` of the belief's raster, kept in ``cache`` while the raster is unchanged.
+
+    ``inflated_m`` must be the raster inflated by ``margin_m`` (or None): it is not in the key.
+    """
+    key = raster_key(belief.obstacle_heights_m) + f"{margin_m} {vertical_extra_m}"
+    if cache.get("blocked_key") != key:
+        cache["blocked_key"] = key
+        cache["blocked"] = blocked_layers(
+            belief.obstacle_heights_m, belief.cell_m, margin_m, grid, inflated_m, vertical_extra_m
+        )
+        cache.pop("edt_key", None)
+    blocked: NDArray[np.bool_] = cache["blocked"]
+    return blocked

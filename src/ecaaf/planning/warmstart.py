@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ecaaf.planning.belief import FloatArray, PlannerBelief, margin_cells, segments_clear
+from ecaaf.planning.belief import FloatArray, PlannerBelief, margin_cells
 from ecaaf.planning.fieldmgr import _PlannerState
 from ecaaf.planning.mpc import StageData
 from ecaaf.planning.obstacles import face_distance_m, nearest_boxes
@@ -178,7 +178,7 @@ class WarmStart(_PlannerState):
             self.settings.carrot_lookahead_m,
             0.5 * self.grid.xy_step_m,
             (self.speed_floor_mps, u.max_speed_mps),
-            None if infl is None else lambda a, b: segments_clear(a, b, infl, belief.cell_m),
+            None if infl is None else (infl, belief.cell_m),
         )
         n = np.clip(np.nan_to_num(np.asarray(belief.predicted_nlos(probe), dtype=float)), 0.0, 1.0)
         x0 = np.concatenate([p0, v0])

@@ -1,0 +1,192 @@
+"""Compiled loops of the time-to-go field's queries: descent along ``-grad T`` and the carrots.
+
+Both walk a few dozen points a few dozen steps along ``-grad T``; vectorised numpy paid its
+per-call overhead at every step (~10 ms per replanning step, 10-15 % of a mission's wall time).
+The kernels evaluate, operation by operation, the same IEEE double expressions as
+:meth:`ecaaf.planning.timetogo.TimeToGoField.query` (trilinear value and gradient, the point
+clamped into the grid of cell centres) and :func:`ecaaf.planning.belief.segments_clear`
+(``numpy.linspace`` samples, ``collision_mask``'s cell lookup), so the results are the same
+bits (tested against the vectorised formulas). Norms are ``sqrt((x^2 + y^2) + z^2)``, the
+order ``numpy.linalg.norm(axis=1)`` sums in.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+
+@numba.njit(cache=True, inline="always")
+def _clamp(v: float, lo: float, hi: float) -> float:
+    return min(max(v, lo), hi)
+
+
+@numba.njit(cache=True, inline="always")
+def _cell(u: float, top: int) -> int:
+    return min(max(int(math.floor(u)), 0), top)
+
+
+@numba.njit(cache=True)
+def trilinear(
+    T: NDArray[np.float64], lo: NDArray[np.float64], st: NDArray[np.float64], px: float, py: float, pz: float
+) -> tuple[float, float, float, float]:
+    """``T`` and its gradient at a point already clamped into the grid (``TimeToGoField.query``)."""
+    ux = (px - lo[0]) / st[0]
+    uy = (py - lo[1]) / st[1]
+    uz = (pz - lo[2]) / st[2]
+    i = _cell(ux, T.shape[0] - 2)
+    j = _cell(uy, T.shape[1] - 2)
+    l = _cell(uz, T.shape[2] - 2)
+    fx, fy, fz = ux - i, uy - j, uz - l
+    c0, c1 = T[i, j, l], T[i, j, l + 1]
+    c2, c3 = T[i, j + 1, l], T[i, j + 1, l + 1]
+    c4, c5 = T[i + 1, j, l], T[i + 1, j, l + 1]
+    c6, c7 = T[i + 1, j + 1, l], T[i + 1, j + 1, l + 1]
+    z00, z01 = c0 + fz * (c1 - c0), c2 + fz * (c3 - c2)
+    z10, z11 = c4 + fz * (c5 - c4), c6 + fz * (c7 - c6)
+    y0, y1 = z00 + fy * (z01 - z00), z10 + fy * (z11 - z10)
+    val = y0 + fx * (y1 - y0)
+    gx = (y1 - y0) / st[0]
+    gy = ((1 - fx) * (z01 - z00) + fx * (z11 - z10)) / st[1]
+    d0, d1, d2, d3 = c1 - c0, c3 - c2, c5 - c4, c7 - c6
+    gz = ((1 - fx) * ((1 - fy) * d0 + fy * d1) + fx * ((1 - fy) * d2 + fy * d3)) / st[2]
+    return val, gx, gy, gz
+
+
+@numba.njit(cache=True, inline="always")
+def _dist(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> float:
+    dx, dy, dz = ax - bx, ay - by, az - bz
+    return math.sqrt((dx * dx + dy * dy) + dz * dz)
+
+
+@numba.njit(cache=True)
+def _hit(x: float, y: float, z: float, infl: NDArray[np.float64], cell_m: float) -> bool:
+    """``collision_mask`` for one point: inside the inflated raster or outside it."""
+    nx, ny = infl.shape
+    ex, ey = nx * cell_m, ny * cell_m
+    ix = nx - 1 if abs(x - ex) <= 1e-8 + 1e-5 * abs(ex) else int(math.floor(x / cell_m))
+    iy = ny - 1 if abs(y - ey) <= 1e-8 + 1e-5 * abs(ey) else int(math.floor(y / cell_m))
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        return True
+    if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+        return True
+    return z < infl[ix, iy]
+
+
+@numba.njit(cache=True)
+def descent_path(
+    T: NDArray[np.float64],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    st: NDArray[np.float64],
+    p0: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    n_steps: int,
+    step_m: float,
+) -> NDArray[np.float64]:
+    """Points (k, 3) along ``-grad T`` from ``p0`` (see ``TimeToGoField.descent_path``)."""
+    out = np.empty((n_steps + 1, 3))
+    px, py, pz = _clamp(p0[0], lo[0], hi[0]), _clamp(p0[1], lo[1], hi[1]), _clamp(p0[2], lo[2], hi[2])
+    out[0, 0], out[0, 1], out[0, 2] = px, py, pz
+    m = 1
+    for _ in range(n_steps):
+        if _dist(px, py, pz, goal[0], goal[1], goal[2]) <= step_m:
+            break
+        _, gx, gy, gz = trilinear(T, lo, st, px, py, pz)
+        gn = math.sqrt(gx**2 + gy**2 + gz**2)
+        if gn <= 1e-9:
+            break
+        px = _clamp(px - gx / gn * step_m, lo[0], hi[0])
+        py = _clamp(py - gy / gn * step_m, lo[1], hi[1])
+        pz = _clamp(pz - gz / gn * step_m, lo[2], hi[2])
+        out[m, 0], out[m, 1], out[m, 2] = px, py, pz
+        m += 1
+    return out[:m].copy()
+
+
+@numba.njit(cache=True)
+def _in_sight(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    n: int,
+    samples: int,
+    infl: NDArray[np.float64],
+    cell_m: float,
+) -> bool:
+    """``segments_clear`` for segment n, sampled at ``linspace(0, 1, samples + 1)``."""
+    step = 1.0 / samples
+    for s in range(samples + 1):
+        t = 1.0 if s == samples else s * step + 0.0
+        x = a[n, 0] + (b[n, 0] - a[n, 0]) * t
+        y = a[n, 1] + (b[n, 1] - a[n, 1]) * t
+        z = a[n, 2] + (b[n, 2] - a[n, 2]) * t
+        if _hit(x, y, z, infl, cell_m):
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def carrots(
+    T: NDArray[np.float64],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    st: NDArray[np.float64],
+    points: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    n_steps: int,
+    step_m: float,
+    infl: NDArray[np.float64],
+    cell_m: float,
+    sight: bool,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """(apex (n, 3), path length to it, ``T`` at the start) of ``TimeToGoField.carrots``.
+
+    With ``sight`` the apex is the last descent point whose segment from the start is clear in
+    ``infl`` (the first step always); the sample count per step comes from the longest segment
+    of all points, as in one vectorised ``segments_clear`` call.
+    """
+    n = points.shape[0]
+    start = np.empty((n, 3))
+    p = np.empty((n, 3))
+    for q in range(n):
+        for k in range(3):
+            start[q, k] = _clamp(points[q, k], lo[k], hi[k])
+            p[q, k] = start[q, k]
+    t_start = np.empty(n)
+    length = np.zeros(n)
+    done = np.empty(n, dtype=np.bool_)
+    for q in range(n):
+        t_start[q] = trilinear(T, lo, st, p[q, 0], p[q, 1], p[q, 2])[0]
+        done[q] = _dist(p[q, 0], p[q, 1], p[q, 2], goal[0], goal[1], goal[2]) <= step_m
+    best_p = p.copy()
+    best_len = length.copy()
+    sighted = np.ones(n, dtype=np.bool_)
+    for k in range(n_steps):
+        for q in range(n):
+            _, gx, gy, gz = trilinear(T, lo, st, p[q, 0], p[q, 1], p[q, 2])
+            gn = math.sqrt((gx * gx + gy * gy) + gz * gz)
+            if not done[q] and gn > 1e-9:
+                m = max(gn, 1e-12)
+                p[q, 0] = _clamp(p[q, 0] + -gx / m * step_m, lo[0], hi[0])
+                p[q, 1] = _clamp(p[q, 1] + -gy / m * step_m, lo[1], hi[1])
+                p[q, 2] = _clamp(p[q, 2] + -gz / m * step_m, lo[2], hi[2])
+                length[q] += step_m
+            if _dist(p[q, 0], p[q, 1], p[q, 2], goal[0], goal[1], goal[2]) <= step_m:
+                done[q] = True
+        if sight:
+            longest = 0.0
+            for q in range(n):
+                longest = max(longest, _dist(p[q, 0], p[q, 1], p[q, 2], start[q, 0], start[q, 1], start[q, 2]))
+            samples = max(1, math.ceil(longest / (0.5 * cell_m)))
+            for q in range(n):
+                if sighted[q] and (k == 0 or _in_sight(start, p, q, samples, infl, cell_m)):
+                    best_p[q] = p[q]
+                    best_len[q] = length[q]
+                else:
+                    sighted[q] = False
+    if sight:
+        return best_p, best_len, t_start
+    return p, length, t_start

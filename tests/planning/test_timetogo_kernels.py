@@ -1,0 +1,100 @@
+"""The compiled descent and carrots reproduce the vectorised formulas bit for bit.
+
+The references below are the former numpy implementations of ``TimeToGoField.carrots`` (with
+``segments_clear`` as its line-of-sight test) and the scalar descent loop, kept verbatim.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ecaaf.planning.belief import FunctionBelief, inflated_heights_m, segments_clear
+from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, compute_time_to_go
+
+MARGIN_M = 3.0
+
+
+def _reference_carrots(fld: TimeToGoField, points_m, lookahead_m, step_m, speed_bounds_mps, clear=None):
+    p = fld.grid.clamp(np.asarray(points_m, dtype=float).reshape(-1, 3))
+    start = p.copy()
+    t_start = fld.query(p)[0]
+    length = np.zeros(p.shape[0])
+    done = np.linalg.norm(p - fld.goal_m, axis=1) <= step_m
+    best_p, best_len, sighted = p.copy(), length.copy(), np.ones(p.shape[0], dtype=bool)
+    for k in range(max(1, round(lookahead_m / step_m))):
+        _, g = fld.query(p)
+        gn = np.linalg.norm(g, axis=1)
+        move = ~done & (gn > 1e-9)
+        d = np.where(move[:, None], -g / np.maximum(gn, 1e-12)[:, None] * step_m, 0.0)
+        p = fld.grid.clamp(p + d)
+        length += np.where(move, step_m, 0.0)
+        done |= np.linalg.norm(p - fld.goal_m, axis=1) <= step_m
+        if clear is not None:
+            ok = sighted & (np.asarray(clear(start, p), dtype=bool) | (k == 0))
+            best_p[ok], best_len[ok], sighted = p[ok], length[ok], ok
+    if clear is not None:
+        p, length = best_p, best_len
+    at_goal = np.linalg.norm(p - fld.goal_m, axis=1) <= step_m
+    p[at_goal] = fld.goal_m
+    t_end = np.where(at_goal, 0.0, fld.query(p)[0])
+    saved = t_start - t_end
+    lo, hi = speed_bounds_mps
+    s = np.where(saved > 1e-6, length / np.maximum(saved, 1e-6), hi)
+    return p, t_end, np.clip(s, lo, hi)
+
+
+def _random_scene(seed: int) -> tuple[TimeToGoField, np.ndarray, np.random.Generator]:
+    """Random blocks, a speed varying in space (so ``T`` has no symmetry), a random goal."""
+    rng = np.random.default_rng(seed)
+    heights = np.zeros((200, 200))
+    for _ in range(rng.integers(3, 9)):
+        x0, y0 = rng.integers(10, 170, size=2)
+        w, d = rng.integers(8, 30, size=2)
+        heights[x0 : x0 + w, y0 : y0 + d] = rng.uniform(15.0, 80.0)
+    a, b = rng.uniform(0.01, 0.05, size=2)
+
+    def speed(p: np.ndarray) -> np.ndarray:
+        return 8.0 + 6.0 * np.sin(a * p[..., 0]) * np.cos(b * p[..., 1]) + 0.05 * p[..., 2]
+
+    belief = FunctionBelief(1.0, heights, speed, lambda p: np.zeros(p.shape[:-1]))
+    grid = FieldGrid.for_area(200.0, 200.0, 10.0, 50.0, xy_step_m=4.0, z_step_m=10.0)
+    infl = inflated_heights_m(heights, 1.0, MARGIN_M)
+    while True:
+        goal = np.array([*rng.uniform(5.0, 195.0, size=2), rng.uniform(10.0, 50.0)])
+        if goal[2] >= infl[int(goal[0]), int(goal[1])]:
+            break
+    return compute_time_to_go(belief, goal, grid, MARGIN_M, 15.0), infl, rng
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_compiled_carrots_equal_the_vectorised_formula(seed: int) -> None:
+    fld, infl, rng = _random_scene(seed)
+    # Points anywhere (inside walls, outside the grid, next to the goal) and the goal itself.
+    pts = np.column_stack([rng.uniform(-10.0, 210.0, 40), rng.uniform(-10.0, 210.0, 40), rng.uniform(5, 60, 40)])
+    pts[:3] = fld.goal_m + rng.normal(scale=1.5, size=(3, 3))
+    for lookahead, step in ((30.0, 2.0), (12.0, 4.0), (1.0, 2.0)):
+        for sight in (False, True):
+
+            def clear(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+                return segments_clear(a, b, infl, 1.0)
+
+            want = _reference_carrots(fld, pts, lookahead, step, (0.5, 15.0), clear if sight else None)
+            got = fld.carrots(pts, lookahead, step, (0.5, 15.0), (infl, 1.0) if sight else None)
+            for w, g in zip(want, got, strict=True):
+                assert w.shape == g.shape
+                assert np.array_equal(w, g), np.abs(w - g).max()
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_compiled_descent_equals_the_python_loop(seed: int) -> None:
+    fld, _, rng = _random_scene(seed)
+    for _ in range(20):
+        p = np.array([*rng.uniform(-10.0, 210.0, size=2), rng.uniform(5.0, 60.0)])
+        n_steps = int(rng.integers(1, 200))
+        got = fld.descent_path(p, 4.0 * n_steps, 4.0)
+        want = fld._descent_path_py(p, n_steps, 4.0)
+        assert np.array_equal(got, want)
+    # A descent from far away reaches the goal ball and stops there.
+    path = fld.descent_path(np.array([2.0, 2.0, 30.0]), 2000.0, 2.0)
+    assert np.linalg.norm(path[-1] - fld.goal_m) <= 2.0 + 1e-9 or len(path) == 1001
