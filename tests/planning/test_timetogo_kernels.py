@@ -71,7 +71,9 @@ def _random_scene(seed: int) -> tuple[TimeToGoField, np.ndarray, np.random.Gener
 def test_compiled_carrots_equal_the_vectorised_formula(seed: int) -> None:
     fld, infl, rng = _random_scene(seed)
     # Points anywhere (inside walls, outside the grid, next to the goal) and the goal itself.
-    pts = np.column_stack([rng.uniform(-10.0, 210.0, 40), rng.uniform(-10.0, 210.0, 40), rng.uniform(5, 60, 40)])
+    pts = np.column_stack(
+        [rng.uniform(-10.0, 210.0, 40), rng.uniform(-10.0, 210.0, 40), rng.uniform(5, 60, 40)]
+    )
     pts[:3] = fld.goal_m + rng.normal(scale=1.5, size=(3, 3))
     for lookahead, step in ((30.0, 2.0), (12.0, 4.0), (1.0, 2.0)):
         for sight in (False, True):

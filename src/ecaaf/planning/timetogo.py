@@ -46,8 +46,8 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ecaaf.errors import InputError
-from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m
 from ecaaf.planning import timetogo_kernels as kernels
+from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m
 from ecaaf.planning.obstacles import raster_key
 
 

@@ -26,7 +26,7 @@ def _clamp(v: float, lo: float, hi: float) -> float:
 
 @numba.njit(cache=True, inline="always")
 def _cell(u: float, top: int) -> int:
-    return min(max(int(math.floor(u)), 0), top)
+    return min(max(math.floor(u), 0), top)
 
 
 @numba.njit(cache=True)
@@ -67,8 +67,8 @@ def _hit(x: float, y: float, z: float, infl: NDArray[np.float64], cell_m: float)
     """``collision_mask`` for one point: inside the inflated raster or outside it."""
     nx, ny = infl.shape
     ex, ey = nx * cell_m, ny * cell_m
-    ix = nx - 1 if abs(x - ex) <= 1e-8 + 1e-5 * abs(ex) else int(math.floor(x / cell_m))
-    iy = ny - 1 if abs(y - ey) <= 1e-8 + 1e-5 * abs(ey) else int(math.floor(y / cell_m))
+    ix = nx - 1 if abs(x - ex) <= 1e-8 + 1e-5 * abs(ex) else math.floor(x / cell_m)
+    iy = ny - 1 if abs(y - ey) <= 1e-8 + 1e-5 * abs(ey) else math.floor(y / cell_m)
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         return True
     if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
@@ -179,7 +179,9 @@ def carrots(
         if sight:
             longest = 0.0
             for q in range(n):
-                longest = max(longest, _dist(p[q, 0], p[q, 1], p[q, 2], start[q, 0], start[q, 1], start[q, 2]))
+                longest = max(
+                    longest, _dist(p[q, 0], p[q, 1], p[q, 2], start[q, 0], start[q, 1], start[q, 2])
+                )
             samples = max(1, math.ceil(longest / (0.5 * cell_m)))
             for q in range(n):
                 if sighted[q] and (k == 0 or _in_sight(start, p, q, samples, infl, cell_m)):
