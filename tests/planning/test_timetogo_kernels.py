@@ -100,3 +100,75 @@ def test_compiled_descent_equals_the_python_loop(seed: int) -> None:
     # A descent from far away reaches the goal ball and stops there.
     path = fld.descent_path(np.array([2.0, 2.0, 30.0]), 2000.0, 2.0)
     assert np.linalg.norm(path[-1] - fld.goal_m) <= 2.0 + 1e-9 or len(path) == 1001
+
+
+@pytest.mark.parametrize(("rows", "cols"), [(200, 200), (197, 203), (210, 190)])
+def test_block_max_equals_the_padded_reshape(rows: int, cols: int) -> None:
+    """Blocks of 4 x 4 fine cells of a 50 x 50 grid: the raster padded with 0 or cropped."""
+    from ecaaf.planning.raster_kernels import block_max
+
+    rng = np.random.default_rng(rows + cols)
+    h = np.where(rng.random((rows, cols)) < 0.7, 0.0, rng.uniform(-5.0, 90.0, (rows, cols)))
+    h[rng.integers(0, rows), rng.integers(0, cols)] = np.nan
+    nx, ny, q = 50, 50, 4
+    pad = np.zeros((nx * q, ny * q))
+    pad[: h.shape[0], : h.shape[1]] = h[: nx * q, : ny * q]
+    want = pad.reshape(nx, q, ny, q).max(axis=(1, 3))
+    got = block_max(h, nx, ny, q)
+    assert np.array_equal(want, got, equal_nan=True)
+    assert np.isnan(got).sum() == (1 if np.isnan(pad).any() else 0)
+
+
+@pytest.mark.parametrize("r", [0, 1, 3, 5])
+def test_square_max_filter_equals_scipy(r: int) -> None:
+    from scipy import ndimage
+
+    from ecaaf.planning.raster_kernels import square_max_filter
+
+    rng = np.random.default_rng(r)
+    a = np.where(rng.random((61, 47)) < 0.8, 0.0, rng.uniform(-3.0, 90.0, (61, 47)))
+    a[0, 5], a[60, 46] = 70.0, -2.0  # edge cells: the window leaves the raster
+    want = ndimage.maximum_filter(a, size=2 * r + 1, mode="constant")
+    assert np.array_equal(square_max_filter(a, r), want)
+
+
+def test_eroded_at_equals_binary_erosion() -> None:
+    from scipy import ndimage
+
+    from ecaaf.planning.raster_kernels import eroded_at
+
+    rng = np.random.default_rng(5)
+    mask = rng.random((40, 30)) < 0.85
+    ix, iy = np.meshgrid(np.arange(40), np.arange(30), indexing="ij")
+    want = ndimage.binary_erosion(mask, iterations=1, border_value=1)
+    got = eroded_at(mask, ix.ravel().astype(np.intp), iy.ravel().astype(np.intp)).reshape(40, 30)
+    assert np.array_equal(got, want)
+    assert 0 < want.sum() < mask.sum()
+
+
+def test_face_distance_equals_the_stacked_formula() -> None:
+    from ecaaf.planning.obstacles import face_distance_m
+
+    rng = np.random.default_rng(2)
+    lo = rng.uniform(0.0, 180.0, (30, 2))
+    boxes = np.column_stack(
+        [lo[:, 0], lo[:, 1], lo[:, 0] + rng.uniform(1, 30, 30), lo[:, 1] + rng.uniform(1, 30, 30)]
+    )
+    boxes = np.column_stack([boxes, rng.uniform(5.0, 80.0, 30)])
+    pts = rng.uniform(0.0, 200.0, (25, 3))
+    b, p = boxes[:, None, :], pts[None, :, :]
+    s = np.stack(
+        [
+            b[..., 0] - p[..., 0],
+            p[..., 0] - b[..., 2],
+            b[..., 1] - p[..., 1],
+            p[..., 1] - b[..., 3],
+            p[..., 2] - b[..., 4],
+        ],
+        axis=-1,
+    )
+    assert np.array_equal(face_distance_m(boxes, pts), s.max(axis=-1))
+    assert face_distance_m(np.zeros((0, 5)), pts).shape == (0, 25)
+    # a point inside a box has a negative distance: the deepest face
+    inside = np.array([[boxes[0, 0] + 0.5, boxes[0, 1] + 0.5, 1.0]])
+    assert face_distance_m(boxes[:1], inside)[0, 0] < 0

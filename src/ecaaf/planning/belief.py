@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ecaaf.errors import InputError
+from ecaaf.planning.raster_kernels import square_max_filter
 
 FloatArray = NDArray[np.float64]
 
@@ -79,7 +80,11 @@ def margin_cells(margin_m: float, cell_m: float) -> int:
 def inflated_heights_m(lower_m: FloatArray, cell_m: float, margin_m: float) -> FloatArray:
     """``H_inf``: square dilation by ``ceil(m / c)`` cells, raised by ``m`` where a roof exists."""
     r = margin_cells(margin_m, cell_m)
-    grown = ndimage.maximum_filter(np.asarray(lower_m, dtype=float), size=2 * r + 1, mode="constant")
+    a = np.ascontiguousarray(lower_m, dtype=np.float64)
+    if a.ndim == 2 and a.size and np.isfinite(a).all():
+        grown = square_max_filter(a, r)  # the same values, ~10x faster than scipy's filter
+    else:
+        grown = ndimage.maximum_filter(a, size=2 * r + 1, mode="constant")
     return np.where(grown > 0, grown + margin_m, 0.0)
 
 

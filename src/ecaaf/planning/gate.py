@@ -12,10 +12,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import ndimage
 
 from ecaaf.planning.belief import FloatArray, PlannerBelief, sample_parabolas
 from ecaaf.planning.mpc import MpcSolution, SolveStats, StageData
+from ecaaf.planning.raster_kernels import eroded_at
 from ecaaf.planning.trajectory import Plan, braking_accels, simulate, trajectory_violation
 from ecaaf.planning.warmstart import WarmStart
 
@@ -89,7 +89,7 @@ class SafetyGate(WarmStart):
         mask = getattr(belief, "observed_mask", None)
         if mask is None:
             return ""
-        obs = ndimage.binary_erosion(np.asarray(mask, dtype=bool), iterations=1, border_value=1)
+        obs = np.ascontiguousarray(mask, dtype=bool)
         c = belief.cell_m
         speed = float(np.linalg.norm(vel[0]))
         horizon = self.planning.replan_period_s + speed / self.uav.max_accel_mps2 + self.dt
@@ -97,7 +97,8 @@ class SafetyGate(WarmStart):
         path = sample_parabolas(pos[: n + 1], vel[: n + 1], acc[:n], self.dt, 0.5 * c)
         ix = np.clip((path[:, 0] // c).astype(np.intp), 0, obs.shape[0] - 1)
         iy = np.clip((path[:, 1] // c).astype(np.intp), 0, obs.shape[1] - 1)
-        ok = obs[ix, iy]
+        # Observed and all four edge neighbours observed (one erosion), at the path's cells only.
+        ok = eroded_at(obs, ix, iy)
         if not ok[0] or ok.all():
             return ""
         q = path[int(np.argmin(ok))]

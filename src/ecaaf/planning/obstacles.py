@@ -177,20 +177,37 @@ def _band_rectangles(
 
 
 def face_distance_m(boxes: FloatArray, points_m: FloatArray) -> FloatArray:
-    """L-infinity face distance ``max(x0 - x, x - x1, y0 - y, y - y1, z - h)``, (n_boxes, n_points)."""
-    b = boxes[:, None, :]
-    p = np.asarray(points_m, dtype=float).reshape(-1, 3)[None, :, :]
-    s = np.stack(
-        [
-            b[..., 0] - p[..., 0],
-            p[..., 0] - b[..., 2],
-            b[..., 1] - p[..., 1],
-            p[..., 1] - b[..., 3],
-            p[..., 2] - b[..., 4],
-        ],
-        axis=-1,
-    )
-    return np.asarray(s.max(axis=-1))
+    """L-infinity face distance ``max(x0 - x, x - x1, y0 - y, y - y1, z - h)``, (n_boxes, n_points).
+
+    Compiled (:func:`_face_distance`): the (boxes, points, 5) stack and its reduction cost ~2 ms
+    per replanning step; the max of the same five differences is the same number.
+    """
+    b = np.ascontiguousarray(boxes, dtype=np.float64).reshape(-1, 5)
+    p = np.ascontiguousarray(np.asarray(points_m, dtype=np.float64).reshape(-1, 3))
+    if not (np.isfinite(b).all() and np.isfinite(p).all()):  # NaN: numpy's max propagates it
+        q = p[None, :, :]
+        s = np.stack(
+            [
+                b[:, None, 0] - q[..., 0],
+                q[..., 0] - b[:, None, 2],
+                b[:, None, 1] - q[..., 1],
+                q[..., 1] - b[:, None, 3],
+                q[..., 2] - b[:, None, 4],
+            ],
+            axis=-1,
+        )
+        return np.asarray(s.max(axis=-1))
+    return _face_distance(b, p)
+
+
+@numba.njit(cache=True)
+def _face_distance(b: FloatArray, p: FloatArray) -> FloatArray:
+    out = np.empty((b.shape[0], p.shape[0]))
+    for k in range(b.shape[0]):
+        for n in range(p.shape[0]):
+            x, y, z = p[n, 0], p[n, 1], p[n, 2]
+            out[k, n] = max(b[k, 0] - x, x - b[k, 2], b[k, 1] - y, y - b[k, 3], z - b[k, 4])
+    return out
 
 
 def nearest_boxes(boxes: FloatArray, path_m: FloatArray, count: int) -> FloatArray:

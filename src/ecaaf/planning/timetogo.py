@@ -48,7 +48,7 @@ from scipy import ndimage
 from ecaaf.errors import InputError
 from ecaaf.planning import timetogo_kernels as kernels
 from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m
-from ecaaf.planning.obstacles import raster_key
+from ecaaf.planning.raster_kernels import block_max
 
 
 @dataclass(frozen=True)
@@ -304,9 +304,8 @@ def blocked_layers(
     q = round(ratio)
     h = inflated_heights_m(lower_m, cell_m, margin_m) if inflated_m is None else inflated_m
     nx, ny = grid.x_m.size, grid.y_m.size
-    pad = np.zeros((nx * q, ny * q))
-    pad[: h.shape[0], : h.shape[1]] = h[: nx * q, : ny * q]
-    top = pad.reshape(nx, q, ny, q).max(axis=(1, 3))
+    # The highest inflated fine cell of each coarse cell (cells beyond the raster count 0 m).
+    top = block_max(np.ascontiguousarray(h, dtype=np.float64), nx, ny, q)
     return top[:, :, None] + np.where(top > 0, vertical_extra_m, 0.0)[:, :, None] > grid.z_m[None, None, :]
 
 
@@ -338,7 +337,7 @@ def compute_time_to_go(
     cache = {} if cache is None else cache
     cache["computed"] = True
     blocked = cached_blocked_layers(cache, belief, margin_m, grid, inflated_m, vertical_extra_m)
-    key = cache["blocked_key"]
+    version = cache["blocked_version"]
     centres = grid.centres_m()
     speed = np.asarray(
         belief.predicted_speed_limit_mps(centres) if speed_mps is None else speed_mps, dtype=float
@@ -347,7 +346,7 @@ def compute_time_to_go(
         raise InputError(f"predicted_speed_limit_mps returned shape {speed.shape}, expected {blocked.shape}")
     speed = np.clip(np.nan_to_num(speed, nan=speed_floor_mps), speed_floor_mps, max_speed_mps)
     field_key = (
-        key,
+        version,
         hashlib.blake2b(np.ascontiguousarray(speed).tobytes(), digest_size=16).hexdigest(),
         goal.tobytes(),
         float(max_speed_mps),
@@ -384,7 +383,7 @@ def compute_time_to_go(
     if reached.all():
         filled = tt
     else:
-        edt_key = raster_key(reached.astype(np.float64))
+        edt_key = reached.tobytes()
         if cache.get("edt_key") != edt_key:
             cache["edt_key"] = edt_key
             cache["edt"] = ndimage.distance_transform_edt(
@@ -417,9 +416,12 @@ def cached_blocked_layers(
 
     ``inflated_m`` must be the raster inflated by ``margin_m`` (or None): it is not in the key.
     """
-    key = raster_key(belief.obstacle_heights_m) + f"{margin_m} {vertical_extra_m}"
+    # The raster's bytes are the key (a memcmp: hashing them cost ~2 ms per replanning step).
+    raster = np.ascontiguousarray(belief.obstacle_heights_m, dtype=np.float64)
+    key = (raster.tobytes(), raster.shape, float(margin_m), float(vertical_extra_m))
     if cache.get("blocked_key") != key:
         cache["blocked_key"] = key
+        cache["blocked_version"] = int(cache.get("blocked_version", 0)) + 1
         cache["blocked"] = blocked_layers(
             belief.obstacle_heights_m, belief.cell_m, margin_m, grid, inflated_m, vertical_extra_m
         )
