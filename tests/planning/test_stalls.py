@@ -28,8 +28,8 @@ class CautiousBelief:
     cautious_m: FloatArray
     speed_mps: float = 10.0
 
-    def cautious_heights_m(self, margin_m: float) -> FloatArray:
-        return self.cautious_m
+    def cautious_heights_m(self, margin_m: float, window: tuple[slice, slice] | None = None) -> FloatArray:
+        return self.cautious_m if window is None else self.cautious_m[window]
 
     @property
     def observed_mask(self) -> FloatArray:

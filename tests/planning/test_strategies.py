@@ -145,3 +145,21 @@ def test_missing_inputs_are_named() -> None:
     inputs.serving_bs = 5
     with pytest.raises(InputError, match="serving_bs 5"):
         make_strategy("baseline", inputs)
+
+
+def test_cautious_raster_rules_and_window() -> None:
+    """Hand-set cells: a wall hit counts to its upper bound, a column crossed above counts to
+    ``upper - margin``, a never-observed cell stays free; a window gives the same cells."""
+    from ecaaf.planning.strategies import cautious_heights_m
+
+    em = ExploredMap.empty((6, 5), 1.0, 150.0)
+    em.lower_m[1, 1], em.upper_m[1, 1] = 25.0, 150.0  # wall hit, top never seen
+    em.lower_m[2, 3], em.upper_m[2, 3] = 10.0, 30.0  # wall hit, top bounded
+    em.upper_m[4, 0] = 20.0  # crossed above at 20 m
+    em.upper_m[5, 4] = 2.0  # crossed above at 2 m: upper - margin < 0, the lower bound 0 holds
+    full = cautious_heights_m(em, 3.0)
+    want = np.zeros((6, 5))
+    want[1, 1], want[2, 3], want[4, 0] = 150.0, 30.0, 17.0
+    assert np.array_equal(full, want)
+    win = (slice(1, 5), slice(0, 4))
+    assert np.array_equal(cautious_heights_m(em, 3.0, win), full[win])

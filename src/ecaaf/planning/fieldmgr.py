@@ -117,8 +117,8 @@ class FieldManager(_PlannerState):
         return cache[1], cache[3]
 
     def _step_belief(self, belief: PlannerBelief, p0: FloatArray) -> PlannerBelief:
-        """The belief with its cautious raster (``cautious_heights_m``, when it has one) within
-        ``cautious_radius_m`` of the UAV and the optimistic lower bounds beyond.
+        """The belief with its cautious raster (``cautious_heights_m(margin_m, window)``, when it
+        has one) within ``cautious_radius_m`` of the UAV and the optimistic lower bounds beyond.
 
         Near the UAV an observed cell counts up to its upper bound (a wall whose top was never
         seen is not overflown; see :func:`ecaaf.planning.strategies.cautious_heights_m`). Far
@@ -140,8 +140,8 @@ class FieldManager(_PlannerState):
             c, r = belief.cell_m, self.cautious_radius_m
             i0, i1 = max(int((p0[0] - r) // c), 0), min(int((p0[0] + r) // c) + 1, lower.shape[0])
             j0, j1 = max(int((p0[1] - r) // c), 0), min(int((p0[1] + r) // c) + 1, lower.shape[1])
-            cau = np.asarray(cautious(self.planning.safety_margin_m), dtype=float)
-            lower[i0:i1, j0:j1] = cau[i0:i1, j0:j1]
+            win = (slice(i0, i1), slice(j0, j1))
+            lower[win] = np.asarray(cautious(self.planning.safety_margin_m, win), dtype=float)
         if presumed is not None:
             lower[presumed] = np.maximum(lower[presumed], self.uav.max_altitude_m)
         return _StepBelief(belief, lower)

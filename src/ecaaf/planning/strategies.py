@@ -85,9 +85,10 @@ class _ExploringBelief:
     def obstacle_heights_m(self) -> FloatArray:
         return self.explored.lower_m
 
-    def cautious_heights_m(self, margin_m: float) -> FloatArray:
-        """The cautious raster of :func:`cautious_heights_m` (the planner uses it near the UAV)."""
-        return cautious_heights_m(self.explored, margin_m)
+    def cautious_heights_m(self, margin_m: float, window: tuple[slice, slice] | None = None) -> FloatArray:
+        """The cautious raster of :func:`cautious_heights_m` (the planner uses it near the UAV),
+        on the cells ``window`` only when given."""
+        return cautious_heights_m(self.explored, margin_m, window)
 
     @property
     def observed_mask(self) -> Any:
@@ -203,7 +204,9 @@ class GlobeMapStrategy:
         """GlobeMap's link states come from the true map; CSI adds nothing."""
 
 
-def cautious_heights_m(explored: ExploredMap, margin_m: float) -> FloatArray:
+def cautious_heights_m(
+    explored: ExploredMap, margin_m: float, window: tuple[slice, slice] | None = None
+) -> FloatArray:
     """The cautious obstacle raster (used near the UAV; ``margin_m`` = the planner's inflation).
 
     - A wall hit (``lower_m > 0``) counts up to the cell's upper bound: a wall whose top was
@@ -215,8 +218,13 @@ def cautious_heights_m(explored: ExploredMap, margin_m: float) -> FloatArray:
       roof (seed 0, ECAAF); with the full upper bound the rays that cross every street cell in
       front of the camera made the street ahead of the start a 29 m wall (seed 2).
     - Never-observed cells stay free (optimistic, paper Sec. IV-C); known cells are unchanged.
+
+    ``window``: compute the cells ``lower_m[window]`` only (cell by cell, so the same values;
+    the planner needs the cells near the UAV, not the whole raster, at every replan).
     """
     lo, up = explored.lower_m, explored.upper_m
+    if window is not None:
+        lo, up = lo[window], up[window]
     crossed = np.where(up < explored.prior_max_m - 1e-9, np.maximum(up - margin_m, lo), lo)
     return np.asarray(np.where(lo > 0, np.maximum(up, lo), crossed), dtype=float)
 
