@@ -208,3 +208,36 @@ def test_serial_and_parallel_recompute_agree(monkeypatch: pytest.MonkeyPatch) ->
     assert np.any(zl == np.inf)
     assert np.all(zu[zl == np.inf] == np.inf)
     assert np.all(zl <= zu)
+
+
+def test_active_subset_equals_the_full_map_for_its_stations() -> None:
+    """A map with tables for one BS only: after updates and CSI its tables and queries equal the
+    full map's for that BS; the other BSs are refused, and updates recompute fewer columns."""
+    sc, city = small()
+    assert len(city.stations) >= 2
+    explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
+    full = build(explored, sc, city)
+    b = 1
+    one = RadioMap.build(explored, city.stations, sc, link=FreeSpaceLinkModel.from_scenario(sc), active=[b])
+    assert one.active == (b,)
+    rng = np.random.default_rng(11)
+    n_full = n_one = 0
+    for ix, iy in explore_frames(rng, city, explored, 10):
+        n_full += full.update(explored, ix, iy)
+        n_one += one.update(explored, ix, iy)
+    assert 0 < n_one < n_full
+    pts = grid_points(full)
+    uav = pts[3, 4, 2]
+    assert full.apply_csi(b, uav, np.array(False)) == one.apply_csi(b, uav, np.array(False))
+    for name in (*TABLES, "gain_los_db", "capacity_nlos_bps", "bins"):
+        np.testing.assert_array_equal(getattr(full, name)[b], getattr(one, name)[b], err_msg=name)
+    q = rng.uniform([0, 0, 12], [119, 99, 48], size=(50, 3))
+    for fa, fb in ((full.query(b, q), one.query(b, q)), (full.query_table(b, q), one.query_table(b, q))):
+        for name in ("state", "gain_db", "capacity_bps"):
+            np.testing.assert_array_equal(getattr(fa, name), getattr(fb, name), err_msg=name)
+    with pytest.raises(InputError, match="no tables"):
+        one.query(0, q)
+    with pytest.raises(InputError, match="no tables"):
+        one.apply_csi(0, uav, np.array(False))
+    with pytest.raises(InputError, match="subset"):
+        RadioMap.build(explored, city.stations, sc, active=[len(city.stations)])

@@ -117,6 +117,7 @@ class RadioMap:
         link: LinkModel,
         az_bin_deg: float,
         el_bin_deg: float,
+        active: Sequence[int] | None = None,
     ) -> None:
         self.cell_m = float(explored.cell_m)
         self.shape_cells = explored.shape
@@ -129,6 +130,11 @@ class RadioMap:
         self.link = link
         self.az_bin_deg, self.el_bin_deg = float(az_bin_deg), float(el_bin_deg)
         nb, shape = self.bs_xyz_m.shape[0], (x_m.size, y_m.size, z_m.size)
+        # BSs with tables (all by default): a strategy that only ever asks about its serving BS
+        # skips the others' build and every update of theirs (each BS's tables are its own).
+        self.active = tuple(range(nb)) if active is None else tuple(sorted({int(b) for b in active}))
+        if not self.active or self.active[0] < 0 or self.active[-1] >= nb:
+            raise InputError(f"active base stations {active!r} must be a non-empty subset of 0..{nb - 1}")
         pts = np.stack(np.meshgrid(x_m, y_m, z_m, indexing="ij"), axis=-1)
         f32 = np.float32
         self.gain_los_db = np.empty((nb, *shape), f32)
@@ -138,8 +144,8 @@ class RadioMap:
         self.bins = np.empty((nb, *shape), np.int32)
         n_bins = math.ceil(360.0 / az_bin_deg) * math.ceil(180.0 / el_bin_deg)
         self.sticky_nlos = np.zeros((nb, n_bins), dtype=np.bool_)
-        self._columns: list[ColumnIndex] = []
-        for b in range(nb):
+        self._columns: dict[int, ColumnIndex] = {}
+        for b in self.active:
             bs = self.bs_xyz_m[b]
             for los, g, cap in ((True, self.gain_los_db, self.capacity_los_bps),
                                 (False, self.gain_nlos_db, self.capacity_nlos_bps)):  # fmt: skip
@@ -147,7 +153,7 @@ class RadioMap:
                 g[b] = gain
                 cap[b] = link.capacity_bps(gain)
             self.bins[b] = direction_bins(bs, pts, az_bin_deg, el_bin_deg)
-            self._columns.append(ColumnIndex(bs, x_m, y_m))
+            self._columns[b] = ColumnIndex(bs, x_m, y_m)
         self.map_state = np.empty((nb, *shape), np.int8)
         self.state = np.empty((nb, *shape), np.int8)
         self.gain_db = np.empty((nb, *shape), f32)
@@ -157,7 +163,7 @@ class RadioMap:
         self._raw_lower = np.empty((nb, x_m.size, y_m.size))  # running maxima, see column_states
         self._raw_upper = np.empty((nb, x_m.size, y_m.size))
         all_cols = np.arange(x_m.size * y_m.size, dtype=np.int64)
-        for b in range(nb):
+        for b in self.active:
             self._recompute(b, all_cols)
 
     # -- construction ---------------------------------------------------------------------------
@@ -168,8 +174,12 @@ class RadioMap:
         stations: Sequence[BaseStation],
         scenario: Scenario,
         link: LinkModel | None = None,
+        active: Sequence[int] | None = None,
     ) -> RadioMap:
         """Radio map of ``explored`` for ``stations`` on the scenario's grid.
+
+        ``active``: the indices of the stations that get tables (default all); asking about
+        another one is an :class:`InputError`.
 
         ``link`` defaults to the real channel (:func:`comm_link_model`). Raises
         :class:`InputError` for a BS inside a building of the explored map's lower bound, a map
@@ -199,6 +209,7 @@ class RadioMap:
             link if link is not None else comm_link_model(scenario),
             rc.nlos_azimuth_bin_deg,
             rc.nlos_elevation_bin_deg,
+            active,
         )
 
     def _refresh_blocks(self, ix: NDArray[np.int64], iy: NDArray[np.int64]) -> None:
@@ -253,12 +264,21 @@ class RadioMap:
     def nbytes(self) -> int:
         """Memory held by the map's arrays, bytes."""
         arrays: list[Any] = [v for v in vars(self).values() if isinstance(v, np.ndarray)]
-        return int(sum(a.nbytes for a in arrays) + sum(c.nbytes for c in self._columns))
+        return int(sum(a.nbytes for a in arrays) + sum(c.nbytes for c in self._columns.values()))
 
     def _bs(self, b: int) -> NDArray[np.float64]:
         if not (isinstance(b, int | np.integer) and 0 <= b < self.n_bs):
             raise InputError(f"base-station index {b!r} out of range 0..{self.n_bs - 1}")
         return self.bs_xyz_m[int(b)]
+
+    def _tables(self, b: int) -> NDArray[np.float64]:
+        """BS b's position, checked to have tables in this map."""
+        bs = self._bs(b)
+        if int(b) not in self._columns:
+            raise InputError(
+                f"base station {b} has no tables in this radio map (built for {list(self.active)})"
+            )
+        return bs
 
     def _check_points(self, xyz: NDArray[np.float64], name: str, z_any: bool = False) -> NDArray[np.float64]:
         """``xyz`` as float64 (..., 3), checked finite and inside the map (one compiled pass)."""
@@ -292,7 +312,7 @@ class RadioMap:
     # -- queries --------------------------------------------------------------------------------
     def exact_state(self, b: int, xyz: NDArray[np.float64]) -> NDArray[np.int8]:
         """Map-based state at arbitrary points plus the points' own sticky CSI bins."""
-        bs = self._bs(b)
+        bs = self._tables(b)
         p = self._check_points(xyz, "xyz")
         s = self._segments(b, p)
         sticky = self.sticky_nlos[b][direction_bins(bs, p, self.az_bin_deg, self.el_bin_deg)]
@@ -323,7 +343,7 @@ class RadioMap:
         planner sampling tens of thousands of points per replanning step can afford (the exact
         per-point traversal of :meth:`query` is kept for the UAV's own position).
         """
-        self._bs(b)
+        self._tables(b)
         p = self._check_points(xyz, "xyz")
         flat = np.ascontiguousarray(p.reshape(-1, 3))
         state = np.empty(flat.shape[0], dtype=np.int8)
@@ -356,7 +376,7 @@ class RadioMap:
         new = (self._lower[ix, iy], self._upper[ix, iy])
         self._refresh_blocks(ix, iy)
         total = 0
-        for b in range(self.n_bs):
+        for b in self.active:
             cols = self._columns[b].relevant(
                 self.cell_m,
                 ix,
@@ -376,7 +396,7 @@ class RadioMap:
         self, b: int, uav_xyz: NDArray[np.float64], inferred_los: NDArray[np.bool_]
     ) -> CsiCorrection:
         """Apply the BS's CSI verdicts (True = LoS) at UAV positions (..., 3); see module docstring."""
-        bs = self._bs(b)
+        bs = self._tables(b)
         p = self._check_points(uav_xyz, "uav_xyz", z_any=True)
         verdict = np.asarray(inferred_los)
         if verdict.dtype != np.bool_ or verdict.shape != p.shape[:-1]:

@@ -102,7 +102,11 @@ def strategy_inputs(
         true_map=true_map,
         los_probability=lambda el: al_hourani_los_probability(el, scenario.city.environment),
         uplink_capacity_bps=_al_hourani_capacity(scenario),
-        explored_radio_map=PlanningRadioMap(RadioMap.build(explored, city.stations, scenario))
+        # ECAAF asks about its serving BS only (speed, NLoS, CSI, the trace's predicted state):
+        # the other BSs' tables would be built and updated for nothing (~2/3 of its map work).
+        explored_radio_map=PlanningRadioMap(
+            RadioMap.build(explored, city.stations, scenario, active=[serving_bs] if builtin else None)
+        )
         if name == "ecaaf" or not builtin
         else None,
         true_radio_map=PlanningRadioMap(RadioMap.build(true_map, city.stations, scenario))
