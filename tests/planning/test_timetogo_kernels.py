@@ -119,15 +119,18 @@ def test_block_max_equals_the_padded_reshape(rows: int, cols: int) -> None:
     assert np.isnan(got).sum() == (1 if np.isnan(pad).any() else 0)
 
 
-@pytest.mark.parametrize("r", [0, 1, 3, 5])
-def test_square_max_filter_equals_scipy(r: int) -> None:
+@pytest.mark.parametrize(("r", "shape"), [(0, (61, 47)), (1, (61, 47)), (3, (61, 47)), (5, (47, 61)),
+                                          (3, (400, 400)), (9, (5, 30)), (2, (1, 7))])  # fmt: skip
+def test_square_max_filter_equals_scipy(r: int, shape: tuple[int, int]) -> None:
     from scipy import ndimage
 
     from ecaaf.planning.raster_kernels import square_max_filter
 
     rng = np.random.default_rng(r)
-    a = np.where(rng.random((61, 47)) < 0.8, 0.0, rng.uniform(-3.0, 90.0, (61, 47)))
-    a[0, 5], a[60, 46] = 70.0, -2.0  # edge cells: the window leaves the raster
+    a = np.where(rng.random(shape) < 0.8, 0.0, rng.uniform(-3.0, 90.0, shape))
+    if min(shape) < 10:
+        a[:] = rng.uniform(-5.0, -1.0, shape)  # all negative: only the zero padding is 0
+    a[0, min(5, shape[1] - 1)], a[-1, -1] = 70.0, -2.0  # edge cells: the window leaves the raster
     want = ndimage.maximum_filter(a, size=2 * r + 1, mode="constant")
     assert np.array_equal(square_max_filter(a, r), want)
 

@@ -38,24 +38,47 @@ def block_max(h: NDArray[np.float64], nx: int, ny: int, q: int) -> NDArray[np.fl
 
 
 @numba.njit(cache=True)
+def _line_max(src: NDArray[np.float64], r: int, buf: NDArray[np.float64], g: NDArray[np.float64],
+              h: NDArray[np.float64], out: NDArray[np.float64]) -> None:  # fmt: skip
+    """Max over ``[j - r, j + r]`` of a line padded with zeros (van Herk / Gil-Werman: the
+    window is the suffix max of one block of ``2 r + 1`` and the prefix max of the next)."""
+    n, w = src.shape[0], 2 * r + 1
+    size = buf.shape[0]  # n + 2 r rounded up to whole blocks
+    buf[:] = 0.0
+    buf[r : r + n] = src
+    for b0 in range(0, size, w):
+        g[b0] = buf[b0]
+        for k in range(b0 + 1, b0 + w):
+            g[k] = max(g[k - 1], buf[k])
+        h[b0 + w - 1] = buf[b0 + w - 1]
+        for k in range(b0 + w - 2, b0 - 1, -1):
+            h[k] = max(h[k + 1], buf[k])
+    for j in range(n):
+        out[j] = max(h[j], g[j + w - 1])
+
+
+@numba.njit(cache=True)
 def square_max_filter(a: NDArray[np.float64], r: int) -> NDArray[np.float64]:
     """``scipy.ndimage.maximum_filter(a, size=2 r + 1, mode="constant")`` (0 beyond the edge)
-    of a finite raster, as a row pass and a column pass (the max is separable)."""
+    of a finite raster: a row pass and a column pass (the max is separable), 3 comparisons per
+    cell and pass whatever ``r``."""
     nx, ny = a.shape
+    w = 2 * r + 1
+    m = max(nx, ny) + 2 * r
+    size = (m + w - 1) // w * w
+    buf, g, h = np.empty(size), np.empty(size), np.empty(size)
+    line, res = np.empty(max(nx, ny)), np.empty(max(nx, ny))
     rows = np.empty((nx, ny))
     for i in range(nx):
-        for j in range(ny):
-            m = 0.0 if j - r < 0 or j + r >= ny else -np.inf
-            for jj in range(max(j - r, 0), min(j + r + 1, ny)):
-                m = max(m, a[i, jj])
-            rows[i, j] = m
+        _line_max(a[i], r, buf[: (ny + 2 * r + w - 1) // w * w], g, h, rows[i])
     out = np.empty((nx, ny))
-    for i in range(nx):
-        for j in range(ny):
-            m = 0.0 if i - r < 0 or i + r >= nx else -np.inf
-            for ii in range(max(i - r, 0), min(i + r + 1, nx)):
-                m = max(m, rows[ii, j])
-            out[i, j] = m
+    sz = (nx + 2 * r + w - 1) // w * w
+    for j in range(ny):
+        for i in range(nx):
+            line[i] = rows[i, j]
+        _line_max(line[:nx], r, buf[:sz], g, h, res)
+        for i in range(nx):
+            out[i, j] = res[i]
     return out
 
 
