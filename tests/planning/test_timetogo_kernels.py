@@ -11,6 +11,7 @@ import pytest
 
 from ecaaf.planning.belief import FunctionBelief, inflated_heights_m, segments_clear
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, compute_time_to_go
+from ecaaf.planning.timetogo_kernels import descent_path_py
 
 MARGIN_M = 3.0
 
@@ -95,7 +96,7 @@ def test_compiled_descent_equals_the_python_loop(seed: int) -> None:
         p = np.array([*rng.uniform(-10.0, 210.0, size=2), rng.uniform(5.0, 60.0)])
         n_steps = int(rng.integers(1, 200))
         got = fld.descent_path(p, 4.0 * n_steps, 4.0)
-        want = fld._descent_path_py(p, n_steps, 4.0)
+        want = descent_path_py(fld.time_s, fld.grid, fld.goal_m, p, n_steps, 4.0)
         assert np.array_equal(got, want)
     # A descent from far away reaches the goal ball and stops there.
     path = fld.descent_path(np.array([2.0, 2.0, 30.0]), 2000.0, 2.0)

@@ -159,7 +159,7 @@ class TimeToGoField:
         """Points (k, 3) along ``-grad T`` from a point, ``step_m`` apart, up to ``length_m``.
 
         Compiled (:func:`ecaaf.planning.timetogo_kernels.descent_path`, same bits as
-        :meth:`_descent_path_py`); the Python loop decides when the distance to the goal is
+        :func:`~ecaaf.planning.timetogo_kernels.descent_path_py`); the Python loop decides when the distance to the goal is
         within 1e-9 of ``step_m``, since ``math.dist`` may round differently from the kernel's
         ``sqrt`` there.
         """
@@ -171,47 +171,8 @@ class TimeToGoField:
         )
         d = np.linalg.norm(out - self.goal_m, axis=1)
         if bool(np.any(np.abs(d - step_m) <= 1e-9 * max(step_m, 1.0))):
-            return self._descent_path_py(p0, n_steps, step_m)
+            return kernels.descent_path_py(self.time_s, self.grid, self.goal_m, p0, n_steps, step_m)
         return out
-
-    def _descent_path_py(self, xyz_m: FloatArray, n_steps: int, step_m: float) -> FloatArray:
-        """The descent as a scalar Python loop (the reference the kernel reproduces)."""
-        g, T = self.grid, self.time_s
-        ax = (g.x_m, g.y_m, g.z_m)
-        lo = [float(a[0]) for a in ax]
-        hi = [float(a[-1]) for a in ax]
-        st = [float(a[1] - a[0]) for a in ax]
-        top = [a.size - 2 for a in ax]
-        gx_, gy_, gz_ = (float(v) for v in self.goal_m)
-        p = [
-            min(max(float(v), lo[k]), hi[k]) for k, v in enumerate(np.asarray(xyz_m, dtype=float).reshape(3))
-        ]
-        out = [tuple(p)]
-        for _ in range(n_steps):
-            if math.dist(p, (gx_, gy_, gz_)) <= step_m:
-                break
-            u = [(p[k] - lo[k]) / st[k] for k in range(3)]
-            i = [min(max(math.floor(u[k]), 0), top[k]) for k in range(3)]
-            f = [u[k] - i[k] for k in range(3)]
-            c = T[i[0] : i[0] + 2, i[1] : i[1] + 2, i[2] : i[2] + 2]
-            fx, fy, fz = f
-            zz = c[:, :, 0] + fz * (c[:, :, 1] - c[:, :, 0])  # (2, 2)
-            yy = zz[:, 0] + fy * (zz[:, 1] - zz[:, 0])  # (2,)
-            d = c[:, :, 1] - c[:, :, 0]
-            grad = (
-                float(yy[1] - yy[0]) / st[0],
-                float((1 - fx) * (zz[0, 1] - zz[0, 0]) + fx * (zz[1, 1] - zz[1, 0])) / st[1],
-                float(
-                    (1 - fx) * ((1 - fy) * d[0, 0] + fy * d[0, 1]) + fx * ((1 - fy) * d[1, 0] + fy * d[1, 1])
-                )
-                / st[2],
-            )
-            gn = math.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
-            if gn <= 1e-9:
-                break
-            p = [min(max(p[k] - grad[k] / gn * step_m, lo[k]), hi[k]) for k in range(3)]
-            out.append(tuple(p))
-        return np.asarray(out, dtype=float)
 
     def cell_index(self, xyz_m: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         """Nearest cell (i, j, l) of points (..., 3)."""

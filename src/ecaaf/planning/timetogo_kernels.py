@@ -13,6 +13,7 @@ order ``numpy.linalg.norm(axis=1)`` sums in.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -192,3 +193,47 @@ def carrots(
     if sight:
         return best_p, best_len, t_start
     return p, length, t_start
+
+
+def descent_path_py(
+    T: NDArray[np.float64],
+    grid: Any,
+    goal_m: NDArray[np.float64],
+    xyz_m: NDArray[np.float64],
+    n_steps: int,
+    step_m: float,
+) -> NDArray[np.float64]:
+    """The descent as a scalar Python loop on ``grid`` (a ``FieldGrid``): the reference
+    :func:`descent_path` reproduces, and the fallback where ``math.dist`` decides."""
+    g = grid
+    ax = (g.x_m, g.y_m, g.z_m)
+    lo = [float(a[0]) for a in ax]
+    hi = [float(a[-1]) for a in ax]
+    st = [float(a[1] - a[0]) for a in ax]
+    top = [a.size - 2 for a in ax]
+    gx_, gy_, gz_ = (float(v) for v in goal_m)
+    p = [min(max(float(v), lo[k]), hi[k]) for k, v in enumerate(np.asarray(xyz_m, dtype=float).reshape(3))]
+    out = [tuple(p)]
+    for _ in range(n_steps):
+        if math.dist(p, (gx_, gy_, gz_)) <= step_m:
+            break
+        u = [(p[k] - lo[k]) / st[k] for k in range(3)]
+        i = [min(max(math.floor(u[k]), 0), top[k]) for k in range(3)]
+        f = [u[k] - i[k] for k in range(3)]
+        c = T[i[0] : i[0] + 2, i[1] : i[1] + 2, i[2] : i[2] + 2]
+        fx, fy, fz = f
+        zz = c[:, :, 0] + fz * (c[:, :, 1] - c[:, :, 0])  # (2, 2)
+        yy = zz[:, 0] + fy * (zz[:, 1] - zz[:, 0])  # (2,)
+        d = c[:, :, 1] - c[:, :, 0]
+        grad = (
+            float(yy[1] - yy[0]) / st[0],
+            float((1 - fx) * (zz[0, 1] - zz[0, 0]) + fx * (zz[1, 1] - zz[1, 0])) / st[1],
+            float((1 - fx) * ((1 - fy) * d[0, 0] + fy * d[0, 1]) + fx * ((1 - fy) * d[1, 0] + fy * d[1, 1]))
+            / st[2],
+        )
+        gn = math.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
+        if gn <= 1e-9:
+            break
+        p = [min(max(p[k] - grad[k] / gn * step_m, lo[k]), hi[k]) for k in range(3)]
+        out.append(tuple(p))
+    return np.asarray(out, dtype=float)
