@@ -21,7 +21,7 @@ from ecaaf.config import PlanningConfig, UavConfig
 from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m
 from ecaaf.planning.mpc import MpcProblem, MpcSettings
 from ecaaf.planning.obstacles import building_boxes
-from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, blocked_layers, compute_time_to_go
+from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, cached_blocked_layers, compute_time_to_go
 from ecaaf.planning.trajectory import Plan
 
 
@@ -122,8 +122,8 @@ class FieldManager(_PlannerState):
         return cache[1], cache[3]
 
     def _step_belief(self, belief: PlannerBelief, p0: FloatArray) -> PlannerBelief:
-        """The belief with its cautious raster (``cautious_heights_m``, when it has one) within
-        ``cautious_radius_m`` of the UAV and the optimistic lower bounds beyond.
+        """The belief with its cautious raster (``cautious_heights_m(margin_m, window)``, when it
+        has one) within ``cautious_radius_m`` of the UAV and the optimistic lower bounds beyond.
 
         Near the UAV an observed cell counts up to its upper bound (a wall whose top was never
         seen is not overflown; see :func:`ecaaf.planning.strategies.cautious_heights_m`). Far
@@ -145,8 +145,8 @@ class FieldManager(_PlannerState):
             c, r = belief.cell_m, self.cautious_radius_m
             i0, i1 = max(int((p0[0] - r) // c), 0), min(int((p0[0] + r) // c) + 1, lower.shape[0])
             j0, j1 = max(int((p0[1] - r) // c), 0), min(int((p0[1] + r) // c) + 1, lower.shape[1])
-            cau = np.asarray(cautious(self.planning.safety_margin_m), dtype=float)
-            lower[i0:i1, j0:j1] = cau[i0:i1, j0:j1]
+            win = (slice(i0, i1), slice(j0, j1))
+            lower[win] = np.asarray(cautious(self.planning.safety_margin_m, win), dtype=float)
         if presumed is not None:
             lower[presumed] = np.maximum(lower[presumed], self.uav.max_altitude_m)
         return _StepBelief(belief, lower)
@@ -205,17 +205,18 @@ class FieldManager(_PlannerState):
             return True
         if prev is None or prev.source != "mpc":
             return True
-        key = self._field_cache.get("blocked_key")
-        blocked = blocked_layers(
-            belief.obstacle_heights_m,
-            belief.cell_m,
+        computed = bool(self._field_cache.get("computed"))  # a field was ever solved with this cache
+        # Shared with the recompute that may follow (same raster, same cache entry).
+        blocked = cached_blocked_layers(
+            self._field_cache,
+            belief,
             self.planning.safety_margin_m,
             self.grid,
             infl,
             self.field_vertical_extra_m,
         )
         new = blocked & ~fld.blocked
-        if key is not None and not new.any():
+        if computed and not new.any():
             return False
         new = ndimage.binary_dilation(new, iterations=1)
         i, j, l = fld.cell_index(fld.descent_path(p0, self.route_check_m, self.grid.xy_step_m))

@@ -1,0 +1,103 @@
+"""Compiled raster kernels of the planner: block maxima, square maximum filter, erosion at cells.
+
+Each replaces a whole-raster numpy/scipy call made at every replanning step by a loop that
+computes the same values (maxima and boolean tests are exact, so the results are the same
+bits; tested against the numpy/scipy calls).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+
+@numba.njit(cache=True)
+def block_max(h: NDArray[np.float64], nx: int, ny: int, q: int) -> NDArray[np.float64]:
+    """(nx, ny) maxima of the q x q blocks of ``h``, cells beyond ``h`` counting 0 (NaN propagates).
+
+    ``pad.reshape(nx, q, ny, q).max(axis=(1, 3))`` of the zero-padded raster, without the
+    strided reduction (4 ms per replanning step).
+    """
+    top = np.empty((nx, ny))
+    rows, cols = h.shape
+    for bi in range(nx):
+        for bj in range(ny):
+            m = -np.inf
+            for i in range(bi * q, bi * q + q):
+                for j in range(bj * q, bj * q + q):
+                    v = h[i, j] if i < rows and j < cols else 0.0
+                    if v > m or v != v:
+                        m = v
+                        if v != v:
+                            break
+                if m != m:
+                    break
+            top[bi, bj] = m
+    return top
+
+
+@numba.njit(cache=True)
+def _line_max(src: NDArray[np.float64], r: int, buf: NDArray[np.float64], g: NDArray[np.float64],
+              h: NDArray[np.float64], out: NDArray[np.float64]) -> None:  # fmt: skip
+    """Max over ``[j - r, j + r]`` of a line padded with zeros (van Herk / Gil-Werman: the
+    window is the suffix max of one block of ``2 r + 1`` and the prefix max of the next)."""
+    n, w = src.shape[0], 2 * r + 1
+    size = buf.shape[0]  # n + 2 r rounded up to whole blocks
+    buf[:] = 0.0
+    buf[r : r + n] = src
+    for b0 in range(0, size, w):
+        g[b0] = buf[b0]
+        for k in range(b0 + 1, b0 + w):
+            g[k] = max(g[k - 1], buf[k])
+        h[b0 + w - 1] = buf[b0 + w - 1]
+        for k in range(b0 + w - 2, b0 - 1, -1):
+            h[k] = max(h[k + 1], buf[k])
+    for j in range(n):
+        out[j] = max(h[j], g[j + w - 1])
+
+
+@numba.njit(cache=True)
+def square_max_filter(a: NDArray[np.float64], r: int) -> NDArray[np.float64]:
+    """``scipy.ndimage.maximum_filter(a, size=2 r + 1, mode="constant")`` (0 beyond the edge)
+    of a finite raster: a row pass and a column pass (the max is separable), 3 comparisons per
+    cell and pass whatever ``r``."""
+    nx, ny = a.shape
+    w = 2 * r + 1
+    m = max(nx, ny) + 2 * r
+    size = (m + w - 1) // w * w
+    buf, g, h = np.empty(size), np.empty(size), np.empty(size)
+    line, res = np.empty(max(nx, ny)), np.empty(max(nx, ny))
+    rows = np.empty((nx, ny))
+    for i in range(nx):
+        _line_max(a[i], r, buf[: (ny + 2 * r + w - 1) // w * w], g, h, rows[i])
+    out = np.empty((nx, ny))
+    sz = (nx + 2 * r + w - 1) // w * w
+    for j in range(ny):
+        for i in range(nx):
+            line[i] = rows[i, j]
+        _line_max(line[:nx], r, buf[:sz], g, h, res)
+        for i in range(nx):
+            out[i, j] = res[i]
+    return out
+
+
+@numba.njit(cache=True)
+def eroded_at(mask: NDArray[np.bool_], ix: NDArray[np.intp], iy: NDArray[np.intp]) -> NDArray[np.bool_]:
+    """``binary_erosion(mask, iterations=1, border_value=1)[ix, iy]``: the cell and its four
+    edge neighbours set (cells beyond the raster count as set)."""
+    nx, ny = mask.shape
+    out = np.empty(ix.shape[0], dtype=np.bool_)
+    for n in range(ix.shape[0]):
+        i, j = ix[n], iy[n]
+        ok = mask[i, j]
+        if ok and i > 0:
+            ok = mask[i - 1, j]
+        if ok and i < nx - 1:
+            ok = mask[i + 1, j]
+        if ok and j > 0:
+            ok = mask[i, j - 1]
+        if ok and j < ny - 1:
+            ok = mask[i, j + 1]
+        out[n] = ok
+    return out
