@@ -6,7 +6,7 @@ The radio map only needs two vectorised functions, so the channel is a parameter
   ``-PL + G_bs + G_uav`` with the LoS or NLoS path loss;
 - ``capacity_bps(gain_db (...)) -> (...) bit/s`` — uplink capacity at that gain.
 
-The real model is ``ecaaf.comm.link`` (wired by :func:`ecaaf.mapping.radiomap.comm_link_model`).
+The real model is ``ecaaf.comm.link`` (wired by :func:`comm_link_model`).
 :class:`FreeSpaceLinkModel` is a deliberately simple stand-in for tests and geometry-only
 benchmarks: free-space path loss, a fixed NLoS excess loss, isotropic antennas and the
 scenario's uplink budget. Its numbers are not the paper's channel.
@@ -67,3 +67,22 @@ class FreeSpaceLinkModel:
     def capacity_bps(self, gain_db: NDArray[np.float64]) -> NDArray[np.float64]:
         snr_db = self.tx_power_dbm + np.asarray(gain_db, dtype=float) - self.noise_dbm
         return np.asarray(self.bandwidth_hz * np.log2(1.0 + 10.0 ** (snr_db / 10.0)), dtype=np.float64)
+
+
+def comm_link_model(scenario: Scenario) -> LinkModel:
+    """The real channel: ``ecaaf.comm.link.channel_gain_db`` / ``uplink_capacity_bps``.
+
+    This is the one place where the radio map meets ``ecaaf.comm``.
+    """
+    from ecaaf.comm import link
+
+    class _CommLink:
+        def gain_db(
+            self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64], los: NDArray[np.bool_]
+        ) -> NDArray[np.float64]:
+            return np.asarray(link.channel_gain_db(bs_xyz, uav_xyz, los, scenario), dtype=np.float64)
+
+        def capacity_bps(self, gain_db: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.asarray(link.uplink_capacity_bps(gain_db, scenario), dtype=np.float64)
+
+    return _CommLink()

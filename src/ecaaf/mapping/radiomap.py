@@ -55,7 +55,7 @@ from ecaaf.geometry.los import (
 from ecaaf.geometry.traversal import _segment_states_kernel, _segment_states_serial
 from ecaaf.geometry.wedge import ColumnIndex
 from ecaaf.mapping.explored import ExploredMap
-from ecaaf.mapping.linkmodel import LinkModel
+from ecaaf.mapping.linkmodel import LinkModel, comm_link_model
 from ecaaf.mapping.radiomap_axes import direction_bins, grid_axis
 from ecaaf.mapping.radiomap_kernel import recompute_columns, recompute_columns_serial, refresh_block_maxima
 from ecaaf.mapping.radiomap_query import (
@@ -69,25 +69,6 @@ from ecaaf.world.stations import BaseStation
 
 #: Column counts below this are recomputed on the calling thread (no thread-pool wake-up).
 SERIAL_COLUMNS = 2048
-
-
-def comm_link_model(scenario: Scenario) -> LinkModel:
-    """The real channel: ``ecaaf.comm.link.channel_gain_db`` / ``uplink_capacity_bps``.
-
-    This is the one place where the radio map meets ``ecaaf.comm``.
-    """
-    from ecaaf.comm import link
-
-    class _CommLink:
-        def gain_db(
-            self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64], los: NDArray[np.bool_]
-        ) -> NDArray[np.float64]:
-            return np.asarray(link.channel_gain_db(bs_xyz, uav_xyz, los, scenario), dtype=np.float64)
-
-        def capacity_bps(self, gain_db: NDArray[np.float64]) -> NDArray[np.float64]:
-            return np.asarray(link.uplink_capacity_bps(gain_db, scenario), dtype=np.float64)
-
-    return _CommLink()
 
 
 @dataclass(frozen=True)
