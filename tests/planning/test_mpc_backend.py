@@ -12,40 +12,16 @@ import numpy as np
 import pytest
 
 from ecaaf.planning import mpc_backend
-from ecaaf.planning.mpc import MpcProblem, MpcSettings, MpcSolution, StageData
+from ecaaf.planning.mpc import MpcSettings, MpcSolution
 from ecaaf.planning.mpc_backend import find_compiler
 
-N, DT, AMAX, VMAX = 4, 0.5, 4.0, 10.0
-AREA, ALT = (100.0, 100.0), (10.0, 60.0)
-BOX = (40.0, 44.0, 60.0, 56.0, 80.0)  # a tall block on the straight line to the carrot
-MARGIN = 2.0
+from ._mpc_scene import ALT, AMAX, BOX, DT, MARGIN, VMAX, N, small_problem, small_stage_data
 
 
 @pytest.fixture(autouse=True)
 def _compilation_on(monkeypatch: Any) -> None:
     """The suite runs interpreted (tests/conftest.py); these tests exercise the compiled path."""
     monkeypatch.setenv("ECAAF_MPC_COMPILE", "1")
-
-
-def _problem(settings: MpcSettings, dt_s: float = DT) -> MpcProblem:
-    return MpcProblem(N, dt_s, AREA, ALT, VMAX, AMAX, 0.0, 1.0, settings)
-
-
-def _data(x0: np.ndarray) -> StageData:
-    goal = np.array([90.0, 50.0, 30.0])
-    return StageData(
-        x0=x0,
-        speed_limit_mps=np.full(N, VMAX),
-        margin_m=np.full(N, MARGIN),
-        nlos_fade=np.ones(N),
-        boxes=np.array([BOX]),
-        carrot_m=np.tile(goal, (N, 1)),
-        carrot_time_s=np.zeros(N),
-        carrot_speed_mps=np.full(N, VMAX),
-        nlos_ref=np.zeros(N),
-        nlos_grad_per_m=np.zeros((N, 3)),
-        nlos_at_m=np.tile(goal, (N, 1)),
-    )
 
 
 def _warm(x0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -82,9 +58,9 @@ def _fresh_memo() -> Any:
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 def test_compiled_matches_interpreted_and_is_reused_from_disk(tmp_path: Path) -> None:
     base = MpcSettings(max_buildings=2, cache_dir=str(tmp_path))
-    vm = _problem(dataclasses.replace(base, compile_models=()))
-    cc = _problem(base)
-    s_vm, s_cc = vm.solve(_data(X0), *_warm(X0)), cc.solve(_data(X0), *_warm(X0))
+    vm = small_problem(dataclasses.replace(base, compile_models=()))
+    cc = small_problem(base)
+    s_vm, s_cc = vm.solve(small_stage_data(X0), *_warm(X0)), cc.solve(small_stage_data(X0), *_warm(X0))
     assert vm.backend is not None and vm.backend.kind == "interpreted"
     assert cc.backend is not None and cc.backend.kind == "compiled" and cc.backend.detail.startswith("built")
     assert s_vm.stats.success and s_cc.stats.success
@@ -99,14 +75,14 @@ def test_compiled_matches_interpreted_and_is_reused_from_disk(tmp_path: Path) ->
     assert len(libs) == 1
     # A new process (memo cleared) loads the library instead of compiling: same file, same answer.
     mpc_backend._MEMO.clear()
-    again = _problem(base)
-    s_again = again.solve(_data(X0), *_warm(X0))
+    again = small_problem(base)
+    s_again = again.solve(small_stage_data(X0), *_warm(X0))
     assert again.backend is not None and again.backend.detail == f"cached: {libs[0]}"
     np.testing.assert_array_equal(s_again.position_m, s_cc.position_m)
     assert list(tmp_path.glob("*.so")) == libs
     # Another structure (a different dt is a different set of constants) gets its own library.
-    other = _problem(base, dt_s=0.4)
-    other.solve(_data(X0), *_warm(X0))
+    other = small_problem(base, dt_s=0.4)
+    other.solve(small_stage_data(X0), *_warm(X0))
     assert len(list(tmp_path.glob("*.so"))) == 2
 
 
@@ -117,9 +93,9 @@ def test_without_a_working_compiler_the_vm_gives_the_same_solution(
     tmp_path: Path, compiler: str, reason: str
 ) -> None:
     base = MpcSettings(max_buildings=2, cache_dir=str(tmp_path), compile_models=())
-    ref = _problem(base).solve(_data(X0), *_warm(X0))
-    fallback = _problem(dataclasses.replace(base, compile_models=("face",), compiler=compiler))
-    sol = fallback.solve(_data(X0), *_warm(X0))
+    ref = small_problem(base).solve(small_stage_data(X0), *_warm(X0))
+    fallback = small_problem(dataclasses.replace(base, compile_models=("face",), compiler=compiler))
+    sol = fallback.solve(small_stage_data(X0), *_warm(X0))
     assert fallback.backend is not None and fallback.backend.kind == "interpreted"
     assert fallback.backend.detail.startswith(reason), fallback.backend.detail
     assert sol.stats.success
@@ -130,8 +106,8 @@ def test_without_a_working_compiler_the_vm_gives_the_same_solution(
 
 def test_compilation_can_be_switched_off_by_environment(tmp_path: Path, monkeypatch: Any) -> None:
     monkeypatch.setenv("ECAAF_MPC_COMPILE", "0")
-    prob = _problem(MpcSettings(max_buildings=2, cache_dir=str(tmp_path)))
-    assert prob.solve(_data(X0), *_warm(X0)).stats.success
+    prob = small_problem(MpcSettings(max_buildings=2, cache_dir=str(tmp_path)))
+    assert prob.solve(small_stage_data(X0), *_warm(X0)).stats.success
     assert prob.backend is not None and prob.backend.kind == "interpreted"
     assert "ECAAF_MPC_COMPILE" in prob.backend.detail
     assert not list(tmp_path.glob("*.so"))
@@ -140,13 +116,13 @@ def test_compilation_can_be_switched_off_by_environment(tmp_path: Path, monkeypa
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 def test_environment_can_compile_every_model(tmp_path: Path, monkeypatch: Any) -> None:
     monkeypatch.setenv("ECAAF_MPC_COMPILE", "all")
-    prob = _problem(MpcSettings(max_buildings=2, cache_dir=str(tmp_path), compile_models=()))
-    assert prob.solve(_data(X0), *_warm(X0)).stats.success
+    prob = small_problem(MpcSettings(max_buildings=2, cache_dir=str(tmp_path), compile_models=()))
+    assert prob.solve(small_stage_data(X0), *_warm(X0)).stats.success
     assert prob.backend is not None and prob.backend.kind == "compiled"
 
 
 def test_consistent_warm_start_integrates_the_capped_velocities() -> None:
-    prob = _problem(MpcSettings(max_buildings=2, compile_models=()))
+    prob = small_problem(MpcSettings(max_buildings=2, compile_models=()))
     x0 = np.array([30.0, 50.0, 30.0, 6.0, 0.0, 0.0])
     # A shifted plan whose velocities were capped: positions no longer integrate them.
     wv = np.array([[6.0, 0.0, 0.0], [5.0, 0.5, 0.0], [4.0, 1.0, 0.0], [4.0, 1.0, 0.0], [3.0, 3.0, 0.0]])
@@ -169,7 +145,7 @@ def test_guess_only_warm_start_keeps_the_nlp() -> None:
     wv = wv.copy()
     wv[2:] = [4.0, 2.0, 0.0]  # inconsistent with the hovering positions
     for mode in ("given", "consistent_guess_only"):
-        prob = _problem(MpcSettings(max_buildings=2, compile_models=(), warm_start=mode))
+        prob = small_problem(MpcSettings(max_buildings=2, compile_models=(), warm_start=mode))
         solver = prob._solver
 
         def spy(solver: Any = solver, **kw: Any) -> Any:
@@ -178,7 +154,7 @@ def test_guess_only_warm_start_keeps_the_nlp() -> None:
             return solver(**kw)
 
         prob._solver_fn = type("Spy", (), {"__call__": staticmethod(spy), "stats": solver.stats})()
-        assert prob.solve(_data(x0), wp, wv, wa).stats.success
+        assert prob.solve(small_stage_data(x0), wp, wv, wa).stats.success
     np.testing.assert_array_equal(seen["p"][0], seen["p"][1])
     assert np.abs(seen["x0"][0] - seen["x0"][1]).max() > 0.1
 
@@ -187,7 +163,7 @@ def test_consistent_warm_start_takes_the_faces_of_its_guess() -> None:
     """Default mode: the one-hot faces are the face rule applied to the re-integrated guess."""
     x0 = np.array([30.0, 53.0, 30.0, 6.0, 3.0, 0.0])
     wp, wv, wa = _warm(x0)  # positions hover while the velocities fly: inconsistent
-    prob = _problem(MpcSettings(max_buildings=2, compile_models=()))
+    prob = small_problem(MpcSettings(max_buildings=2, compile_models=()))
     seen: list[np.ndarray] = []
     solver = prob._solver
 
@@ -196,7 +172,7 @@ def test_consistent_warm_start_takes_the_faces_of_its_guess() -> None:
         return solver(**kw)
 
     prob._solver_fn = type("Spy", (), {"__call__": staticmethod(spy), "stats": solver.stats})()
-    prob.solve(_data(x0), wp, wv, wa)
+    prob.solve(small_stage_data(x0), wp, wv, wa)
     gp, gv, ga = prob._consistent_warm_start(x0, wv)
     boxes = np.vstack([BOX, mpc_backend_far()])
     n_sel = 5 * 2 * N * 2
@@ -220,13 +196,13 @@ def mpc_backend_far() -> np.ndarray:
 def test_memoised_solver_carries_no_state_between_problems() -> None:
     """Campaign workers reuse one solver across missions: results must not depend on history."""
     settings = MpcSettings(max_buildings=2, compile_models=())
-    first = _problem(settings)
-    ref = first.solve(_data(X0), *_warm(X0))
+    first = small_problem(settings)
+    ref = first.solve(small_stage_data(X0), *_warm(X0))
     other_x0 = np.array([20.0, 30.0, 45.0, 0.0, 5.0, -1.0])
-    first.solve(_data(other_x0), *_warm(other_x0))  # a different solve in between
-    second = _problem(settings)  # a new mission's problem: same structure, memo hit
+    first.solve(small_stage_data(other_x0), *_warm(other_x0))  # a different solve in between
+    second = small_problem(settings)  # a new mission's problem: same structure, memo hit
     assert second.solver_function() is first.solver_function()
-    again = second.solve(_data(X0), *_warm(X0))
+    again = second.solve(small_stage_data(X0), *_warm(X0))
     np.testing.assert_array_equal(again.position_m, ref.position_m)
     np.testing.assert_array_equal(again.accel_mps2, ref.accel_mps2)
     assert again.stats.iterations == ref.stats.iterations

@@ -15,12 +15,10 @@ import numpy as np
 import pytest
 
 from ecaaf.planning import mpc_backend
-from ecaaf.planning.mpc import MpcProblem, MpcSettings, StageData
+from ecaaf.planning.mpc import MpcProblem, MpcSettings
 
-N, DT, AMAX, VMAX = 4, 0.5, 4.0, 10.0
-AREA, ALT = (100.0, 100.0), (10.0, 60.0)
-BOX = (40.0, 44.0, 60.0, 56.0, 80.0)  # a tall block (above the ceiling) across the path
-MARGIN = 2.0
+from ._mpc_scene import ALT, AMAX, AREA, BOX, DT, MARGIN, VMAX, N, small_stage_data
+
 SOFT = MpcSettings(soft_collision_weight=10.0)
 HARD = MpcSettings()  # the default: hard constraints
 
@@ -32,27 +30,10 @@ def _fresh_memo() -> Any:
     mpc_backend._MEMO.clear()
 
 
-def _data(x0: np.ndarray) -> StageData:
-    goal = np.array([90.0, 50.0, 30.0])
-    return StageData(
-        x0=x0,
-        speed_limit_mps=np.full(N, VMAX),
-        margin_m=np.full(N, MARGIN),
-        nlos_fade=np.ones(N),
-        boxes=np.array([BOX]),
-        carrot_m=np.tile(goal, (N, 1)),
-        carrot_time_s=np.zeros(N),
-        carrot_speed_mps=np.full(N, VMAX),
-        nlos_ref=np.zeros(N),
-        nlos_grad_per_m=np.zeros((N, 3)),
-        nlos_at_m=np.tile(goal, (N, 1)),
-    )
-
-
 def _solve(settings: MpcSettings, x0: np.ndarray) -> Any:
     prob = MpcProblem(N, DT, AREA, ALT, VMAX, AMAX, 0.0, 1.0, settings)
     warm = (np.tile(x0[:3], (N + 1, 1)), np.tile(x0[3:], (N + 1, 1)), np.zeros((N, 3)))
-    return prob.solve(_data(x0), *warm)
+    return prob.solve(small_stage_data(x0), *warm)
 
 
 def _clearance(sol: Any) -> np.ndarray:
