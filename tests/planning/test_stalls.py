@@ -284,3 +284,25 @@ def test_stall_rule_counts_progress_and_new_ground() -> None:
     # New ground ends at x = 60 m (t = 60 s); the pass back to x = 140 m still sets new bests
     # (to t = 100 s); one window later it stalls, although it keeps moving.
     assert shuttle and 158.0 <= shuttle[0] <= 162.0
+
+
+@pytest.mark.parametrize("sticky", [True, False])
+def test_cautious_rule_stays_where_the_uav_has_been(sticky: bool) -> None:
+    """A street closed by walls of unseen height (cautious raster 150 m, proven 20 m) stays
+    closed in the step belief after the UAV turned away from it; without the sticky rule it
+    reopened beyond the cautious radius and the UAV came back to it (campaign test 12 / ECAAF
+    shuttled between two such streets for 10 min)."""
+    lower = np.zeros((200, 120))
+    lower[100:104, 40:80] = 20.0  # wall tops never seen: proven 20 m ...
+    cautious = lower.copy()
+    cautious[100:104, 40:80] = 150.0  # ... cautious: the prior's height limit
+    belief = CautiousBelief(1.0, lower, cautious)
+    planner = small_planner((200.0, 120.0), np.array([190.0, 60.0, 30.0]))
+    planner.sticky_cautious = sticky
+    near = planner._step_belief(belief, np.array([90.0, 60.0, 30.0]))  # type: ignore[arg-type]
+    assert np.all(np.asarray(near.obstacle_heights_m)[100:104, 40:80] == 150.0)
+    away = planner._step_belief(belief, np.array([20.0, 60.0, 30.0]))  # type: ignore[arg-type]
+    wall = np.asarray(away.obstacle_heights_m)[100:104, 40:80]
+    assert np.all(wall == (150.0 if sticky else 20.0))
+    # Cells the UAV has never been near keep the optimistic lower bounds either way.
+    assert np.asarray(away.obstacle_heights_m)[180:, :].max() == 0.0

@@ -49,6 +49,8 @@ class _PlannerState:
     field_nlos_weight: float | None
     _best_ttg: tuple[float, float] | None
     _presumed: NDArray[np.bool_] | None
+    _cautious_seen: tuple[tuple[int, ...], list[int], NDArray[np.bool_]] | None
+    sticky_cautious: bool
     _unobserved_at_m: FloatArray | None
     _held_since_s: float | None
     field: TimeToGoField | None
@@ -128,7 +130,12 @@ class FieldManager(_PlannerState):
         Near the UAV an observed cell counts up to its upper bound (a wall whose top was never
         seen is not overflown; see :func:`ecaaf.planning.strategies.cautious_heights_m`). Far
         away the same rule enclosed the destination in columns merely crossed above (the field
-        then had no free cell around the goal), so there the paper's optimism holds.
+        then had no free cell around the goal), so there the paper's optimism holds. With
+        ``sticky_cautious`` (default) "near" means every cell the UAV has ever been within the
+        radius of (values recomputed from the current map at every step): otherwise a street
+        closed by walls of unseen height reopened in the field once the UAV turned away, and the
+        UAV shuttled between two such streets (campaign test 12 / ECAAF, 10 min). With it the
+        20-test campaign arrives 60/60 (59/60 without).
 
         Cells presumed unobservable (:meth:`_presume_unobservable`) and still unobserved count
         as walls the UAV cannot overfly.
@@ -145,8 +152,21 @@ class FieldManager(_PlannerState):
             c, r = belief.cell_m, self.cautious_radius_m
             i0, i1 = max(int((p0[0] - r) // c), 0), min(int((p0[0] + r) // c) + 1, lower.shape[0])
             j0, j1 = max(int((p0[1] - r) // c), 0), min(int((p0[1] + r) // c) + 1, lower.shape[1])
-            win = (slice(i0, i1), slice(j0, j1))
-            lower[win] = np.asarray(cautious(self.planning.safety_margin_m, win), dtype=float)
+            if self.sticky_cautious:
+                # Where the UAV has been, the cautious rule stays: a street closed by walls of unseen
+                # height does not reopen when the UAV turns away (campaign test 12 / ECAAF shuttled
+                # between two such streets, each open in the field only from afar).
+                if self._cautious_seen is None or self._cautious_seen[0] != lower.shape:
+                    self._cautious_seen = (lower.shape, [i0, i1, j0, j1], np.zeros(lower.shape, dtype=bool))
+                box, seen = self._cautious_seen[1], self._cautious_seen[2]
+                seen[i0:i1, j0:j1] = True
+                box[:] = [min(box[0], i0), max(box[1], i1), min(box[2], j0), max(box[3], j1)]
+                win = (slice(box[0], box[1]), slice(box[2], box[3]))
+                near = np.asarray(cautious(self.planning.safety_margin_m, win), dtype=float)
+                lower[win] = np.where(seen[win], near, lower[win])
+            else:
+                win = (slice(i0, i1), slice(j0, j1))
+                lower[win] = np.asarray(cautious(self.planning.safety_margin_m, win), dtype=float)
         if presumed is not None:
             lower[presumed] = np.maximum(lower[presumed], self.uav.max_altitude_m)
         return _StepBelief(belief, lower)

@@ -72,6 +72,8 @@ class OnlinePlanner(FieldManager, SafetyGate):
     #: Retry a converged face solve that the gate rejects for an inflated box with faces re-chosen
     #: from its own solution, before the LSE model.
     face_reselect_retry: bool = True
+    #: Keep the cautious raster on every cell once within ``cautious_radius_m`` (see _step_belief).
+    sticky_cautious: bool = True
     current_limit_horizon_s: float = 2.0
     field_refresh_every: int = 6
     route_check_m: float = 600.0
@@ -135,6 +137,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
         self._field_cache: dict[str, object] = {}
         self._optimistic_cache: dict[str, object] = {}  # the proven-bounds field's cache
         self._presumed: NDArray[np.bool_] | None = None  # unobservable cells taken as matter
+        self._cautious_seen: tuple[tuple[int, ...], list[int], NDArray[np.bool_]] | None = None
         self._unobserved_at_m: FloatArray | None = None  # where this step's plan met unknown space
         self._held_since_s: float | None = None  # hovering, held back by unknown space, since
 
