@@ -49,7 +49,7 @@ class _PlannerState:
     field_nlos_weight: float | None
     _best_ttg: tuple[float, float] | None
     _presumed: NDArray[np.bool_] | None
-    _cautious_seen: tuple[tuple[int, ...], list[int], NDArray[np.bool_]] | None
+    _cautious_seen: NDArray[np.bool_] | None  # cells ever within cautious_radius_m (sticky rule)
     sticky_cautious: bool
     _unobserved_at_m: FloatArray | None
     _held_since_s: float | None
@@ -152,21 +152,19 @@ class FieldManager(_PlannerState):
             c, r = belief.cell_m, self.cautious_radius_m
             i0, i1 = max(int((p0[0] - r) // c), 0), min(int((p0[0] + r) // c) + 1, lower.shape[0])
             j0, j1 = max(int((p0[1] - r) // c), 0), min(int((p0[1] + r) // c) + 1, lower.shape[1])
+            # Sticky: where the UAV has been, the cautious rule stays, so a street closed by walls
+            # of unseen height does not reopen when the UAV turns away (campaign test 12 / ECAAF
+            # shuttled between two such streets, each open in the field only from afar).
+            seen = self._cautious_seen if self.sticky_cautious else None
+            if seen is None or seen.shape != lower.shape:
+                seen = np.zeros(lower.shape, dtype=bool)
+            seen[i0:i1, j0:j1] = True
             if self.sticky_cautious:
-                # Where the UAV has been, the cautious rule stays: a street closed by walls of unseen
-                # height does not reopen when the UAV turns away (campaign test 12 / ECAAF shuttled
-                # between two such streets, each open in the field only from afar).
-                if self._cautious_seen is None or self._cautious_seen[0] != lower.shape:
-                    self._cautious_seen = (lower.shape, [i0, i1, j0, j1], np.zeros(lower.shape, dtype=bool))
-                box, seen = self._cautious_seen[1], self._cautious_seen[2]
-                seen[i0:i1, j0:j1] = True
-                box[:] = [min(box[0], i0), max(box[1], i1), min(box[2], j0), max(box[3], j1)]
-                win = (slice(box[0], box[1]), slice(box[2], box[3]))
-                near = np.asarray(cautious(self.planning.safety_margin_m, win), dtype=float)
-                lower[win] = np.where(seen[win], near, lower[win])
-            else:
-                win = (slice(i0, i1), slice(j0, j1))
-                lower[win] = np.asarray(cautious(self.planning.safety_margin_m, win), dtype=float)
+                self._cautious_seen = seen
+            rows, cols = np.flatnonzero(seen.any(axis=1)), np.flatnonzero(seen.any(axis=0))
+            win = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+            near = np.asarray(cautious(self.planning.safety_margin_m, win), dtype=float)
+            lower[win] = np.where(seen[win], near, lower[win])
         if presumed is not None:
             lower[presumed] = np.maximum(lower[presumed], self.uav.max_altitude_m)
         return _StepBelief(belief, lower)

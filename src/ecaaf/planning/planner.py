@@ -137,7 +137,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
         self._field_cache: dict[str, object] = {}
         self._optimistic_cache: dict[str, object] = {}  # the proven-bounds field's cache
         self._presumed: NDArray[np.bool_] | None = None  # unobservable cells taken as matter
-        self._cautious_seen: tuple[tuple[int, ...], list[int], NDArray[np.bool_]] | None = None
+        self._cautious_seen: NDArray[np.bool_] | None = None
         self._unobserved_at_m: FloatArray | None = None  # where this step's plan met unknown space
         self._held_since_s: float | None = None  # hovering, held back by unknown space, since
 
@@ -234,6 +234,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
         warm_v[1:] *= np.minimum(1.0, cap / np.maximum(sp, 1e-9))[:, None]
         sol = self.problem.solve(data, warm_p, warm_v, warm_a)
         plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
+        statuses = f"face: {sol.stats.status}"  # every solve's status, in order, once retried
         if plan is None and self.face_reselect_retry and sol.stats.success and INFLATED_WHY in why:
             # A converged face plan that cuts an inflated box crossed it where its fixed faces
             # did not look: the faces re-chosen from that plan fence it off, in the compiled face
@@ -241,14 +242,14 @@ class OnlinePlanner(FieldManager, SafetyGate):
             first_try = sol.stats
             sol = self.problem.solve(data, sol.position_m, sol.velocity_mps, sol.accel_mps2)
             self.fallbacks["retry_face"] += 1
-            sol = _after_retry(sol, f"face: {first_try.status}", first_try, "face again")
+            sol = _after_retry(sol, statuses, first_try, "face again")
+            statuses = sol.stats.status
             plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
         if plan is None and self.retry_problem is not None:
             first_try = sol.stats
             sol = self.retry_problem.solve(data, warm_p, warm_v, warm_a)
             self.fallbacks["retry_lse"] += 1
-            earlier = first_try.status if "face again" in first_try.status else f"face: {first_try.status}"
-            sol = _after_retry(sol, earlier, first_try, "lse")
+            sol = _after_retry(sol, statuses, first_try, "lse")
             plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
         self.history.append(sol.stats)
         if plan is not None:
