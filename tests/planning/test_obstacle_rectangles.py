@@ -1,33 +1,52 @@
-"""The compiled band-rectangle cover equals a plain row-merging reference (as sets), and each
-rectangle's height is the highest cell it covers."""
+"""The compiled rectangle cover (heights within a spread) equals a plain row-merging reference
+(as sets), and each rectangle's height is the highest cell it covers; the closing before it
+leaves the inflated raster unchanged."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from ecaaf.planning.obstacles import _band_rectangles, building_boxes
+from ecaaf.planning.belief import inflated_heights_m, margin_cells
+from ecaaf.planning.obstacles import _band_rectangles, building_boxes, closed_window
 
 
-def _reference(mask: np.ndarray, band: np.ndarray) -> set[tuple[int, int, int, int]]:
-    """Runs of one band along j, merged across i while the run stays identical (plain Python)."""
+def _reference(
+    mask: np.ndarray, height: np.ndarray, wall_m: float, spread_m: float
+) -> set[tuple[int, int, int, int]]:
+    """Runs grown greedily along j while their heights spread over at most ``spread_m`` (walls
+    only with walls), merged across i while the run's extent stays identical and the merged
+    spread stays within ``spread_m`` (plain Python)."""
+
+    def fits(cells: list[float]) -> bool:
+        walls = [h >= wall_m for h in cells]
+        return all(walls) or (not any(walls) and max(cells) - min(cells) <= spread_m)
+
     done: set[tuple[int, int, int, int]] = set()
-    open_: dict[tuple[int, int, int], int] = {}
+    open_: dict[tuple[int, int], tuple[int, list[float]]] = {}
     for i in range(mask.shape[0] + 1):
-        runs = set()
+        runs: dict[tuple[int, int], list[float]] = {}
         if i < mask.shape[0]:
             j = 0
             while j < mask.shape[1]:
                 if mask[i, j]:
-                    a = j
-                    while j + 1 < mask.shape[1] and mask[i, j + 1] and band[i, j + 1] == band[i, a]:
+                    a, cells = j, [float(height[i, j])]
+                    while (
+                        j + 1 < mask.shape[1] and mask[i, j + 1] and fits([*cells, float(height[i, j + 1])])
+                    ):
                         j += 1
-                    runs.add((a, j + 1, int(band[i, a])))
+                        cells.append(float(height[i, j]))
+                    runs[(a, j + 1)] = cells
                 j += 1
-        for run in [r for r in open_ if r not in runs]:
-            done.add((open_.pop(run), i, run[0], run[1]))
-        for run in runs:
-            open_.setdefault(run, i)
+        still: dict[tuple[int, int], tuple[int, list[float]]] = {}
+        for ext, (i0, cells) in open_.items():
+            if ext in runs and fits(cells + runs[ext]):
+                still[ext] = (i0, cells + runs.pop(ext))
+            else:
+                done.add((i0, i, ext[0], ext[1]))
+        for ext, cells in runs.items():
+            still[ext] = (i, cells)
+        open_ = still
     return done
 
 
@@ -37,11 +56,12 @@ def test_band_rectangles_equal_the_reference(seed: int) -> None:
     for _ in range(40):
         n, m = (int(v) for v in rng.integers(1, 30, 2))
         mask = rng.random((n, m)) < rng.uniform(0.2, 0.95)
-        band = rng.integers(0, int(rng.integers(1, 4)), (n, m)).astype(np.int64)
-        height = rng.uniform(0.0, 60.0, (n, m))
-        rects, tops = _band_rectangles(mask, band, height)
+        height = rng.choice([rng.uniform(0.0, 20.0, (n, m)), rng.uniform(10.0, 60.0, (n, m))], axis=0)
+        height = np.where(rng.random((n, m)) < 0.2, 150.0, height)
+        spread = float(rng.choice([0.0, 2.0, 5.0, 100.0]))
+        rects, tops = _band_rectangles(mask, height, 47.0, spread)
         got = {tuple(int(v) for v in r) for r in rects}
-        assert got == _reference(mask, band)
+        assert got == _reference(mask, height, 47.0, spread)
         assert len(got) == rects.shape[0]
         for (i0, i1, j0, j1), h in zip(rects, tops, strict=True):
             assert h == height[i0:i1, j0:j1].max()
@@ -54,3 +74,32 @@ def test_building_boxes_of_a_two_band_block() -> None:
     lower[5, 3:6] = 30.0
     boxes = building_boxes(lower, 2.0, min_height_m=1.0)
     assert sorted(map(tuple, boxes.tolist())) == [(4.0, 6.0, 10.0, 12.0, 12.0), (10.0, 6.0, 12.0, 12.0, 30.0)]
+
+
+def test_a_wall_with_heights_either_side_of_a_band_edge_is_one_box() -> None:
+    """Wall hits at 14.8 and 15.6 m alternate cell by cell: fixed 5 m bands cut it into 1 m
+    slivers (the MPC's 8 nearest boxes were then all pieces of one wall); the spread does not."""
+    lower = np.zeros((30, 10))
+    lower[2:28, 4] = np.where(np.arange(26) % 2 == 0, 14.8, 15.6)
+    boxes = building_boxes(lower, 1.0, min_height_m=1.0)
+    assert boxes.tolist() == [[2.0, 4.0, 28.0, 5.0, 15.6]]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_closing_leaves_the_inflated_raster_unchanged(seed: int) -> None:
+    """``δ(ε(δ(f))) = δ(f)``: the gate's inflated raster of the closed raster is the inflated
+    raster itself, so the boxes may be cut from the closed one; a window's closing equals the
+    whole raster's closing cropped; closing never lowers a cell."""
+    rng = np.random.default_rng(seed)
+    lower = np.where(rng.random((70, 50)) < 0.3, rng.uniform(0.0, 60.0, (70, 50)), 0.0)
+    lower[10:40, 20] = 150.0
+    lower[11:39:3, 20] = 0.0  # a wall seen with gaps
+    margin, cell = 3.0, 1.0
+    r = margin_cells(margin, cell)
+    whole = closed_window(lower, (0, 70, 0, 50), r)
+    assert np.all(whole >= lower)
+    assert np.all(whole[10:40, 20] == 150.0)  # the gaps are filled
+    assert np.array_equal(inflated_heights_m(whole, cell, margin), inflated_heights_m(lower, cell, margin))
+    for win in [(5, 33, 7, 41), (0, 20, 30, 50), (50, 70, 0, 12)]:
+        part = closed_window(lower, win, r)
+        assert np.array_equal(part, whole[win[0] : win[1], win[2] : win[3]])

@@ -18,9 +18,9 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ecaaf.config import PlanningConfig, UavConfig
-from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m
+from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m, margin_cells
 from ecaaf.planning.mpc import MpcProblem, MpcSettings
-from ecaaf.planning.obstacles import building_boxes
+from ecaaf.planning.obstacles import building_boxes, closed_window
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, cached_blocked_layers, compute_time_to_go
 from ecaaf.planning.trajectory import Plan
 
@@ -42,6 +42,7 @@ class _PlannerState:
     field_refresh_every: int
     route_check_m: float
     box_window_m: float
+    box_closing: bool
     field_vertical_extra_m: float
     cautious_radius_m: float
     presume_after_s: float
@@ -116,7 +117,12 @@ class FieldManager(_PlannerState):
             relevant = self.uav.min_altitude_m - self.planning.safety_margin_m
             # Walls the UAV cannot overfly once inflated form one height band (see building_boxes).
             wall = self.uav.max_altitude_m - self.planning.safety_margin_m
-            boxes = building_boxes(lower[win[0] : win[1], win[2] : win[3]], c, relevant, wall_height_m=wall)
+            part = (
+                closed_window(lower, win, margin_cells(self.planning.safety_margin_m, c))
+                if self.box_closing
+                else lower[win[0] : win[1], win[2] : win[3]]
+            )
+            boxes = building_boxes(part, c, relevant, wall_height_m=wall)
             boxes[:, [0, 2]] += win[0] * c
             boxes[:, [1, 3]] += win[2] * c
             self._box_cache = cache = (cache[0], cache[1], win, boxes)

@@ -6,9 +6,9 @@ obstacle cell of its component, so clearing the boxes clears the raster (conserv
 the rectangular buildings of a Manhattan city; for L-shaped GeoJSON footprints the box also
 covers the notch). Wall-hit lower bounds vary cell by cell, which would shatter an exact box
 decomposition into hundreds of slivers; one box per building keeps "the ~8 nearest" meaningful.
-A component whose cells span several height bands (the cautious raster joins walls of unseen
-height with street cells crossed above) is split into rectangles of one band each, so that no
-box raises the cells it covers by more than a band (see :func:`building_boxes`).
+A component whose heights spread over more than a band (the cautious raster joins walls of
+unseen height with street cells crossed above) is split into rectangles of a band's spread
+each, so that no box raises the cells it covers by more than a band (see :func:`building_boxes`).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ecaaf.planning.belief import FloatArray
+from ecaaf.planning.raster_kernels import square_max_filter
 
 
 def raster_key(lower_m: FloatArray) -> str:
@@ -49,42 +50,45 @@ def building_boxes(
     space: at 0.7 an 84 m x 81 m box of blocks joined by cells crossed above held the UAV in
     its street (small city, seed 3: every solve infeasible).
 
-    Height bands: a box's height is the highest cell it covers, so a box must not join cells of
-    very different heights. A component whose heights span more than one band of ``band_m``
-    (heights at or above ``wall_height_m`` count as one band: no altitude flies over them) is
-    split into rectangles within one band each, so no box raises a cell it covers by more than
-    ``band_m`` (or above a wall). Without it the street cells only crossed above (the cautious
-    raster: ``upper - margin``, 7-36 m) joined the walls of unseen height (150 m) on both
-    sides into rectangles 150 m high across the street; the MPC saw the street closed and the
-    UAV hovered until the stall window ran out (campaign tests 8 ECAAF, 6 Baseline).
+    Height spread: a box's height is the highest cell it covers, so a box must not join cells
+    of very different heights. A component whose heights spread over more than ``band_m``
+    (heights at or above ``wall_height_m`` form one class of their own: no altitude flies over
+    them) is split into rectangles whose heights spread over at most ``band_m``, so no box
+    raises a cell it covers by more than ``band_m`` (or joins a wall with lower cells). Without
+    it the street cells only crossed above (the cautious raster: ``upper - margin``, 7-36 m)
+    joined the walls of unseen height (150 m) on both sides into rectangles 150 m high across
+    the street; the MPC saw the street closed and the UAV hovered until the stall window ran
+    out (campaign tests 8 ECAAF, 6 Baseline). The spread is a tolerance, not fixed bands: with
+    bands at multiples of 5 m a wall mapped at 14.8-15.6 m shattered into 1 m slivers that
+    alternated between two bands, and the MPC's 8 nearest boxes were all slivers of one wall.
     """
     lower = np.asarray(lower_m, dtype=float)
     occupied = lower > max(min_height_m, 0.0)
     labels, n = ndimage.label(occupied)
     if n == 0:
         return np.zeros((0, 5))
-    band = np.floor(np.minimum(lower, wall_height_m) / band_m).astype(np.int64)
-    band = np.where(lower >= wall_height_m, np.iinfo(np.int64).max, band)
+    wall = lower >= wall_height_m
     flat = labels.ravel()
     count = np.bincount(flat, minlength=n + 1)
     top = np.zeros(n + 1)
     np.maximum.at(top, flat, lower.ravel())
-    band_lo = np.full(n + 1, np.iinfo(np.int64).max)
-    np.minimum.at(band_lo, flat, band.ravel())
-    band_hi = np.full(n + 1, np.iinfo(np.int64).min)
-    np.maximum.at(band_hi, flat, band.ravel())
-    whole: list[int] = []  # components that are one filled rectangle of one band
+    low = np.full(n + 1, np.inf)
+    np.minimum.at(low, flat, lower.ravel())
+    walls = np.bincount(flat, weights=wall.ravel(), minlength=n + 1)
+    whole: list[int] = []  # components that are one filled rectangle within one spread
     parts: list[FloatArray] = []  # (m, 5) split components, in cells
     part_of: list[NDArray[np.intp]] = []
     slices = ndimage.find_objects(labels)
     for k, sl in enumerate(slices):
         assert sl is not None
         area = (sl[0].stop - sl[0].start) * (sl[1].stop - sl[1].start)
-        if count[k + 1] >= min_fill * area and band_lo[k + 1] == band_hi[k + 1]:
+        all_wall = walls[k + 1] == count[k + 1]
+        one_class = all_wall or (walls[k + 1] == 0 and top[k + 1] - low[k + 1] <= band_m)
+        if count[k + 1] >= min_fill * area and one_class:
             whole.append(k)
             continue
         rects, heights = _band_rectangles(
-            labels[sl] == k + 1, np.ascontiguousarray(band[sl]), np.ascontiguousarray(lower[sl])
+            labels[sl] == k + 1, np.ascontiguousarray(lower[sl]), wall_height_m, band_m
         )
         offset = np.array([sl[0].start, sl[0].start, sl[1].start, sl[1].start])
         parts.append(np.column_stack([rects + offset, heights]))
@@ -103,44 +107,67 @@ def building_boxes(
     return boxes
 
 
-def _rectangles(
-    mask: NDArray[np.bool_], band: NDArray[np.int64] | None = None
-) -> list[tuple[int, int, int, int]]:
-    """Exact cover of a mask by rectangles ``(i0, i1, j0, j1)``: runs along j of one ``band``
-    value (all one when None), merged across i while run and band stay the same."""
-    if band is None:
-        band = np.zeros(mask.shape, dtype=np.int64)
-    rects, _ = _band_rectangles(
-        np.ascontiguousarray(mask, dtype=np.bool_),
-        np.ascontiguousarray(band, dtype=np.int64),
-        np.zeros(mask.shape),
-    )
-    return [(int(a), int(b), int(c), int(d)) for a, b, c, d in rects]
+def closed_window(lower_m: FloatArray, window: tuple[int, int, int, int], r: int) -> FloatArray:
+    """Grey closing (square max filter, then min filter, both of radius ``r`` cells) of the
+    raster, on ``window = (i0, i1, j0, j1)``; cells beyond the raster count 0.
+
+    Why: gaps narrower than the inflation leave a wall in many pieces (unobserved or low
+    cells between wall hits), each a box of its own. Closing fills them, and it changes
+    nothing the gate checks: dilation after closing is the dilation (``δεδ = δ`` for one flat
+    structuring element), so the inflated raster of the closed raster is the inflated raster.
+    Computed on the window grown by ``2 r`` so that its cells are exact.
+    """
+    lower = np.asarray(lower_m, dtype=np.float64)
+    i0, i1, j0, j1 = window
+    g = 2 * r
+    pad = np.zeros((i1 - i0 + 2 * g, j1 - j0 + 2 * g))
+    a0, a1, b0, b1 = max(i0 - g, 0), min(i1 + g, lower.shape[0]), max(j0 - g, 0), min(j1 + g, lower.shape[1])
+    pad[a0 - i0 + g : a1 - i0 + g, b0 - j0 + g : b1 - j0 + g] = lower[a0:a1, b0:b1]
+    if r <= 0 or not np.isfinite(pad).all():
+        return np.array(pad[g : -g or None, g : -g or None])
+    # The erosion's zero padding only reaches cells within r of the grown edge, never the window.
+    closed = -square_max_filter(-square_max_filter(pad, r), r)
+    return np.array(closed[g:-g, g:-g])
+
+
+@numba.njit(cache=True)
+def _joins(lo: float, hi: float, wall: bool, h: float, wall_m: float, spread_m: float) -> bool:
+    """Whether a cell of height ``h`` may join a rectangle of heights [lo, hi] (walls or not)."""
+    if (h >= wall_m) != wall:
+        return False
+    return wall or (max(hi, h) - min(lo, h) <= spread_m)
 
 
 @numba.njit(cache=True)
 def _band_rectangles(
-    mask: NDArray[np.bool_], band: NDArray[np.int64], height: FloatArray
+    mask: NDArray[np.bool_], height: FloatArray, wall_m: float, spread_m: float
 ) -> tuple[NDArray[np.int64], FloatArray]:
-    """:func:`_rectangles` compiled, with each rectangle's highest ``height`` (per replan the
-    planner covers a few hundred components; the row-by-row NumPy version cost ~25 ms).
+    """Cover of ``mask`` by rectangles ``(i0, i1, j0, j1)`` whose heights spread over at most
+    ``spread_m`` (cells at or above ``wall_m`` only with each other), with each rectangle's
+    highest ``height`` (per replan the planner covers a few hundred components; the
+    row-by-row NumPy version cost ~25 ms).
 
-    Row by row: a run is a maximal stretch of masked cells of one band; the previous row's runs
-    are the open rectangles (disjoint, sorted by j0), and one continues while the next row has
-    the identical run. Output order: by closing row, then j0.
+    Row by row: a run is a maximal stretch of masked cells, grown greedily along j while its
+    spread stays within ``spread_m``; the previous row's runs are the open rectangles
+    (disjoint, sorted by j0), and one continues while the next row has a run of the identical
+    extent that keeps the combined spread within ``spread_m``. Output order: by closing row,
+    then j0.
     """
     ni, nj = mask.shape
     out = np.empty((ni * nj, 4), dtype=np.int64)
     top = np.empty(ni * nj)
     n_out = 0
-    o_j0 = np.empty(nj + 1, dtype=np.int64)  # open runs: j0, j1, band, first row
+    # Open rectangles and this row's runs: j0, j1, first row, lowest and highest height, wall.
+    o_j0 = np.empty(nj + 1, dtype=np.int64)
     o_j1 = np.empty(nj + 1, dtype=np.int64)
-    o_b = np.empty(nj + 1, dtype=np.int64)
     o_i0 = np.empty(nj + 1, dtype=np.int64)
-    c_j0 = np.empty(nj + 1, dtype=np.int64)  # this row's runs
+    o_lo, o_hi = np.empty(nj + 1), np.empty(nj + 1)
+    o_w = np.empty(nj + 1, dtype=np.bool_)
+    c_j0 = np.empty(nj + 1, dtype=np.int64)
     c_j1 = np.empty(nj + 1, dtype=np.int64)
-    c_b = np.empty(nj + 1, dtype=np.int64)
     c_i0 = np.empty(nj + 1, dtype=np.int64)
+    c_lo, c_hi = np.empty(nj + 1), np.empty(nj + 1)
+    c_w = np.empty(nj + 1, dtype=np.bool_)
     n_open = 0
     for i in range(ni + 1):
         n_cur = 0
@@ -149,9 +176,17 @@ def _band_rectangles(
             while j < nj:
                 if mask[i, j]:
                     a = j
-                    while j + 1 < nj and mask[i, j + 1] and band[i, j + 1] == band[i, a]:
+                    lo = hi = height[i, a]
+                    w = height[i, a] >= wall_m
+                    while (
+                        j + 1 < nj
+                        and mask[i, j + 1]
+                        and _joins(lo, hi, w, height[i, j + 1], wall_m, spread_m)
+                    ):
                         j += 1
-                    c_j0[n_cur], c_j1[n_cur], c_b[n_cur], c_i0[n_cur] = a, j + 1, band[i, a], i
+                        lo, hi = min(lo, height[i, j]), max(hi, height[i, j])
+                    c_j0[n_cur], c_j1[n_cur], c_i0[n_cur] = a, j + 1, i
+                    c_lo[n_cur], c_hi[n_cur], c_w[n_cur] = lo, hi, w
                     n_cur += 1
                 j += 1
         # Two pointers over both sorted run lists: an identical run continues its rectangle.
@@ -159,19 +194,22 @@ def _band_rectangles(
         for r in range(n_open):
             while q < n_cur and c_j0[q] < o_j0[r]:
                 q += 1
-            if q < n_cur and c_j0[q] == o_j0[r] and c_j1[q] == o_j1[r] and c_b[q] == o_b[r]:
+            if (
+                q < n_cur
+                and c_j0[q] == o_j0[r]
+                and c_j1[q] == o_j1[r]
+                and c_w[q] == o_w[r]
+                and (o_w[r] or max(o_hi[r], c_hi[q]) - min(o_lo[r], c_lo[q]) <= spread_m)
+            ):
                 c_i0[q] = o_i0[r]
+                c_lo[q], c_hi[q] = min(o_lo[r], c_lo[q]), max(o_hi[r], c_hi[q])
                 continue
-            i0, j0, j1 = o_i0[r], o_j0[r], o_j1[r]
-            h = -np.inf
-            for ii in range(i0, i):
-                for jj in range(j0, j1):
-                    h = max(h, height[ii, jj])
-            out[n_out, 0], out[n_out, 1], out[n_out, 2], out[n_out, 3] = i0, i, j0, j1
-            top[n_out] = h
+            out[n_out, 0], out[n_out, 1], out[n_out, 2], out[n_out, 3] = o_i0[r], i, o_j0[r], o_j1[r]
+            top[n_out] = o_hi[r]
             n_out += 1
         for q in range(n_cur):
-            o_j0[q], o_j1[q], o_b[q], o_i0[q] = c_j0[q], c_j1[q], c_b[q], c_i0[q]
+            o_j0[q], o_j1[q], o_i0[q] = c_j0[q], c_j1[q], c_i0[q]
+            o_lo[q], o_hi[q], o_w[q] = c_lo[q], c_hi[q], c_w[q]
         n_open = n_cur
     return out[:n_out], top[:n_out]
 

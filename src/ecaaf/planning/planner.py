@@ -49,6 +49,7 @@ from ecaaf.planning.belief import (
 from ecaaf.planning.fieldmgr import FieldManager, _StepBelief
 from ecaaf.planning.gate import SafetyGate
 from ecaaf.planning.mpc import MpcProblem, MpcSettings, MpcSolution, SolveStats
+from ecaaf.planning.obstacles import nearest_boxes
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField
 from ecaaf.planning.trajectory import BOUND_TOL, INFLATED_WHY, Plan, braking_accels, simulate
 
@@ -74,10 +75,13 @@ class OnlinePlanner(FieldManager, SafetyGate):
     face_reselect_retry: bool = True
     #: Keep the cautious raster on every cell once within ``cautious_radius_m`` (see _step_belief).
     sticky_cautious: bool = True
+    retry_reselect_boxes: bool = True
     current_limit_horizon_s: float = 2.0
     field_refresh_every: int = 6
     route_check_m: float = 600.0
     box_window_m: float = 120.0
+    #: Grey-close the raster before cutting it into boxes (see obstacles.closed_window).
+    box_closing: bool = True
     field_vertical_extra_m: float = 2.5
     cautious_radius_m: float = 40.0
     presume_after_s: float = 4.0
@@ -240,6 +244,11 @@ class OnlinePlanner(FieldManager, SafetyGate):
             # did not look: the faces re-chosen from that plan fence it off, in the compiled face
             # model (a fraction of the LSE retry's cost on the VM).
             first_try = sol.stats
+            if self.retry_reselect_boxes:
+                data = dataclasses.replace(
+                    data,
+                    boxes=nearest_boxes(boxes, np.vstack([p0[None], sol.position_m]), self.problem.B),
+                )
             sol = self.problem.solve(data, sol.position_m, sol.velocity_mps, sol.accel_mps2)
             self.fallbacks["retry_face"] += 1
             sol = _after_retry(sol, statuses, first_try, "face again")
