@@ -68,17 +68,23 @@ def _failed(n: int) -> MpcSolution:
 
 
 def _inject_failures(planner: OnlinePlanner) -> None:
-    """Every solve fails: the primary (face) problem and its smooth-max retry."""
-    for problem in (planner.problem, planner.retry_problem):
+    """Every solve fails: the primary (face) problem and its soft-constraint and smooth-max retries."""
+    for problem in (planner.problem, planner.soft_problem, planner.retry_problem):
         if problem is not None:
             problem.solve = lambda *args, **kw: _failed(planner.N)  # type: ignore[method-assign]
 
 
-def test_injected_solver_failure_falls_back_and_stays_safe() -> None:
+@pytest.mark.parametrize("block", ["ahead", "aside"])
+def test_injected_solver_failure_falls_back_and_stays_safe(block: str) -> None:
+    """Every solve fails from some step on: the UAV flies the shifted plan while it passes the
+    gate, then brakes, and stays clear of a tall block. With the block ahead the last plan ends
+    in front of it still moving (the MPC has no terminal braking constraint), so its shifted
+    tail enters the margin and the first fallback is braking; aside, the shifted plan is used."""
     area = (200.0, 200.0)
     heights = np.zeros((200, 200))
-    heights[120:160, 60:140] = 80.0  # a tall block ahead of the UAV
-    boxes = np.array([[120.0, 60.0, 160.0, 140.0, 80.0]])
+    y0, y1 = (60, 140) if block == "ahead" else (130, 170)
+    heights[120:160, y0:y1] = 80.0
+    boxes = np.array([[120.0, float(y0), 160.0, float(y1), 80.0]])
     belief = const_belief(heights, 12.0)
     planner = small_planner(area, np.array([190.0, 100.0, 30.0]))
     start = np.array([40.0, 100.0, 30.0])
@@ -96,10 +102,12 @@ def test_injected_solver_failure_falls_back_and_stays_safe() -> None:
         assert plan.safe and "injected failure" in plan.reason
         assert_plan_safe(plan, boxes, 3.0, UAV, area)
         p, v, t = plan.position_m[1], plan.velocity_mps[1], t + 0.5
-    assert sources[0] == "shifted"  # the previous plan is reused first
+    if block == "aside":
+        assert sources[0] == "shifted"  # the previous plan is reused first
     assert planner.fallbacks["shifted"] + planner.fallbacks["brake"] == 30
     assert np.linalg.norm(v) < 1e-6  # it came to a hover, outside the block
-    assert p[0] < 120.0 - 3.0
+    if block == "ahead":
+        assert p[0] < 120.0 - 3.0
 
 
 def test_no_previous_plan_and_failure_brakes_to_hover() -> None:
@@ -194,16 +202,25 @@ def test_non_positive_horizon(horizon: float) -> None:
         OnlinePlanner(bad, UAV, (200.0, 200.0), np.array([100.0, 100.0, 30.0]))
 
 
-def test_face_model_failure_is_retried_with_the_smooth_max_model() -> None:
+@pytest.mark.parametrize("failing", [("problem",), ("problem", "soft_problem")])
+def test_face_model_failure_is_retried_with_soft_then_smooth_max_models(failing: tuple[str, ...]) -> None:
+    """A failed face solve is retried with soft collision constraints (compiled, cheap), and
+    when that fails too, with the smooth-max (LSE) model."""
     planner = small_planner((200.0, 200.0), np.array([190.0, 100.0, 30.0]))
-    assert planner.retry_problem is not None
-    planner.problem.solve = lambda *args, **kw: _failed(planner.N)  # type: ignore[method-assign]
+    assert planner.retry_problem is not None and planner.soft_problem is not None
+    for name in failing:
+        getattr(planner, name).solve = lambda *args, **kw: _failed(planner.N)
     plan = planner.replan(
         const_belief(np.zeros((200, 200)), 10.0), np.array([40.0, 100.0, 30.0]), np.zeros(3), 0.0
     )
     assert plan.source == "mpc" and plan.safe and plan.stats is not None
-    assert plan.stats.status.startswith("face: injected failure; lse: ")
-    assert planner.fallbacks["retry_lse"] == 1
+    assert planner.fallbacks["retry_soft"] == 1
+    if len(failing) == 1:
+        assert plan.stats.status.startswith("face: injected failure; soft: ")
+        assert planner.fallbacks["retry_lse"] == 0
+    else:
+        assert plan.stats.status.startswith("face: injected failure; soft: injected failure; lse: ")
+        assert planner.fallbacks["retry_lse"] == 1
 
 
 def test_converged_plan_cutting_a_box_is_retried_with_faces_from_itself() -> None:

@@ -90,14 +90,15 @@ def test_infeasible_start_is_solved_quickly_and_reports_its_slack() -> None:
     assert worst <= soft.stats.max_slack_m + 1e-3
 
 
-@pytest.mark.parametrize("soft", [True, False])
-def test_block_revealed_late_is_avoided_by_a_gated_soft_plan(soft: bool) -> None:
+@pytest.mark.parametrize("mode", ["soft", "hard", "hard, soft retry"])
+def test_block_revealed_late_is_avoided_by_a_gated_soft_plan(mode: str) -> None:
     """The planner first sees a block (x 120..130 m, above the ceiling) 23 m ahead, at 14 m/s:
     braking needs 14^2 / (2 a_max) = 19.6 m, the safety-inflated face is 20 m away, the MPC's
     margin (safety + sampling allowance, 5 m here) leaves 18 m: the hard NLP is infeasible.
     Hard: fatrop runs to its cap, the LSE retry too, and the planner brakes (a fallback). Soft:
     a converged plan that dips 1.7 m into the sampling allowance, turns round the block, and
-    passes the gate; independently re-integrated, it never enters the inflated block."""
+    passes the gate; independently re-integrated, it never enters the inflated block. Hard
+    with the planner's soft retry (the default): the same soft plan, after one failed solve."""
     from ecaaf.config import PlanningConfig, UavConfig
     from ecaaf.planning.planner import OnlinePlanner
 
@@ -105,9 +106,14 @@ def test_block_revealed_late_is_avoided_by_a_gated_soft_plan(soft: bool) -> None
 
     lower = np.zeros((200, 60))
     lower[120:130, 10:50] = 60.0
-    settings = SOFT if soft else HARD
+    soft = mode == "soft"
     planner = OnlinePlanner(
-        PlanningConfig(), UavConfig(), (200.0, 60.0), np.array([180.0, 30.0, 30.0]), settings=settings
+        PlanningConfig(),
+        UavConfig(),
+        (200.0, 60.0),
+        np.array([180.0, 30.0, 30.0]),
+        settings=SOFT if soft else HARD,
+        soft_retry_weight=0.0 if mode == "hard" else SOFT.soft_collision_weight,
     )
     plan = planner.replan(
         const_belief(lower, 15.0), np.array([97.0, 30.0, 30.0]), np.array([14.0, 0, 0]), 0.0
@@ -120,6 +126,11 @@ def test_block_revealed_late_is_avoided_by_a_gated_soft_plan(soft: bool) -> None
         assert 0.5 < plan.stats.max_slack_m < 3.0
         assert plan.stats.iterations <= 40
         assert not planner.fallbacks
-    else:
+    elif mode == "hard":
         assert plan.source == "brake" and not plan.stats.success
         assert plan.stats.iterations > 40 and planner.fallbacks["retry_lse"] == 1
+    else:
+        assert plan.source == "mpc" and plan.stats.success, plan.reason
+        assert plan.stats.status.startswith("face: 1; soft: 0")
+        assert 0.5 < plan.stats.max_slack_m < 3.0
+        assert planner.fallbacks["retry_soft"] == 1 and planner.fallbacks["retry_lse"] == 0

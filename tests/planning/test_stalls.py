@@ -234,7 +234,9 @@ def test_route_crossing_nlos_is_flown_not_hung_back_before(time_only_field: bool
     entering it cost 3 s per second, the terminal time-to-go saved only 1 s per second, so the
     MPC hung back in LoS just short of it, solve after solve (campaign tests 8 / Baseline, 13
     and 18 / ECAAF stalled this way). With the field's slowness (1 + w n) / v the terminal cost
-    charges the NLoS any route pays, and the UAV crosses at once: 230 m at ~10 m/s."""
+    charges the NLoS any route pays, and the UAV crosses at once: 230 m at ~10 m/s. Since the
+    acceleration regulariser went 1e-3 -> 3e-2 the time-only field no longer hangs back here
+    either, but it crosses later (x = 134 m at 15 s)."""
     from ecaaf.planning.belief import FunctionBelief
 
     nlos = lambda p: ((p[..., 0] > 100.0) & (p[..., 0] < 160.0)).astype(float)  # noqa: E731
@@ -244,8 +246,7 @@ def test_route_crossing_nlos_is_flown_not_hung_back_before(time_only_field: bool
         planner.field_nlos_weight = 0.0
     path, _ = fly(planner, belief, np.array([250.0, 20.0, 30.0]), steps=50)
     if time_only_field:
-        # 10 s in, the UAV still lingers at the LoS edge (x ~ 160-168 from 12 s to 25 s).
-        assert path[20:50, 0].min() > 155.0, path[::5, 0]
+        assert path[-1, 0] < 100.0, path[::5, 0]  # across the NLoS stretch within 25 s
     else:
         assert path[30, 0] < 125.0, path[::5, 0]  # past the NLoS stretch's middle (130 m) by 15 s
         assert np.linalg.norm(path[-1] - planner.goal_m) < 3.0

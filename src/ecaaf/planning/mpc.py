@@ -47,11 +47,21 @@ the infeasible-start test scene). Why: with the UAV within the margin of a box t
 revealed, the hard NLP is infeasible and fatrop ran restoration to its cap (ECAAF's p95 71 ms
 in the case study, doubled by the LSE retry); now the least-violating plan comes from a normal
 solve and the safety gate (exact, against the inflated raster) decides whether it is flown.
-Not the default: in the case-study ECAAF mission (2-core machine, load 3-5, side by side) it
-cut unconverged solves 58 -> 20, LSE retries 75 -> 44 and fallbacks 48 -> 26, but not the p95
-(256 -> 303 ms, noisy; most remaining retries follow a converged face solve that the gate
-rejects), and it moved the small-city closed-loop test (Baseline) into a stall: a plan that
-descends into space the mission does not yet prove free holds the UAV without a fallback.
+Not the default for the first solve: in the case-study ECAAF mission (2-core machine, load
+3-5, side by side) it cut unconverged solves 58 -> 20, LSE retries 75 -> 44 and fallbacks
+48 -> 26, but not the p95 (256 -> 303 ms, noisy), and it moved the small-city closed-loop test
+(Baseline) into a stall: a plan that descends into space the mission does not yet prove free
+holds the UAV without a fallback. The planner uses it as its first retry instead
+(``OnlinePlanner.soft_retry_weight``): compiled, it costs a face solve, and on campaign tests
+0-5 (Baseline + ECAAF, side by side) it rescued 47 of 111 rejected face solves, cutting the LSE
+retries 103 -> 64 and the per-replan MPC p95 66 / 49 -> 39 / 40 ms.
+
+Regulariser: ``accel_weight`` 3e-2 (s per (m/s^2)^2 s; it was 1e-3). With the speed limit
+active at every stage (ECAAF flies at its 3 m/s floor for most of the case study) a near-zero
+weight left the accelerations almost free along the speed sphere: fatrop stopped at
+``max_iter`` with iterates just outside the acceleration bound. On the same six tests: LSE
+retries 163 -> 49 (ECAAF) and 97 -> 54 (Baseline), mission durations 492 -> 441 s and
+498 -> 422 s; the GlobeMap case study, which never retries, flies 4 s (5 %) longer.
 
 Collision: a box ``(x0, y0, x1, y1, h)`` is cleared with margin ``m`` when the largest face
 distance ``max(s)``, ``s = (x0 - x, x - x1, y0 - y, y - y1, z - h)``, is at least ``m`` (the

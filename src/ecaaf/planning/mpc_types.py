@@ -17,7 +17,7 @@ class MpcSettings:
     max_buildings: int = 8
     lse_sharpness_per_m: float = 4.0
     progress_weight: float = 1.0
-    accel_weight: float = 1.0e-3
+    accel_weight: float = 3.0e-2
     nlos_radius_m: float = 10.0
     cone_smoothing_m: float = 1.0
     carrot_lookahead_m: float = 30.0

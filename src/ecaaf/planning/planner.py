@@ -10,8 +10,9 @@ Each call of :meth:`OnlinePlanner.replan` (every ``PlanningConfig.replan_period_
 3. per-stage data from the warm start: speed limit (floored by braking), collision margin
    (safety margin + distance flown between checked samples), NLoS fade; the 8 nearest boxes;
    the cone models of ``T`` with apexes along ``-grad T`` kept in sight of their stage;
-4. solve the MPC (:mod:`ecaaf.planning.mpc`): the linear face model, retried once with the
-   smooth-max model when it fails;
+4. solve the MPC (:mod:`ecaaf.planning.mpc`): the linear face model; a converged plan the
+   gate rejects for a box is solved again with faces and boxes re-chosen from itself; then
+   the face model with soft collision constraints; last the smooth-max (LSE) model;
 5. safety gate: the accelerations are re-simulated exactly from the measured state and the
    path is checked cell by cell against the inflated obstacle raster (samples <= cell/2 apart),
    plus the speed, acceleration, altitude and area bounds. A plan that fails, a solver failure
@@ -75,7 +76,12 @@ class OnlinePlanner(FieldManager, SafetyGate):
     face_reselect_retry: bool = True
     #: Keep the cautious raster on every cell once within ``cautious_radius_m`` (see _step_belief).
     sticky_cautious: bool = True
+    #: The face retry takes the B boxes nearest to the rejected path, not to the warm start.
     retry_reselect_boxes: bool = True
+    #: L1 weight (s/m) of the soft-collision face model tried after the face model fails and
+    #: before the LSE model (0 = no soft retry; see "Soft collision constraints" in mpc).
+    soft_retry_weight: float = 10.0
+    lse_retry: bool = True
     current_limit_horizon_s: float = 2.0
     field_refresh_every: int = 6
     route_check_m: float = 600.0
@@ -127,6 +133,11 @@ class OnlinePlanner(FieldManager, SafetyGate):
         self.retry_problem = (
             build(dataclasses.replace(self.settings, collision_model="lse"))
             if self.settings.collision_model == "face"
+            else None
+        )
+        self.soft_problem = (
+            build(dataclasses.replace(self.settings, soft_collision_weight=self.soft_retry_weight))
+            if self.soft_retry_weight > 0 and self.settings.collision_model == "face"
             else None
         )
         self._prev: Plan | None = None
@@ -254,7 +265,14 @@ class OnlinePlanner(FieldManager, SafetyGate):
             sol = _after_retry(sol, statuses, first_try, "face again")
             statuses = sol.stats.status
             plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
-        if plan is None and self.retry_problem is not None:
+        if plan is None and self.soft_problem is not None:
+            first_try = sol.stats
+            sol = self.soft_problem.solve(data, warm_p, warm_v, warm_a)
+            self.fallbacks["retry_soft"] += 1
+            sol = _after_retry(sol, statuses, first_try, "soft")
+            statuses = sol.stats.status
+            plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
+        if plan is None and self.retry_problem is not None and self.lse_retry:
             first_try = sol.stats
             sol = self.retry_problem.solve(data, warm_p, warm_v, warm_a)
             self.fallbacks["retry_lse"] += 1
