@@ -176,3 +176,28 @@ def test_face_distance_equals_the_stacked_formula() -> None:
     # a point inside a box has a negative distance: the deepest face
     inside = np.array([[boxes[0, 0] + 0.5, boxes[0, 1] + 0.5, 1.0]])
     assert face_distance_m(boxes[:1], inside)[0, 0] < 0
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_incremental_inflation_equals_the_full_dilation(seed: int) -> None:
+    """Re-dilating only around the changed cells gives the full raster's inflation bit for bit:
+    patches anywhere (raster edges and corners included), single cells, raised and lowered
+    cells, several margins (0 = no dilation)."""
+    from ecaaf.planning.belief import inflated_heights_m, reinflated_heights_m
+
+    rng = np.random.default_rng(seed)
+    for margin in (0.0, 1.0, 3.0, 5.5):
+        before = np.where(rng.random((60, 45)) < 0.2, rng.uniform(0.0, 80.0, (60, 45)), 0.0)
+        infl = inflated_heights_m(before, 1.0, margin)
+        for _ in range(12):
+            after = before.copy()
+            i, j = int(rng.integers(0, 60)), int(rng.integers(0, 45))
+            h, w = int(rng.integers(1, 12)), int(rng.integers(1, 12))
+            patch = after[i : i + h, j : j + w]
+            patch[...] = rng.choice([0.0, 30.0, 150.0]) * rng.random(patch.shape).round()
+            if rng.random() < 0.3:
+                after[int(rng.integers(0, 60)), int(rng.integers(0, 45))] = 0.0
+            got = reinflated_heights_m(infl, before, after, 1.0, margin)
+            assert np.array_equal(got, inflated_heights_m(after, 1.0, margin))
+            before, infl = after, got
+        assert np.array_equal(reinflated_heights_m(infl, before, before, 1.0, margin), infl)

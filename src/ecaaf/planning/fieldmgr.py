@@ -18,7 +18,13 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ecaaf.config import PlanningConfig, UavConfig
-from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m, margin_cells
+from ecaaf.planning.belief import (
+    FloatArray,
+    PlannerBelief,
+    inflated_heights_m,
+    margin_cells,
+    reinflated_heights_m,
+)
 from ecaaf.planning.mpc import MpcProblem, MpcSettings
 from ecaaf.planning.obstacles import building_boxes, closed_window
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, cached_blocked_layers, compute_time_to_go
@@ -110,8 +116,11 @@ class FieldManager(_PlannerState):
             min(iy + r + 1, lower.shape[1]),
         )
         cache = self._box_cache
-        if cache is None or not np.array_equal(cache[0], lower):
+        if cache is None or cache[0].shape != lower.shape:
             infl = inflated_heights_m(lower, c, self.planning.safety_margin_m)
+            self._box_cache = cache = (lower.copy(), infl, None, None)
+        elif not np.array_equal(cache[0], lower):
+            infl = reinflated_heights_m(cache[1], cache[0], lower, c, self.planning.safety_margin_m)
             self._box_cache = cache = (lower.copy(), infl, None, None)
         if cache[2] != win:
             relevant = self.uav.min_altitude_m - self.planning.safety_margin_m
