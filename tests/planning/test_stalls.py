@@ -307,3 +307,30 @@ def test_cautious_rule_stays_where_the_uav_has_been(sticky: bool) -> None:
     assert np.all(wall == (150.0 if sticky else 20.0))
     # Cells the UAV has never been near keep the optimistic lower bounds either way.
     assert np.asarray(away.obstacle_heights_m)[180:, :].max() == 0.0
+
+
+@pytest.mark.parametrize("slot_open", [True, False])
+def test_slot_along_the_area_edge_is_not_declared_unreachable(slot_open: bool) -> None:
+    """A 3 m slot between a wall's margin and the area's edge is open in the exact raster but
+    closed in the 4 m field (campaign test 14 / ECAAF ended "unreachable" in one, 40 m from its
+    goal): the planner checks the exact raster's connectivity before ending the mission; a slot
+    closed at both ends still ends it."""
+    from ecaaf.planning.belief import inflated_heights_m
+
+    from ._scenes import const_belief
+
+    heights = np.zeros((100, 200))
+    heights[6:12, 60:140] = 45.0  # a wall 6 m from the west edge; the slot x < 3 m stays free
+    if not slot_open:
+        heights[0:12, 55:60] = heights[0:12, 140:145] = 45.0
+    goal = np.array([50.0, 190.0, 30.0])
+    start = np.array([1.5, 70.0, 30.0])
+    planner = small_planner((100.0, 200.0), goal)
+    belief = const_belief(heights, 10.0)
+    infl = inflated_heights_m(heights, 1.0, planner.planning.safety_margin_m)
+    assert infl[1, 70] < start[2]  # the UAV's own cell is free
+    plan = planner.replan(belief, start, np.zeros(3), 0.0)
+    assert planner.field is not None and not planner.field.is_reachable(start, 3)  # coarse: closed
+    connected = planner._connected_fine(start, infl, 1.0, planner.field)
+    assert connected == slot_open
+    assert plan.unreachable == (not slot_open), plan.reason

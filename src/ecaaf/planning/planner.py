@@ -31,11 +31,13 @@ obstacles, field reuse), :mod:`ecaaf.planning.warmstart` (warm start, stage data
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage
 
 from ecaaf.config import PlanningConfig, UavConfig
 from ecaaf.errors import InputError
@@ -71,6 +73,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
     settings: MpcSettings = field(default_factory=MpcSettings)
     stall_window_s: float = 60.0
     stall_ground_cell_m: float = 10.0
+    fine_reach_radius_m: float = 40.0
     #: Retry a converged face solve that the gate rejects for an inflated box with faces re-chosen
     #: from its own solution, before the LSE model.
     face_reselect_retry: bool = True
@@ -228,7 +231,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
         # a free destination (campaign tests 16 and 18, ECAAF).
         if collision_mask(self.goal_m[None], proven_m, belief.cell_m)[0]:
             reason = "destination lies inside a mapped building"
-        elif not fld.is_reachable(p0, search):
+        elif not (fld.is_reachable(p0, search) or self._connected_fine(p0, infl, belief.cell_m, fld)):
             reason = (
                 "destination unreachable in the current belief: known buildings enclose the UAV or the goal"
             )
@@ -285,6 +288,33 @@ class OnlinePlanner(FieldManager, SafetyGate):
             return self._finish(self._presume_unobservable(plan, belief, v0, t_s))
         plan = self._fallback(p0, v0, t_s, infl, belief, why, ttg, field_wall, sol.stats)
         return self._finish(self._presume_unobservable(plan, belief, v0, t_s))
+
+    def _connected_fine(self, p0: FloatArray, infl: FloatArray, cell_m: float, fld: TimeToGoField) -> bool:
+        """Whether the UAV's free cells at its altitude (exact raster, 4-connected, within
+        ``fine_reach_radius_m``) reach a field cell connected to the goal.
+
+        The field blocks a 4 m cell if any of its 1 m cells is blocked, so a slot the exact
+        raster leaves open (3 m between a wall's margin and the area's edge) is closed in it:
+        campaign test 14 / ECAAF ended "unreachable" in such a slot 40 m from its goal, on a
+        route the gate had let it fly. The coarse check stays the first one (it is cheap).
+        """
+        c, g = cell_m, fld.grid
+        r = math.ceil(self.fine_reach_radius_m / c)
+        i, j = int(p0[0] // c), int(p0[1] // c)
+        i0, j0 = max(i - r, 0), max(j - r, 0)
+        free = np.asarray(infl[i0 : i + r + 1, j0 : j + r + 1]) < p0[2]
+        if not (0 <= i - i0 < free.shape[0] and 0 <= j - j0 < free.shape[1]) or not free[i - i0, j - j0]:
+            return False
+        labels, _ = ndimage.label(free)
+        ii, jj = np.nonzero(labels == labels[i - i0, j - j0])
+        ix = np.clip(
+            np.rint(((ii + i0 + 0.5) * c - g.x_m[0]) / g.xy_step_m).astype(np.intp), 0, g.x_m.size - 1
+        )
+        iy = np.clip(
+            np.rint(((jj + j0 + 0.5) * c - g.y_m[0]) / g.xy_step_m).astype(np.intp), 0, g.y_m.size - 1
+        )
+        layers = np.abs(g.z_m - p0[2]) <= g.z_step_m
+        return bool(fld.reached[ix, iy][:, layers].any())
 
     def _stalled(self, p0: FloatArray, ttg: float, t_s: float) -> bool:
         """No progress and no new ground for ``stall_window_s``.
