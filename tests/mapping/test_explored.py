@@ -69,3 +69,21 @@ def test_save_load_round_trip_and_shape_checks(tmp_path) -> None:
     junk.write_bytes(b"not a zip")
     with pytest.raises(InputError, match="not an ecaaf explored-map"):
         ExploredMap.load(junk)
+
+
+def test_wall_hit_above_an_exact_height_voids_it() -> None:
+    """Noisy onboard poses put ground hits into a building's corner cells ("known ground"); the
+    wall hits that followed were ignored and the UAV flew into the building (campaign test 8 /
+    Baseline). A hit clearly above an exact height now voids it; one within the pose noise
+    (a roof edge seen from a noisy pose) does not."""
+    m = ExploredMap.empty((3, 3), 1.0, 100.0)
+    m.observe_exact(np.array([0, 1]), np.array([0, 0]), np.array([0.1, 20.0]), quality=QUALITY_LOCAL)
+    cx, cy = m.observe_lower(np.array([0, 1]), np.array([0, 0]), np.array([10.0, 20.6]), QUALITY_LOCAL)
+    assert list(zip(cx.tolist(), cy.tolist(), strict=True)) == [(0, 0)]
+    assert (m.lower_m[0, 0], m.upper_m[0, 0]) == (10.0, 100.0) and not m.known[0, 0]
+    assert m.heights_m[1, 0] == 20.0  # within the tolerance: the exact roof stands
+    m.observe_exact(np.array([0]), np.array([0]), np.array([69.6]), quality=QUALITY_LOCAL)
+    assert m.heights_m[0, 0] == 69.6  # the roof, once seen, is exact again
+    m.observe_exact(np.array([2]), np.array([0]), np.array([0.0]), quality=QUALITY_EDGE)
+    m.observe_lower(np.array([2]), np.array([0]), np.array([8.0]), QUALITY_LOCAL)
+    assert m.heights_m[2, 0] == 0.0  # a noisy onboard hit never voids an exact edge reading

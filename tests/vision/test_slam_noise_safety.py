@@ -30,5 +30,7 @@ def test_noisy_frames_never_mark_building_cells_free(seed: int) -> None:
     wrong = m.known & building & (m.heights_m == 0)
     depth_cells = ndimage.distance_transform_edt(building)
     assert np.all(depth_cells[wrong] <= 1.0)
-    assert wrong.sum() < 0.05 * (m.known & building).sum()
+    # Few of them: relative to the building cells observed at all (not the known ones, which a
+    # wall hit above a wrong exact height now voids, so that count shrinks as the map gets safer).
+    assert wrong.sum() < 0.02 * (m.observed & building).sum()
     assert m.coverage() > 0

@@ -7,7 +7,8 @@ space, its map updates and the speed limits of the real offloading model: the co
 which the MPC actually runs. Each (test, strategy) mission is flown once per settings case, the
 cases in rotating order, so machine-load drift hits all alike; the cases are the current
 defaults and the previous ones (interpreted VM, caller's warm start as given), side by side in
-one run. Reported per case: solve wall time (median, p95; a solve retried with the LSE model
+one run (the previous ones: last session's, before the closed boxes, the soft retry and the
+3e-2 acceleration regulariser). Reported per case: solve wall time (median, p95; a solve retried with the LSE model
 counts both attempts, as the planner records it), fatrop iterations, solves not converged,
 LSE retries, fallbacks and unsafe steps, and each mission's wall time and real-time factor.
 """
@@ -32,15 +33,22 @@ from ecaaf.sim.mission import Mission
 
 TESTS = (0, 3, 8)
 STRATEGIES = ("baseline", "ecaaf")
-#: The default settings first (the reference), then the previous defaults.
-CASES: dict[str, MpcSettings] = {
-    "current defaults (compiled, consistent warm start)": MpcSettings(),
-    "previous (VM, warm start as given)": MpcSettings(warm_start="given", compile_models=()),
+#: The default settings first (the reference), then the previous defaults: MPC settings and
+#: planner attributes.
+CASES: dict[str, tuple[MpcSettings, dict[str, Any]]] = {
+    "current defaults": (MpcSettings(), {}),
+    "previous (accel weight 1e-3, no soft retry, boxes not closed)": (
+        MpcSettings(accel_weight=1.0e-3),
+        {"soft_retry_weight": 0.0, "box_closing": False, "retry_reselect_boxes": False},
+    ),
 }
 
 
-def use_settings(planner: OnlinePlanner, settings: MpcSettings) -> None:
-    """Rebuild a planner's MPC problems (primary and LSE retry) with other settings."""
+def use_settings(planner: OnlinePlanner, settings: MpcSettings, attrs: dict[str, Any] | None = None) -> None:
+    """Rebuild a planner's MPC problems (primary, soft and LSE retries) with other settings and
+    planner attributes."""
+    for name, value in (attrs or {}).items():
+        setattr(planner, name, value)
     old = planner.problem
     u = planner.uav
 
@@ -61,15 +69,22 @@ def use_settings(planner: OnlinePlanner, settings: MpcSettings) -> None:
     planner.problem = build(settings)
     if planner.retry_problem is not None:
         planner.retry_problem = build(dataclasses.replace(settings, collision_model="lse"))
+    planner.soft_problem = (
+        build(dataclasses.replace(settings, soft_collision_weight=planner.soft_retry_weight))
+        if planner.soft_retry_weight > 0
+        else None
+    )
     assert planner.problem.N == old.N
 
 
-def loop_mission(test: int, strategy: str, settings: MpcSettings) -> dict[str, Any]:
+def loop_mission(
+    test: int, strategy: str, settings: MpcSettings, attrs: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """Fly one campaign mission with the given MPC settings; its solve statistics and timing."""
     sc, city, start, goal = campaign_test_case(load_scenario(), test)
     t0 = time.perf_counter()
     m = Mission(sc, city, start, goal, strategy)
-    use_settings(m.planner, settings)
+    use_settings(m.planner, settings, attrs)
     result = m.run()
     wall = time.perf_counter() - t0
     metrics = compute_metrics(result, city)
@@ -96,10 +111,10 @@ def bench_planning_loop(repeats: int) -> BenchResult:
     # as a campaign worker does after its first mission.
     build_s: dict[str, float] = {}
     sc, city, start, goal = campaign_test_case(load_scenario(), tests[0])
-    for case, settings in CASES.items():
+    for case, (settings, attrs) in CASES.items():
         mpc_backend._MEMO.clear()
         planner = Mission(sc, city, start, goal, STRATEGIES[0]).planner
-        use_settings(planner, settings)
+        use_settings(planner, settings, attrs)
         t0 = time.perf_counter()
         planner.problem.solver_function()
         build_s[case] = time.perf_counter() - t0
@@ -108,7 +123,7 @@ def bench_planning_loop(repeats: int) -> BenchResult:
     for i, (test, strategy) in enumerate((t, s) for t in tests for s in STRATEGIES):
         names = list(CASES)
         for case in names[i % len(names) :] + names[: i % len(names)]:
-            r = loop_mission(test, strategy, CASES[case])
+            r = loop_mission(test, strategy, *CASES[case])
             runs[case].append(r)
             ends[case].append(f"{test}/{strategy}: {r['end']}, rtf {r['duration_s'] / r['wall_s']:.1f}")
     cases = []
@@ -126,6 +141,7 @@ def bench_planning_loop(repeats: int) -> BenchResult:
             "iters_p95": float(np.percentile(iters, 95)),
             "not_converged": sum(r["not_converged"] for r in rs),
             "lse_retries": fb.get("retry_lse", 0),
+            "soft_retries": fb.get("retry_soft", 0),
             "shifted_or_brake": fb.get("shifted", 0) + fb.get("brake", 0),
             "unsafe": fb.get("unsafe", 0),
             "backend": ",".join(sorted({r["backend"] for r in rs})),

@@ -23,7 +23,8 @@ changed so that the radio map can update incrementally.
 
 Conflict rule (noisy poses can give contradicting evidence): intervals only shrink; hits
 (exact heights and wall hits) are direct measurements of matter and win over free-space
-passes, because a false "free" is the unsafe error. A new exact height replaces an older exact
+passes, and a wall hit more than ``EXACT_CONTRADICTION_M`` above an exact height voids that
+height, because a false "free" is the unsafe error. A new exact height replaces an older exact
 height unless it comes from a lower-quality source (onboard SLAM never overwrites edge SLAM).
 """
 
@@ -44,6 +45,8 @@ QUALITY_NONE = 0
 QUALITY_LOCAL = 1
 QUALITY_EDGE = 2
 QUALITY_TRUTH = 3
+#: How far above an exact height a wall hit must lie to void it (onboard pose noise is 0.5 m).
+EXACT_CONTRADICTION_M = 1.0
 
 Cells = tuple[NDArray[np.intp], NDArray[np.intp]]
 
@@ -154,11 +157,16 @@ class ExploredMap:
         return self._cells(self._apply_exact(flat, h, quality))
 
     def observe_lower(
-        self, ix: NDArray[np.intp], iy: NDArray[np.intp], heights_m: NDArray[np.float64]
+        self,
+        ix: NDArray[np.intp],
+        iy: NDArray[np.intp],
+        heights_m: NDArray[np.float64],
+        quality: int = QUALITY_EDGE,
     ) -> Cells:
-        """Wall hits: the roof is at least this high; a hit above ``upper_m`` resets it to the prior."""
+        """Wall hits: the roof is at least this high; a hit above ``upper_m`` resets it to the
+        prior, and one clearly above an exact height of at most this ``quality`` voids it."""
         flat, h = self._reduce(ix, iy, heights_m, highest=True)
-        return self._cells(self._apply_lower(flat, h))
+        return self._cells(self._apply_lower(flat, h, quality))
 
     def observe_upper(
         self, ix: NDArray[np.intp], iy: NDArray[np.intp], heights_m: NDArray[np.float64]
@@ -200,7 +208,7 @@ class ExploredMap:
             flats.append((ix * ny + iy, h))
         changed = np.zeros(nx * ny, dtype=bool)
         changed[self._apply_exact(*flats[0], int(features.quality))] = True
-        changed[self._apply_lower(*flats[1])] = True
+        changed[self._apply_lower(*flats[1], int(features.quality))] = True
         changed[self._apply_upper(*flats[2])] = True
         return self._cells(np.flatnonzero(changed))
 
@@ -215,10 +223,21 @@ class ExploredMap:
         q[flat] = quality
         return flat[changed]
 
-    def _apply_lower(self, flat: NDArray[np.intp], h: NDArray[np.float64]) -> NDArray[np.intp]:
-        lo, up = self.lower_m.ravel(), self.upper_m.ravel()
-        exact = self.quality.ravel()[flat] > QUALITY_NONE
-        flat, h = flat[~exact], h[~exact]  # an exact height is not revised by a bound
+    def _apply_lower(self, flat: NDArray[np.intp], h: NDArray[np.float64], quality: int) -> NDArray[np.intp]:
+        lo, up, q = self.lower_m.ravel(), self.upper_m.ravel(), self.quality.ravel()
+        # An exact height is not revised by a bound, unless a wall hit lies clearly above it:
+        # matter was measured where the reading said free, so the reading was wrong (a noisy
+        # onboard pose put ground hits in a 70 m building's corner cells, mapped them "known
+        # ground", ignored the wall hits after it, and the UAV flew in: campaign test 8 /
+        # Baseline with last session's MPC settings). The cell then holds the hit as its
+        # lower bound and the prior above, like a contradicted free-space pass. Only hits of at
+        # least the reading's quality count: noisy onboard hits never void exact edge heights.
+        exact = q[flat] > QUALITY_NONE
+        wrong = exact & (q[flat] <= quality) & (h > lo[flat] + EXACT_CONTRADICTION_M)
+        q[flat[wrong]] = QUALITY_NONE
+        up[flat[wrong]] = self.prior_max_m
+        keep = ~exact | wrong
+        flat, h = flat[keep], h[keep]
         new_lo = np.maximum(lo[flat], h)
         # A hit above the proven upper bound means an earlier free-space pass was wrong (noisy
         # pose): the roof is then only known to be at least the hit, so the upper bound returns
