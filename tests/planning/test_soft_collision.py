@@ -134,3 +134,27 @@ def test_block_revealed_late_is_avoided_by_a_gated_soft_plan(mode: str) -> None:
         assert plan.stats.status.startswith("face: 1; soft: 0")
         assert 0.5 < plan.stats.max_slack_m < 3.0
         assert planner.fallbacks["retry_soft"] == 1 and planner.fallbacks["retry_lse"] == 0
+
+
+@pytest.mark.parametrize("fade_s", [0.0, 1.0])
+def test_nlos_cost_vanishes_at_the_goal(fade_s: float) -> None:
+    """Stage k's NLoS cost is scaled by T_k^2 / (T_k^2 + tau^2) (``goal_nlos_fade_s`` = tau):
+    hovering at an NLoS goal then costs ~nothing, so a plan gains nothing by arriving late
+    (campaign test 18 / ECAAF hovered 13 m from its NLoS goal for 60 s: every plan arrived at
+    its horizon's end). Hand-computed: at the goal T_k = eps / s = 1 m / 10 m/s = 0.1 s, so the
+    factor is 0.01 / 1.01; without it the NLoS cost is w dt N = 3 * 0.5 * 4 = 6 s."""
+    from dataclasses import replace
+
+    from ._mpc_scene import ALT, AMAX, AREA, DT, VMAX, N, small_stage_data
+
+    goal = np.array([90.0, 50.0, 30.0])
+    settings = MpcSettings(goal_nlos_fade_s=fade_s, compile_models=())
+    problem = MpcProblem(N, DT, AREA, ALT, VMAX, AMAX, 3.0, 1.0, settings)
+    data = replace(small_stage_data(np.concatenate([goal, np.zeros(3)])), nlos_ref=np.ones(N))
+    hover = np.tile(goal, (N + 1, 1))
+    sol = problem.solve(data, hover, np.zeros((N + 1, 3)), np.zeros((N, 3)))
+    assert sol.stats.success
+    assert np.abs(sol.position_m - goal).max() < 1e-3  # it stays at the goal
+    regulariser_and_time = (1.0 + 1.0) * 0.1  # terminal cone + progress (rho = 1) at the goal
+    nlos = 6.0 * (0.01 / 1.01 if fade_s > 0 else 1.0)
+    assert sol.stats.objective == pytest.approx(regulariser_and_time + nlos, abs=2e-3)

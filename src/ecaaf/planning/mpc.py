@@ -5,7 +5,7 @@ Decision variables: states ``x_k = (p_k, v_k)`` (k = 0..N) and accelerations ``a
 
     minimise   T_N(p_N) + (rho / N) sum_{k=1..N} T_k(p_k)              flight time: terminal
                                                                         time-to-go + stage progress
-             + w_nlos sum_{k=1..N} dt f_k nlos_k(p_k)                   predicted NLoS time
+             + w_nlos sum_{k=1..N} dt f_k g_k(p_k) nlos_k(p_k)          predicted NLoS time
              + eps sum_k dt |a_k|^2                                     (regulariser)
     s.t.       p_{k+1} = p_k + v_k dt + a_k dt^2 / 2,  v_{k+1} = v_k + a_k dt    (exact double integrator)
                x_0 = measured state
@@ -36,6 +36,14 @@ through the NLoS zone ``w_nlos`` per second). With it, wherever ``f_k < 1`` the 
 ``tau <= T <= N dt`` at most ``(1 + rho) T tau / (N dt) <= (1 + rho) T``: going never costs more
 than parking, for any weight (tested with w_nlos = 3, where a 30 m distance fade still parked);
 ``m_k`` = safety margin + the distance a point can travel between checked samples.
+
+Goal fade ``g_k(p) = T_k(p)^2 / (T_k(p)^2 + tau^2)`` (``MpcSettings.goal_nlos_fade_s`` = tau,
+1 s; 0 = off): ~1 while the stage is seconds from the goal, ~0 at it. ``f_k`` is fixed from the
+warm start, so a plan that arrived early still paid NLoS for the stages it then spent at an
+NLoS goal, although the mission ends on arrival; the optimum arrived at the horizon's end, and
+from one replan to the next it never did (campaign test 18 / ECAAF hovered 13 m from its goal
+for the 60 s stall window). With ``g_k`` of the decision variable itself, waiting at the goal is
+free and arriving late only costs time: the 20-test campaign arrives 60/60 (59/60 without).
 
 Soft collision constraints (``MpcSettings.soft_collision_weight`` W > 0; opt-in): one
 slack ``sigma_k >= 0`` per stage (a fourth control: every constraint stays in its stage, as
@@ -209,7 +217,12 @@ class MpcProblem:
                 dn = p - n_at[:, k - 1]
                 nlos = n_ref[k - 1] + ca.dot(n_grad[:, k - 1], dn) * ca.exp(-ca.sumsqr(dn) / (2 * rho2))
                 cost += settings.progress_weight / N * time_to_go(p, k - 1)
-                cost += nlos_weight * dt * fade[k - 1] * nlos
+                arrive = 1.0
+                if settings.goal_nlos_fade_s > 0:
+                    # NLoS cost vanishes where the stage's own T does (at the goal): see docstring.
+                    t2 = time_to_go(p, k - 1) ** 2
+                    arrive = t2 / (t2 + settings.goal_nlos_fade_s**2)
+                cost += nlos_weight * dt * fade[k - 1] * arrive * nlos
             if k == N:
                 break
             add(ca.sumsqr(a), -ca.inf, self.max_accel**2)

@@ -19,6 +19,9 @@ class MpcSettings:
     progress_weight: float = 1.0
     accel_weight: float = 3.0e-2
     nlos_radius_m: float = 10.0
+    #: Stage k's NLoS cost is scaled by T_k(p)^2 / (T_k(p)^2 + tau^2), T_k its cone model of the
+    #: time-to-go: ~1 away from the goal, ~0 at it (0 = off; see the mpc module docstring).
+    goal_nlos_fade_s: float = 1.0
     cone_smoothing_m: float = 1.0
     carrot_lookahead_m: float = 30.0
     max_iter: int = 40
