@@ -8,7 +8,7 @@ which the MPC actually runs. Each (test, strategy) mission is flown once per set
 cases in rotating order, so machine-load drift hits all alike; the cases are the current
 defaults and the previous ones (interpreted VM, caller's warm start as given), side by side in
 one run (the previous ones: last session's, before the closed boxes, the soft retry and the
-3e-2 acceleration regulariser). Reported per case: solve wall time (median, p95; a solve retried with the LSE model
+3e-2 acceleration regulariser, and the goal fade of the NLoS cost). Reported per case: solve wall time (median, p95; a solve retried with the LSE model
 counts both attempts, as the planner records it), fatrop iterations, solves not converged,
 LSE retries, fallbacks and unsafe steps, and each mission's wall time and real-time factor.
 """
@@ -37,8 +37,8 @@ STRATEGIES = ("baseline", "ecaaf")
 #: planner attributes.
 CASES: dict[str, tuple[MpcSettings, dict[str, Any]]] = {
     "current defaults": (MpcSettings(), {}),
-    "previous (accel weight 1e-3, no soft retry, boxes not closed)": (
-        MpcSettings(accel_weight=1.0e-3),
+    "previous (accel weight 1e-3, no goal fade, no soft retry, boxes not closed)": (
+        MpcSettings(accel_weight=1.0e-3, goal_nlos_fade_s=0.0),
         {"soft_retry_weight": 0.0, "box_closing": False, "retry_reselect_boxes": False},
     ),
 }
