@@ -84,6 +84,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
     #: L1 weight (s/m) of the soft-collision face model tried after the face model fails and
     #: before the LSE model (0 = no soft retry; see "Soft collision constraints" in mpc).
     soft_retry_weight: float = 10.0
+    #: Retry with the smooth-max (LSE) model last (interpreted; off only for experiments).
     lse_retry: bool = True
     current_limit_horizon_s: float = 2.0
     field_refresh_every: int = 6
@@ -253,34 +254,31 @@ class OnlinePlanner(FieldManager, SafetyGate):
         sol = self.problem.solve(data, warm_p, warm_v, warm_a)
         plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
         statuses = f"face: {sol.stats.status}"  # every solve's status, in order, once retried
+
+        def retry(problem: MpcProblem, key: str, label: str, guess: tuple[FloatArray, ...]) -> None:
+            nonlocal sol, plan, why, statuses
+            sol = _after_retry(problem.solve(data, *guess), statuses, sol.stats, label)
+            self.fallbacks[key] += 1
+            statuses = sol.stats.status
+            plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
+
         if plan is None and self.face_reselect_retry and sol.stats.success and INFLATED_WHY in why:
             # A converged face plan that cuts an inflated box crossed it where its fixed faces
-            # did not look: the faces re-chosen from that plan fence it off, in the compiled face
-            # model (a fraction of the LSE retry's cost on the VM).
-            first_try = sol.stats
+            # did not look: the faces (and boxes) re-chosen from that plan fence it off, in the
+            # compiled face model (a fraction of the LSE retry's cost on the VM).
             if self.retry_reselect_boxes:
                 data = dataclasses.replace(
                     data,
                     boxes=nearest_boxes(boxes, np.vstack([p0[None], sol.position_m]), self.problem.B),
                 )
-            sol = self.problem.solve(data, sol.position_m, sol.velocity_mps, sol.accel_mps2)
-            self.fallbacks["retry_face"] += 1
-            sol = _after_retry(sol, statuses, first_try, "face again")
-            statuses = sol.stats.status
-            plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
+            retry(
+                self.problem, "retry_face", "face again", (sol.position_m, sol.velocity_mps, sol.accel_mps2)
+            )
+        warm = (warm_p, warm_v, warm_a)
         if plan is None and self.soft_problem is not None:
-            first_try = sol.stats
-            sol = self.soft_problem.solve(data, warm_p, warm_v, warm_a)
-            self.fallbacks["retry_soft"] += 1
-            sol = _after_retry(sol, statuses, first_try, "soft")
-            statuses = sol.stats.status
-            plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
+            retry(self.soft_problem, "retry_soft", "soft", warm)
         if plan is None and self.retry_problem is not None and self.lse_retry:
-            first_try = sol.stats
-            sol = self.retry_problem.solve(data, warm_p, warm_v, warm_a)
-            self.fallbacks["retry_lse"] += 1
-            sol = _after_retry(sol, statuses, first_try, "lse")
-            plan, why = self._gate(sol, data, p0, v0, t_s, infl, belief, note, ttg, field_wall)
+            retry(self.retry_problem, "retry_lse", "lse", warm)
         self.history.append(sol.stats)
         if plan is not None:
             if not sol.stats.success:
