@@ -15,7 +15,6 @@ LSE retries, fallbacks and unsafe steps, and each mission's wall time and real-t
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections import Counter
 from typing import Any
@@ -26,7 +25,7 @@ from ecaaf.bench.harness import BenchResult, CaseResult, register
 from ecaaf.config import load_scenario
 from ecaaf.experiments.campaign import campaign_test_case
 from ecaaf.planning import mpc_backend
-from ecaaf.planning.mpc import MpcProblem, MpcSettings
+from ecaaf.planning.mpc import MpcSettings
 from ecaaf.planning.planner import OnlinePlanner
 from ecaaf.sim.metrics import compute_metrics
 from ecaaf.sim.mission import Mission
@@ -45,36 +44,12 @@ CASES: dict[str, tuple[MpcSettings, dict[str, Any]]] = {
 
 
 def use_settings(planner: OnlinePlanner, settings: MpcSettings, attrs: dict[str, Any] | None = None) -> None:
-    """Rebuild a planner's MPC problems (primary, soft and LSE retries) with other settings and
-    planner attributes."""
+    """Give a planner other MPC settings and planner attributes before its mission starts: its
+    own construction then rebuilds the MPC problems (primary, soft and LSE retries)."""
     for name, value in (attrs or {}).items():
         setattr(planner, name, value)
-    old = planner.problem
-    u = planner.uav
-
-    def build(s: MpcSettings) -> MpcProblem:
-        return MpcProblem(
-            planner.N,
-            planner.dt,
-            planner.area_m,
-            (u.min_altitude_m, u.max_altitude_m),
-            u.max_speed_mps,
-            u.max_accel_mps2,
-            planner.planning.nlos_weight,
-            planner.planning.solver_time_budget_s,
-            s,
-        )
-
     planner.settings = settings
-    planner.problem = build(settings)
-    if planner.retry_problem is not None:
-        planner.retry_problem = build(dataclasses.replace(settings, collision_model="lse"))
-    planner.soft_problem = (
-        build(dataclasses.replace(settings, soft_collision_weight=planner.soft_retry_weight))
-        if planner.soft_retry_weight > 0
-        else None
-    )
-    assert planner.problem.N == old.N
+    planner.__post_init__()
 
 
 def loop_mission(
