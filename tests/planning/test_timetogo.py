@@ -16,22 +16,27 @@ def _grid(size: float = 200.0) -> FieldGrid:
     return FieldGrid.for_area(size, size, 10.0, 50.0, xy_step_m=4.0, z_step_m=10.0)
 
 
-def test_empty_world_is_distance_over_speed() -> None:
+@pytest.mark.parametrize(
+    ("solver", "max_m", "layer_rel", "far_rel"),
+    # Measured: fmm 1.76 m, 1.5 %, 0.75 %; skfmm 4.1 m, 3.6 %, 0.9 % (its zero-contour seeding).
+    [("fmm", 2.0, 0.02, 0.01), ("skfmm", 5.0, 0.04, 0.02)],
+)
+def test_empty_world_is_distance_over_speed(solver: str, max_m: float, layer_rel: float, far_rel: float) -> None:
     speed = 7.0
     grid = _grid()
     goal = np.array([100.0, 100.0, 30.0])
-    fld = compute_time_to_go(const_belief(np.zeros((200, 200)), speed), goal, grid, MARGIN_M, 15.0)
+    fld = compute_time_to_go(const_belief(np.zeros((200, 200)), speed), goal, grid, MARGIN_M, 15.0, solver=solver)
     centres = grid.centres_m()
     dist = np.linalg.norm(centres - goal, axis=-1)
     err_m = (fld.time_s - dist / speed) * speed  # error as path length
-    # Stated discretisation error (second-order FMM, 4 m x 4 m x 10 m): at most half a layer
-    # spacing of path length anywhere (measured 4.1 m, worst for cells a layer or two off the
-    # goal's altitude), within 4 % in the goal's layer beyond two cells, 2 % beyond 120 m.
-    assert np.abs(err_m).max() <= 0.5 * grid.z_step_m, np.abs(err_m).max()
+    # Stated discretisation error (second-order FMM, 4 m x 4 m x 10 m) as path length: anywhere
+    # (worst for cells a layer or two off the goal's altitude), in the goal's layer beyond two
+    # cells, beyond 120 m.
+    assert np.abs(err_m).max() <= max_m, np.abs(err_m).max()
     layer = np.isclose(centres[..., 2], goal[2]) & (dist > 2 * grid.xy_step_m)
-    assert np.max(np.abs(err_m[layer]) / dist[layer]) < 0.04
+    assert np.max(np.abs(err_m[layer]) / dist[layer]) < layer_rel
     far = dist > 120.0
-    assert np.max(np.abs(err_m[far]) / dist[far]) < 0.02
+    assert np.max(np.abs(err_m[far]) / dist[far]) < far_rel
     assert fld.reached.all()
     # Gradient of the interpolant: magnitude 1/speed, pointing away from the goal.
     pts = np.array([[20.0, 30.0, 30.0], [180.0, 150.0, 20.0]])

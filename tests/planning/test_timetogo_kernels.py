@@ -45,7 +45,7 @@ def _reference_carrots(fld: TimeToGoField, points_m, lookahead_m, step_m, speed_
     return p, t_end, np.clip(s, lo, hi)
 
 
-def _random_scene(seed: int) -> tuple[TimeToGoField, np.ndarray, np.random.Generator]:
+def _random_scene(seed: int, solver: str = "fmm") -> tuple[TimeToGoField, np.ndarray, np.random.Generator]:
     """Random blocks, a speed varying in space (so ``T`` has no symmetry), a random goal."""
     rng = np.random.default_rng(seed)
     heights = np.zeros((200, 200))
@@ -65,7 +65,7 @@ def _random_scene(seed: int) -> tuple[TimeToGoField, np.ndarray, np.random.Gener
         goal = np.array([*rng.uniform(5.0, 195.0, size=2), rng.uniform(10.0, 50.0)])
         if goal[2] >= infl[int(goal[0]), int(goal[1])]:
             break
-    return compute_time_to_go(belief, goal, grid, MARGIN_M, 15.0), infl, rng
+    return compute_time_to_go(belief, goal, grid, MARGIN_M, 15.0, solver=solver), infl, rng
 
 
 @pytest.mark.parametrize("seed", range(12))

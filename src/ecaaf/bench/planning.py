@@ -15,6 +15,8 @@ time-to-go <= 50 ms, zero unsafe steps.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ecaaf.bench import planning_loop as _planning_loop  # noqa: F401  (registers planning-loop)
@@ -24,6 +26,7 @@ from ecaaf.mapping.explored import ExploredMap
 from ecaaf.planning.mpc import MpcSettings
 from ecaaf.planning.planner import OnlinePlanner, Plan
 from ecaaf.planning.strategies import BaselineStrategy
+from ecaaf.planning.timetogo import FIELD_SOLVERS, compute_time_to_go
 from ecaaf.world.city import generate_manhattan
 from ecaaf.world.stations import street_intersections
 
@@ -49,8 +52,8 @@ def _speed(uplink_bps: np.ndarray, sinr_db: np.ndarray | None) -> np.ndarray:
     return np.minimum(15.0, np.asarray(uplink_bps) / 1e6 / 2.0)
 
 
-def mission(seed: int, settings: MpcSettings, max_steps: int = 150) -> tuple[OnlinePlanner, list[Plan]]:
-    """One closed-loop case-study mission with the given MPC settings."""
+def _setup(seed: int) -> tuple[Scenario, BaselineStrategy, np.ndarray, np.ndarray]:
+    """Scenario, belief, start and goal of the case-study mission of ``seed``."""
     sc = Scenario(seed=seed)
     city = generate_manhattan(sc)
     crossings = street_intersections(city)
@@ -66,6 +69,12 @@ def mission(seed: int, settings: MpcSettings, max_steps: int = 150) -> tuple[Onl
         _capacity,
         _speed,
     )
+    return sc, belief, start, goal
+
+
+def mission(seed: int, settings: MpcSettings, max_steps: int = 150) -> tuple[OnlinePlanner, list[Plan]]:
+    """One closed-loop case-study mission with the given MPC settings."""
+    sc, belief, start, goal = _setup(seed)
     planner = OnlinePlanner(sc.planning, sc.uav, city.size_m, goal, settings=settings)
     p, v, t = start, np.zeros(3), 0.0
     plans = []
@@ -78,6 +87,34 @@ def mission(seed: int, settings: MpcSettings, max_steps: int = 150) -> tuple[Onl
         if np.linalg.norm(p - goal) < sc.mission.goal_tolerance_m:
             break
     return planner, plans
+
+
+def _field_solvers(missions: int, repeats: int = 5) -> list[CaseResult]:
+    """A full field recompute (no cache) with each eikonal solver, alternating, on each mission's
+    belief and goal (the true map: the most blocked cells)."""
+    samples: dict[str, list[float]] = {s: [] for s in FIELD_SOLVERS}
+    for seed in range(missions):
+        sc, belief, start, goal = _setup(seed)
+        size_m = (belief.explored.lower_m.shape[0] * belief.cell_m, belief.explored.lower_m.shape[1] * belief.cell_m)
+        planner = OnlinePlanner(sc.planning, sc.uav, size_m, goal)
+        for _ in range(repeats):
+            for solver in FIELD_SOLVERS:
+                t0 = time.perf_counter()
+                compute_time_to_go(
+                    belief,
+                    goal,
+                    planner.grid,
+                    sc.planning.safety_margin_m,
+                    sc.uav.max_speed_mps,
+                    planner.speed_floor_mps,
+                    nlos_weight=sc.planning.nlos_weight,
+                    solver=solver,
+                )
+                samples[solver].append(time.perf_counter() - t0)
+    return [
+        _case(f"time-to-go field recompute, {s} (no cache: speed query, march, fill)", samples[s], {})
+        for s in FIELD_SOLVERS
+    ]
 
 
 def _case(name: str, samples: list[float], extra: dict[str, object]) -> CaseResult:
@@ -122,7 +159,8 @@ def bench_planning(repeats: int) -> BenchResult:
             "mean_flight_s": float(np.mean(flight_s[s])) if flight_s[s] else float("nan"),
         }
         cases.append(_case(f"mpc solve, {s} (N=20, dt=0.5 s, 8 boxes)", solve[s], extra))
-    cases.append(_case("time-to-go field (100x100x5, FMM order 2)", field, {}))
+    cases.append(_case("time-to-go field per replanning step (100x100x5, fmm)", field, {}))
+    cases += _field_solvers(missions)
     ref = cases[0].median_s
     for c in cases:
         c.ratio_to_reference = c.median_s / ref if ref > 0 else float("nan")

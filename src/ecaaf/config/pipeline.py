@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from ecaaf.config._base import _Section
@@ -91,6 +93,11 @@ class PlanningConfig(_Section):
     )
     nlos_weight: float = Field(
         1.0, ge=0, le=1000, description="Weight of predicted NLoS time against flight time, 1."
+    )
+    field_solver: Literal["fmm", "skfmm"] = Field(
+        "fmm",
+        description="Eikonal solver of the time-to-go field: 'fmm' (compiled second-order fast marching) "
+        "or 'skfmm' (scikit-fmm's travel_time, the reference; ~2.5x slower).",
     )
     solver_time_budget_s: float = Field(
         0.5, gt=0, le=60, description="Wall-clock budget of one MPC solve, s."

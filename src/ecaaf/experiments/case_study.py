@@ -68,14 +68,19 @@ class CaseStudy:
         return "\n".join(lines)
 
     def timing(self) -> dict[str, Any]:
-        """Wall-clock statistics: MPC solve times and the missions' real-time factors."""
+        """Wall-clock statistics: MPC solve and time-to-go field times per replanning step (issue
+        5's targets), the missions' real-time factors (issue 6's)."""
         out: dict[str, Any] = {}
         for name, r in self.results.items():
             t = np.asarray(r.solver.solve_times_s)
+            f = np.asarray(r.solver.field_times_s)
             out[name] = {
                 "solves": int(t.size),
                 "median_solve_s": float(np.median(t)) if t.size else None,
                 "p95_solve_s": float(np.percentile(t, 95)) if t.size else None,
+                "median_field_s": float(np.median(f)) if f.size else None,
+                "p95_field_s": float(np.percentile(f, 95)) if f.size else None,
+                "max_field_s": float(f.max()) if f.size else None,
                 "mission_wall_s": self.wall_s.get(name),
                 "real_time_factor": self.metrics[name].duration_s / self.wall_s[name]
                 if self.wall_s.get(name)

@@ -277,6 +277,7 @@ class FieldManager(_PlannerState):
                 None if periodic or self.field is None else self.field.speed_mps,
                 self._field_nlos_weight(),
                 None if periodic or self.field is None else self.field.nlos_prob,
+                self.planning.field_solver,
             )
             self.field, self._field_age = fld, 0
             self.field_recomputes += 1
@@ -312,6 +313,7 @@ class FieldManager(_PlannerState):
             None if self.field is None else self.field.speed_mps,
             self._field_nlos_weight(),
             None if self.field is None else self.field.nlos_prob,
+            self.planning.field_solver,
         )
         self.field, self._field_age = fld, 0
         self.field_recomputes += 1

@@ -22,20 +22,24 @@ inflated by ``PlanningConfig.safety_margin_m`` (see :mod:`ecaaf.planning.belief`
 are free (optimistic; the field is recomputed at every replanning step as the map grows).
 
 Discretisation (the choice, documented). A 3D grid of altitude layers solved by second-order
-fast marching (scikit-fmm ``travel_time``): horizontal step ``xy_step_m`` (default 4 m, 100 x 100
-on the 400 m area), layers every ``z_step_m`` (default 10 m: 10, 20, ..., 50 m) between the UAV's
-altitude bounds. The layers are connected by the eikonal itself: the stencil couples vertical
-neighbours with spacing ``z_step_m``, so climbing over a building costs its true 3D path time.
-A coarse cell is blocked in a layer when any of its fine cells is inflated above the layer's
-altitude (conservative). Cells within ``r_g`` of the goal stay open so that a goal next to a
-wall remains reachable at this resolution. Measured cost: median 25 ms, p95 31 ms per field on
-the default area (``ecaaf bench planning``; blocked layers and the nearest-free transform are
-cached while the obstacle raster is unchanged); 5 m layers cost ~50 ms (``z_step_m``).
+fast marching (:mod:`ecaaf.planning.fastmarch`, compiled; scikit-fmm's ``travel_time`` is the
+selectable reference, ``PlanningConfig.field_solver``): horizontal step ``xy_step_m`` (default
+4 m, 100 x 100 on the 400 m area), layers every ``z_step_m`` (default 10 m: 10, 20, ..., 50 m)
+between the UAV's altitude bounds. The layers are connected by the eikonal itself: the stencil
+couples vertical neighbours with spacing ``z_step_m``, so climbing over a building costs its true
+3D path time. A coarse cell is blocked in a layer when any of its fine cells is inflated above
+the layer's altitude (conservative). Cells within ``r_g`` of the goal stay open so that a goal
+next to a wall remains reachable at this resolution; they and the free cells within three cells
+that see the goal in a straight line are the march's sources, with their exact times (fast
+marching is least accurate next to a point source). Blocked layers and the nearest-free
+transform are cached while the obstacle raster is unchanged; ``ecaaf bench planning`` times a
+field with both solvers side by side.
 
 Accuracy (tested, empty world, constant speed): ``T * speed`` equals the distance to the goal
-within half a layer spacing (5 m; 4.1 m measured, worst for cells one or two layers off the
-goal's altitude), within 4 % in the goal's layer beyond two cells and within 2 % beyond 120 m.
-Around obstacles the coarse blocking adds up to one coarse cell per corner of detour.
+within 2 m anywhere (1.76 m measured, worst a layer or two off the goal's altitude), within 2 %
+in the goal's layer beyond two cells and within 1 % beyond 120 m (scikit-fmm, seeded by a zero
+contour round the goal: 4.1 m, 3.6 %, 0.9 %). Around obstacles the coarse blocking adds up to
+one coarse cell per corner of detour.
 
 Queries: trilinear interpolation with the point clamped into the grid of cell centres (no
 extrapolation beyond the grid's edge). Blocked cells carry the time of their nearest free cell
@@ -45,7 +49,7 @@ of jumping to infinity; cells that fast marching cannot reach get ``unreachable_
 
 from __future__ import annotations
 
-import hashlib
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -55,12 +59,16 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ecaaf.errors import InputError
+from ecaaf.planning import fastmarch
 from ecaaf.planning import timetogo_kernels as kernels
 from ecaaf.planning.belief import FloatArray, PlannerBelief, inflated_heights_m
 from ecaaf.planning.fieldgrid import FieldGrid
 from ecaaf.planning.raster_kernels import block_max
 
-__all__ = ["FieldGrid", "TimeToGoField", "blocked_layers", "cached_blocked_layers", "compute_time_to_go"]
+FIELD_SOLVERS = ("fmm", "skfmm")
+SOURCE_CELLS = 3  # the "fmm" solver's exact-time sources reach this many xy cells from the goal
+
+__all__ = ["FIELD_SOLVERS", "FieldGrid", "TimeToGoField", "blocked_layers", "cached_blocked_layers", "compute_time_to_go"]
 
 
 @dataclass(frozen=True)
@@ -140,12 +148,7 @@ class TimeToGoField:
 
     def cell_index(self, xyz_m: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
         """Nearest cell (i, j, l) of points (..., 3)."""
-        g, p = self.grid, self.grid.clamp(np.asarray(xyz_m, dtype=float))
-        out = []
-        for k, ax in enumerate((g.x_m, g.y_m, g.z_m)):
-            step = ax[1] - ax[0]
-            out.append(np.clip(np.rint((p[..., k] - ax[0]) / step).astype(np.intp), 0, ax.size - 1))
-        return out[0], out[1], out[2]
+        return _nearest_cell(self.grid, xyz_m)
 
     def is_reachable(self, xyz_m: FloatArray, cells: int = 1) -> bool:
         """True when a free cell connected to the goal lies within ``cells`` cells of the point."""
@@ -247,8 +250,13 @@ def compute_time_to_go(
     speed_mps: FloatArray | None = None,
     nlos_weight: float = 0.0,
     nlos_prob: FloatArray | None = None,
+    solver: str = "fmm",
 ) -> TimeToGoField:
     """Solve the eikonal equation above on ``grid`` for the belief and the goal.
+
+    ``solver``: ``"fmm"`` (default; compiled second-order fast marching,
+    :mod:`ecaaf.planning.fastmarch`, ~2.5x faster) or ``"skfmm"`` (scikit-fmm's
+    ``travel_time`` from the goal ball's zero contour, the reference).
 
     ``speed_mps``: a speed field (clipped, on ``grid``) to reuse instead of querying the belief
     at every cell (the query is about half the cost; the planner reuses it when only the
@@ -267,7 +275,14 @@ def compute_time_to_go(
     cache["computed"] = True
     blocked = cached_blocked_layers(cache, belief, margin_m, grid, inflated_m, vertical_extra_m)
     version = cache["blocked_version"]
-    centres = grid.centres_m()
+    # Cell centres and their distances to the goal: fixed for a mission, so kept in the cache.
+    geometry_key = (goal.tobytes(), grid.x_m.tobytes(), grid.y_m.tobytes(), grid.z_m.tobytes())
+    if cache.get("geometry_key") != geometry_key:
+        centres_m = grid.centres_m()
+        centres_m.flags.writeable = False  # shared by every field of the mission
+        cache["geometry_key"] = geometry_key
+        cache["geometry"] = (centres_m, np.linalg.norm(centres_m - goal, axis=-1))
+    centres, dist = cache["geometry"]
     speed = np.asarray(
         belief.predicted_speed_limit_mps(centres) if speed_mps is None else speed_mps, dtype=float
     )
@@ -285,20 +300,18 @@ def compute_time_to_go(
         march = speed / (1.0 + nlos_weight * nlos)
     field_key = (
         version,
-        _digest(speed),
-        None if nlos is None else _digest(nlos),
         float(nlos_weight),
         goal.tobytes(),
+        solver,
         float(max_speed_mps),
         float(speed_floor_mps),
         grid.shape,
     )
-    if cache.get("field_key") == field_key:
+    if cache.get("field_key") == field_key and _same_inputs(cache["field"], speed, nlos):
         field: TimeToGoField = cache["field"]
         return field
     # Goal ball radius: large enough that the zero contour is resolved on the coarse grid.
     r_goal = 0.75 * max(grid.xy_step_m, grid.z_step_m)
-    dist = np.linalg.norm(centres - goal, axis=-1)
     phi = dist - r_goal
     inside = phi <= 0
     if not inside.any():
@@ -308,14 +321,22 @@ def compute_time_to_go(
         phi = dist - r_goal
     mask = blocked & ~inside
     v_goal = float(march[np.unravel_index(np.argmin(dist), dist.shape)])
-    try:
-        t = skfmm.travel_time(
-            np.ma.MaskedArray(phi, mask), march, dx=[grid.xy_step_m, grid.xy_step_m, grid.z_step_m], order=2
-        )
-        tt = np.ma.filled(t, np.inf).astype(float)
-    except ValueError:  # no zero contour: the goal ball is enclosed by blocked cells
-        tt = np.full(phi.shape, np.inf)
-    tt = np.where(inside, dist / v_goal, tt + r_goal / v_goal)
+    spacing = (grid.xy_step_m, grid.xy_step_m, grid.z_step_m)
+    if solver == "fmm":
+        # Sources with their exact time: the goal ball, and free cells within SOURCE_CELLS cells
+        # of the goal that see it in a straight line (fast marching is least accurate next to a
+        # point source: 4.4 % error two cells out in an empty world with the ball alone, 1.5 %).
+        source = inside | _seen_from_goal(grid, goal, mask, dist, SOURCE_CELLS * grid.xy_step_m)
+        tt = fastmarch.travel_time(np.where(source, dist / v_goal, np.inf), march, mask, spacing, order=2)
+    elif solver == "skfmm":
+        try:
+            t = skfmm.travel_time(np.ma.MaskedArray(phi, mask), march, dx=list(spacing), order=2)
+            tt = np.ma.filled(t, np.inf).astype(float)
+        except ValueError:  # no zero contour: the goal ball is enclosed by blocked cells
+            tt = np.full(phi.shape, np.inf)
+        tt = np.where(inside, dist / v_goal, tt + r_goal / v_goal)
+    else:
+        raise InputError(f"unknown time-to-go solver {solver!r}; choose one of {FIELD_SOLVERS}")
     reached = np.isfinite(tt) & ~mask
     finite_max = float(tt[reached].max()) if reached.any() else 0.0
     unreachable = 2.0 * finite_max + 1000.0
@@ -344,6 +365,35 @@ def compute_time_to_go(
     return field
 
 
+def _seen_from_goal(
+    grid: FieldGrid, goal_m: FloatArray, blocked: NDArray[np.bool_], dist_m: FloatArray, radius_m: float
+) -> NDArray[np.bool_]:
+    """Free cells within ``radius_m`` of the goal whose straight segment to it crosses no blocked
+    cell (sampled every quarter cell, nearest cell)."""
+    cand = np.argwhere((dist_m <= radius_m) & ~blocked)
+    out = np.zeros(blocked.shape, dtype=bool)
+    if cand.size == 0:
+        return out
+    centres = np.stack([grid.x_m[cand[:, 0]], grid.y_m[cand[:, 1]], grid.z_m[cand[:, 2]]], axis=1)
+    n = max(2, math.ceil(4 * radius_m / min(grid.xy_step_m, grid.z_step_m)) + 1)
+    u = np.linspace(0.0, 1.0, n)[None, :, None]
+    samples = centres[:, None, :] + u * (goal_m - centres)[:, None, :]
+    i, j, l = _nearest_cell(grid, samples)
+    clear = ~blocked[i, j, l].any(axis=1)
+    out[tuple(cand[clear].T)] = True
+    return out
+
+
+def _nearest_cell(grid: FieldGrid, xyz_m: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """Nearest cell (i, j, l) of points (..., 3), clamped into the grid."""
+    p = grid.clamp(np.asarray(xyz_m, dtype=float))
+    out = []
+    for k, ax in enumerate((grid.x_m, grid.y_m, grid.z_m)):
+        step = ax[1] - ax[0]
+        out.append(np.clip(np.rint((p[..., k] - ax[0]) / step).astype(np.intp), 0, ax.size - 1))
+    return out[0], out[1], out[2]
+
+
 def cached_blocked_layers(
     cache: dict[str, Any],
     belief: PlannerBelief,
@@ -370,5 +420,10 @@ def cached_blocked_layers(
     return blocked
 
 
-def _digest(a: NDArray[np.float64]) -> str:
-    return hashlib.blake2b(np.ascontiguousarray(a).tobytes(), digest_size=16).hexdigest()
+def _same_inputs(field: TimeToGoField, speed: FloatArray, nlos: FloatArray | None) -> bool:
+    """Whether a cached field was solved with these clipped speeds and NLoS (a memcmp each)."""
+    if field.speed_mps is None or not np.array_equal(field.speed_mps, speed):
+        return False
+    if nlos is None or field.nlos_prob is None:
+        return nlos is None and field.nlos_prob is None
+    return bool(np.array_equal(field.nlos_prob, nlos))

@@ -97,7 +97,7 @@ def descent_path(
         if _dist(px, py, pz, goal[0], goal[1], goal[2]) <= step_m:
             break
         _, gx, gy, gz = trilinear(T, lo, st, px, py, pz)
-        gn = math.sqrt(gx**2 + gy**2 + gz**2)
+        gn = math.sqrt(gx * gx + gy * gy + gz * gz)
         if gn <= 1e-9:
             break
         px = _clamp(px - gx / gn * step_m, lo[0], hi[0])
@@ -231,7 +231,7 @@ def descent_path_py(
             float((1 - fx) * ((1 - fy) * d[0, 0] + fy * d[0, 1]) + fx * ((1 - fy) * d[1, 0] + fy * d[1, 1]))
             / st[2],
         )
-        gn = math.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
+        gn = math.sqrt(grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2])  # products: pow may differ by an ulp
         if gn <= 1e-9:
             break
         p = [min(max(p[k] - grad[k] / gn * step_m, lo[k]), hi[k]) for k in range(3)]

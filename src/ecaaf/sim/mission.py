@@ -97,6 +97,7 @@ class Mission:
         self._feature_bits = 0.0  # size of the last feature message (0 before the first)
         self._in_flight: deque[_InFlight] = deque()
         self._coverage = self.explored.coverage()  # refreshed by _receive_features after merges
+        self._field_wall_s: list[float] = []  # time-to-go field wall time per replanning step
 
     # -- the step, as in Fig. 4 -------------------------------------------------------------------
     def step(self) -> str | None:
@@ -117,6 +118,7 @@ class Mission:
             self.plan = self.planner.replan(
                 self.strategy, self.p, self.v, self.t_s, decision.speed_limit_mps
             )  # 6.
+            self._field_wall_s.append(self.plan.field_wall_s)
             self._tau_s = 0.0
             self._next_replan_s += self.scenario.planning.replan_period_s
             status, replanned = _status_of(self.plan), True
@@ -316,6 +318,7 @@ class Mission:
                 tuple(s.iterations for s in hist),
                 self.planner.fallbacks.get("shifted", 0),
                 self.planner.fallbacks.get("brake", 0),
+                tuple(self._field_wall_s),
             ),
         )
 

@@ -286,6 +286,7 @@ class SolverStats:
     iterations: tuple[int, ...] = ()
     fallback_shifted_count: int = 0
     fallback_brake_count: int = 0
+    field_times_s: tuple[float, ...] = ()  # time-to-go field wall time per replanning step
 
     @property
     def fallback_count(self) -> int:
