@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from ecaaf.planning.belief import inflated_heights_m, margin_cells
-from ecaaf.planning.obstacles import _band_rectangles, building_boxes, closed_window
+from ecaaf.planning.obstacles import (
+    _band_rectangles,
+    building_boxes,
+    closed_window,
+    face_distance_m,
+    interleaved_nearest_boxes,
+    nearest_boxes,
+)
 
 
 def _reference(
@@ -103,3 +110,33 @@ def test_closing_leaves_the_inflated_raster_unchanged(seed: int) -> None:
     for win in [(5, 33, 7, 41), (0, 20, 30, 50), (50, 70, 0, 12)]:
         part = closed_window(lower, win, r)
         assert np.array_equal(part, whole[win[0] : win[1], win[2] : win[3]])
+
+
+def test_face_retry_boxes_cover_both_walls_of_a_street() -> None:
+    """A street between two walls cut into 1 m slivers (the ECAAF case study at t = 22 s): the 8
+    boxes nearest the warm start are all east slivers, the 8 nearest the rejected plan all west
+    ones; the retry's selection takes the nearest of each in turn."""
+    east = np.array(
+        [[294.0 + 0.3 * i, 120.0 + 3 * i, 295.0 + 0.3 * i, 158.0 - 2 * i, 150.0] for i in range(10)]
+    )
+    west = np.array([[279.0 - 0.3 * i, 122.0 + 2 * i, 280.0 - 0.3 * i, 141.0 + i, 150.0] for i in range(10)])
+    boxes = np.vstack([west, east])
+    warm = np.column_stack([np.full(12, 292.0), np.linspace(126.0, 180.0, 12), np.full(12, 26.0)])
+    rejected = warm.copy()
+    rejected[:, 0] = 283.0
+    first = nearest_boxes(boxes, warm, 8)
+    assert np.all(first[:, 0] >= 294.0)  # east only: the selection that let the plan hit the west
+    assert np.all(nearest_boxes(boxes, rejected, 8)[:, 0] <= 280.0)  # west only
+    got = interleaved_nearest_boxes(boxes, first, rejected, 8)
+    assert got.shape == (8, 5)
+    assert len({b.tobytes() for b in got}) == 8  # no repeats
+    assert np.array_equal(got[0], first[0])
+    assert (got[:, 0] >= 294.0).sum() == 4 and (got[:, 0] <= 280.0).sum() == 4
+    # The nearest box to either path is in the selection.
+    for path in (warm, rejected):
+        d = face_distance_m(boxes, path).min(axis=1)
+        assert any(np.array_equal(boxes[np.argmin(d)], b) for b in got)
+    # Shared boxes are taken once, and fewer boxes than the budget are all returned.
+    same = interleaved_nearest_boxes(boxes, first, warm, 8)
+    assert np.array_equal(np.sort(same, axis=0), np.sort(first, axis=0))
+    assert interleaved_nearest_boxes(boxes[:5], boxes[:5], rejected, 8).shape == (5, 5)

@@ -21,11 +21,15 @@ def _grid(size: float = 200.0) -> FieldGrid:
     # Measured: fmm 1.76 m, 1.5 %, 0.75 %; skfmm 4.1 m, 3.6 %, 0.9 % (its zero-contour seeding).
     [("fmm", 2.0, 0.02, 0.01), ("skfmm", 5.0, 0.04, 0.02)],
 )
-def test_empty_world_is_distance_over_speed(solver: str, max_m: float, layer_rel: float, far_rel: float) -> None:
+def test_empty_world_is_distance_over_speed(
+    solver: str, max_m: float, layer_rel: float, far_rel: float
+) -> None:
     speed = 7.0
     grid = _grid()
     goal = np.array([100.0, 100.0, 30.0])
-    fld = compute_time_to_go(const_belief(np.zeros((200, 200)), speed), goal, grid, MARGIN_M, 15.0, solver=solver)
+    fld = compute_time_to_go(
+        const_belief(np.zeros((200, 200)), speed), goal, grid, MARGIN_M, 15.0, solver=solver
+    )
     centres = grid.centres_m()
     dist = np.linalg.norm(centres - goal, axis=-1)
     err_m = (fld.time_s - dist / speed) * speed  # error as path length

@@ -144,3 +144,32 @@ def test_mission_rows_match_the_plain_computations(strategy: str) -> None:
     g = [TrueChannel(s, city, m.serving, s.rng("unused")).link(tr.positions_m[k]) for k in range(len(tr))]
     assert np.array_equal(tr["uplink_bps"], [x.uplink_bps for x in g])
     assert math.isfinite(float(tr["coverage"][-1]))
+
+
+def test_memoised_radio_map_query_equals_a_fresh_one_as_the_map_grows() -> None:
+    """ECAAF's planning radio map memoises its last query: along a mission (map updates and CSI
+    corrections between replanning steps) a repeated query equals the table query of the moment."""
+    s = _scenario(2)
+    city = build_city(s)
+    start, goal = mission_endpoints(s, city)
+    m = Mission(s, city, start, goal, "ecaaf")
+    rm = m.strategy.radio_map
+    assert isinstance(rm, PlanningRadioMap)
+    pts = np.random.default_rng(0).uniform([0.0, 0.0, 10.0], [*city.size_m, 50.0], size=(500, 3))
+    hits = 0
+    for _ in range(200):
+        first = rm.query(m.serving, pts)
+        again = rm.query(m.serving, pts.copy())
+        hits += again is first
+        fresh = rm.radio_map.query_table(m.serving, np.clip(pts, rm._lo, rm._hi))
+        for a, b in (
+            (again.state, fresh.state),
+            (again.gain_db, fresh.gain_db),
+            (again.capacity_bps, fresh.capacity_bps),
+        ):
+            assert np.array_equal(a, b)
+        with pytest.raises(ValueError):
+            again.capacity_bps[0] = 0.0  # shared arrays are read-only
+        if m.step() is not None:
+            break
+    assert hits > 0

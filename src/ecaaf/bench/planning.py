@@ -27,7 +27,7 @@ from ecaaf.planning.mpc import MpcSettings
 from ecaaf.planning.planner import OnlinePlanner, Plan
 from ecaaf.planning.strategies import BaselineStrategy
 from ecaaf.planning.timetogo import FIELD_SOLVERS, compute_time_to_go
-from ecaaf.world.city import generate_manhattan
+from ecaaf.world.city import City, generate_manhattan
 from ecaaf.world.stations import street_intersections
 
 #: Cases: the default (linear face constraints, fatrop) first, then the peers it was chosen over.
@@ -52,8 +52,8 @@ def _speed(uplink_bps: np.ndarray, sinr_db: np.ndarray | None) -> np.ndarray:
     return np.minimum(15.0, np.asarray(uplink_bps) / 1e6 / 2.0)
 
 
-def _setup(seed: int) -> tuple[Scenario, BaselineStrategy, np.ndarray, np.ndarray]:
-    """Scenario, belief, start and goal of the case-study mission of ``seed``."""
+def _setup(seed: int) -> tuple[Scenario, City, BaselineStrategy, np.ndarray, np.ndarray]:
+    """Scenario, city, belief, start and goal of the case-study mission of ``seed``."""
     sc = Scenario(seed=seed)
     city = generate_manhattan(sc)
     crossings = street_intersections(city)
@@ -69,12 +69,12 @@ def _setup(seed: int) -> tuple[Scenario, BaselineStrategy, np.ndarray, np.ndarra
         _capacity,
         _speed,
     )
-    return sc, belief, start, goal
+    return sc, city, belief, start, goal
 
 
 def mission(seed: int, settings: MpcSettings, max_steps: int = 150) -> tuple[OnlinePlanner, list[Plan]]:
     """One closed-loop case-study mission with the given MPC settings."""
-    sc, belief, start, goal = _setup(seed)
+    sc, city, belief, start, goal = _setup(seed)
     planner = OnlinePlanner(sc.planning, sc.uav, city.size_m, goal, settings=settings)
     p, v, t = start, np.zeros(3), 0.0
     plans = []
@@ -94,9 +94,8 @@ def _field_solvers(missions: int, repeats: int = 5) -> list[CaseResult]:
     belief and goal (the true map: the most blocked cells)."""
     samples: dict[str, list[float]] = {s: [] for s in FIELD_SOLVERS}
     for seed in range(missions):
-        sc, belief, start, goal = _setup(seed)
-        size_m = (belief.explored.lower_m.shape[0] * belief.cell_m, belief.explored.lower_m.shape[1] * belief.cell_m)
-        planner = OnlinePlanner(sc.planning, sc.uav, size_m, goal)
+        sc, city, belief, _, goal = _setup(seed)
+        planner = OnlinePlanner(sc.planning, sc.uav, city.size_m, goal)
         for _ in range(repeats):
             for solver in FIELD_SOLVERS:
                 t0 = time.perf_counter()

@@ -37,7 +37,7 @@ _FAR, _TRIAL, _ACCEPTED, _MASKED = 0, 1, 2, 3
 
 
 @numba.njit(cache=True, inline="always")
-def _sift_up(heap_val, heap_idx, pos, k):  # type: ignore[no-untyped-def]
+def _sift_up(heap_val, heap_idx, pos, k):
     v, c = heap_val[k], heap_idx[k]
     while k > 0:
         parent = (k - 1) >> 1
@@ -51,7 +51,7 @@ def _sift_up(heap_val, heap_idx, pos, k):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, inline="always")
-def _sift_down(heap_val, heap_idx, pos, k, n):  # type: ignore[no-untyped-def]
+def _sift_down(heap_val, heap_idx, pos, k, n):
     v, c = heap_val[k], heap_idx[k]
     while True:
         child = 2 * k + 1
@@ -69,7 +69,7 @@ def _sift_down(heap_val, heap_idx, pos, k, n):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, inline="always")
-def _upwind(acc, flat, stride, ih2, order):  # type: ignore[no-untyped-def]
+def _upwind(acc, flat, stride, ih2, order):
     """(T'_d, alpha_d) of one axis from its smaller accepted neighbour (T'_d = inf if none).
 
     ``acc`` holds accepted times and inf elsewhere (masked and padding cells included), so the
@@ -86,7 +86,7 @@ def _upwind(acc, flat, stride, ih2, order):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, inline="always")
-def _update(acc, inv_f2, flat, strides, ih2, order):  # type: ignore[no-untyped-def]
+def _update(acc, inv_f2, flat, strides, ih2, order):
     """The upwind solution at trial cell ``flat`` from its accepted neighbours."""
     v0, a0 = _upwind(acc, flat, strides[0], ih2[0], order)
     v1, a1 = _upwind(acc, flat, strides[1], ih2[1], order)
@@ -117,7 +117,7 @@ def _update(acc, inv_f2, flat, strides, ih2, order):  # type: ignore[no-untyped-
 
 
 @numba.njit(cache=True)
-def _march(source_s, speed, masked, h, order):  # type: ignore[no-untyped-def]
+def _march(source_s, speed, masked, h, order):
     """Fast marching on the grid padded by two masked cells per side (no bounds checks)."""
     nx, ny, nz = source_s.shape
     px, py, pz = nx + 4, ny + 4, nz + 4
@@ -165,7 +165,14 @@ def _march(source_s, speed, masked, h, order):  # type: ignore[no-untyped-def]
             acc[flat] = T[flat]
         else:
             break
-        for nb in (flat - strides[0], flat + strides[0], flat - strides[1], flat + strides[1], flat - 1, flat + 1):
+        for nb in (
+            flat - strides[0],
+            flat + strides[0],
+            flat - strides[1],
+            flat + strides[1],
+            flat - 1,
+            flat + 1,
+        ):
             st = state[nb]
             if st == _ACCEPTED or st == _MASKED:
                 continue

@@ -14,6 +14,7 @@ each, so that no box raises the cells it covers by more than a band (see :func:`
 from __future__ import annotations
 
 import hashlib
+import itertools
 import math
 
 import numba
@@ -255,3 +256,34 @@ def nearest_boxes(boxes: FloatArray, path_m: FloatArray, count: int) -> FloatArr
     d = face_distance_m(boxes, path_m).min(axis=1)
     order = np.argsort(d, kind="stable")[:count]
     return boxes[order]
+
+
+def interleaved_nearest_boxes(
+    boxes: FloatArray, first: FloatArray, path_m: FloatArray, count: int
+) -> FloatArray:
+    """``count`` boxes taken in turn from ``first`` (a ranked selection, closest first) and from
+    the ranking of ``boxes`` by face distance to ``path_m``, without repeats.
+
+    For the face retry of a plan rejected for an inflated box: the first selection came from the
+    warm start, the second comes from the rejected plan. Taking either alone ping-ponged in a
+    street between two walls cut into 1 m slivers (ECAAF case study, t = 22 s): the 8 boxes
+    nearest the warm start were all pieces of the east wall, so the plan hit the west one; the
+    8 nearest that plan were all pieces of the west wall, so the retry hit the east one.
+    """
+    if boxes.shape[0] <= count:
+        return boxes
+    d = face_distance_m(boxes, path_m).min(axis=1)
+    second = boxes[np.argsort(d, kind="stable")]
+    out: list[FloatArray] = []
+    seen: set[bytes] = set()
+    for a, b in itertools.zip_longest(first, second):
+        for box in (a, b):
+            if box is None or len(out) >= count:
+                continue
+            key = np.asarray(box, dtype=np.float64).tobytes()
+            if key not in seen:
+                seen.add(key)
+                out.append(box)
+        if len(out) >= count:
+            break
+    return np.asarray(out, dtype=float).reshape(-1, boxes.shape[1])

@@ -52,7 +52,7 @@ from ecaaf.planning.belief import (
 from ecaaf.planning.fieldmgr import FieldManager, _StepBelief
 from ecaaf.planning.gate import SafetyGate
 from ecaaf.planning.mpc import MpcProblem, MpcSettings, MpcSolution, SolveStats
-from ecaaf.planning.obstacles import nearest_boxes
+from ecaaf.planning.obstacles import interleaved_nearest_boxes
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField
 from ecaaf.planning.trajectory import BOUND_TOL, INFLATED_WHY, Plan, braking_accels, simulate
 
@@ -269,7 +269,9 @@ class OnlinePlanner(FieldManager, SafetyGate):
             if self.retry_reselect_boxes:
                 data = dataclasses.replace(
                     data,
-                    boxes=nearest_boxes(boxes, np.vstack([p0[None], sol.position_m]), self.problem.B),
+                    boxes=interleaved_nearest_boxes(
+                        boxes, data.boxes, np.vstack([p0[None], sol.position_m]), self.problem.B
+                    ),
                 )
             retry(
                 self.problem, "retry_face", "face again", (sol.position_m, sol.velocity_mps, sol.accel_mps2)

@@ -68,7 +68,14 @@ from ecaaf.planning.raster_kernels import block_max
 FIELD_SOLVERS = ("fmm", "skfmm")
 SOURCE_CELLS = 3  # the "fmm" solver's exact-time sources reach this many xy cells from the goal
 
-__all__ = ["FIELD_SOLVERS", "FieldGrid", "TimeToGoField", "blocked_layers", "cached_blocked_layers", "compute_time_to_go"]
+__all__ = [
+    "FIELD_SOLVERS",
+    "FieldGrid",
+    "TimeToGoField",
+    "blocked_layers",
+    "cached_blocked_layers",
+    "compute_time_to_go",
+]
 
 
 @dataclass(frozen=True)
@@ -384,7 +391,9 @@ def _seen_from_goal(
     return out
 
 
-def _nearest_cell(grid: FieldGrid, xyz_m: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+def _nearest_cell(
+    grid: FieldGrid, xyz_m: FloatArray
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
     """Nearest cell (i, j, l) of points (..., 3), clamped into the grid."""
     p = grid.clamp(np.asarray(xyz_m, dtype=float))
     out = []

@@ -231,7 +231,9 @@ def descent_path_py(
             float((1 - fx) * ((1 - fy) * d[0, 0] + fy * d[0, 1]) + fx * ((1 - fy) * d[1, 0] + fy * d[1, 1]))
             / st[2],
         )
-        gn = math.sqrt(grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2])  # products: pow may differ by an ulp
+        gn = math.sqrt(
+            grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2]
+        )  # products: pow may differ by an ulp
         if gn <= 1e-9:
             break
         p = [min(max(p[k] - grad[k] / gn * step_m, lo[k]), hi[k]) for k in range(3)]

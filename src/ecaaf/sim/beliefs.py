@@ -61,6 +61,10 @@ class PlanningRadioMap:
     The planner samples tens of thousands of points per replanning step, some a little beyond
     the area or the altitude layers (warm starts, rollouts); there it gets the belief at the
     nearest edge, while the radio map itself keeps rejecting out-of-map queries as bad input.
+
+    The last query is memoised until the map changes through :meth:`update` or
+    :meth:`apply_csi`: the time-to-go field asks for the speed and the NLoS of the same 50 k
+    cell centres one after the other (two radio-map queries of its periodic refresh, one now).
     """
 
     def __init__(self, radio_map: RadioMap) -> None:
@@ -68,20 +72,32 @@ class PlanningRadioMap:
         rm = radio_map
         self._lo = np.array([rm.x_m[0], rm.y_m[0], rm.z_m[0]])
         self._hi = np.array([rm.x_m[-1], rm.y_m[-1], rm.z_m[-1]])
+        self._last: tuple[int, FloatArray, RadioQuery] | None = None
 
     def query(self, b: int, xyz: FloatArray) -> RadioQuery:
         p = np.asarray(xyz, dtype=np.float64)
+        last = self._last
+        if last is not None and last[0] == b and last[1].shape == p.shape and np.array_equal(last[1], p):
+            return last[2]
         if not np.all(np.isfinite(p)):
             raise InputError("radio-map query contains NaN or infinity")
-        return self.radio_map.query_table(b, np.clip(p, self._lo, self._hi))
+        q = self.radio_map.query_table(b, np.clip(p, self._lo, self._hi))
+        for a in (q.state, q.gain_db, q.capacity_bps):
+            a.flags.writeable = False  # shared with the next identical query
+        self._last = (b, p.copy(), q)
+        return q
 
     def update(
         self, explored: ExploredMap, changed_ix: NDArray[np.intp], changed_iy: NDArray[np.intp]
     ) -> int:
-        return self.radio_map.update(explored, changed_ix, changed_iy)
+        n = self.radio_map.update(explored, changed_ix, changed_iy)
+        if n:
+            self._last = None
+        return n
 
     def apply_csi(self, b: int, uav_xyz: FloatArray, inferred_los: NDArray[np.bool_]) -> CsiCorrection:
         p = np.clip(np.asarray(uav_xyz, dtype=np.float64), self._lo, self._hi)
+        self._last = None
         return self.radio_map.apply_csi(b, p, inferred_los)
 
 
