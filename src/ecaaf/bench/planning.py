@@ -9,8 +9,10 @@ out here because the comm package is not part of this module. Each mission is fl
 loop (replan every 0.5 s, the plan's accelerations flown exactly) until arrival or 150 steps;
 every solve is timed. Cases (fatrop or IPOPT; linear face or smooth-max LSE collision model)
 run mission by mission in rotating order on the same seeds, so machine-load drift hits all
-alike. Targets (issue 5): MPC median <= 10 ms, p95 <= 40 ms,
-time-to-go <= 50 ms, zero unsafe steps.
+alike. The time-to-go field is timed per replanning step (recomputed or reused) and, side by
+side, as a full recompute without cache with each eikonal solver (the compiled fast marching
+and scikit-fmm). Targets (issue 5): MPC median <= 10 ms, p95 <= 40 ms, time-to-go <= 50 ms,
+zero unsafe steps.
 """
 
 from __future__ import annotations
