@@ -8,7 +8,7 @@ import pytest
 from ecaaf.config import PlanningConfig, Scenario, UavConfig, scenario_from_dict
 from ecaaf.errors import ConfigError, InputError
 from ecaaf.planning.belief import FunctionBelief
-from ecaaf.planning.mpc import MpcSolution, SolveStats
+from ecaaf.planning.mpc import MpcSettings, MpcSolution, SolveStats
 from ecaaf.planning.planner import OnlinePlanner
 from ecaaf.world.city import generate_manhattan
 from ecaaf.world.stations import street_intersections
@@ -200,6 +200,39 @@ def test_non_positive_horizon(horizon: float) -> None:
     bad = PlanningConfig.model_construct(**{**PlanningConfig().model_dump(), "horizon_s": horizon})
     with pytest.raises(InputError, match="horizon_s"):
         OnlinePlanner(bad, UAV, (200.0, 200.0), np.array([100.0, 100.0, 30.0]))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"collision_model": "lsee"}, r"MpcSettings.collision_model must be one of \('face', 'lse'\)"),
+        ({"solver": "snopt"}, "MpcSettings.solver must be one of"),
+        ({"warm_start": "cold"}, "MpcSettings.warm_start must be one of"),
+        ({"max_iter": 0}, r"MpcSettings.max_iter must be an integer in \[1, 10000\]"),
+        ({"max_buildings": 2.5}, "MpcSettings.max_buildings must be an integer"),
+        ({"tol": 0.0}, "MpcSettings.tol must be a finite number > 0"),
+        ({"accel_weight": float("nan")}, "MpcSettings.accel_weight must be a finite number >= 0"),
+        ({"compile_models": ("face", "smooth")}, "MpcSettings.compile_models may only name"),
+    ],
+)
+def test_bad_mpc_settings_are_refused_by_name(kwargs: dict[str, object], match: str) -> None:
+    with pytest.raises(InputError, match=match):
+        MpcSettings(**kwargs)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("attr", "value", "match"),
+    [
+        ("speed_floor_mps", 0.0, "OnlinePlanner.speed_floor_mps must be a finite number > 0"),
+        ("soft_retry_weight", -1.0, "OnlinePlanner.soft_retry_weight must be a finite number >= 0"),
+        ("box_window_m", float("inf"), "OnlinePlanner.box_window_m must be a finite number > 0"),
+        ("field_nlos_weight", -0.5, "OnlinePlanner.field_nlos_weight must be a finite number >= 0"),
+        ("field_refresh_every", 0, "OnlinePlanner.field_refresh_every must be an integer >= 1"),
+    ],
+)
+def test_bad_planner_constants_are_refused_by_name(attr: str, value: object, match: str) -> None:
+    with pytest.raises(InputError, match=match):
+        OnlinePlanner(PlanningConfig(), UAV, (200.0, 200.0), np.array([100.0, 100.0, 30.0]), **{attr: value})
 
 
 @pytest.mark.parametrize("failing", [("problem",), ("problem", "soft_problem")])

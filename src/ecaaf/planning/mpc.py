@@ -317,15 +317,11 @@ class MpcProblem:
         if boxes.shape[0] < self.B:
             boxes = np.vstack([boxes, np.tile(FAR_BOX, (self.B - boxes.shape[0], 1))])
         mode = self.settings.warm_start
-        if mode in ("consistent", "consistent_guess_only"):
-            init_p, init_v, init_a = self._consistent_warm_start(
-                np.asarray(data.x0, float), warm_velocity_mps
-            )
-        elif mode == "given":
+        if mode == "given":  # MpcSettings has checked the mode
             init_p, init_v, init_a = warm_position_m, warm_velocity_mps, warm_accel_mps2
         else:
-            raise ValueError(
-                f"unknown warm start {mode!r}; use 'consistent', 'consistent_guess_only' or 'given'"
+            init_p, init_v, init_a = self._consistent_warm_start(
+                np.asarray(data.x0, float), warm_velocity_mps
             )
         # The face rule (farthest face of each box from each checked point of the warm start) is
         # applied to the guess the solver starts from. Faces taken from the caller's positions

@@ -7,7 +7,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ecaaf.errors import InputError, check_numbers
 from ecaaf.planning.belief import FloatArray
+
+SOLVERS = ("fatrop", "ipopt")
+COLLISION_MODELS = ("face", "lse")
+WARM_STARTS = ("consistent", "consistent_guess_only", "given")
 
 
 @dataclass(frozen=True)
@@ -44,6 +49,36 @@ class MpcSettings:
     #: "Soft collision constraints" in the module docstring.
     soft_collision_weight: float = 0.0
     cache_dir: str | None = None  # default: $ECAAF_MPC_CACHE or ~/.cache/ecaaf/mpc
+
+    def __post_init__(self) -> None:
+        """Refuse values the NLP cannot use, naming the field and its allowed range (a typo in a
+        choice must not silently select another model)."""
+        check_numbers(
+            "MpcSettings",
+            self,
+            positive=("lse_sharpness_per_m", "nlos_radius_m", "carrot_lookahead_m", "tol", "mu_init"),
+            non_negative=(
+                "progress_weight",
+                "accel_weight",
+                "goal_nlos_fade_s",
+                "cone_smoothing_m",
+                "soft_collision_weight",
+            ),
+        )
+        for name, lo, hi in (("max_buildings", 1, 64), ("max_iter", 1, 10_000)):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and lo <= v <= hi):
+                raise InputError(f"MpcSettings.{name} must be an integer in [{lo}, {hi}], got {v!r}")
+        for name, allowed in (
+            ("solver", SOLVERS),
+            ("collision_model", COLLISION_MODELS),
+            ("warm_start", WARM_STARTS),
+        ):
+            if getattr(self, name) not in allowed:
+                raise InputError(f"MpcSettings.{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        bad = [m for m in self.compile_models if m not in COLLISION_MODELS]
+        if bad:
+            raise InputError(f"MpcSettings.compile_models may only name {COLLISION_MODELS}, got {bad}")
 
 
 @dataclass(frozen=True)

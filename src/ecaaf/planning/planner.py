@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ecaaf.config import PlanningConfig, UavConfig
-from ecaaf.errors import InputError
+from ecaaf.errors import InputError, check_numbers
 from ecaaf.planning.belief import (
     FloatArray,
     PlannerBelief,
@@ -79,7 +79,8 @@ class OnlinePlanner(FieldManager, SafetyGate):
     face_reselect_retry: bool = True
     #: Keep the cautious raster on every cell once within ``cautious_radius_m`` (see _step_belief).
     sticky_cautious: bool = True
-    #: The face retry takes the B boxes nearest to the rejected path, not to the warm start.
+    #: The face retry takes its B boxes in turn from the warm start's selection and from the
+    #: rejected path's (False: the warm start's boxes again).
     retry_reselect_boxes: bool = True
     #: L1 weight (s/m) of the soft-collision face model tried after the face model fails and
     #: before the LSE model (0 = no soft retry; see "Soft collision constraints" in mpc).
@@ -106,6 +107,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
 
     def __post_init__(self) -> None:
         p = self.planning
+        self._check_attributes()
         if not (p.horizon_s > 0 and p.dt_s > 0):
             raise InputError(f"planning.horizon_s ({p.horizon_s}) and dt_s ({p.dt_s}) must be positive")
         g = np.asarray(self.goal_m, dtype=float).reshape(-1)
@@ -288,6 +290,23 @@ class OnlinePlanner(FieldManager, SafetyGate):
             return self._finish(self._presume_unobservable(plan, belief, v0, t_s))
         plan = self._fallback(p0, v0, t_s, infl, belief, why, ttg, field_wall, sol.stats)
         return self._finish(self._presume_unobservable(plan, belief, v0, t_s))
+
+    def _check_attributes(self) -> None:
+        """Refuse planner constants the algorithms cannot use, naming the attribute and its range."""
+        check_numbers(
+            "OnlinePlanner",
+            self,
+            positive=("xy_step_m", "z_step_m", "speed_floor_mps", "stall_window_s", "stall_ground_cell_m",
+                      "route_check_m", "box_window_m", "presume_after_s"),
+            non_negative=("fine_reach_radius_m", "soft_retry_weight", "current_limit_horizon_s",
+                          "field_vertical_extra_m", "cautious_radius_m", "presume_radius_m"),
+        )  # fmt: skip
+        if self.field_nlos_weight is not None:
+            check_numbers("OnlinePlanner", self, non_negative=("field_nlos_weight",))
+        if not (isinstance(self.field_refresh_every, int) and self.field_refresh_every >= 1):
+            raise InputError(
+                f"OnlinePlanner.field_refresh_every must be an integer >= 1, got {self.field_refresh_every!r}"
+            )
 
     def _connected_fine(self, p0: FloatArray, infl: FloatArray, cell_m: float, fld: TimeToGoField) -> bool:
         """Whether the UAV's free cells at its altitude (exact raster, 4-connected, within
