@@ -100,5 +100,11 @@ def test_bad_input_is_refused() -> None:
         travel_time(src, np.zeros((3, 3, 3)), np.zeros((3, 3, 3), bool), (1.0, 1.0, 1.0))
     with pytest.raises(ValueError, match="order"):
         travel_time(src, np.ones((3, 3, 3)), np.zeros((3, 3, 3), bool), (1.0, 1.0, 1.0), order=3)
+    with pytest.raises(ValueError, match="shape"):
+        travel_time(src, np.ones((3, 3, 4)), np.zeros((3, 3, 3), bool), (1.0, 1.0, 1.0))
+    with pytest.raises(ValueError, match="NaN"):
+        travel_time(
+            np.full((3, 3, 3), np.nan), np.ones((3, 3, 3)), np.zeros((3, 3, 3), bool), (1.0, 1.0, 1.0)
+        )
     with pytest.raises(ValueError, match="3D"):
         travel_time(np.zeros((3, 3)), np.ones((3, 3)), np.zeros((3, 3), bool), (1.0, 1.0, 1.0))

@@ -206,8 +206,13 @@ def travel_time(
     src = np.ascontiguousarray(source_s, dtype=np.float64)
     if src.ndim != 3:
         raise ValueError(f"travel_time works on 3D grids, got shape {src.shape}")
+    for name, a in (("speed_mps", speed_mps), ("masked", masked)):
+        if np.ndim(a) != 0 and np.shape(a) != src.shape:
+            raise ValueError(f"travel_time: {name} has shape {np.shape(a)}, the grid {src.shape}")
     spd = np.ascontiguousarray(np.broadcast_to(speed_mps, src.shape), dtype=np.float64)
     msk = np.ascontiguousarray(np.broadcast_to(masked, src.shape), dtype=np.bool_)
+    if not np.all(np.isfinite(spd[~msk])) or np.isnan(src).any():
+        raise ValueError("travel_time needs finite speeds and source times that are finite or inf, not NaN")
     if not bool(np.all(spd[~msk] > 0)):
         raise ValueError("travel_time needs a positive speed in every cell that is not masked")
     if order not in (1, 2):
