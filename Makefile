@@ -25,8 +25,8 @@ campaign: $(STAMP)
 	$(BIN)/ecaaf campaign --tests 20 --workers 2 --out $(OUT)/campaign
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests
-	$(BIN)/ruff format --check src tests
+	$(BIN)/ruff check src tests examples scripts
+	$(BIN)/ruff format --check src tests examples scripts
 	$(BIN)/mypy
 
 test: $(STAMP) lint
