@@ -108,3 +108,49 @@ def test_bad_input_is_refused() -> None:
         )
     with pytest.raises(ValueError, match="3D"):
         travel_time(np.zeros((3, 3)), np.ones((3, 3)), np.zeros((3, 3), bool), (1.0, 1.0, 1.0))
+
+
+def _lipschitz_excess(fld) -> float:  # type: ignore[no-untyped-def]
+    """Largest |T_a - T_b| / (h_ab / min(F_a, F_b)) over adjacent reached cells outside the goal
+    ball (<= 1 for an eikonal solution, up to discretisation; inside the ball T is dist / v_goal
+    by construction, with either solver)."""
+    g, T, F = fld.grid, fld.time_s, fld.speed_mps
+    ok = fld.reached & (np.linalg.norm(g.centres_m() - fld.goal_m, axis=-1) > 0.75 * g.z_step_m)
+    worst = 0.0
+    for axis, h in enumerate((g.xy_step_m, g.xy_step_m, g.z_step_m)):
+        sl_a = [slice(None)] * 3
+        sl_b = [slice(None)] * 3
+        sl_a[axis], sl_b[axis] = slice(None, -1), slice(1, None)
+        a, b = tuple(sl_a), tuple(sl_b)
+        both = ok[a] & ok[b]
+        ratio = np.abs(T[a] - T[b]) / (h / np.minimum(F[a], F[b]))
+        worst = max(worst, float(ratio[both].max()))
+    return worst
+
+
+def test_slow_goal_among_fast_cells_leaves_no_ridge(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A goal whose own cells are slow (1 m/s within 6 m) among fast ones (10 m/s): seeding the
+    cells within three cells of it with dist / v_goal set them above the times marched round them
+    through the fast cells, a ridge in front of the goal (a UAV hovered at one for 60 s). Seeds
+    are used only where the speed round the goal is uniform; the field is Lipschitz as an eikonal
+    solution must be, and it would not be with the seeds forced."""
+    from ecaaf.planning import timetogo
+    from ecaaf.planning.belief import FunctionBelief
+
+    goal = np.array([100.0, 100.0, 30.0])
+
+    def speed(p: np.ndarray) -> np.ndarray:
+        return np.where(np.linalg.norm(p - goal, axis=-1) <= 6.0, 1.0, 10.0)
+
+    belief = FunctionBelief(1.0, np.zeros((200, 200)), speed, lambda p: np.zeros(p.shape[:-1]))
+    grid = timetogo.FieldGrid.for_area(200.0, 200.0, 10.0, 50.0, xy_step_m=4.0, z_step_m=10.0)
+    fld = timetogo.compute_time_to_go(belief, goal, grid, 3.0, 15.0)
+    assert _lipschitz_excess(fld) <= 1.1
+    monkeypatch.setattr(timetogo, "SOURCE_SPEED_TOLERANCE", np.inf)
+    forced = timetogo.compute_time_to_go(belief, goal, grid, 3.0, 15.0)
+    assert _lipschitz_excess(forced) > 2.0
+    # With a uniform speed the seeds are used (the accurate empty-world case) and it is Lipschitz too.
+    uniform = FunctionBelief(
+        1.0, np.zeros((200, 200)), lambda p: np.full(p.shape[:-1], 7.0), lambda p: p[..., 0] * 0
+    )
+    assert _lipschitz_excess(timetogo.compute_time_to_go(uniform, goal, grid, 3.0, 15.0)) <= 1.1

@@ -67,6 +67,7 @@ from ecaaf.planning.raster_kernels import block_max
 
 FIELD_SOLVERS = ("fmm", "skfmm")
 SOURCE_CELLS = 3  # the "fmm" solver's exact-time sources reach this many xy cells from the goal
+SOURCE_SPEED_TOLERANCE = 0.02  # ... where the march speed varies by at most this fraction there
 
 __all__ = [
     "FIELD_SOLVERS",
@@ -330,10 +331,19 @@ def compute_time_to_go(
     v_goal = float(march[np.unravel_index(np.argmin(dist), dist.shape)])
     spacing = (grid.xy_step_m, grid.xy_step_m, grid.z_step_m)
     if solver == "fmm":
-        # Sources with their exact time: the goal ball, and free cells within SOURCE_CELLS cells
-        # of the goal that see it in a straight line (fast marching is least accurate next to a
-        # point source: 4.4 % error two cells out in an empty world with the ball alone, 1.5 %).
-        source = inside | _seen_from_goal(grid, goal, mask, dist, SOURCE_CELLS * grid.xy_step_m)
+        # Sources with their exact time: the goal ball, and -- where the march speed is uniform
+        # round the goal, so that dist / v_goal is the exact solution -- the free cells within
+        # SOURCE_CELLS cells that see the goal in a straight line (fast marching is least
+        # accurate next to a point source: 4.4 % error two cells out in an empty world with the
+        # ball alone, 1.5 % with these). Not where the speed varies: seeds at a slow goal's
+        # dist / v_goal stood above the times marched round them through faster cells, a ridge
+        # the UAV hovered at for 60 s, 12.5 m from its goal (a campaign mission of
+        # examples/custom_strategy.py).
+        radius = SOURCE_CELLS * grid.xy_step_m
+        near = (dist <= radius) & ~mask
+        source = inside
+        if float(np.ptp(march[near])) <= SOURCE_SPEED_TOLERANCE * v_goal:
+            source = inside | _seen_from_goal(grid, goal, mask, dist, radius)
         tt = fastmarch.travel_time(np.where(source, dist / v_goal, np.inf), march, mask, spacing, order=2)
     elif solver == "skfmm":
         try:
