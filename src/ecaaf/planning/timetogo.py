@@ -29,9 +29,9 @@ between the UAV's altitude bounds. The layers are connected by the eikonal itsel
 couples vertical neighbours with spacing ``z_step_m``, so climbing over a building costs its true
 3D path time. A coarse cell is blocked in a layer when any of its fine cells is inflated above
 the layer's altitude (conservative). Cells within ``r_g`` of the goal stay open so that a goal
-next to a wall remains reachable at this resolution; they and the free cells within three cells
-that see the goal in a straight line are the march's sources, with their exact times (fast
-marching is least accurate next to a point source). Blocked layers and the nearest-free
+next to a wall remains reachable at this resolution; they -- and, where the march speed round the
+goal is uniform, the free cells within three cells that see it in a straight line -- are the
+march's sources, with their exact times (fast marching is least accurate next to a point source). Blocked layers and the nearest-free
 transform are cached while the obstacle raster is unchanged; ``ecaaf bench planning`` times a
 field with both solvers side by side.
 
