@@ -97,7 +97,7 @@ class PlanningConfig(_Section):
     field_solver: Literal["fmm", "skfmm"] = Field(
         "fmm",
         description="Eikonal solver of the time-to-go field: 'fmm' (compiled second-order fast marching) "
-        "or 'skfmm' (scikit-fmm's travel_time, the reference; ~2.5x slower).",
+        "or 'skfmm' (scikit-fmm's travel_time, the reference; ~2x slower).",
     )
     solver_time_budget_s: float = Field(
         0.5, gt=0, le=60, description="Wall-clock budget of one MPC solve, s."

@@ -17,8 +17,9 @@ neighbour); a negative discriminant keeps the solution of the dimensions before.
 
 Why not scikit-fmm's ``travel_time``, which the field used before: on the default 100 x 100 x 5
 grid it took 27 ms per field (~70 % of a field recompute, the largest single cost of a replanning
-step, issue 5's ``<= 50 ms`` per step missed); this loop solves the same equation in a few ms
-(``ecaaf bench planning``). It also takes the goal as exact source times instead of a zero
+step, issue 5's ``<= 50 ms`` per step missed); this loop solves the same equation 1.9x faster
+(23 vs 43 ms per march on the ECAAF case study's fields; ``ecaaf bench planning`` times a whole
+field recompute with both). It also takes the goal as exact source times instead of a zero
 contour, so no contour reconstruction is needed. scikit-fmm stays selectable
 (``PlanningConfig.field_solver``) and is the reference the tests compare against.
 """
@@ -211,9 +212,10 @@ def travel_time(
             raise ValueError(f"travel_time: {name} has shape {np.shape(a)}, the grid {src.shape}")
     spd = np.ascontiguousarray(np.broadcast_to(speed_mps, src.shape), dtype=np.float64)
     msk = np.ascontiguousarray(np.broadcast_to(masked, src.shape), dtype=np.bool_)
-    if not np.all(np.isfinite(spd[~msk])) or np.isnan(src).any():
+    free_speed = spd[~msk]
+    if not np.all(np.isfinite(free_speed)) or np.isnan(src).any():
         raise ValueError("travel_time needs finite speeds and source times that are finite or inf, not NaN")
-    if not bool(np.all(spd[~msk] > 0)):
+    if not bool(np.all(free_speed > 0)):
         raise ValueError("travel_time needs a positive speed in every cell that is not masked")
     if order not in (1, 2):
         raise ValueError(f"order must be 1 or 2, got {order}")

@@ -31,9 +31,9 @@ couples vertical neighbours with spacing ``z_step_m``, so climbing over a buildi
 the layer's altitude (conservative). Cells within ``r_g`` of the goal stay open so that a goal
 next to a wall remains reachable at this resolution; they -- and, where the march speed round the
 goal is uniform, the free cells within three cells that see it in a straight line -- are the
-march's sources, with their exact times (fast marching is least accurate next to a point source). Blocked layers and the nearest-free
-transform are cached while the obstacle raster is unchanged; ``ecaaf bench planning`` times a
-field with both solvers side by side.
+march's sources, with their exact times (fast marching is least accurate next to a point
+source). Blocked layers and the nearest-free transform are cached while the obstacle raster is
+unchanged; ``ecaaf bench planning`` times a field with both solvers side by side.
 
 Accuracy (tested, empty world, constant speed): ``T * speed`` equals the distance to the goal
 within 2 m anywhere (1.76 m measured, worst a layer or two off the goal's altitude), within 2 %
@@ -263,7 +263,7 @@ def compute_time_to_go(
     """Solve the eikonal equation above on ``grid`` for the belief and the goal.
 
     ``solver``: ``"fmm"`` (default; compiled second-order fast marching,
-    :mod:`ecaaf.planning.fastmarch`, ~2.5x faster) or ``"skfmm"`` (scikit-fmm's
+    :mod:`ecaaf.planning.fastmarch`, ~2x faster) or ``"skfmm"`` (scikit-fmm's
     ``travel_time`` from the goal ball's zero contour, the reference).
 
     ``speed_mps``: a speed field (clipped, on ``grid``) to reuse instead of querying the belief
