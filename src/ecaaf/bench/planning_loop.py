@@ -6,11 +6,11 @@ scenario, Baseline and ECAAF strategies), so the belief is the explored map with
 space, its map updates and the speed limits of the real offloading model: the conditions under
 which the MPC actually runs. Each (test, strategy) mission is flown once per settings case, the
 cases in rotating order, so machine-load drift hits all alike; the cases are the current
-defaults and the previous ones (interpreted VM, caller's warm start as given), side by side in
-one run (the previous ones: last session's, before the closed boxes, the soft retry and the
-3e-2 acceleration regulariser, and the goal fade of the NLoS cost). Reported per case: solve wall time (median, p95; a solve retried with the LSE model
-counts both attempts, as the planner records it), fatrop iterations, solves not converged,
-LSE retries, fallbacks and unsafe steps, and each mission's wall time and real-time factor.
+defaults and the previous ones (the guess re-integrated from the capped velocities instead of
+retimed along the warm start's path), side by side in one run. Reported per case: solve wall
+time (median, p95; a retried solve counts every attempt, as the planner records it), fatrop
+iterations, solves not converged, LSE retries, fallbacks and unsafe steps, and each mission's
+wall time and real-time factor.
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ STRATEGIES = ("baseline", "ecaaf")
 #: planner attributes.
 CASES: dict[str, tuple[MpcSettings, dict[str, Any]]] = {
     "current defaults": (MpcSettings(), {}),
-    "previous (accel weight 1e-3, no goal fade, no soft retry, boxes not closed)": (
-        MpcSettings(accel_weight=1.0e-3, goal_nlos_fade_s=0.0),
-        {"soft_retry_weight": 0.0, "box_closing": False, "retry_reselect_boxes": False},
+    "previous (warm start re-integrated from the capped velocities)": (
+        MpcSettings(warm_start="consistent"),
+        {},
     ),
 }
 

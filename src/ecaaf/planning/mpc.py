@@ -101,7 +101,16 @@ factor 2.0 / 1.7 -> 2.8 / 2.2; unconverged 60 -> 26 %, LSE retries 253 -> 102 (c
 deterministic: equal in both runs), no unsafe step. Compiled and VM solutions agree bitwise
 in every comparison made (same IEEE operations; tested to 1e-6). Many of
 the remaining unconverged solves are infeasible NLPs (the UAV within the margin of a box the
-belief just revealed), each a full restoration phase. Dual warm starts (``warm_start_duals``)
+belief just revealed), each a full restoration phase. Others were made infeasible by the guess
+itself: re-integrating velocities capped by a lower current limit made the path fall behind and
+turn early, through the end of a wall the warm start cleared, and the faces taken from that
+guess asked for the wall's far side before the UAV could reach it (Baseline case study,
+t = 46-47 s and 60-61 s: face, soft and LSE solves all failed, then fallbacks). The default
+guess now flies the warm start's *path* at the capped speeds (``warm_start="retimed"``,
+:func:`.mpc_guess.retimed_warm_start`). Side by side (``ecaaf bench planning-loop``, 6 missions,
+one run): median 10.5 -> 8.3 ms, p95 46.8 -> 28.7 ms, unconverged 48 -> 21, LSE retries
+26 -> 14, shifted/brake fallbacks 21 -> 13, unsafe 0 / 0; case study MPC p95 96 / 44 / 15 ->
+10 / 11 / 11 ms (Baseline / ECAAF / GlobeMap). Dual warm starts (``warm_start_duals``)
 saved ~1 ms but caused fallbacks. Only IPOPT honours ``solver_time_budget_s`` inside the solve
 (``max_wall_time``); fatrop is bounded by ``max_iter`` and the planner rejects a late solution.
 Every solution is returned with its statistics; whether it may be flown is decided by the
@@ -120,7 +129,12 @@ import numpy as np
 
 from ecaaf.planning.belief import FloatArray
 from ecaaf.planning.mpc_backend import Backend, make_solver, solver_options
-from ecaaf.planning.mpc_guess import consistent_warm_start, face_selection, initial_slack
+from ecaaf.planning.mpc_guess import (
+    consistent_warm_start,
+    face_selection,
+    initial_slack,
+    retimed_warm_start,
+)
 from ecaaf.planning.mpc_types import MpcSettings, MpcSolution, SolveStats, StageData
 
 __all__ = ["FAR_BOX", "IPOPT_OK", "MpcProblem", "MpcSettings", "MpcSolution", "SolveStats", "StageData"]
@@ -319,6 +333,10 @@ class MpcProblem:
         mode = self.settings.warm_start
         if mode == "given":  # MpcSettings has checked the mode
             init_p, init_v, init_a = warm_position_m, warm_velocity_mps, warm_accel_mps2
+        elif mode == "retimed":
+            init_p, init_v, init_a = retimed_warm_start(
+                np.asarray(data.x0, float), warm_position_m, warm_velocity_mps, self.dt, self.max_accel
+            )
         else:
             init_p, init_v, init_a = self._consistent_warm_start(
                 np.asarray(data.x0, float), warm_velocity_mps

@@ -12,7 +12,7 @@ from ecaaf.planning.belief import FloatArray
 
 SOLVERS = ("fatrop", "ipopt")
 COLLISION_MODELS = ("face", "lse")
-WARM_STARTS = ("consistent", "consistent_guess_only", "given")
+WARM_STARTS = ("retimed", "consistent", "consistent_guess_only", "given")
 
 
 @dataclass(frozen=True)
@@ -35,11 +35,13 @@ class MpcSettings:
     warm_start_duals: bool = False
     solver: str = "fatrop"
     collision_model: str = "face"
-    #: Primal warm start. "consistent" re-integrates the caller's (speed-capped) velocities into
+    #: Primal warm start. "retimed" flies the caller's path at its capped speeds, dynamically
+    #: consistent from x0, and applies the face rule to that guess (see mpc_guess.retimed_warm_start);
+    #: "consistent" re-integrates the caller's (speed-capped) velocities into
     #: a dynamically feasible trajectory from x0 and applies the face rule to it;
     #: "consistent_guess_only" does the same but keeps the faces of the caller's positions;
     #: "given" uses the caller's arrays as they are (the behaviour before).
-    warm_start: str = "consistent"
+    warm_start: str = "retimed"
     #: Collision models whose NLP functions are compiled to C (cached on disk, see
     #: :mod:`ecaaf.planning.mpc_backend`); others, or any model without a compiler, run on the VM.
     compile_models: tuple[str, ...] = ("face",)
