@@ -109,8 +109,10 @@ t = 46-47 s and 60-61 s: face, soft and LSE solves all failed, then fallbacks). 
 guess now flies the warm start's *path* at the capped speeds (``warm_start="retimed"``,
 :func:`.mpc_guess.retimed_warm_start`). Side by side (``ecaaf bench planning-loop``, 6 missions,
 one run): median 10.5 -> 8.3 ms, p95 46.8 -> 28.7 ms, unconverged 48 -> 21, LSE retries
-26 -> 14, shifted/brake fallbacks 21 -> 13, unsafe 0 / 0; case study MPC p95 96 / 44 / 15 ->
-10 / 11 / 11 ms (Baseline / ECAAF / GlobeMap). Dual warm starts (``warm_start_duals``)
+26 -> 14, shifted/brake fallbacks 21 -> 13, unsafe 0 / 0; the case study's missions, side by
+side: MPC per replanning step median 10.6 / 9.7 / 5.3 -> 6.0 / 6.9 / 4.1 ms, p95 73.5 / 33.9 /
+9.2 -> 10.6 / 10.5 / 5.7 ms (Baseline / ECAAF / GlobeMap); the 20-test campaign's fallbacks
+279 -> 121. Dual warm starts (``warm_start_duals``)
 saved ~1 ms but caused fallbacks. Only IPOPT honours ``solver_time_budget_s`` inside the solve
 (``max_wall_time``); fatrop is bounded by ``max_iter`` and the planner rejects a late solution.
 Every solution is returned with its statistics; whether it may be flown is decided by the
