@@ -168,3 +168,28 @@ def test_cautious_raster_rules_and_window() -> None:
     assert np.array_equal(full, want)
     win = (slice(1, 5), slice(0, 4))
     assert np.array_equal(cautious_heights_m(em, 3.0, win), full[win])
+
+
+@pytest.mark.parametrize("name", ["baseline", "globemap"])
+def test_fixed_beliefs_memoise_the_fields_query(name: str) -> None:
+    """Baseline and GlobeMap are fixed functions of position: a repeated large query (the field's
+    cell centres) is answered from the memo, equal to a fresh evaluation and read-only; small
+    queries and other points are evaluated afresh."""
+    inputs = _inputs()
+    belief = make_strategy(name, inputs)
+    rng = np.random.default_rng(3)
+    pts = np.column_stack([rng.uniform(0, 240, 5000), rng.uniform(0, 200, 5000), rng.uniform(10, 50, 5000)])
+    fresh = make_strategy(name, inputs)
+    calls = []
+    for method in ("predicted_speed_limit_mps", "predicted_nlos"):
+        first = getattr(belief, method)(pts)
+        again = getattr(belief, method)(pts.copy())  # same points, another array
+        assert again is first and not first.flags.writeable
+        np.testing.assert_array_equal(first, getattr(fresh, method)(pts))
+        moved = pts + np.array([0.0, 0.0, 1.0])
+        assert getattr(belief, method)(moved) is not first
+        np.testing.assert_array_equal(getattr(belief, method)(moved), getattr(fresh, method)(moved))
+        small = getattr(belief, method)(pts[:10])
+        assert small.flags.writeable
+        calls.append(first)
+    assert calls[0] is not calls[1]  # speed and NLoS memos are separate

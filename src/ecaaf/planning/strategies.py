@@ -96,15 +96,47 @@ class _ExploringBelief:
         return self.explored.observed
 
 
+#: Queries of at least this many points are memoised by the beliefs that are fixed functions of
+#: position (the time-to-go field's 50 k cell centres); smaller ones (warm starts) pass through.
+MEMO_MIN_POINTS = 1024
+
+
+def _memoised(
+    memo: dict[str, tuple[FloatArray, FloatArray]],
+    key: str,
+    xyz_m: FloatArray,
+    compute: Callable[[FloatArray], FloatArray],
+) -> FloatArray:
+    """``compute(xyz_m)``, reusing the last large query's result for the same points (read-only)."""
+    p = np.asarray(xyz_m, dtype=float)
+    if p.size < 3 * MEMO_MIN_POINTS:
+        return compute(p)
+    last = memo.get(key)
+    if last is not None and last[0].shape == p.shape and np.array_equal(last[0], p):
+        return last[1]
+    value = np.asarray(compute(p))
+    value.flags.writeable = False
+    memo[key] = (p.copy(), value)
+    return value
+
+
 @dataclass(eq=False)
 class BaselineStrategy(_ExploringBelief):
+    """The Al-Hourani belief: speed limit and NLoS are fixed functions of position, so the field's
+    periodic refresh of its 50 k cells (~25 ms of Al-Hourani capacity) is answered from a memo."""
+
     serving_bs_m: FloatArray
     los_probability: LosProbability
     uplink_capacity_bps: CapacityModel
     speed_model: SpeedModel
     name: str = "baseline"
+    _memo: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict, init=False, repr=False)
 
     def los_probability_at(self, xyz_m: FloatArray) -> FloatArray:
+        """Al-Hourani P_LoS by the elevation angle to the serving BS."""
+        return self._los_probability(xyz_m)
+
+    def _los_probability(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
         bs = np.asarray(self.serving_bs_m, dtype=float).reshape(3)
         d2d = np.hypot(p[:, 0] - bs[0], p[:, 1] - bs[1])
@@ -112,8 +144,11 @@ class BaselineStrategy(_ExploringBelief):
         return np.clip(np.asarray(self.los_probability(elev_deg), dtype=float), 0.0, 1.0).reshape(shape)
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
+        return _memoised(self._memo, "speed", xyz_m, self._speed_limit)
+
+    def _speed_limit(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
-        prob = self.los_probability_at(p)
+        prob = self._los_probability(p)
         bs = np.broadcast_to(np.asarray(self.serving_bs_m, dtype=float), p.shape)
         c_los = np.asarray(self.uplink_capacity_bps(bs, p, np.ones(len(p), dtype=bool)), dtype=float)
         c_nlos = np.asarray(self.uplink_capacity_bps(bs, p, np.zeros(len(p), dtype=bool)), dtype=float)
@@ -121,7 +156,7 @@ class BaselineStrategy(_ExploringBelief):
         return np.asarray(self.speed_model(expected, None), dtype=float).reshape(shape)
 
     def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
-        return 1.0 - self.los_probability_at(xyz_m)
+        return _memoised(self._memo, "nlos", xyz_m, lambda p: 1.0 - self._los_probability(p))
 
     def observe_map(self, changed_ix: Any, changed_iy: Any) -> None:
         """Obstacles are read live from the explored map; nothing to update."""
@@ -158,6 +193,9 @@ class EcaafStrategy(_ExploringBelief):
 
 @dataclass(eq=False)
 class GlobeMapStrategy:
+    """The true map and all BSs: fixed functions of position, memoised for the field's cells
+    (three radio-map queries and the SINR per refresh) like the baseline's."""
+
     true_map: ExploredMap
     radio_map: RadioMapLike  # built on the true map, all BSs
     serving_bs: int
@@ -165,6 +203,7 @@ class GlobeMapStrategy:
     speed_model: SpeedModel
     downlink_sinr_db: SinrModel
     name: str = "globemap"
+    _memo: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict, init=False, repr=False)
 
     @property
     def cell_m(self) -> float:
@@ -184,12 +223,18 @@ class GlobeMapStrategy:
         )
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
+        return _memoised(self._memo, "speed", xyz_m, self._speed_limit)
+
+    def _speed_limit(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
         cap = np.asarray(self.radio_map.query(self.serving_bs, p).capacity_bps, dtype=float)
         sinr = self.downlink_sinr_at(p)
         return np.asarray(self.speed_model(cap, sinr), dtype=float).reshape(shape)
 
     def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
+        return _memoised(self._memo, "nlos", xyz_m, self._nlos)
+
+    def _nlos(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
         return (
             (np.asarray(self.radio_map.query(self.serving_bs, p).state) == NLOS_CODE)
