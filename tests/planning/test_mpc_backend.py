@@ -206,3 +206,16 @@ def test_memoised_solver_carries_no_state_between_problems() -> None:
     np.testing.assert_array_equal(again.position_m, ref.position_m)
     np.testing.assert_array_equal(again.accel_mps2, ref.accel_mps2)
     assert again.stats.iterations == ref.stats.iterations
+
+
+def test_terminal_hover_ends_every_plan_at_rest() -> None:
+    """``terminal_hover``: v_N = 0 on the solution (checked on it), the block still cleared; the
+    default flies on at the horizon's end. From 6 m/s a stop needs 1.5 s of the 2 s horizon."""
+    free = small_problem(MpcSettings(max_buildings=2, compile_models=()))
+    hover = small_problem(MpcSettings(max_buildings=2, compile_models=(), terminal_hover=True))
+    s_free = free.solve(small_stage_data(X0), *_warm(X0))
+    s_hover = hover.solve(small_stage_data(X0), *_warm(X0))
+    assert s_free.stats.success and s_hover.stats.success
+    assert np.linalg.norm(s_free.velocity_mps[-1]) > 1.0
+    np.testing.assert_allclose(s_hover.velocity_mps[-1], 0.0, atol=1e-5)
+    _assert_feasible(s_hover)

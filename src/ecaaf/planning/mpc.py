@@ -240,6 +240,8 @@ class MpcProblem:
                     arrive = t2 / (t2 + settings.goal_nlos_fade_s**2)
                 cost += nlos_weight * dt * fade[k - 1] * arrive * nlos
             if k == N:
+                if settings.terminal_hover:
+                    add(v, 0.0, 0.0)
                 break
             add(ca.sumsqr(a), -ca.inf, self.max_accel**2)
             mid = p + v * (dt / 2) + a * (dt**2 / 8)

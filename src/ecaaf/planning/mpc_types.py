@@ -50,6 +50,12 @@ class MpcSettings:
     #: collision constraints (midpoint and end point, all boxes); 0 = hard constraints. See
     #: "Soft collision constraints" in the module docstring.
     soft_collision_weight: float = 0.0
+    #: Terminal constraint v_N = 0: every plan ends at rest, so the shifted plan of a later
+    #: fallback always has a stop inside its checked horizon (recursive feasibility against the
+    #: known obstacles). Off: in the case study (one run, side by side) it lengthened the
+    #: missions 84 -> 111 s (Baseline) and 88 -> 100 s (ECAAF) and raised the MPC median
+    #: 7.5 -> 12.4 / 7.9 -> 11.5 ms (fatrop iterations median 14 -> 25), with no unsafe step either way.
+    terminal_hover: bool = False
     cache_dir: str | None = None  # default: $ECAAF_MPC_CACHE or ~/.cache/ecaaf/mpc
 
     def __post_init__(self) -> None:
