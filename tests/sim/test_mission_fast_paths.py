@@ -173,3 +173,35 @@ def test_memoised_radio_map_query_equals_a_fresh_one_as_the_map_grows() -> None:
         if m.step() is not None:
             break
     assert hits > 0
+
+
+@pytest.mark.parametrize("strategy", ["baseline", "ecaaf", "globemap"])
+def test_preflight_field_changes_no_plan(strategy: str) -> None:
+    """``OnlinePlanner.prepare`` (run by ``Mission.run`` before take-off) only fills caches: the
+    mission flown with it is bit-identical to one whose planner skips it, and its own first
+    replanning step gets the pre-flight field back from the cache."""
+    s = _scenario(2)
+    city = build_city(s)
+    start, goal = mission_endpoints(s, city)
+    with_prep = Mission(s, city, start, goal, strategy)
+    r_with = with_prep.run()
+    without = Mission(s, city, start, goal, strategy)
+    without.planner.prepare = lambda belief, position_m: 0.0  # type: ignore[method-assign]
+    r_without = without.run()
+    assert r_with.solver.prepare_field_s > 0.0 and r_without.solver.prepare_field_s == 0.0
+    for name in r_with.trace.columns:
+        np.testing.assert_array_equal(r_with.trace[name], r_without.trace[name], err_msg=name)
+    assert r_with.end_reason == r_without.end_reason
+
+
+def test_first_replan_reuses_the_preflight_field() -> None:
+    """Before the first feature message arrives the belief is the pre-flight one: the first
+    replanning step's field is the very object the pre-flight solve cached."""
+    s = _scenario(2)
+    city = build_city(s)
+    start, goal = mission_endpoints(s, city)
+    m = Mission(s, city, start, goal, "baseline")
+    m.planner.prepare(m.strategy, m.p)
+    cached = m.planner._field_cache["field"]
+    m.step()
+    assert m.planner.field is cached

@@ -81,6 +81,7 @@ class CaseStudy:
                 "median_field_s": float(np.median(f)) if f.size else None,
                 "p95_field_s": float(np.percentile(f, 95)) if f.size else None,
                 "max_field_s": float(f.max()) if f.size else None,
+                "prepare_field_s": float(r.solver.prepare_field_s),  # pre-flight, not a replanning step
                 "mission_wall_s": self.wall_s.get(name),
                 "real_time_factor": self.metrics[name].duration_s / self.wall_s[name]
                 if self.wall_s.get(name)

@@ -287,6 +287,39 @@ class FieldManager(_PlannerState):
         field_wall = time.perf_counter() - t_field
         return fld, field_wall
 
+    def prepare(self, belief: PlannerBelief, position_m: FloatArray) -> float:
+        """Pre-flight: solve the field once on the belief at the start, into the field cache only;
+        returns its wall time (s).
+
+        The first replanning step otherwise pays one-time costs: the compiled kernels' first
+        load, the goal geometry, the blocked layers of the whole area and, for beliefs that are
+        fixed functions of position (Baseline, GlobeMap), their one evaluation at the 50 k cell
+        centres (memoised): 60-85 ms against ~35 ms for later full recomputes (Baseline case
+        study, this machine). Done before take-off, as the MPC is built before its first solve.
+        Nothing else changes: the first replan still recomputes the field (the cache hands back
+        whatever is unchanged, compared exactly), so every plan is the same as without it.
+        """
+        t0 = time.perf_counter()
+        p0 = np.asarray(position_m, dtype=float).reshape(3)
+        step = self._step_belief(belief, p0)
+        infl, _ = self._obstacles(step, p0)
+        compute_time_to_go(
+            step,
+            self.goal_m,
+            self.grid,
+            self.planning.safety_margin_m,
+            self.uav.max_speed_mps,
+            self.speed_floor_mps,
+            self._field_cache,
+            infl,
+            self.field_vertical_extra_m,
+            None,
+            self._field_nlos_weight(),
+            None,
+            self.planning.field_solver,
+        )
+        return time.perf_counter() - t0
+
     def _optimistic_field(self, base: PlannerBelief, proven_m: FloatArray) -> tuple[TimeToGoField, float]:
         """The field on the belief's proven lower bounds alone (no cautious raster, no presumed
         cells), used when the step belief's field cannot reach the UAV.

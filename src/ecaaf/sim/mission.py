@@ -98,6 +98,7 @@ class Mission:
         self._in_flight: deque[_InFlight] = deque()
         self._coverage = self.explored.coverage()  # refreshed by _receive_features after merges
         self._field_wall_s: list[float] = []  # time-to-go field wall time per replanning step
+        self.prepare_s = 0.0  # the pre-flight field solve (OnlinePlanner.prepare), set by run
 
     # -- the step, as in Fig. 4 -------------------------------------------------------------------
     def step(self) -> str | None:
@@ -291,6 +292,8 @@ class Mission:
     # -- whole mission ---------------------------------------------------------------------------
     def run(self) -> MissionResult:
         reason: str | None = None
+        # Pre-flight (inside the mission's wall time): the field's one-time costs before take-off.
+        self.prepare_s = self.planner.prepare(self.strategy, self.p)
         while reason is None:
             reason = self.step()
         if reason != "unreachable":  # close the trace with the end state (a row that starts no step)
@@ -319,6 +322,7 @@ class Mission:
                 self.planner.fallbacks.get("shifted", 0),
                 self.planner.fallbacks.get("brake", 0),
                 tuple(self._field_wall_s),
+                self.prepare_s,
             ),
         )
 

@@ -287,6 +287,7 @@ class SolverStats:
     fallback_shifted_count: int = 0
     fallback_brake_count: int = 0
     field_times_s: tuple[float, ...] = ()  # time-to-go field wall time per replanning step
+    prepare_field_s: float = 0.0  # the pre-flight field solve (OnlinePlanner.prepare)
 
     @property
     def fallback_count(self) -> int:
