@@ -160,10 +160,11 @@ def test_guess_only_warm_start_keeps_the_nlp() -> None:
 
 
 def test_consistent_warm_start_takes_the_faces_of_its_guess() -> None:
-    """Default mode: the one-hot faces are the face rule applied to the re-integrated guess."""
+    """The "consistent" mode (the default before the retimed guess): the one-hot faces are the face
+    rule applied to the re-integrated guess."""
     x0 = np.array([30.0, 53.0, 30.0, 6.0, 3.0, 0.0])
     wp, wv, wa = _warm(x0)  # positions hover while the velocities fly: inconsistent
-    prob = small_problem(MpcSettings(max_buildings=2, compile_models=()))
+    prob = small_problem(MpcSettings(max_buildings=2, compile_models=(), warm_start="consistent"))
     seen: list[np.ndarray] = []
     solver = prob._solver
 

@@ -178,3 +178,21 @@ def test_recorded_corner_nlp(mode: str) -> None:
     assert (clear >= margins - 1e-4).all()
     speed = np.linalg.norm(sol.velocity_mps[1:], axis=1)
     assert (speed <= data.speed_limit_mps + 1e-4).all()
+
+
+def test_default_solve_starts_from_the_retimed_guess_and_its_faces() -> None:
+    """The default mode hands the solver the retimed guess and chooses the faces from it."""
+    data, warm, ctor = _recorded()
+    prob = _problem(ctor, "retimed")
+    seen: list[np.ndarray] = []
+    face_rule = prob._face_selection
+
+    def spy(boxes: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        seen.append(p.copy())
+        return face_rule(boxes, p, v, a)
+
+    prob._face_selection = spy  # type: ignore[method-assign]
+    prob.solve(data, *warm)
+    dt, a_max = float(np.asarray(ctor["dt_s"])), float(np.asarray(ctor["max_accel_mps2"]))
+    np.testing.assert_array_equal(seen[0], retimed_warm_start(data.x0, *warm[:2], dt, a_max)[0])
+    assert MpcSettings().warm_start == "retimed"
