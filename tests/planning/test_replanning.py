@@ -78,3 +78,39 @@ def test_wall_mapped_inside_the_margin_is_escaped_not_frozen_at() -> None:
         gap.append(y_wall - p[1])
     assert gap[-1] >= 3.0, gap  # back outside the full safety margin
     assert planner.fallbacks["unreachable"] == 0
+
+
+def test_warm_start_follows_the_slowed_plan_instead_of_reversing() -> None:
+    """The mission flies a plan slowed along its path. A plan braking from 8 m/s to a stop
+    (3.2 m/s^2 for 2.5 s), flown at 2.9 m/s instead: its decelerations re-simulated from the
+    measured velocity reverse after one stage (2.9 - 1.6 k m/s) and run back west; the warm start
+    is the plan's own path, which never turns back (campaign test 97 of 100 / ECAAF hovered
+    20-35 m from its goal for 70 s on such warm starts)."""
+    from ecaaf.planning.trajectory import Plan, simulate
+
+    goal = np.array([180.0, 100.0, 30.0])
+    heights = np.zeros((200, 200))
+    belief = FunctionBelief(
+        1.0, heights, lambda p: np.full(p.shape[:-1], 10.0), lambda p: np.zeros(p.shape[:-1])
+    )
+    results = {}
+    for path_mode in (True, False):
+        planner = small_planner(AREA, goal)
+        planner.warm_start_path = path_mode
+        planner.replan(belief, np.array([100.0, 100.0, 30.0]), np.zeros(3), 0.0)  # field, first plan
+        n, dt = planner.N, planner.dt
+        acc = np.zeros((n, 3))
+        acc[:5, 0] = -3.2
+        pos, vel = simulate(np.array([100.0, 100.0, 30.0]), np.array([8.0, 0.0, 0.0]), acc, dt)
+        planner._prev = Plan(0.0, dt, pos, vel, acc, "mpc", True, "", 10.0, 0.0, None)
+        p0, v0 = pos[1].copy(), np.array([2.9, 0.0, 0.0])
+        assert planner.field is not None
+        wp, _, _ = planner._warm_start(belief, planner.field, p0, v0, 0.5)
+        results[path_mode] = wp
+        assert wp.shape == (n + 1, 3) and np.array_equal(wp[0], p0)
+    head = n - 1  # the shifted plan's stages
+    path_x = results[True][: head + 1, 0]
+    assert np.all(np.diff(path_x) >= -1e-9)  # never back west
+    np.testing.assert_allclose(results[True][1 : head + 1], pos[2:], atol=1e-12)  # the plan's own path
+    resim_x = results[False][: head + 1, 0]
+    assert resim_x.min() < p0[0] - 10.0  # the re-simulated head ran > 10 m back west

@@ -6,8 +6,9 @@ scenario, Baseline and ECAAF strategies), so the belief is the explored map with
 space, its map updates and the speed limits of the real offloading model: the conditions under
 which the MPC actually runs. Each (test, strategy) mission is flown once per settings case, the
 cases in rotating order, so machine-load drift hits all alike; the cases are the current
-defaults and the previous ones (the guess re-integrated from the capped velocities instead of
-retimed along the warm start's path), side by side in one run. Reported per case: solve wall
+defaults and the previous ones (the previous plan's accelerations re-simulated from the measured
+state instead of its path, and the guess re-integrated from the capped velocities instead of
+retimed along that path), side by side in one run. Reported per case: solve wall
 time (median, p95; a retried solve counts every attempt, as the planner records it), fatrop
 iterations, solves not converged, LSE retries, fallbacks and unsafe steps, and each mission's
 wall time and real-time factor.
@@ -36,9 +37,9 @@ STRATEGIES = ("baseline", "ecaaf")
 #: planner attributes.
 CASES: dict[str, tuple[MpcSettings, dict[str, Any]]] = {
     "current defaults": (MpcSettings(), {}),
-    "previous (warm start re-integrated from the capped velocities)": (
+    "previous (plan re-simulated from the measured state, guess re-integrated from its velocities)": (
         MpcSettings(warm_start="consistent"),
-        {},
+        {"warm_start_path": False},
     ),
 }
 

@@ -58,6 +58,7 @@ class _PlannerState:
     _presumed: NDArray[np.bool_] | None
     _cautious_seen: NDArray[np.bool_] | None  # cells ever within cautious_radius_m (sticky rule)
     sticky_cautious: bool
+    warm_start_path: bool
     _unobserved_at_m: FloatArray | None
     _held_since_s: float | None
     field: TimeToGoField | None

@@ -82,6 +82,9 @@ class OnlinePlanner(FieldManager, SafetyGate):
     #: The face retry takes its B boxes in turn from the warm start's selection and from the
     #: rejected path's (False: the warm start's boxes again).
     retry_reselect_boxes: bool = True
+    #: Warm start from the previous plan's own path (True) or from its accelerations re-simulated
+    #: from the measured state (False: the behaviour before; see WarmStart._warm_start).
+    warm_start_path: bool = True
     #: L1 weight (s/m) of the soft-collision face model tried after the face model fails and
     #: before the LSE model (0 = no soft retry; see "Soft collision constraints" in mpc).
     soft_retry_weight: float = 10.0

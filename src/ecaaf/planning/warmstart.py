@@ -106,11 +106,26 @@ class WarmStart(_PlannerState):
         current_limit: float | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         head = self._shifted_accels(t_s, p0, v0)
+        prev = self._prev
         if head is None or head.shape[0] == 0:
             # Cold start: brake to hover. A -grad T rollout as the first guess left fatrop without
             # convergence (100+ iterations) on the injected-failure scene; from hover it takes ~30.
             head = braking_accels(v0, self.N, self.dt, self.uav.max_accel_mps2)
-        hp, hv = simulate(p0, v0, head, self.dt)
+            hp, hv = simulate(p0, v0, head, self.dt)
+        elif prev is None or prev.source == "brake" or not self.warm_start_path:
+            hp, hv = simulate(p0, v0, head, self.dt)  # (braking from the measured velocity)
+        else:
+            # The previous plan's own path from the stage reached, not its accelerations
+            # re-simulated from the measured state: the mission flies a plan slowed along its
+            # path, and a plan's decelerations applied to the lower measured speed turn into
+            # reverse flight (campaign test 97 of 100 / ECAAF: 6.8 m/s planned, 2.9 m/s flown,
+            # the re-simulated warm start ran 26 m back south of the goal; the MPC followed it,
+            # replan after replan, for 70 s). The MPC retimes this path from the measured state
+            # (MpcSettings.warm_start = "retimed").
+            shift = prev.accel_mps2.shape[0] - head.shape[0]
+            hp = np.array(prev.position_m[shift:], dtype=float)
+            hv = np.array(prev.velocity_mps[shift:], dtype=float)
+            hp[0], hv[0] = p0, v0
         tp, tv, ta = self._rollout(
             belief, fld, hp[-1], hv[-1], self.N - head.shape[0], head.shape[0], current_limit
         )
