@@ -112,7 +112,11 @@ one run): median 10.5 -> 8.3 ms, p95 46.8 -> 28.7 ms, unconverged 48 -> 21, LSE 
 26 -> 14, shifted/brake fallbacks 21 -> 13, unsafe 0 / 0; the case study's missions, side by
 side: MPC per replanning step median 10.6 / 9.7 / 5.3 -> 6.0 / 6.9 / 4.1 ms, p95 73.5 / 33.9 /
 9.2 -> 10.6 / 10.5 / 5.7 ms (Baseline / ECAAF / GlobeMap); the 20-test campaign's fallbacks
-279 -> 121. Dual warm starts (``warm_start_duals``)
+279 -> 121. The planner now also hands over the previous plan's own path instead of its
+accelerations re-simulated from the measured state (``OnlinePlanner.warm_start_path``; a plan's
+decelerations applied to the slower flown speed turned into reverse flight); both against the
+session's starting point, side by side: median 9.6 -> 7.7 ms, p95 43.4 -> 16.5 ms, unconverged
+48 -> 20, LSE retries 26 -> 13, shifted/brake 21 -> 9, unsafe 0 / 0. Dual warm starts (``warm_start_duals``)
 saved ~1 ms but caused fallbacks. Only IPOPT honours ``solver_time_budget_s`` inside the solve
 (``max_wall_time``); fatrop is bounded by ``max_iter`` and the planner rejects a late solution.
 Every solution is returned with its statistics; whether it may be flown is decided by the

@@ -5,8 +5,8 @@ Each call of :meth:`OnlinePlanner.replan` (every ``PlanningConfig.replan_period_
 1. recompute the time-to-go field on the current belief (:mod:`ecaaf.planning.timetogo`);
    if the UAV cannot reach the destination in the belief, return a clean ``unreachable`` plan
    (braking to hover) with the reason, so the mission ends instead of hovering silently;
-2. warm start = previous solution shifted by the elapsed stages and re-simulated from the
-   measured state, its tail extended by following ``-grad T`` (first call: that rollout only);
+2. warm start = the previous solution's path from the stage the UAV has reached (the MPC retimes
+   it from the measured state), its tail extended by following ``-grad T`` (first call: brake);
 3. per-stage data from the warm start: speed limit (floored by braking), collision margin
    (safety margin + distance flown between checked samples), NLoS fade; the 8 nearest boxes;
    the cone models of ``T`` with apexes along ``-grad T`` kept in sight of their stage;

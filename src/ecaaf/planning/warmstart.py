@@ -1,7 +1,7 @@
 """Warm start and per-stage data of the online planner's MPC.
 
-The warm start is the previous solution shifted to the stage the UAV has reached and
-re-simulated from the measured state, its tail extended by following ``-grad T``
+The warm start is the previous solution's path from the stage the UAV has reached (a braking
+plan: braking re-simulated from the measured state), its tail extended by following ``-grad T``
 (:meth:`WarmStart._warm_start`); the per-stage NLP data (speed limits floored by braking,
 collision margins, NLoS fade, cone models of ``T``, the nearest boxes) come from it
 (:meth:`WarmStart._stage_data`).
