@@ -265,21 +265,8 @@ class FieldManager(_PlannerState):
             # Only the periodic refresh re-reads the belief's speed field (radio map, CSI); a
             # recompute triggered by new obstacles or a fallback reuses the last one.
             periodic = self.field is None or self._field_age + 1 >= self.field_refresh_every
-            fld = compute_time_to_go(
-                belief,
-                self.goal_m,
-                self.grid,
-                self.planning.safety_margin_m,
-                self.uav.max_speed_mps,
-                self.speed_floor_mps,
-                self._field_cache,
-                infl_full,
-                self.field_vertical_extra_m,
-                None if periodic or self.field is None else self.field.speed_mps,
-                self._field_nlos_weight(),
-                None if periodic or self.field is None else self.field.nlos_prob,
-                self.planning.field_solver,
-            )
+            reuse = None if periodic else self.field
+            fld = self._solve_field(belief, self._field_cache, infl_full, reuse)
             self.field, self._field_age = fld, 0
             self.field_recomputes += 1
         else:
@@ -287,6 +274,31 @@ class FieldManager(_PlannerState):
             fld, self._field_age = self.field, self._field_age + 1
         field_wall = time.perf_counter() - t_field
         return fld, field_wall
+
+    def _solve_field(
+        self,
+        belief: PlannerBelief,
+        cache: dict[str, object],
+        inflated_m: FloatArray,
+        reuse: TimeToGoField | None,
+    ) -> TimeToGoField:
+        """:func:`compute_time_to_go` with this planner's grid, bounds and solver; ``reuse``: a
+        field whose speed and NLoS fields are taken instead of querying the belief again."""
+        return compute_time_to_go(
+            belief,
+            self.goal_m,
+            self.grid,
+            self.planning.safety_margin_m,
+            self.uav.max_speed_mps,
+            self.speed_floor_mps,
+            cache,
+            inflated_m,
+            self.field_vertical_extra_m,
+            None if reuse is None else reuse.speed_mps,
+            self._field_nlos_weight(),
+            None if reuse is None else reuse.nlos_prob,
+            self.planning.field_solver,
+        )
 
     def prepare(self, belief: PlannerBelief, position_m: FloatArray) -> float:
         """Pre-flight: solve the field once on the belief at the start, into the field cache only;
@@ -304,21 +316,7 @@ class FieldManager(_PlannerState):
         p0 = np.asarray(position_m, dtype=float).reshape(3)
         step = self._step_belief(belief, p0)
         infl, _ = self._obstacles(step, p0)
-        compute_time_to_go(
-            step,
-            self.goal_m,
-            self.grid,
-            self.planning.safety_margin_m,
-            self.uav.max_speed_mps,
-            self.speed_floor_mps,
-            self._field_cache,
-            infl,
-            self.field_vertical_extra_m,
-            None,
-            self._field_nlos_weight(),
-            None,
-            self.planning.field_solver,
-        )
+        self._solve_field(step, self._field_cache, infl, None)
         return time.perf_counter() - t0
 
     def _optimistic_field(self, base: PlannerBelief, proven_m: FloatArray) -> tuple[TimeToGoField, float]:
@@ -334,21 +332,7 @@ class FieldManager(_PlannerState):
         """
         t0 = time.perf_counter()
         infl = inflated_heights_m(proven_m, base.cell_m, self.planning.safety_margin_m)
-        fld = compute_time_to_go(
-            base,
-            self.goal_m,
-            self.grid,
-            self.planning.safety_margin_m,
-            self.uav.max_speed_mps,
-            self.speed_floor_mps,
-            self._optimistic_cache,
-            infl,
-            self.field_vertical_extra_m,
-            None if self.field is None else self.field.speed_mps,
-            self._field_nlos_weight(),
-            None if self.field is None else self.field.nlos_prob,
-            self.planning.field_solver,
-        )
+        fld = self._solve_field(base, self._optimistic_cache, infl, self.field)
         self.field, self._field_age = fld, 0
         self.field_recomputes += 1
         return fld, time.perf_counter() - t0

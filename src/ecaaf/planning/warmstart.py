@@ -107,13 +107,14 @@ class WarmStart(_PlannerState):
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         head = self._shifted_accels(t_s, p0, v0)
         prev = self._prev
-        if head is None or head.shape[0] == 0:
+        cold = head is None or head.shape[0] == 0
+        if head is None or cold:
             # Cold start: brake to hover. A -grad T rollout as the first guess left fatrop without
             # convergence (100+ iterations) on the injected-failure scene; from hover it takes ~30.
             head = braking_accels(v0, self.N, self.dt, self.uav.max_accel_mps2)
+        if cold or prev is None or prev.source == "brake" or not self.warm_start_path:
+            # Braking (cold start or a braking plan) from the measured velocity, or the old mode.
             hp, hv = simulate(p0, v0, head, self.dt)
-        elif prev is None or prev.source == "brake" or not self.warm_start_path:
-            hp, hv = simulate(p0, v0, head, self.dt)  # (braking from the measured velocity)
         else:
             # The previous plan's own path from the stage reached, not its accelerations
             # re-simulated from the measured state: the mission flies a plan slowed along its
