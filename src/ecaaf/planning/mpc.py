@@ -38,38 +38,19 @@ than parking, for any weight (tested with w_nlos = 3, where a 30 m distance fade
 ``m_k`` = safety margin + the distance a point can travel between checked samples.
 
 Goal fade ``g_k(p) = T_k(p)^2 / (T_k(p)^2 + tau^2)`` (``MpcSettings.goal_nlos_fade_s`` = tau,
-1 s; 0 = off): ~1 while the stage is seconds from the goal, ~0 at it. ``f_k`` is fixed from the
-warm start, so a plan that arrived early still paid NLoS for the stages it then spent at an
-NLoS goal, although the mission ends on arrival; the optimum arrived at the horizon's end, and
-from one replan to the next it never did (campaign test 18 / ECAAF hovered 13 m from its goal
-for the 60 s stall window). With ``g_k`` of the decision variable itself, waiting at the goal is
-free and arriving late only costs time: the 20-test campaign arrives 60/60 (59/60 without).
+1 s; 0 = off): ~1 while the stage is seconds from the goal, ~0 at it, so that waiting at an
+NLoS goal is free and arriving late only costs time (why: ``docs/planning.md``).
 
 Soft collision constraints (``MpcSettings.soft_collision_weight`` W > 0; opt-in): one
-slack ``sigma_k >= 0`` per stage (a fourth control: every constraint stays in its stage, as
+slack ``sigma_k >= 0`` per stage (a fourth control, so every constraint stays in its stage, as
 fatrop needs) relaxes its midpoint's and end point's clearances to ``s(p) >= m_k - sigma_k``;
-the cost gains ``W sum sigma_k``, an exact L1 penalty: where the hard NLP is feasible and W
-exceeds the multipliers (cost seconds per margin metre, ~(1 + rho) / s from the cones: 0.2 at
-10 m/s) the solution is the same (tested). W = 10 s/m (100 left fatrop at its iteration cap on
-the infeasible-start test scene). Why: with the UAV within the margin of a box the map just
-revealed, the hard NLP is infeasible and fatrop ran restoration to its cap (ECAAF's p95 71 ms
-in the case study, doubled by the LSE retry); now the least-violating plan comes from a normal
-solve and the safety gate (exact, against the inflated raster) decides whether it is flown.
-Not the default for the first solve: in the case-study ECAAF mission (2-core machine, load
-3-5, side by side) it cut unconverged solves 58 -> 20, LSE retries 75 -> 44 and fallbacks
-48 -> 26, but not the p95 (256 -> 303 ms, noisy), and it moved the small-city closed-loop test
-(Baseline) into a stall: a plan that descends into space the mission does not yet prove free
-holds the UAV without a fallback. The planner uses it as its first retry instead
-(``OnlinePlanner.soft_retry_weight``): compiled, it costs a face solve, and on campaign tests
-0-5 (Baseline + ECAAF, side by side) it rescued 47 of 111 rejected face solves, cutting the LSE
-retries 103 -> 64 and the per-replan MPC p95 66 / 49 -> 39 / 40 ms.
+the cost gains ``W sum sigma_k``, an exact L1 penalty (where the hard NLP is feasible and W
+exceeds the multipliers the solution is the same; tested). The planner uses it as its first
+retry after a failed face solve (``OnlinePlanner.soft_retry_weight``, W = 10 s/m); the safety
+gate (exact, against the inflated raster) decides whether the least-violating plan is flown.
 
-Regulariser: ``accel_weight`` 3e-2 (s per (m/s^2)^2 s; it was 1e-3). With the speed limit
-active at every stage (ECAAF flies at its 3 m/s floor for most of the case study) a near-zero
-weight left the accelerations almost free along the speed sphere: fatrop stopped at
-``max_iter`` with iterates just outside the acceleration bound. On the same six tests: LSE
-retries 163 -> 49 (ECAAF) and 97 -> 54 (Baseline), mission durations 492 -> 441 s and
-498 -> 422 s; the GlobeMap case study, which never retries, flies 4 s (5 %) longer.
+Regulariser: ``accel_weight`` 3e-2 (s per (m/s^2)^2 s): with the speed limit active at
+every stage a near-zero weight left the accelerations almost free along the speed sphere.
 
 Collision: a box ``(x0, y0, x1, y1, h)`` is cleared with margin ``m`` when the largest face
 distance ``max(s)``, ``s = (x0 - x, x - x1, y0 - y, y - y1, z - h)``, is at least ``m`` (the
@@ -84,45 +65,18 @@ L-infinity inflation the safety check uses). Two models (``MpcSettings.collision
   uses it only to retry when the face model fails (a fixed face can be infeasible near corners).
 
 Solvers (``MpcSettings.solver``), exact Hessian; the variables and constraints are ordered
-stage by stage, so fatrop's structure detection applies. On the true map (``ecaaf bench
-planning``, development machine) face + **fatrop** ran at a median 6.4 ms, LSE + fatrop 16.6 ms
-and face + **IPOPT** (MUMPS) 24.2 ms. In the real closed loop (``ecaaf bench planning-loop``:
-campaign missions on explored maps) the shifted warm start with velocities capped by the
-planner violated its own dynamics by up to ~2 m, and the faces chosen from its positions were
-violated by the guess the solver started from: 60 % of solves ended unconverged at ``max_iter``
-and a third were retried with the LSE model. The warm start is therefore re-integrated into a
-dynamically consistent guess and the face rule applied to that guess
-(``warm_start="consistent"``, :mod:`.mpc_guess`); and the face model's NLP functions run as
-compiled C cached on disk (:mod:`.mpc_backend`; the VM when no compiler is available; the LSE
-model's 7 MB of C is not compiled by default). Old vs new side by side in one run, 6 missions,
-two runs (2-core machine shared with other jobs, load 4-6: noisy): median 59.1 / 56.6 -> 18.7 /
-25.2 ms, p95 213 / 232 -> 102 / 154 ms, total solve time 2.1 / 2.0x lower, mission real-time
-factor 2.0 / 1.7 -> 2.8 / 2.2; unconverged 60 -> 26 %, LSE retries 253 -> 102 (counts are
-deterministic: equal in both runs), no unsafe step. Compiled and VM solutions agree bitwise
-in every comparison made (same IEEE operations; tested to 1e-6). Many of
-the remaining unconverged solves are infeasible NLPs (the UAV within the margin of a box the
-belief just revealed), each a full restoration phase. Others were made infeasible by the guess
-itself: re-integrating velocities capped by a lower current limit made the path fall behind and
-turn early, through the end of a wall the warm start cleared, and the faces taken from that
-guess asked for the wall's far side before the UAV could reach it (Baseline case study,
-t = 46-47 s and 60-61 s: face, soft and LSE solves all failed, then fallbacks). The default
-guess now flies the warm start's *path* at the capped speeds (``warm_start="retimed"``,
-:func:`.mpc_guess.retimed_warm_start`). Side by side (``ecaaf bench planning-loop``, 6 missions,
-one run): median 10.5 -> 8.3 ms, p95 46.8 -> 28.7 ms, unconverged 48 -> 21, LSE retries
-26 -> 14, shifted/brake fallbacks 21 -> 13, unsafe 0 / 0; the case study's missions, side by
-side: MPC per replanning step median 10.6 / 9.7 / 5.3 -> 6.0 / 6.9 / 4.1 ms, p95 73.5 / 33.9 /
-9.2 -> 10.6 / 10.5 / 5.7 ms (Baseline / ECAAF / GlobeMap); the 20-test campaign's fallbacks
-279 -> 121. The planner now also hands over the previous plan's own path instead of its
-accelerations re-simulated from the measured state (``OnlinePlanner.warm_start_path``; a plan's
-decelerations applied to the slower flown speed turned into reverse flight); both against the
-session's starting point, side by side: median 9.6 -> 7.7 ms, p95 43.4 -> 16.5 ms, unconverged
-48 -> 20, LSE retries 26 -> 13, shifted/brake 21 -> 9, unsafe 0 / 0. Dual warm starts (``warm_start_duals``)
-saved ~1 ms but caused fallbacks. Only IPOPT honours ``solver_time_budget_s`` inside the solve
-(``max_wall_time``); fatrop is bounded by ``max_iter`` and the planner rejects a late solution.
-Every solution is returned with its statistics; whether it may be flown is decided by the
-planner's exact raster check, never by the solver's status alone (the sqpmethod trap: a solver
-may report an unconverged step that flies into a building).
-"""
+stage by stage, so fatrop's structure detection applies; IPOPT (MUMPS) is the alternative. The
+face model's NLP functions run as compiled C cached on disk (:mod:`.mpc_backend`; the VM when no
+compiler is available). The solver starts from a guess that flies the warm start's *path* at
+the capped speeds (``MpcSettings.warm_start="retimed"``, :func:`.mpc_guess.retimed_warm_start`;
+dynamically consistent, so the faces chosen from it are reachable). Only IPOPT honours
+``solver_time_budget_s`` inside the solve (``max_wall_time``); fatrop is bounded by
+``max_iter`` and the planner rejects a late solution. Every solution is returned with its
+statistics; whether it may be flown is decided by the planner's exact raster check, never by
+the solver's status alone (a solver may report an unconverged step that flies into a building).
+
+Design history and measurements behind these choices (fatrop vs IPOPT, the compiled backend,
+the guess, soft retries, the regulariser, the goal fade): ``docs/planning.md``."""
 
 from __future__ import annotations
 
