@@ -1,5 +1,7 @@
 """ExploredMap: interval semantics, changed-cell reports, conflict rule, save/load checks."""
 
+import zipfile
+
 import numpy as np
 import pytest
 
@@ -69,6 +71,32 @@ def test_save_load_round_trip_and_shape_checks(tmp_path) -> None:
     junk.write_bytes(b"not a zip")
     with pytest.raises(InputError, match="not an ecaaf explored-map"):
         ExploredMap.load(junk)
+
+
+@pytest.mark.parametrize("kind", ["empty", "truncated", "npy", "corrupt_member", "missing_key"])
+def test_load_rejects_damaged_files_with_input_error(tmp_path, kind) -> None:
+    """Every damaged file is an InputError naming the file (an empty one raised EOFError, which
+    the CLI's click turned into "aborted", exit 130; a truncated one a BadZipFile traceback)."""
+    good = tmp_path / "good.npz"
+    ExploredMap.empty((6, 7), 2.0, 80.0).save(good)
+    data = good.read_bytes()
+    bad = tmp_path / f"{kind}.npz"
+    if kind == "empty":
+        bad.write_bytes(b"")
+    elif kind == "truncated":
+        bad.write_bytes(data[: len(data) // 2])
+    elif kind == "npy":
+        np.save(tmp_path / "a.npy", np.zeros(3))
+        bad = tmp_path / "a.npy"
+    elif kind == "corrupt_member":
+        # Flip payload bytes of the first member: the archive's directory is intact, the data not.
+        i = 30 + int.from_bytes(data[26:28], "little") + 8  # past the local header and name
+        bad.write_bytes(data[:i] + bytes(b ^ 0xFF for b in data[i : i + 16]) + data[i + 16 :])
+        assert zipfile.is_zipfile(bad)
+    else:
+        np.savez(bad, lower_m=np.zeros((6, 7)))
+    with pytest.raises(InputError, match=f"{bad.name}: not an ecaaf explored-map"):
+        ExploredMap.load(bad)
 
 
 def test_wall_hit_above_an_exact_height_voids_it() -> None:

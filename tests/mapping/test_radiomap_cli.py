@@ -60,6 +60,7 @@ def test_writes_documented_arrays_and_png(
         (["--seed", "1", "--z", "80", "--png", "{tmp}/s.png"], "outside the radio map"),
         (["--seed", "1", "--z", "nan", "--png", "{tmp}/s.png"], "finite"),
         (["--seed", "1", "--explored", "{tmp}/wrong.npz"], "shape"),
+        (["--seed", "1", "--explored", "{tmp}/empty.npz"], "not an .npz archive"),  # was "aborted", 130
         (["--seed", "1", "--config", "{tmp}/inside.toml"], "inside a"),
         (["--city", "{tmp}/missing.geojson"], "not found"),
     ],
@@ -68,6 +69,7 @@ def test_bad_input_exit_2_nothing_written(
     tmp_path: Path, cfg: Path, capsys: pytest.CaptureFixture[str], args: list[str], msg: str
 ) -> None:
     ExploredMap.empty((7, 7), 1.0, 50.0).save(tmp_path / "wrong.npz")
+    (tmp_path / "empty.npz").write_bytes(b"")
     sc = load_scenario(cfg)
     ix, iy = np.argwhere(build_city(sc).heights_m > 30)[0]
     (tmp_path / "inside.toml").write_text(

@@ -30,6 +30,8 @@ height unless it comes from a lower-quality source (onboard SLAM never overwrite
 
 from __future__ import annotations
 
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -307,12 +309,15 @@ class ExploredMap:
         p = Path(path)
         if not p.is_file():
             raise InputError(f"explored-map file not found: {p}")
+        if not zipfile.is_zipfile(p):  # np.load would take other bytes for a pickle or .npy
+            raise InputError(f"{p}: not an ecaaf explored-map file (not an .npz archive)")
         try:
             with np.load(p, allow_pickle=False) as z:
                 lower, upper, quality = z["lower_m"], z["upper_m"], z["quality"]
                 c, prior = float(z["cell_m"]), float(z["prior_max_m"])
-        except (OSError, KeyError, ValueError) as err:
-            raise InputError(f"{p}: not an ecaaf explored-map file ({err})") from None
+        except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+            # EOFError too: click would turn it into an "aborted" exit instead of this message
+            raise InputError(f"{p}: not an ecaaf explored-map file ({type(err).__name__}: {err})") from None
         if lower.ndim != 2 or lower.shape != upper.shape or lower.shape != quality.shape:
             raise InputError(f"{p}: arrays lower_m/upper_m/quality must be 2-D and of one shape")
         if shape is not None and tuple(lower.shape) != tuple(shape):
