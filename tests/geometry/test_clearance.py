@@ -91,10 +91,10 @@ def test_block_jumps_change_nothing(block_cells: int) -> None:
     bs = np.array([10.5, 10.5, 12.0])
     np.testing.assert_array_equal(
         layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=block_cells),
-        layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=0),
+        layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=0, free_min=0),
     )
     a = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=block_cells)
-    b = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=0)
+    b = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=0, free_min=0)
     np.testing.assert_array_equal(a[0], b[0])
     np.testing.assert_array_equal(a[1], b[1])
 
@@ -119,10 +119,10 @@ def test_fine_block_level_changes_nothing(block_cells: int, fine_cells: int) -> 
     for bs in (np.array([10.5, 10.5, 12.0]), np.array([20.0, 20.0, 15.0])):
         np.testing.assert_array_equal(
             layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=block_cells, fine_cells=fine_cells),
-            layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=0),
+            layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=0, free_min=0),
         )
         a = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=block_cells, fine_cells=fine_cells)
-        b = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=0)
+        b = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=0, free_min=0)
         np.testing.assert_array_equal(a[0], b[0])
         np.testing.assert_array_equal(a[1], b[1])
 
@@ -189,9 +189,76 @@ def test_default_city_grid_equals_segment_queries_and_plain_traversal() -> None:
         got = layer_states(h, h, c, bs, gx, gy, gz)
         np.testing.assert_array_equal(got, grid_queries(h, h, c, bs, gx, gy, gz))
         zl, zu = min_clear_altitude(h, h, c, bs, gx, gy)
-        zl0, zu0 = min_clear_altitude(h, h, c, bs, gx, gy, block_cells=0)
+        zl0, zu0 = min_clear_altitude(h, h, c, bs, gx, gy, block_cells=0, free_min=0)
         np.testing.assert_array_equal(zl, zl0)
         np.testing.assert_array_equal(zu, zu0)
         blocked = np.all(got == NLOS, axis=-1)
         clear = np.all(got == LOS, axis=-1)
         assert 0.5 < blocked.mean() < 0.95 and 0.05 < clear.mean() and (~blocked & ~clear).any()
+
+
+def _chessboard_brute(upper: np.ndarray, cap: int) -> np.ndarray:
+    roofs = np.argwhere(upper > 0)
+    ii, jj = np.meshgrid(np.arange(upper.shape[0]), np.arange(upper.shape[1]), indexing="ij")
+    if roofs.size == 0:
+        return np.full(upper.shape, cap)
+    d = np.maximum(np.abs(ii[..., None] - roofs[:, 0]), np.abs(jj[..., None] - roofs[:, 1])).min(axis=-1)
+    return np.minimum(d, cap)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_free_distance_is_the_capped_chessboard_distance_and_refreshes_exactly(seed: int) -> None:
+    """free_distance against a brute-force chessboard distance (caps, empty and full rasters), and
+    the windowed refresh after random changes (roofs appearing and vanishing) equal to a rebuild."""
+    from ecaaf.geometry.traversal_steps import free_distance, refresh_free_distance
+
+    rng = np.random.default_rng(seed)
+    n, m = 37, 29
+    upper = np.where(rng.random((n, m)) < 0.04 * (seed + 1), rng.uniform(1.0, 40.0, (n, m)), 0.0)
+    for cap in (3, 9, 64):
+        np.testing.assert_array_equal(free_distance(upper, cap), _chessboard_brute(upper, cap))
+    np.testing.assert_array_equal(free_distance(np.zeros((5, 4)), 7), np.full((5, 4), 7))
+    assert not free_distance(np.ones((5, 4)), 7).any()
+    for cap in (3, 9):
+        free = free_distance(upper, cap)
+        for _ in range(5):
+            k = rng.integers(1, 12)
+            ix, iy = rng.integers(0, n, k), rng.integers(0, m, k)
+            upper[ix, iy] = np.where(rng.random(k) < 0.5, 0.0, 25.0)
+            refresh_free_distance(upper, free, ix.astype(np.int64), iy.astype(np.int64), cap)
+            np.testing.assert_array_equal(free, free_distance(upper, cap))
+
+
+@pytest.mark.parametrize("free_min", [1, 2, 5])
+def test_bare_ground_jumps_change_nothing(free_min: int) -> None:
+    """The jumps over bare-ground squares are a pure speed-up: states and clear altitudes (bit
+    for bit) equal those without them, with and without block jumps, on tie-heavy lattices with
+    wide streets (so that squares of every radius occur) and unknown cells."""
+    from ecaaf.geometry.traversal_steps import free_distance
+    from geometry.test_los import lattice_segments
+
+    rng = np.random.default_rng(400 + free_min)
+    n = 48
+    lower, upper = random_bounds(rng, n, 1.0)
+    for a in (slice(0, 14), slice(30, 40)):  # two wide streets across the raster, and an open square
+        lower[a, :] = upper[a, :] = 0.0
+        lower[:, a] = upper[:, a] = 0.0
+    assert (free_distance(upper) > free_min + 3).any()
+    p0, p1 = lattice_segments(rng, 3000, float(n))
+    for block_cells in (0, 16):
+        np.testing.assert_array_equal(
+            segment_states(lower, upper, 1.0, p0, p1, block_cells=block_cells, free_min=free_min),
+            segment_states(lower, upper, 1.0, p0, p1, block_cells=0),
+        )
+    g = np.arange(0.0, n + 0.5, 1.0)
+    gz = np.arange(0.0, 30.0, 1.0)
+    for bs in (np.array([7.5, 7.5, 12.0]), np.array([35.0, 20.0, 15.0]), np.array([40.25, 40.5, 3.0])):
+        for block_cells in (0, 16):
+            np.testing.assert_array_equal(
+                layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=block_cells, free_min=free_min),
+                layer_states(lower, upper, 1.0, bs, g, g, gz, block_cells=0, free_min=0),
+            )
+            a = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=block_cells, free_min=free_min)
+            b = min_clear_altitude(lower, upper, 1.0, bs, g, g, block_cells=0, free_min=0)
+            np.testing.assert_array_equal(a[0], b[0])
+            np.testing.assert_array_equal(a[1], b[1])

@@ -241,3 +241,45 @@ def test_active_subset_equals_the_full_map_for_its_stations() -> None:
         one.apply_csi(0, uav, np.array(False))
     with pytest.raises(InputError, match="subset"):
         RadioMap.build(explored, city.stations, sc, active=[len(city.stations)])
+
+
+def test_bare_ground_jumps_leave_every_table_unchanged() -> None:
+    """The radio map's traversal jumps over bare-ground squares (its free-distance raster, kept up
+    to date by updates): every table, the running maxima included, equals a recompute without
+    them, bit for bit, on explored maps as they grow and on the true map."""
+    from ecaaf.geometry.traversal_steps import NO_FREE, free_distance
+
+    sc, city = small()
+    explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
+    rm = build(explored, sc, city)
+    cols = np.arange(rm.x_m.size * rm.y_m.size, dtype=np.int64)
+    tables = (*TABLES, "_raw_lower", "_raw_upper")
+    checked = 0
+    rng = np.random.default_rng(21)
+    for k in range(9):
+        # Mixed evidence (explore_frames) and exactly seen patches, so that streets become bare ground.
+        ix, iy = next(explore_frames(rng, city, explored, 1))
+        rm.update(explored, ix, iy)
+        cx, cy = rng.integers(0, city.shape[0] - 40), rng.integers(0, city.shape[1] - 30)
+        px, py = (
+            a.ravel() for a in np.meshgrid(np.arange(cx, cx + 40), np.arange(cy, cy + 30), indexing="ij")
+        )
+        ix, iy = explored.observe_exact(px, py, city.heights_m[px, py])
+        rm.update(explored, ix, iy)
+        np.testing.assert_array_equal(rm._free, free_distance(rm._upper))  # refreshed exactly
+        if k % 3 == 2:
+            plain = build(explored, sc, city)
+            plain._free = NO_FREE
+            for b in plain.active:
+                plain._recompute(b, cols)
+            for name in tables:
+                np.testing.assert_array_equal(getattr(rm, name), getattr(plain, name), err_msg=name)
+            checked += 1
+    assert checked == 3 and (rm._free > 2).any()
+    truth = ExploredMap.from_truth(city.heights_m, city.cell_m)
+    fast, plain = build(truth, sc, city), build(truth, sc, city)
+    plain._free = NO_FREE
+    for b in plain.active:
+        plain._recompute(b, cols)
+    for name in tables:
+        np.testing.assert_array_equal(getattr(fast, name), getattr(plain, name), err_msg=name)

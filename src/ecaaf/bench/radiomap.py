@@ -43,7 +43,8 @@ from ecaaf.bench.harness import BenchResult, CaseResult, compare, register
 from ecaaf.config import Scenario
 from ecaaf.geometry.bsfield import BsLosField
 from ecaaf.geometry.clearance import min_clear_altitude
-from ecaaf.geometry.los import LOS, segment_states
+from ecaaf.geometry.los import BLOCK_CELLS, LOS, block_maxima, segment_states
+from ecaaf.geometry.traversal_steps import free_distance
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.linkmodel import FreeSpaceLinkModel, LinkModel
 from ecaaf.mapping.radiomap import RadioMap, comm_link_model
@@ -185,8 +186,16 @@ def bench_grid(repeats: int) -> BenchResult:
         for b in range(rm.n_bs):
             rm._recompute(b, cols)
 
+    def with_structures() -> None:
+        # The map's traversal aids (kept by the radio map and refreshed on updates, like the
+        # gain tables), rebuilt from the bounds: the fair comparison with a peer given a DEM.
+        rm._bmax_l, rm._bmax_u = block_maxima(rm._lower, rm._upper, BLOCK_CELLS)
+        rm._free = free_distance(rm._upper)
+        states_and_gain()
+
     cases: dict[str, Any] = {
         "ecaaf LoS + gain selection (3 BS)": states_and_gain,
+        "ecaaf same, incl. block maxima + free distances": with_structures,
         "ecaaf RadioMap.build incl. gain tables": lambda: RadioMap.build(truth, city.stations, sc, link=link),
     }
     notes: dict[str, Any] = {
@@ -260,7 +269,10 @@ def bench_grid(repeats: int) -> BenchResult:
     by_name = {c.name: c for c in res}
     for name, key in ((cli_name, "speedup_vs_gdal_cli"), (lib_name, "speedup_vs_gdal_library")):
         if name in by_name:
-            notes[key] = by_name[name].median_s / res[0].median_s
+            notes[key] = by_name[name].median_s / by_name["ecaaf LoS + gain selection (3 BS)"].median_s
+            notes[key + "_incl_structures"] = (
+                by_name[name].median_s / by_name["ecaaf same, incl. block maxima + free distances"].median_s
+            )
     return BenchResult("radiomap_grid", "radio map, 3 BSs, default grid, truth", res, notes)
 
 

@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from ecaaf.geometry.bsfield_kernels import _los_bound, _nlos_bound, hull_scan
 from ecaaf.geometry.traversal import _MODE_SEGMENT, ASSUMED_LOS, LOS, NLOS, _scan
-from ecaaf.geometry.traversal_steps import _z_at
+from ecaaf.geometry.traversal_steps import NO_FREE, _z_at
 
 #: Tile rows per parallel work item of the build (hints carry within a band).
 BAND_ROWS = 8
@@ -317,7 +317,7 @@ def field_states(
                     continue
         st, _a, _b = _scan(
             lower, upper, c, bx, by, zb, x, y, z,
-            _MODE_SEGMENT, 0.0, 0.0, bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
+            _MODE_SEGMENT, 0.0, 0.0, bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz, NO_FREE, 0,
         )  # fmt: skip
         out[k] = st
         traversed += 1

@@ -43,6 +43,7 @@ from ecaaf.geometry.traversal import (
     NLOS,
     _scan,
 )
+from ecaaf.geometry.traversal_steps import FREE_MIN, NO_FREE, free_distance
 
 #: Layers closer than this to z* are decided by the exact segment kernel, m.
 TIE_TOL_M = 1e-6
@@ -64,31 +65,17 @@ def _clearance_kernel(
     fmax_l: NDArray[np.float64],
     fmax_u: NDArray[np.float64],
     fsz: int,
+    free: NDArray[np.uint8],
+    free_min: int,
 ) -> None:
     n = gx.shape[0] * gy.shape[0]
     for k in numba.prange(n):
         i = k // gy.shape[0]
         j = k % gy.shape[0]
         _s, zl, zu = _scan(
-            lower,
-            upper,
-            c,
-            bs[0],
-            bs[1],
-            bs[2],
-            gx[i],
-            gy[j],
-            0.0,
-            _MODE_CLEARANCE,
-            -math.inf,
-            math.inf,
-            bmax_l,
-            bmax_u,
-            bsz,
-            fmax_l,
-            fmax_u,
-            fsz,
-        )
+            lower, upper, c, bs[0], bs[1], bs[2], gx[i], gy[j], 0.0, _MODE_CLEARANCE, -math.inf, math.inf,
+            bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz, free, free_min,
+        )  # fmt: skip
         z_lower[i, j] = zl
         z_upper[i, j] = zu
 
@@ -177,6 +164,8 @@ def column_states(
     fmax_l: NDArray[np.float64],
     fmax_u: NDArray[np.float64],
     fsz: int,
+    free: NDArray[np.uint8],
+    free_min: int,
     hint: int = -1,
 ) -> tuple[float, float, float, float, int]:
     """States of one vertical grid column (x, y, z_layers) from BS ``bs``.
@@ -201,7 +190,7 @@ def column_states(
         return math.inf, math.inf, math.inf, math.inf, proof
     stop, zl, zu = _scan(
         lower, upper, c, bs[0], bs[1], bs[2], x, y, 0.0, _MODE_CLEARANCE, z_floor, z_top,
-        bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
+        bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz, free, free_min,
     )  # fmt: skip
     if zl != math.inf:
         stop = -1
@@ -222,7 +211,7 @@ def column_states(
         if abs(z - zl) <= TIE_TOL_M or abs(z - zu) <= TIE_TOL_M:
             s, _a, _b = _scan(
                 lower, upper, c, bs[0], bs[1], bs[2], x, y, z, _MODE_SEGMENT, 0.0, 0.0,
-                bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
+                bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz, free, free_min,
             )  # fmt: skip
             out[k] = s
         elif z < zl:
@@ -268,6 +257,8 @@ def _layer_states_kernel(
     fmax_l: NDArray[np.float64],
     fmax_u: NDArray[np.float64],
     fsz: int,
+    free: NDArray[np.uint8],
+    free_min: int,
     use_hints: bool,
 ) -> None:
     n = gx.shape[0] * gy.shape[0]
@@ -281,7 +272,7 @@ def _layer_states_kernel(
             j = k % gy.shape[0]
             _zl, _zu, _rl, _ru, stop = column_states(
                 lower, upper, c, bs, gx[i], gy[j], gz, out[i, j], bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
-                hint if use_hints else -1,
+                free, free_min, hint if use_hints else -1,
             )  # fmt: skip
             if stop >= 0:
                 hint = stop
@@ -310,6 +301,7 @@ def min_clear_altitude(
     grid_y_m: NDArray[np.float64],
     block_cells: int = BLOCK_CELLS,
     fine_cells: int = FINE_CELLS,
+    free_min: int = FREE_MIN,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Exact minimum clear altitudes (z_lower, z_upper), each (len(grid_x_m), len(grid_y_m)), m.
 
@@ -323,7 +315,10 @@ def min_clear_altitude(
     zu = np.empty((gx.size, gy.size))
     bl, bu = block_maxima(lo, up, block_cells)
     fl, fu, fsz = fine_maxima(lo, up, block_cells, fine_cells)
-    _clearance_kernel(lo, up, float(cell_m), b, gx, gy, zl, zu, bl, bu, block_cells, fl, fu, fsz)
+    free = free_distance(up) if free_min > 0 else NO_FREE
+    _clearance_kernel(
+        lo, up, float(cell_m), b, gx, gy, zl, zu, bl, bu, block_cells, fl, fu, fsz, free, free_min
+    )
     return zl, zu
 
 
@@ -338,11 +333,13 @@ def layer_states(
     block_cells: int = BLOCK_CELLS,
     fine_cells: int = FINE_CELLS,
     hints: bool = True,
+    free_min: int = FREE_MIN,
 ) -> NDArray[np.int8]:
     """Tri-state LoS of every grid point from one BS, int8 (nx, ny, nz); equals segment queries.
 
     ``hints`` (a pure speed-up, like the block sizes): try the cell that stopped the previous
-    column's scan as a :func:`blocked_by` certificate before scanning.
+    column's scan as a :func:`blocked_by` certificate before scanning. ``free_min`` (also one):
+    jump over bare-ground squares of more than that chessboard radius (0 = off).
     """
     lo, up = check_bounds(lower_m, upper_m, cell_m)
     gx, gy, gz = _axis(grid_x_m, "grid_x_m"), _axis(grid_y_m, "grid_y_m"), _axis(grid_z_m, "grid_z_m")
@@ -351,8 +348,25 @@ def layer_states(
     out = np.empty((gx.size, gy.size, gz.size), dtype=np.int8)
     bl, bu = block_maxima(lo, up, block_cells)
     fl, fu, fsz = fine_maxima(lo, up, block_cells, fine_cells)
+    free = free_distance(up) if free_min > 0 else NO_FREE
     _layer_states_kernel(
-        lo, up, float(cell_m), _bs(bs_xyz), gx, gy, gz, out, bl, bu, block_cells, fl, fu, fsz, hints
+        lo,
+        up,
+        float(cell_m),
+        _bs(bs_xyz),
+        gx,
+        gy,
+        gz,
+        out,
+        bl,
+        bu,
+        block_cells,
+        fl,
+        fu,
+        fsz,
+        free,
+        free_min,
+        hints,
     )
     return out
 

@@ -49,6 +49,7 @@ from ecaaf.geometry.traversal import (
     _segment_states_kernel,
     _segment_states_serial,
 )
+from ecaaf.geometry.traversal_steps import NO_FREE, free_distance
 
 if TYPE_CHECKING:
     from ecaaf.world.city import City
@@ -131,18 +132,22 @@ def segment_states(
     p1: NDArray[np.float64],
     block_cells: int = BLOCK_CELLS,
     fine_cells: int = FINE_CELLS,
+    free_min: int = 0,
 ) -> NDArray[np.int8]:
     """Tri-state LoS (``LOS``/``ASSUMED_LOS``/``NLOS``, int8) of segments p0 -> p1, shape (...,).
 
     ``p0`` and ``p1`` broadcast against each other, (..., 3) m. Exact per the module's rule;
     parallel over segments with numba's thread pool. ``block_cells`` only changes the speed
     (0 = plain cell-by-cell traversal, used by the tests to check that), as does ``fine_cells``
-    (the finer block level tried inside coarse blocks that cannot be jumped; 0 = off).
+    (the finer block level tried inside coarse blocks that cannot be jumped; 0 = off) and
+    ``free_min`` (jumps over bare-ground squares of more than that chessboard radius; 0 = off,
+    the default here: its raster costs ~0.5 ms per call on the default city).
     """
     lo, up = check_bounds(lower_m, upper_m, cell_m)
     bl, bu = block_maxima(lo, up, block_cells)
     fl, fu, fsz = fine_maxima(lo, up, block_cells, fine_cells)
-    return segment_states_prepared(lo, up, cell_m, p0, p1, bl, bu, block_cells, fl, fu, fsz)
+    free = free_distance(up) if free_min > 0 else None
+    return segment_states_prepared(lo, up, cell_m, p0, p1, bl, bu, block_cells, fl, fu, fsz, free, free_min)
 
 
 def segment_states_prepared(
@@ -157,8 +162,14 @@ def segment_states_prepared(
     fmax_l: NDArray[np.float64] | None = None,
     fmax_u: NDArray[np.float64] | None = None,
     fine_cells: int = 0,
+    free: NDArray[np.uint8] | None = None,
+    free_min: int = 0,
 ) -> NDArray[np.int8]:
-    """:func:`segment_states` with checked bounds and their :func:`block_maxima` given."""
+    """:func:`segment_states` with checked bounds and their :func:`block_maxima` given;
+    ``free``: :func:`~ecaaf.geometry.traversal_steps.free_distance` of ``up`` for the
+    bare-ground jumps (with ``free_min`` > 0; None: off)."""
+    if free is None or free_min <= 0:
+        free, free_min = NO_FREE, 0
     if fmax_l is None or fmax_u is None or block_cells <= 0:
         fmax_l = fmax_u = np.zeros((1, 1))
         fine_cells = 0
@@ -169,7 +180,10 @@ def segment_states_prepared(
     out = np.empty(a2.shape[0], dtype=np.int8)
     if out.size:
         kernel = _segment_states_serial if out.size < SERIAL_SEGMENTS else _segment_states_kernel
-        kernel(lo, up, float(cell_m), a2, b2, out, bmax_l, bmax_u, block_cells, fmax_l, fmax_u, fine_cells)
+        kernel(
+            lo, up, float(cell_m), a2, b2, out, bmax_l, bmax_u, block_cells, fmax_l, fmax_u, fine_cells,
+            free, free_min,
+        )  # fmt: skip
     return out.reshape(shape)
 
 

@@ -64,6 +64,8 @@ def _scan(
     fmax_l: NDArray[np.float64],
     fmax_u: NDArray[np.float64],
     fsz: int,
+    free: NDArray[np.uint8],
+    free_min: int,
 ) -> tuple[int, float, float]:
     """Traverse the cells under segment p0 -> p1.
 
@@ -73,7 +75,9 @@ def _scan(
     provably cannot change the result (a margin of ~1e-9 relative keeps float rounding on the
     safe side) is jumped over: the traversal state after the jump — every cell boundary at or before the
     block exit stepped over — is the state the cell-by-cell traversal would reach, so the
-    result is identical, only faster.
+    result is identical, only faster. ``free`` (:func:`free_distance` of ``upper``; ``NO_FREE``
+    or ``free_min = 0``: off) adds the bare-ground square centred on the current cell, tried
+    where the blocks cannot be jumped: along a street the blocks hold roofs, the square does not.
 
     Segment mode: returns (state, nan, nan). Clearance mode (p0 = BS, z1 unused): returns
     (0, z_lower, z_upper), the minimum far-end altitudes clear of ``lower`` / ``upper``,
@@ -168,6 +172,7 @@ def _scan(
     edge = wx != 0 or wy != 0  # running along a grid line: read the neighbour pair
     use_blocks = bsz > 0 and not edge
     use_fine = use_blocks and fsz > 0
+    use_free = free_min > 0 and free.shape[0] == nx and free.shape[1] == ny and not edge
     pbi = -1
     pbj = -1
     pfi = -1
@@ -175,11 +180,11 @@ def _scan(
     ta = t0
     za = _z_at(z0, z1, ta)
     while True:
-        if use_blocks:
+        if use_blocks or use_free:
             skip = False
             tb_ = 0.0
             zb_ = 0.0
-            if i // bsz != pbi or j // bsz != pbj:
+            if use_blocks and (i // bsz != pbi or j // bsz != pbj):
                 pbi = i // bsz
                 pbj = j // bsz
                 tb_ = _block_exit(pbi, pbj, bsz, sx, sy, x0, y0, dx, dy, c, t1)
@@ -195,6 +200,19 @@ def _scan(
                 skip = _skip_block(
                     mode, fmax_l[pfi, pfj], fmax_u[pfi, pfj], z0, za, zb_, ta, tb_, assumed, zl, zu
                 )
+            if not skip and use_free and free[i, j] > free_min:
+                # The square of half-width d - 1 round cell (i, j) is bare ground; its exit is a
+                # cell boundary, computed as the traversal computes it (same bits).
+                r = np.int64(free[i, j]) - 1
+                tqx = math.inf
+                tqy = math.inf
+                if sx != 0:
+                    tqx = (((i + r + 1) if sx > 0 else i - r) * c - x0) / dx
+                if sy != 0:
+                    tqy = (((j + r + 1) if sy > 0 else j - r) * c - y0) / dy
+                tb_ = min(tqx, tqy, t1)
+                zb_ = _z_at(z0, z1, tb_)
+                skip = _skip_block(mode, 0.0, 0.0, z0, za, zb_, ta, tb_, assumed, zl, zu)
             if skip:
                 if tb_ >= t1:
                     break
@@ -269,6 +287,8 @@ def _segment_states_kernel(
     fmax_l: NDArray[np.float64],
     fmax_u: NDArray[np.float64],
     fsz: int,
+    free: NDArray[np.uint8],
+    free_min: int,
 ) -> None:
     for k in numba.prange(p0.shape[0]):
         s, _a, _b = _scan(
@@ -290,6 +310,8 @@ def _segment_states_kernel(
             fmax_l,
             fmax_u,
             fsz,
+            free,
+            free_min,
         )
         out[k] = s
 
@@ -308,12 +330,14 @@ def _segment_states_serial(
     fmax_l: NDArray[np.float64],
     fmax_u: NDArray[np.float64],
     fsz: int,
+    free: NDArray[np.uint8],
+    free_min: int,
 ) -> None:
     """:func:`_segment_states_kernel` on the calling thread (same ``_scan``, same results): for a
     few segments, waking numba's thread pool costs more than the traversal."""
     for k in range(p0.shape[0]):
         s, _a, _b = _scan(
             lower, upper, c, p0[k, 0], p0[k, 1], p0[k, 2], p1[k, 0], p1[k, 1], p1[k, 2],
-            _MODE_SEGMENT, 0.0, 0.0, bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz,
+            _MODE_SEGMENT, 0.0, 0.0, bmax_l, bmax_u, bsz, fmax_l, fmax_u, fsz, free, free_min,
         )  # fmt: skip
         out[k] = s

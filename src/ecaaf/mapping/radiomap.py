@@ -53,6 +53,7 @@ from ecaaf.geometry.los import (
     segment_states,
 )
 from ecaaf.geometry.traversal import _segment_states_kernel, _segment_states_serial
+from ecaaf.geometry.traversal_steps import FREE_CAP, FREE_MIN, free_distance, refresh_free_distance
 from ecaaf.geometry.wedge import ColumnIndex
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.linkmodel import LinkModel, comm_link_model
@@ -106,6 +107,7 @@ class RadioMap:
         self._upper = np.ascontiguousarray(explored.upper_m, dtype=np.float64).copy()
         self._bmax_l, self._bmax_u = block_maxima(self._lower, self._upper, BLOCK_CELLS)
         self._fmax_l, self._fmax_u = block_maxima(self._lower, self._upper, FINE_CELLS)
+        self._free = free_distance(self._upper)  # bare-ground squares the traversal jumps over
         self.bs_xyz_m = np.ascontiguousarray(bs_xyz_m, dtype=np.float64).reshape(-1, 3)
         self.x_m, self.y_m, self.z_m = x_m, y_m, z_m
         self.link = link
@@ -194,42 +196,21 @@ class RadioMap:
         )
 
     def _refresh_blocks(self, ix: NDArray[np.int64], iy: NDArray[np.int64]) -> None:
-        """Recompute the block maxima (both levels) of the blocks holding changed cells."""
+        """Recompute the block maxima (both levels) and free distances round changed cells."""
         refresh_block_maxima(self._lower, self._upper, ix, iy, self._bmax_l, self._bmax_u, BLOCK_CELLS)
         refresh_block_maxima(self._lower, self._upper, ix, iy, self._fmax_l, self._fmax_u, FINE_CELLS)
+        refresh_free_distance(self._upper, self._free, ix, iy, FREE_CAP)
 
     def _recompute(self, b: int, cols: NDArray[np.int64]) -> None:
         kernel = recompute_columns_serial if cols.size < SERIAL_COLUMNS else recompute_columns
         kernel(
-            self._lower,
-            self._upper,
-            self.cell_m,
-            self.bs_xyz_m[b],
-            self.x_m,
-            self.y_m,
-            self.z_m,
-            cols,
-            self.sticky_nlos[b],
-            self.bins[b],
-            self.gain_los_db[b],
-            self.gain_nlos_db[b],
-            self.capacity_los_bps[b],
-            self.capacity_nlos_bps[b],
-            self.map_state[b],
-            self.state[b],
-            self.gain_db[b],
-            self.capacity_bps[b],
-            self.z_lower_m[b],
-            self.z_upper_m[b],
-            self._raw_lower[b],
-            self._raw_upper[b],
-            self._bmax_l,
-            self._bmax_u,
-            BLOCK_CELLS,
-            self._fmax_l,
-            self._fmax_u,
-            FINE_CELLS,
-        )
+            self._lower, self._upper, self.cell_m, self.bs_xyz_m[b], self.x_m, self.y_m, self.z_m, cols,
+            self.sticky_nlos[b], self.bins[b], self.gain_los_db[b], self.gain_nlos_db[b],
+            self.capacity_los_bps[b], self.capacity_nlos_bps[b], self.map_state[b], self.state[b],
+            self.gain_db[b], self.capacity_bps[b], self.z_lower_m[b], self.z_upper_m[b],
+            self._raw_lower[b], self._raw_upper[b], self._bmax_l, self._bmax_u, self._fmax_l, self._fmax_u,
+            self._free,
+        )  # fmt: skip
 
     # -- views ----------------------------------------------------------------------------------
     @property
@@ -287,6 +268,7 @@ class RadioMap:
         kernel(
             self._lower, self._upper, self.cell_m, p0, p1, out,
             self._bmax_l, self._bmax_u, BLOCK_CELLS, self._fmax_l, self._fmax_u, FINE_CELLS,
+            self._free, FREE_MIN,
         )  # fmt: skip
         return out.reshape(p.shape[:-1])
 
