@@ -210,7 +210,7 @@ def _chessboard_brute(upper: np.ndarray, cap: int) -> np.ndarray:
 def test_free_distance_is_the_capped_chessboard_distance_and_refreshes_exactly(seed: int) -> None:
     """free_distance against a brute-force chessboard distance (caps, empty and full rasters), and
     the windowed refresh after random changes (roofs appearing and vanishing) equal to a rebuild."""
-    from ecaaf.geometry.traversal_steps import free_distance, refresh_free_distance
+    from ecaaf.geometry.freedist import free_distance, refresh_free_distance
 
     rng = np.random.default_rng(seed)
     n, m = 37, 29
@@ -229,12 +229,36 @@ def test_free_distance_is_the_capped_chessboard_distance_and_refreshes_exactly(s
             np.testing.assert_array_equal(free, free_distance(upper, cap))
 
 
+def test_free_distance_tracker_never_overstates_and_syncs_exactly() -> None:
+    """FreeDistance: roofs that appear shrink distances at once; cells that lose their roof are
+    taken in by batches; in between no distance exceeds the true one (the jumps' condition)."""
+    from ecaaf.geometry.freedist import FreeDistance, free_distance
+
+    rng = np.random.default_rng(7)
+    n, m = 60, 50
+    upper = np.full((n, m), 150.0)  # all unknown: possible roofs everywhere
+    tracker = FreeDistance(upper, cap=9, batch=300)
+    stale = 0
+    for _ in range(40):
+        flat = rng.choice(n * m, int(rng.integers(5, 60)), replace=False)
+        ix, iy = (flat // m).astype(np.int64), (flat % m).astype(np.int64)
+        old = upper[ix, iy].copy()
+        upper[ix, iy] = np.where(rng.random(flat.size) < 0.8, 0.0, rng.uniform(1.0, 40.0, flat.size))
+        tracker.update(upper, ix, iy, old)
+        true = free_distance(upper, 9)
+        assert np.all(tracker.array <= true)
+        stale += int(np.any(tracker.array != true))
+    assert stale > 5  # the batching is exercised, not only the exact path
+    tracker.sync(upper)
+    np.testing.assert_array_equal(tracker.array, free_distance(upper, 9))
+
+
 @pytest.mark.parametrize("free_min", [1, 2, 5])
 def test_bare_ground_jumps_change_nothing(free_min: int) -> None:
     """The jumps over bare-ground squares are a pure speed-up: states and clear altitudes (bit
     for bit) equal those without them, with and without block jumps, on tie-heavy lattices with
     wide streets (so that squares of every radius occur) and unknown cells."""
-    from ecaaf.geometry.traversal_steps import free_distance
+    from ecaaf.geometry.freedist import free_distance
     from geometry.test_los import lattice_segments
 
     rng = np.random.default_rng(400 + free_min)

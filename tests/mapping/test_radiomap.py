@@ -247,11 +247,13 @@ def test_bare_ground_jumps_leave_every_table_unchanged() -> None:
     """The radio map's traversal jumps over bare-ground squares (its free-distance raster, kept up
     to date by updates): every table, the running maxima included, equals a recompute without
     them, bit for bit, on explored maps as they grow and on the true map."""
-    from ecaaf.geometry.traversal_steps import NO_FREE, free_distance
+    from ecaaf.geometry.freedist import free_distance
+    from ecaaf.geometry.traversal_steps import NO_FREE
 
     sc, city = small()
     explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
     rm = build(explored, sc, city)
+    rm._freedist.batch = 500  # this small map: sync in the run (the default 4096 would never)
     cols = np.arange(rm.x_m.size * rm.y_m.size, dtype=np.int64)
     tables = (*TABLES, "_raw_lower", "_raw_upper")
     checked = 0
@@ -266,19 +268,19 @@ def test_bare_ground_jumps_leave_every_table_unchanged() -> None:
         )
         ix, iy = explored.observe_exact(px, py, city.heights_m[px, py])
         rm.update(explored, ix, iy)
-        np.testing.assert_array_equal(rm._free, free_distance(rm._upper))  # refreshed exactly
+        assert np.all(rm._freedist.array <= free_distance(rm._upper))  # never over-stated
         if k % 3 == 2:
             plain = build(explored, sc, city)
-            plain._free = NO_FREE
+            plain._freedist.array = NO_FREE
             for b in plain.active:
                 plain._recompute(b, cols)
             for name in tables:
                 np.testing.assert_array_equal(getattr(rm, name), getattr(plain, name), err_msg=name)
             checked += 1
-    assert checked == 3 and (rm._free > 2).any()
+    assert checked == 3 and (rm._freedist.array > 2).any()
     truth = ExploredMap.from_truth(city.heights_m, city.cell_m)
     fast, plain = build(truth, sc, city), build(truth, sc, city)
-    plain._free = NO_FREE
+    plain._freedist.array = NO_FREE
     for b in plain.active:
         plain._recompute(b, cols)
     for name in tables:

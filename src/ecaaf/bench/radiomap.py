@@ -43,8 +43,8 @@ from ecaaf.bench.harness import BenchResult, CaseResult, compare, register
 from ecaaf.config import Scenario
 from ecaaf.geometry.bsfield import BsLosField
 from ecaaf.geometry.clearance import min_clear_altitude
+from ecaaf.geometry.freedist import FreeDistance
 from ecaaf.geometry.los import BLOCK_CELLS, LOS, block_maxima, segment_states
-from ecaaf.geometry.traversal_steps import free_distance
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.linkmodel import FreeSpaceLinkModel, LinkModel
 from ecaaf.mapping.radiomap import RadioMap, comm_link_model
@@ -190,7 +190,7 @@ def bench_grid(repeats: int) -> BenchResult:
         # The map's traversal aids (kept by the radio map and refreshed on updates, like the
         # gain tables), rebuilt from the bounds: the fair comparison with a peer given a DEM.
         rm._bmax_l, rm._bmax_u = block_maxima(rm._lower, rm._upper, BLOCK_CELLS)
-        rm._free = free_distance(rm._upper)
+        rm._freedist = FreeDistance(rm._upper)
         states_and_gain()
 
     cases: dict[str, Any] = {

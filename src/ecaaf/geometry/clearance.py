@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from ecaaf.errors import InputError
 from ecaaf.geometry.bsfield_kernels import CERT_PAD, crosses_cell  # noqa: F401  (CERT_PAD re-exported)
+from ecaaf.geometry.freedist import free_distance
 from ecaaf.geometry.los import block_maxima, check_bounds, fine_maxima
 from ecaaf.geometry.traversal import (
     _MODE_CLEARANCE,
@@ -43,7 +44,7 @@ from ecaaf.geometry.traversal import (
     NLOS,
     _scan,
 )
-from ecaaf.geometry.traversal_steps import FREE_MIN, NO_FREE, free_distance
+from ecaaf.geometry.traversal_steps import FREE_MIN, NO_FREE
 
 #: Layers closer than this to z* are decided by the exact segment kernel, m.
 TIE_TOL_M = 1e-6

@@ -36,10 +36,12 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.errors import InputError
+from ecaaf.geometry.freedist import free_distance
 from ecaaf.geometry.traversal import (
     ASSUMED_LOS,
     BLOCK_CELLS,
@@ -49,7 +51,7 @@ from ecaaf.geometry.traversal import (
     _segment_states_kernel,
     _segment_states_serial,
 )
-from ecaaf.geometry.traversal_steps import NO_FREE, free_distance
+from ecaaf.geometry.traversal_steps import NO_FREE
 
 if TYPE_CHECKING:
     from ecaaf.world.city import City
@@ -94,14 +96,34 @@ def block_maxima(
     if bsz <= 0:
         z = np.zeros((1, 1))
         return z, z
-    nx, ny = lower_m.shape
+    lo = np.ascontiguousarray(lower_m, dtype=np.float64)
+    up = np.ascontiguousarray(upper_m, dtype=np.float64)
+    return _block_max_pair(lo, bsz), _block_max_pair(up, bsz)
+
+
+@numba.njit(cache=True)
+def _block_max_pair(a: NDArray[np.float64], bsz: int) -> NDArray[np.float64]:
+    """``bsz`` x ``bsz`` block maxima of ``a`` (NaN propagates, as numpy's max), one pass."""
+    nx, ny = a.shape
     bx, by = -(-nx // bsz), -(-ny // bsz)
-    out = []
-    for a in (lower_m, upper_m):
-        pad = np.full((bx * bsz, by * bsz), -np.inf)
-        pad[:nx, :ny] = a
-        out.append(np.ascontiguousarray(pad.reshape(bx, bsz, by, bsz).max(axis=(1, 3))))
-    return out[0], out[1]
+    out = np.full((bx, by), -np.inf)
+    nan = np.zeros((bx, by), dtype=np.bool_)
+    for i in range(nx):
+        bi = i // bsz
+        for bj in range(by):
+            m = out[bi, bj]
+            has_nan = False
+            for j in range(bj * bsz, min((bj + 1) * bsz, ny)):
+                v = a[i, j]
+                m = max(m, v)
+                has_nan |= v != v
+            out[bi, bj] = m
+            nan[bi, bj] |= has_nan
+    for bi in range(bx):
+        for bj in range(by):
+            if nan[bi, bj]:
+                out[bi, bj] = np.nan
+    return out
 
 
 def fine_maxima(

@@ -159,85 +159,8 @@ def _jump(
 #: Free-square jumps: a cell at chessboard distance d from the nearest cell with a possible roof
 #: (``upper > 0``) is the centre of a (2d - 1)-cell square of bare ground, which no segment at or
 #: above the ground can be blocked by and no clearance can be raised by (with a floor >= 0). The
-#: traversal jumps over that square when ``d > free_min`` (0 = off), exactly as over a block.
+#: traversal jumps over that square when ``d > free_min`` (0 = off), exactly as over a block; the
+#: distances come from :mod:`ecaaf.geometry.freedist`. 2 was the fastest on the default city.
 FREE_MIN = 2
-#: Distances are stored as uint8, capped here (a jump never needs more than the cap).
-FREE_CAP = 64
 #: "No free-distance raster": the jumps are off.
 NO_FREE = np.zeros((0, 0), dtype=np.uint8)
-
-
-@numba.njit(cache=True)
-def _chessboard(
-    upper: NDArray[np.float64], i0: int, i1: int, j0: int, j1: int, cap: int
-) -> NDArray[np.int32]:
-    """Chessboard distance, capped, from each cell of ``upper[i0:i1, j0:j1]`` to the nearest cell
-    of that window with ``upper > 0`` (or NaN); cells beyond the window count as bare ground.
-    Two raster passes with the unit 3 x 3 mask (Rosenfeld & Pfaltz 1966: exact for this metric)."""
-    n, m = i1 - i0, j1 - j0
-    d = np.empty((n, m), dtype=np.int32)
-    for a in range(n):
-        for b in range(m):
-            h = upper[i0 + a, j0 + b]
-            d[a, b] = 0 if (h > 0.0 or h != h) else cap
-    for a in range(n):
-        for b in range(m):
-            v = d[a, b]
-            if v == 0:
-                continue
-            if b > 0:
-                v = min(v, d[a, b - 1] + 1)
-            if a > 0:
-                v = min(v, d[a - 1, b] + 1)
-                if b > 0:
-                    v = min(v, d[a - 1, b - 1] + 1)
-                if b < m - 1:
-                    v = min(v, d[a - 1, b + 1] + 1)
-            d[a, b] = v
-    for a in range(n - 1, -1, -1):
-        for b in range(m - 1, -1, -1):
-            v = d[a, b]
-            if v == 0:
-                continue
-            if b < m - 1:
-                v = min(v, d[a, b + 1] + 1)
-            if a < n - 1:
-                v = min(v, d[a + 1, b] + 1)
-                if b > 0:
-                    v = min(v, d[a + 1, b - 1] + 1)
-                if b < m - 1:
-                    v = min(v, d[a + 1, b + 1] + 1)
-            d[a, b] = v
-    return d
-
-
-@numba.njit(cache=True)
-def free_distance(upper: NDArray[np.float64], cap: int = FREE_CAP) -> NDArray[np.uint8]:
-    """(nx, ny) uint8: chessboard distance to the nearest cell with ``upper > 0``, capped at ``cap``
-    (0 on such cells; cells beyond the raster are bare ground)."""
-    nx, ny = upper.shape
-    return _chessboard(upper, 0, nx, 0, ny, cap).astype(np.uint8)
-
-
-@numba.njit(cache=True)
-def refresh_free_distance(
-    upper: NDArray[np.float64],
-    free: NDArray[np.uint8],
-    ix: NDArray[np.int64],
-    iy: NDArray[np.int64],
-    cap: int,
-) -> None:
-    """Update ``free`` (:func:`free_distance` of the raster before) after cells (ix, iy) of ``upper``
-    changed: a change moves capped distances within ``cap`` cells of it only, so the changed cells'
-    bounding box grown by ``cap`` is recomputed, from the box grown by ``cap`` again (every roof within
-    ``cap`` of a recomputed cell lies inside it), giving exactly :func:`free_distance` of ``upper``."""
-    if ix.shape[0] == 0:
-        return
-    nx, ny = upper.shape
-    a0, a1, b0, b1 = ix.min(), ix.max() + 1, iy.min(), iy.max() + 1
-    r0, r1, s0, s1 = max(a0 - cap, 0), min(a1 + cap, nx), max(b0 - cap, 0), min(b1 + cap, ny)
-    w0, w1, v0, v1 = max(r0 - cap, 0), min(r1 + cap, nx), max(s0 - cap, 0), min(s1 + cap, ny)
-    d = _chessboard(upper, w0, w1, v0, v1, cap)
-    for i in range(r0, r1):
-        for j in range(s0, s1):
-            free[i, j] = d[i - w0, j - v0]

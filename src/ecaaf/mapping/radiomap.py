@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 
 from ecaaf.config import Scenario
 from ecaaf.errors import InputError
+from ecaaf.geometry.freedist import FreeDistance
 from ecaaf.geometry.los import (
     ASSUMED_LOS,
     BLOCK_CELLS,
@@ -53,7 +54,7 @@ from ecaaf.geometry.los import (
     segment_states,
 )
 from ecaaf.geometry.traversal import _segment_states_kernel, _segment_states_serial
-from ecaaf.geometry.traversal_steps import FREE_CAP, FREE_MIN, free_distance, refresh_free_distance
+from ecaaf.geometry.traversal_steps import FREE_MIN
 from ecaaf.geometry.wedge import ColumnIndex
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.linkmodel import LinkModel, comm_link_model
@@ -107,7 +108,7 @@ class RadioMap:
         self._upper = np.ascontiguousarray(explored.upper_m, dtype=np.float64).copy()
         self._bmax_l, self._bmax_u = block_maxima(self._lower, self._upper, BLOCK_CELLS)
         self._fmax_l, self._fmax_u = block_maxima(self._lower, self._upper, FINE_CELLS)
-        self._free = free_distance(self._upper)  # bare-ground squares the traversal jumps over
+        self._freedist = FreeDistance(self._upper)  # bare-ground squares the traversal jumps over
         self.bs_xyz_m = np.ascontiguousarray(bs_xyz_m, dtype=np.float64).reshape(-1, 3)
         self.x_m, self.y_m, self.z_m = x_m, y_m, z_m
         self.link = link
@@ -195,11 +196,13 @@ class RadioMap:
             active,
         )
 
-    def _refresh_blocks(self, ix: NDArray[np.int64], iy: NDArray[np.int64]) -> None:
-        """Recompute the block maxima (both levels) and free distances round changed cells."""
+    def _refresh_blocks(
+        self, ix: NDArray[np.int64], iy: NDArray[np.int64], old_upper: NDArray[np.float64]
+    ) -> None:
+        """Recompute the block maxima (both levels) of changed cells' blocks; keep the free distances valid."""
         refresh_block_maxima(self._lower, self._upper, ix, iy, self._bmax_l, self._bmax_u, BLOCK_CELLS)
         refresh_block_maxima(self._lower, self._upper, ix, iy, self._fmax_l, self._fmax_u, FINE_CELLS)
-        refresh_free_distance(self._upper, self._free, ix, iy, FREE_CAP)
+        self._freedist.update(self._upper, ix, iy, old_upper)
 
     def _recompute(self, b: int, cols: NDArray[np.int64]) -> None:
         kernel = recompute_columns_serial if cols.size < SERIAL_COLUMNS else recompute_columns
@@ -209,7 +212,7 @@ class RadioMap:
             self.capacity_los_bps[b], self.capacity_nlos_bps[b], self.map_state[b], self.state[b],
             self.gain_db[b], self.capacity_bps[b], self.z_lower_m[b], self.z_upper_m[b],
             self._raw_lower[b], self._raw_upper[b], self._bmax_l, self._bmax_u, self._fmax_l, self._fmax_u,
-            self._free,
+            self._freedist.array,
         )  # fmt: skip
 
     # -- views ----------------------------------------------------------------------------------
@@ -268,7 +271,7 @@ class RadioMap:
         kernel(
             self._lower, self._upper, self.cell_m, p0, p1, out,
             self._bmax_l, self._bmax_u, BLOCK_CELLS, self._fmax_l, self._fmax_u, FINE_CELLS,
-            self._free, FREE_MIN,
+            self._freedist.array, FREE_MIN,
         )  # fmt: skip
         return out.reshape(p.shape[:-1])
 
@@ -337,7 +340,7 @@ class RadioMap:
         self._lower[ix, iy] = explored.lower_m[ix, iy]
         self._upper[ix, iy] = explored.upper_m[ix, iy]
         new = (self._lower[ix, iy], self._upper[ix, iy])
-        self._refresh_blocks(ix, iy)
+        self._refresh_blocks(ix, iy, old[1])
         total = 0
         for b in self.active:
             cols = self._columns[b].relevant(
