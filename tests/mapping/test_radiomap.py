@@ -179,6 +179,8 @@ def test_default_map_memory_under_100_mb() -> None:
                         link=FreeSpaceLinkModel.from_scenario(sc))  # fmt: skip
     assert rm.state.shape == (3, 201, 201, 9)
     assert rm.nbytes <= 100e6
+    rm.link_budget_tables()  # the path-loss and BS-gain tables, once asked for, count too
+    assert rm.nbytes <= 100e6
     ix = np.random.default_rng(1).integers(0, 201, (200, 3))
     p = np.column_stack([rm.x_m[ix[:, 0]], rm.y_m[ix[:, 1]], rm.z_m[ix[:, 2] % 9]])
     bs = city.stations[2].position_m

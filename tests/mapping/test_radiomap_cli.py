@@ -45,8 +45,12 @@ def test_writes_documented_arrays_and_png(
         nx, ny, nz = z["x_m"].size, z["y_m"].size, z["z_m"].size
         assert (nx, ny, nz) == (61, 51, 9)
         assert z["bs_xyz_m"].shape == (3, 3)
-        for name, dtype in (("state", np.int8), ("gain_db", np.float32), ("capacity_bps", np.float32)):
+        for name, dtype in (("state", np.int8), ("gain_db", np.float32), ("capacity_bps", np.float32),
+                            ("path_loss_db", np.float32), ("bs_gain_db", np.float32)):  # fmt: skip
             assert z[name].shape == (3, nx, ny, nz) and z[name].dtype == dtype
+        # free-space stand-in: gain = -PL (isotropic antennas), PL of the state's own model
+        np.testing.assert_allclose(z["gain_db"], -z["path_loss_db"], atol=1e-4)
+        assert not z["bs_gain_db"].any()
         assert z["z_lower_m"].shape == z["z_upper_m"].shape == (3, nx, ny)
         assert set(np.unique(z["state"]).tolist()) == {0, 1, 2}
         assert list(z["state_names"]) == ["LOS", "ASSUMED_LOS", "NLOS"]

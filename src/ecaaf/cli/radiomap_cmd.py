@@ -16,6 +16,9 @@ bs_xyz_m           (n_bs, 3)               float64  BS antenna positions, m (BS-
 state              (n_bs, nx, ny, nz)      int8     0 LOS, 1 ASSUMED_LOS, 2 NLOS
 gain_db            (n_bs, nx, ny, nz)      float32  channel gain -PL + G_bs + G_uav, dB
 capacity_bps       (n_bs, nx, ny, nz)      float32  uplink capacity, bit/s
+path_loss_db       (n_bs, nx, ny, nz)      float32  path loss of the point's state (NLoS model
+                                                    where NLOS, else LoS), dB
+bs_gain_db         (n_bs, nx, ny, nz)      float32  best-sector BS antenna gain toward it, dBi
 z_lower_m          (n_bs, nx, ny)          float64  min clear altitude vs proven heights (below:
                                                     NLoS); +inf above the top, -inf below
 z_upper_m          (n_bs, nx, ny)          float64  min clear altitude vs possible heights (at or
@@ -104,6 +107,8 @@ def radiomap(
         state=rm.state,
         gain_db=rm.gain_db,
         capacity_bps=rm.capacity_bps,
+        path_loss_db=rm.path_loss_db,
+        bs_gain_db=rm.bs_gain_db,
         z_lower_m=rm.z_lower_m,
         z_upper_m=rm.z_upper_m,
         state_names=np.array(["LOS", "ASSUMED_LOS", "NLOS"]),

@@ -57,6 +57,15 @@ def _shannon(snr_db: Any, bandwidth_hz: Any) -> NDArray[np.float64]:
     return np.asarray(bandwidth_hz * np.log2(1.0 + 10.0 ** (snr_db / 10.0)))
 
 
+def link_path_loss_db(bs_xyz: Any, uav_xyz: Any, los: Any, scenario: Scenario) -> NDArray[np.float64]:
+    """PL_UMa-AV (TR 36.777) of the given LoS state between the positions, dB (the PL of
+    :func:`channel_gain_db`); shapes broadcast over (..., 3)."""
+    bs = positions(bs_xyz, "bs_xyz")
+    uav = positions(uav_xyz, "uav_xyz")
+    d2d = np.hypot(uav[..., 0] - bs[..., 0], uav[..., 1] - bs[..., 1])
+    return uma_av_pathloss_db(d2d, uav[..., 2], los, scenario.radio.carrier_ghz, bs[..., 2])
+
+
 def channel_gain_db(bs_xyz: Any, uav_xyz: Any, los: Any, scenario: Scenario) -> NDArray[np.float64]:
     """g = -PL_UMa-AV(LoS state) + G_BS(best sector) + G_UAV, dB; shapes broadcast over (..., 3)."""
     bs = positions(bs_xyz, "bs_xyz")

@@ -4,7 +4,10 @@ The radio map only needs two vectorised functions, so the channel is a parameter
 
 - ``gain_db(bs_xyz (3,), uav_xyz (..., 3), los (...) bool) -> (...) dB`` — channel gain
   ``-PL + G_bs + G_uav`` with the LoS or NLoS path loss;
-- ``capacity_bps(gain_db (...)) -> (...) bit/s`` — uplink capacity at that gain.
+- ``capacity_bps(gain_db (...)) -> (...) bit/s`` — uplink capacity at that gain;
+- ``path_loss_db(bs_xyz, uav_xyz, los) -> (...) dB`` and ``bs_antenna_gain_db(bs_xyz, uav_xyz)
+  -> (...) dBi`` (best sector) — the link budget's terms, for the radio map's per-cell tables of
+  them (:meth:`RadioMap.link_budget_tables`); a model without them still gives gain and capacity.
 
 The real model is ``ecaaf.comm.link`` (wired by :func:`comm_link_model`).
 :class:`FreeSpaceLinkModel` is a deliberately simple stand-in for tests and geometry-only
@@ -29,6 +32,18 @@ class LinkModel(Protocol):
     ) -> NDArray[np.float64]: ...
 
     def capacity_bps(self, gain_db: NDArray[np.float64]) -> NDArray[np.float64]: ...
+
+
+class LinkBudgetModel(LinkModel, Protocol):
+    """A link model that also gives the budget's terms (gain = -PL + G_BS + G_UAV)."""
+
+    def path_loss_db(
+        self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64], los: NDArray[np.bool_]
+    ) -> NDArray[np.float64]: ...
+
+    def bs_antenna_gain_db(
+        self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64]
+    ) -> NDArray[np.float64]: ...
 
 
 @dataclass(frozen=True)
@@ -60,9 +75,20 @@ class FreeSpaceLinkModel:
     def gain_db(
         self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64], los: NDArray[np.bool_]
     ) -> NDArray[np.float64]:
+        return np.asarray(-self.path_loss_db(bs_xyz, uav_xyz, los), dtype=np.float64)
+
+    def path_loss_db(
+        self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64], los: NDArray[np.bool_]
+    ) -> NDArray[np.float64]:
         d = np.maximum(np.linalg.norm(np.asarray(uav_xyz, dtype=float) - bs_xyz, axis=-1), 1.0)
         fspl = 20 * np.log10(d) + 20 * np.log10(self.carrier_ghz) + 32.45
-        return np.asarray(-(fspl + np.where(los, 0.0, self.nlos_excess_db)), dtype=np.float64)
+        return np.asarray(fspl + np.where(los, 0.0, self.nlos_excess_db), dtype=np.float64)
+
+    def bs_antenna_gain_db(
+        self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Isotropic antennas: 0 dBi."""
+        return np.zeros(np.broadcast_shapes(np.shape(bs_xyz), np.shape(uav_xyz))[:-1])
 
     def capacity_bps(self, gain_db: NDArray[np.float64]) -> NDArray[np.float64]:
         snr_db = self.tx_power_dbm + np.asarray(gain_db, dtype=float) - self.noise_dbm
@@ -74,7 +100,7 @@ def comm_link_model(scenario: Scenario) -> LinkModel:
 
     This is the one place where the radio map meets ``ecaaf.comm``.
     """
-    from ecaaf.comm import link
+    from ecaaf.comm import antenna, link
 
     class _CommLink:
         def gain_db(
@@ -84,5 +110,15 @@ def comm_link_model(scenario: Scenario) -> LinkModel:
 
         def capacity_bps(self, gain_db: NDArray[np.float64]) -> NDArray[np.float64]:
             return np.asarray(link.uplink_capacity_bps(gain_db, scenario), dtype=np.float64)
+
+        def path_loss_db(
+            self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64], los: NDArray[np.bool_]
+        ) -> NDArray[np.float64]:
+            return np.asarray(link.link_path_loss_db(bs_xyz, uav_xyz, los, scenario), dtype=np.float64)
+
+        def bs_antenna_gain_db(
+            self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64]
+        ) -> NDArray[np.float64]:
+            return np.asarray(antenna.bs_gain_dbi(bs_xyz, uav_xyz, scenario.radio), dtype=np.float64)
 
     return _CommLink()

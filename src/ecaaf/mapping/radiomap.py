@@ -59,6 +59,7 @@ from ecaaf.geometry.wedge import ColumnIndex
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.linkmodel import LinkModel, comm_link_model
 from ecaaf.mapping.radiomap_axes import direction_bins, grid_axis
+from ecaaf.mapping.radiomap_budget import LinkBudgetViews
 from ecaaf.mapping.radiomap_kernel import recompute_columns, recompute_columns_serial, refresh_block_maxima
 from ecaaf.mapping.radiomap_query import (
     POINTS_NONFINITE,
@@ -87,7 +88,7 @@ class CsiCorrection:
     reports_ignored: int  # NLoS verdicts at points the map proves LoS (estimator errors)
 
 
-class RadioMap:
+class RadioMap(LinkBudgetViews):
     """Per-BS radio-map tables on a shared grid; build with :meth:`build`."""
 
     def __init__(
@@ -229,6 +230,9 @@ class RadioMap:
     def nbytes(self) -> int:
         """Memory held by the map's arrays, bytes."""
         arrays: list[Any] = [v for v in vars(self).values() if isinstance(v, np.ndarray)]
+        if self._budget is not None:  # the link-budget tables, once computed
+            arrays += [self._budget.path_loss_los_db, self._budget.path_loss_nlos_db, self._budget.bs_gain_db]
+        arrays.append(self._freedist.array)
         return int(sum(a.nbytes for a in arrays) + sum(c.nbytes for c in self._columns.values()))
 
     def _bs(self, b: int) -> NDArray[np.float64]:
