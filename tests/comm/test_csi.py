@@ -96,3 +96,15 @@ def test_bad_input() -> None:
         csi_samples(np.array([True]), 8, np.nan, rng)
     with pytest.raises(InputError, match="NaN"):
         greenstein_k_factor(np.array([1.0, np.nan]))
+
+
+def test_tally_counts_verdicts_against_the_truth() -> None:
+    from ecaaf.comm.csi import CsiTally
+
+    t = CsiTally()
+    assert t.to_dict()["miss_los_rate"] is None and t.to_dict()["false_los_rate"] is None
+    for true_los, said in [(True, True), (True, False), (False, False), (False, True), (False, False)]:
+        t.record(true_los, said)
+    d = t.to_dict()
+    assert (d["los_reports"], d["nlos_reports"], d["missed_los"], d["false_los"]) == (2, 3, 1, 1)
+    assert d["miss_los_rate"] == 0.5 and d["false_los_rate"] == 1 / 3

@@ -40,6 +40,15 @@ def test_case_study_writes_everything_and_is_deterministic(small_config: Path, t
     assert set(doc["strategies"]) == {"baseline", "ecaaf", "globemap"}
     for s in doc["strategies"].values():
         assert s["metrics"]["collisions"] == 0 and s["metrics"]["distance_m"] > 0
+    # The CSI classifier's settings and error rates are reported: expected (N = 32, K 15 dB,
+    # threshold 3 dB: ~4.6 % false LoS, no missed LoS) and each mission's verdicts, one per replan.
+    csi = doc["csi"]
+    assert (csi["samples"], csi["k_threshold_db"], csi["los_rician_k_db"]) == (32, 3.0, 15.0)
+    assert csi["expected"]["miss_los_rate"] < 1e-3 and 0.03 < csi["expected"]["false_los_rate"] < 0.065
+    for name, t in csi["missions"].items():
+        reports = t["los_reports"] + t["nlos_reports"]
+        assert reports == doc["strategies"][name]["solver"]["solves"] > 0  # one verdict per replanning step
+        assert 0 <= t["missed_los"] <= t["los_reports"] and 0 <= t["false_los"] <= t["nlos_reports"]
     assert main(["case-study", "--config", str(small_config), "--out", str(b)]) == 0
     assert (a / "metrics.json").read_bytes() == (b / "metrics.json").read_bytes()
 

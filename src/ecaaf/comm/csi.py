@@ -80,6 +80,35 @@ class ErrorRates:
         return 1.0 - los_fraction * self.miss_los - (1.0 - los_fraction) * self.false_los
 
 
+@dataclass
+class CsiTally:
+    """Counts of a mission's CSI verdicts against the true link state."""
+
+    los_reports: int = 0  # verdicts on links that were LoS
+    nlos_reports: int = 0
+    missed_los: int = 0  # LoS links said NLoS
+    false_los: int = 0  # NLoS links said LoS
+
+    def record(self, true_los: bool, inferred_los: bool) -> None:
+        if true_los:
+            self.los_reports += 1
+            self.missed_los += int(not inferred_los)
+        else:
+            self.nlos_reports += 1
+            self.false_los += int(inferred_los)
+
+    def to_dict(self) -> dict[str, float | int | None]:
+        """The counts and the realised rates (None where no such link was reported)."""
+        return {
+            "los_reports": self.los_reports,
+            "nlos_reports": self.nlos_reports,
+            "missed_los": self.missed_los,
+            "false_los": self.false_los,
+            "miss_los_rate": self.missed_los / self.los_reports if self.los_reports else None,
+            "false_los_rate": self.false_los / self.nlos_reports if self.nlos_reports else None,
+        }
+
+
 class CsiLosInference:
     """The BS's LoS classifier: N CSI samples, Greenstein K^, threshold ``cfg.k_threshold_db``."""
 

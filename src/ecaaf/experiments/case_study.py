@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf import __version__
+from ecaaf.comm.csi import CsiLosInference
 from ecaaf.config import Scenario
 from ecaaf.errors import InputError
 from ecaaf.io import atomic_write_text
@@ -46,6 +47,7 @@ class CaseStudy:
     results: dict[str, MissionResult]
     metrics: dict[str, MissionMetrics]
     wall_s: dict[str, float]
+    _csi: dict[str, Any] | None = None
 
     @property
     def serving_bs(self) -> int:
@@ -59,6 +61,15 @@ class CaseStudy:
                 f"{name:10s} {m.distance_m:8.1f} m {m.duration_s:8.1f} s {m.mean_uplink_mbps:7.2f} Mbit/s "
                 f"{m.nlos_distance_ratio_pct:8.1f} % {m.local_mode_share_pct:5.1f} %  {self.results[name].end_reason}"
             )
+        c = self.csi_summary()
+        e = c["expected"]
+        said = sum(t["missed_los"] + t["false_los"] for t in c["missions"].values())
+        total = sum(t["los_reports"] + t["nlos_reports"] for t in c["missions"].values())
+        lines.append(
+            f"CSI (N = {c['samples']}, K threshold {c['k_threshold_db']:g} dB, LoS K {c['los_rician_k_db']:g} dB): "
+            f"expected P(NLoS | LoS) {100 * e['miss_los_rate']:.2f} %, P(LoS | NLoS) {100 * e['false_los_rate']:.2f} %;"
+            f" in the missions {said} of {total} verdicts wrong"
+        )
         lines.append(
             "paper (Sec. V-B example): "
             + "; ".join(
@@ -66,6 +77,27 @@ class CaseStudy:
             )
         )
         return "\n".join(lines)
+
+    def csi_summary(self) -> dict[str, Any]:
+        """The CSI classifier's settings, its expected error rates (exact |h|^2 distributions,
+        :meth:`CsiLosInference.expected_error_rates`, a stream of its own) and each mission's
+        realised verdicts (paper Sec. IV-A; issue 3.4: "configurable and reported")."""
+        if self._csi is None:
+            sc = self.scenario
+            clf = CsiLosInference(sc.csi, sc.radio.los_rician_k_db)
+            rates = clf.expected_error_rates(sc.rng("csi", "expected_error_rates"))
+            self._csi = {
+                "samples": sc.csi.samples,
+                "k_threshold_db": sc.csi.k_threshold_db,
+                "los_rician_k_db": sc.radio.los_rician_k_db,
+                "expected": {
+                    "miss_los_rate": rates.miss_los,
+                    "false_los_rate": rates.false_los,
+                    "trials": rates.trials,
+                },
+                "missions": {name: m.csi_tally.to_dict() for name, m in self.missions.items()},
+            }
+        return self._csi
 
     def timing(self) -> dict[str, Any]:
         """Wall-clock statistics: MPC solve and time-to-go field times per replanning step (issue
@@ -97,6 +129,7 @@ class CaseStudy:
             "start_m": [float(v) for v in self.start_m],
             "destination_m": [float(v) for v in self.destination_m],
             "serving_bs": self.serving_bs,
+            "csi": self.csi_summary(),
             "strategies": {
                 name: {
                     "metrics": self.metrics[name].to_dict(),

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ecaaf.comm.csi import CsiLosInference
+from ecaaf.comm.csi import CsiLosInference, CsiTally
 from ecaaf.config import Scenario
 from ecaaf.errors import InputError
 from ecaaf.geometry.los import LOS, NLOS
@@ -78,6 +78,7 @@ class Mission:
         self.edge, self.onboard = default_processors(scenario)
         self.offload = OffloadModel(scenario.vision, scenario.offload, scenario.uav)
         self.csi = CsiLosInference(scenario.csi, scenario.radio.los_rician_k_db)
+        self.csi_tally = CsiTally()  # the BS's verdicts at the UAV's actual positions vs the truth
         self._csi_rng = scenario.rng("csi", strategy)
         self.strategy: Strategy = make_strategy(
             strategy, strategy_inputs(strategy, scenario, city, self.serving, self.explored, self.offload)
@@ -205,7 +206,9 @@ class Mission:
         return flat // ny, flat % ny
 
     def _csi_report(self, link: TrueLink) -> None:
-        inferred = bool(self.csi.infer(np.array([link.los[self.serving]]), self._csi_rng)[0])
+        true_los = bool(link.los[self.serving])
+        inferred = bool(self.csi.infer(np.array([true_los]), self._csi_rng)[0])
+        self.csi_tally.record(true_los, inferred)
         self.strategy.observe_csi(self.p, np.array(inferred))
 
     def _fly(self, speed_limit_mps: float, dt: float) -> None:
