@@ -121,7 +121,8 @@ def test_block_max_equals_the_padded_reshape(rows: int, cols: int) -> None:
 
 
 @pytest.mark.parametrize(("r", "shape"), [(0, (61, 47)), (1, (61, 47)), (3, (61, 47)), (5, (47, 61)),
-                                          (3, (400, 400)), (9, (5, 30)), (2, (1, 7))])  # fmt: skip
+                                          (3, (400, 400)), (9, (5, 30)), (2, (1, 7)), (8, (40, 33)),
+                                          (12, (40, 33))])  # fmt: skip
 def test_square_max_filter_equals_scipy(r: int, shape: tuple[int, int]) -> None:
     from scipy import ndimage
 

@@ -57,11 +57,45 @@ def _line_max(src: NDArray[np.float64], r: int, buf: NDArray[np.float64], g: NDA
         out[j] = max(h[j], g[j + w - 1])
 
 
+#: Radii up to this use the direct passes (2 r comparisons per cell and pass, vectorised along
+#: rows), larger ones van Herk / Gil-Werman (3 per cell and pass whatever r). At the planner's
+#: r = 3 the direct passes are 3-4x faster (0.21 vs 0.68 ms on 253 x 253).
+DIRECT_MAX_RADIUS = 8
+
+
+@numba.njit(cache=True)
+def _square_max_direct(a: NDArray[np.float64], r: int) -> NDArray[np.float64]:
+    """:func:`square_max_filter` by direct row and column passes over a zero-padded copy."""
+    nx, ny = a.shape
+    w = 2 * r
+    pad = np.zeros((nx + w, ny + w))
+    for i in range(nx):
+        for j in range(ny):
+            pad[i + r, j + r] = a[i, j]
+    rows = np.empty((nx + w, ny))
+    for i in range(nx + w):
+        for j in range(ny):
+            rows[i, j] = pad[i, j]
+        for k in range(1, w + 1):
+            for j in range(ny):
+                rows[i, j] = max(rows[i, j], pad[i, j + k])
+    out = np.empty((nx, ny))
+    for i in range(nx):
+        for j in range(ny):
+            out[i, j] = rows[i, j]
+        for k in range(1, w + 1):
+            for j in range(ny):
+                out[i, j] = max(out[i, j], rows[i + k, j])
+    return out
+
+
 @numba.njit(cache=True)
 def square_max_filter(a: NDArray[np.float64], r: int) -> NDArray[np.float64]:
     """``scipy.ndimage.maximum_filter(a, size=2 r + 1, mode="constant")`` (0 beyond the edge)
-    of a finite raster: a row pass and a column pass (the max is separable), 3 comparisons per
-    cell and pass whatever ``r``."""
+    of a finite raster: a row pass and a column pass (the max is separable); direct passes for
+    small ``r``, else 3 comparisons per cell and pass whatever ``r``."""
+    if r <= DIRECT_MAX_RADIUS:
+        return _square_max_direct(a, r)
     nx, ny = a.shape
     w = 2 * r + 1
     m = max(nx, ny) + 2 * r
