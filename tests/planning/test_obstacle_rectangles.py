@@ -140,3 +140,27 @@ def test_face_retry_boxes_cover_both_walls_of_a_street() -> None:
     same = interleaved_nearest_boxes(boxes, first, warm, 8)
     assert np.array_equal(np.sort(same, axis=0), np.sort(first, axis=0))
     assert interleaved_nearest_boxes(boxes[:5], boxes[:5], rejected, 8).shape == (5, 5)
+
+
+def test_label_stats_equal_numpy_ufunc_at() -> None:
+    """The one-pass per-component statistics equal bincount / maximum.at / minimum.at (NaN too)."""
+    from scipy import ndimage
+
+    from ecaaf.planning.obstacles import _label_stats
+
+    rng = np.random.default_rng(0)
+    for trial in range(30):
+        a = np.where(rng.random((60, 70)) < 0.5, rng.uniform(0.0, 60.0, (60, 70)), 0.0)
+        if trial % 10 == 0:
+            a[3, 4] = np.nan
+        labels, n = ndimage.label(a > 0)
+        flat, wall = labels.ravel(), (a >= 40.0).ravel()
+        top, low = np.zeros(n + 1), np.full(n + 1, np.inf)
+        with np.errstate(invalid="ignore"):
+            np.maximum.at(top, flat, a.ravel())
+            np.minimum.at(low, flat, a.ravel())
+        count, t, lo, w = _label_stats(flat, a.ravel(), wall, n)
+        np.testing.assert_array_equal(count, np.bincount(flat, minlength=n + 1))
+        np.testing.assert_array_equal(t, top)
+        np.testing.assert_array_equal(lo, low)
+        np.testing.assert_array_equal(w, np.bincount(flat, weights=wall, minlength=n + 1))

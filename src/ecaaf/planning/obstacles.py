@@ -70,12 +70,7 @@ def building_boxes(
         return np.zeros((0, 5))
     wall = lower >= wall_height_m
     flat = labels.ravel()
-    count = np.bincount(flat, minlength=n + 1)
-    top = np.zeros(n + 1)
-    np.maximum.at(top, flat, lower.ravel())
-    low = np.full(n + 1, np.inf)
-    np.minimum.at(low, flat, lower.ravel())
-    walls = np.bincount(flat, weights=wall.ravel(), minlength=n + 1)
+    count, top, low, walls = _label_stats(flat, np.ascontiguousarray(lower).ravel(), wall.ravel(), n)
     whole: list[int] = []  # components that are one filled rectangle within one spread
     parts: list[FloatArray] = []  # (m, 5) split components, in cells
     part_of: list[NDArray[np.intp]] = []
@@ -129,6 +124,30 @@ def closed_window(lower_m: FloatArray, window: tuple[int, int, int, int], r: int
     # The erosion's zero padding only reaches cells within r of the grown edge, never the window.
     closed = -square_max_filter(-square_max_filter(pad, r), r)
     return np.array(closed[g:-g, g:-g])
+
+
+@numba.njit(cache=True)
+def _label_stats(
+    flat: NDArray[np.intp], values: NDArray[np.float64], wall: NDArray[np.bool_], n: int
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Per label 0..n: cell count, highest and lowest value (0 / inf start, as ``np.maximum.at``
+    on zeros and ``np.minimum.at`` on inf; NaN propagates) and wall-cell count, in one pass
+    (the ``ufunc.at`` calls cost ~0.4 ms each per replanning step)."""
+    count = np.zeros(n + 1, dtype=np.int64)
+    top = np.zeros(n + 1)
+    low = np.full(n + 1, np.inf)
+    walls = np.zeros(n + 1)
+    for k in range(flat.shape[0]):
+        lab = flat[k]
+        v = values[k]
+        count[lab] += 1
+        if v > top[lab] or v != v:
+            top[lab] = v if top[lab] == top[lab] else top[lab]
+        if v < low[lab] or v != v:
+            low[lab] = v if low[lab] == low[lab] else low[lab]
+        if wall[k]:
+            walls[lab] += 1.0
+    return count, top, low, walls
 
 
 @numba.njit(cache=True)
