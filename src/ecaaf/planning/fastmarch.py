@@ -3,7 +3,7 @@ in Sethian, *Level Set Methods and Fast Marching Methods*, 1999, Sec. 8.4).
 
 Solves ``|grad T| * F = 1`` on a 3D grid with spacings ``(hx, hy, hz)`` outward from source
 cells whose times are given, around masked (blocked) cells. Cells are accepted in increasing
-``T`` from a binary min-heap; a trial cell's value solves the upwind quadratic
+``T`` from a 4-ary min-heap; a trial cell's value solves the upwind quadratic
 
     sum_d  alpha_d (T - T'_d)^2 = 1 / F^2
 
@@ -39,9 +39,10 @@ _FAR, _TRIAL, _ACCEPTED, _MASKED = 0, 1, 2, 3
 
 @numba.njit(cache=True, inline="always")
 def _sift_up(heap_val, heap_idx, pos, k):
+    """Move entry k of the 4-ary min-heap up to its place (parent of k: (k - 1) // 4)."""
     v, c = heap_val[k], heap_idx[k]
     while k > 0:
-        parent = (k - 1) >> 1
+        parent = (k - 1) >> 2
         if heap_val[parent] <= v:
             break
         heap_val[k], heap_idx[k] = heap_val[parent], heap_idx[parent]
@@ -53,16 +54,22 @@ def _sift_up(heap_val, heap_idx, pos, k):
 
 @numba.njit(cache=True, inline="always")
 def _sift_down(heap_val, heap_idx, pos, k, n):
+    """Move entry k down to its place among children 4k + 1 .. 4k + 4 (the smallest, first on
+    ties). A 4-ary heap halves the depth of a binary one; its 4 children share a cache line."""
     v, c = heap_val[k], heap_idx[k]
     while True:
-        child = 2 * k + 1
-        if child >= n:
+        first = 4 * k + 1
+        if first >= n:
             break
-        if child + 1 < n and heap_val[child + 1] < heap_val[child]:
-            child += 1
-        if heap_val[child] >= v:
+        child = first
+        best = heap_val[first]
+        for q in range(first + 1, min(first + 4, n)):
+            if heap_val[q] < best:
+                best = heap_val[q]
+                child = q
+        if best >= v:
             break
-        heap_val[k], heap_idx[k] = heap_val[child], heap_idx[child]
+        heap_val[k], heap_idx[k] = best, heap_idx[child]
         pos[heap_idx[k]] = k
         k = child
     heap_val[k], heap_idx[k] = v, c
