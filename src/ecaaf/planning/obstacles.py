@@ -141,10 +141,11 @@ def _label_stats(
         lab = flat[k]
         v = values[k]
         count[lab] += 1
+        # A NaN, once in, stays: no comparison with it is true, and a NaN value always enters.
         if v > top[lab] or v != v:
-            top[lab] = v if top[lab] == top[lab] else top[lab]
+            top[lab] = v
         if v < low[lab] or v != v:
-            low[lab] = v if low[lab] == low[lab] else low[lab]
+            low[lab] = v
         if wall[k]:
             walls[lab] += 1.0
     return count, top, low, walls
