@@ -17,7 +17,8 @@ from ecaaf.comm.link import downlink_capacity_bps, downlink_sinr_db, uplink_capa
 from ecaaf.config import scenario_from_dict
 from ecaaf.planning.trajectory import Plan, simulate
 from ecaaf.sim.beliefs import PlanningRadioMap, predicted_state
-from ecaaf.sim.mission import Mission, _norm3, _plan_state, _plan_states, mission_endpoints
+from ecaaf.sim import flight
+from ecaaf.sim.mission import Mission, _norm3, mission_endpoints
 from ecaaf.sim.truth import TrueChannel
 from ecaaf.world.city import build_city
 
@@ -26,6 +27,81 @@ def _random_plan(rng: np.random.Generator, n: int, dt: float) -> Plan:
     acc = rng.normal(0.0, 2.0, size=(n, 3))
     pos, vel = simulate(rng.uniform(0, 100, 3), rng.normal(0, 3, 3), acc, dt)
     return Plan(0.0, dt, pos, vel, acc, "mpc", True, "", 0.0, 0.0, None)
+
+
+def _plan_states(plan: Plan, taus_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vectorised numpy evaluation the mission used before the compiled one (a reference)."""
+    n = plan.accel_mps2.shape[0]
+    k = np.clip(np.floor(taus_s / plan.dt_s), 0, n).astype(np.intp)
+    inside = (k < n)[:, None]
+    kk = np.minimum(k, n - 1) if n > 0 else k
+    r = (taus_s - k * plan.dt_s)[:, None]
+    a = plan.accel_mps2[kk] if n > 0 else np.zeros((k.size, 3))
+    moving_p = plan.position_m[kk] + plan.velocity_mps[kk] * r + 0.5 * a * r * r
+    moving_v = plan.velocity_mps[kk] + a * r
+    return np.where(inside, moving_p, plan.position_m[k]), np.where(inside, moving_v, plan.velocity_mps[k])
+
+
+def _plan_state(plan: Plan, tau_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The compiled plan state, as the mission calls it."""
+    return flight.plan_state(plan.position_m, plan.velocity_mps, plan.accel_mps2, plan.dt_s, tau_s)
+
+
+def _stop_before_unobserved_reference(
+    plan: Plan, tau_s: float, reach_m: float, margin_m: float, a_max: float, upper: np.ndarray, cell_m: float
+) -> float:
+    """The numpy stop-before-unobserved check the mission used before the compiled one."""
+    horizon_s = plan.accel_mps2.shape[0] * plan.dt_s
+    taus = np.minimum(tau_s + np.linspace(0.0, horizon_s, 81), horizon_s)
+    pts, _ = _plan_states(plan, taus)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    keep = arc <= reach_m
+    pts, arc = pts[keep], arc[keep]
+    size = np.array(upper.shape) * cell_m
+    xy = np.clip(pts[:, :2], 0.0, size)
+    ix = np.minimum((xy[:, 0] / cell_m).astype(np.intp), upper.shape[0] - 1)
+    iy = np.minimum((xy[:, 1] / cell_m).astype(np.intp), upper.shape[1] - 1)
+    here = (ix == ix[0]) & (iy == iy[0])
+    unproven = (pts[:, 2] <= upper[ix, iy]) & ~here
+    if not unproven.any():
+        return math.inf
+    d_free = float(arc[int(np.argmax(unproven))]) - margin_m
+    return math.sqrt(2 * a_max * max(d_free, 0.0))
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_stop_before_unobserved_equals_the_numpy_check(seed: int) -> None:
+    """The compiled check returns the numpy check's speed bit for bit (random plans over random
+    upper-bound rasters, times inside and beyond the horizon, reaches short and long)."""
+    rng = np.random.default_rng(100 + seed)
+    cell_m = float(rng.choice([1.0, 2.0, 2.5]))
+    upper = np.where(rng.random((60, 50)) < rng.uniform(0.05, 0.6), rng.uniform(5.0, 60.0, (60, 50)), 0.0)
+    dt = float(rng.choice([0.25, 0.5, 1.0 / 3.0]))
+    n = int(rng.integers(0, 30))
+    acc = rng.normal(0.0, 2.0, size=(n, 3))
+    p0 = np.array([*rng.uniform(0.0, [60 * cell_m, 50 * cell_m]), rng.uniform(10.0, 50.0)])
+    pos, vel = simulate(p0, rng.normal(0, 4, 3), acc, dt)
+    plan = Plan(0.0, dt, pos, vel, acc, "mpc", True, "", 0.0, 0.0, None)
+    hits = 0
+    unknown = np.full(upper.shape, 60.0)  # nothing proven free: the first cell left caps the speed
+    for raster in (upper, unknown):
+        for tau in [0.0, *rng.uniform(0.0, n * dt + 1.0, 12), n * dt]:
+            for reach in (0.0, 3.0, 12.0, 30.0, 1e9):
+                want = _stop_before_unobserved_reference(plan, float(tau), reach, 2.0, 3.0, raster, cell_m)
+                got = flight.stop_before_unobserved_mps(
+                    pos, vel, acc, dt, float(tau), reach, 2.0, 3.0, raster, cell_m, 60 * cell_m, 50 * cell_m
+                )
+                assert got == want, (tau, reach)
+                hits += math.isfinite(want)
+    assert hits > 0 or n == 0 or not np.abs(vel).max() > 0.1  # some speeds are capped
+
+
+def test_stop_before_unobserved_reports_a_non_finite_position() -> None:
+    nan = np.full((3, 3), np.nan)
+    got = flight.stop_before_unobserved_mps(
+        nan, nan, np.zeros((2, 3)), 0.5, 0.0, 10.0, 2.0, 3.0, np.zeros((4, 4)), 1.0, 4.0, 4.0
+    )
+    assert math.isnan(got)
 
 
 def _scalar_plan_state(plan: Plan, tau_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -42,6 +42,7 @@ from ecaaf.offload.model import OffloadModel
 from ecaaf.planning.planner import OnlinePlanner
 from ecaaf.planning.strategies import Strategy, make_strategy
 from ecaaf.planning.trajectory import Plan
+from ecaaf.sim import flight
 from ecaaf.sim.beliefs import predicted_state, strategy_inputs
 from ecaaf.sim.metrics import MissionMetrics, compute_metrics
 from ecaaf.sim.trace import MissionResult, ProcessingMode, SolverStats, SolverStatus, TraceRecorder
@@ -228,35 +229,45 @@ class Mission:
             self.v = np.zeros(3)
             return
         limit = min(speed_limit_mps, self.scenario.uav.max_speed_mps, self._stop_before_unobserved_mps(plan))
-        _, v_now = _plan_state(plan, self._tau_s)
+        pos, vel, acc, dt_plan = plan.position_m, plan.velocity_mps, plan.accel_mps2, plan.dt_s
+        _, v_now = flight.plan_state(pos, vel, acc, dt_plan, self._tau_s)
         speed = _norm3(v_now)
         sigma = 1.0 if speed <= limit else limit / speed
         self._tau_s += sigma * dt
-        p_new, v_new = _plan_state(plan, self._tau_s)
+        p_new, v_new = flight.plan_state(pos, vel, acc, dt_plan, self._tau_s)
         speed = _norm3(v_new)
         if speed > limit:
             v_new = v_new * (limit / speed)
         self.p, self.v = p_new, v_new
 
     def _stop_before_unobserved_mps(self, plan: Plan) -> float:
-        """The speed from which the UAV can still stop before leaving proven-free space."""
+        """The speed from which the UAV can still stop before leaving proven-free space: the
+        plan's path sampled 81 times over its horizon from the plan time flown so far, the first
+        sample within braking reach that the map does not prove free (``upper_m`` at or above
+        its altitude; the UAV's own cell, which its presence proves free, excepted) caps the
+        speed with the safety margin kept from it (noisy onboard SLAM can misread a wall's
+        outer cells). Compiled: :func:`ecaaf.sim.flight.stop_before_unobserved_mps`."""
         a_max = self.scenario.uav.max_accel_mps2
         v_max = self.scenario.uav.max_speed_mps
         reach_m = v_max * v_max / (2 * a_max) + self.scenario.planning.safety_margin_m + 2 * self.city.cell_m
-        horizon_s = plan.accel_mps2.shape[0] * plan.dt_s
-        taus = np.minimum(self._tau_s + np.linspace(0.0, horizon_s, 81), horizon_s)
-        pts, _ = _plan_states(plan, taus)
-        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
-        keep = arc <= reach_m
-        pts, arc = pts[keep], arc[keep]
-        ix, iy = self.city.cell_of(np.clip(pts[:, :2], 0.0, np.array(self.city.size_m)))
-        here = (ix == ix[0]) & (iy == iy[0])  # the UAV's own cell: its presence proves it free
-        unproven = (pts[:, 2] <= self.explored.upper_m[ix, iy]) & ~here
-        if not unproven.any():
-            return math.inf
-        # keep the safety margin from it: noisy onboard SLAM can misread a wall's outer cells
-        d_free = float(arc[int(np.argmax(unproven))]) - self.scenario.planning.safety_margin_m
-        return math.sqrt(2 * a_max * max(d_free, 0.0))
+        size_x, size_y = self.city.size_m
+        cap = flight.stop_before_unobserved_mps(
+            plan.position_m,
+            plan.velocity_mps,
+            plan.accel_mps2,
+            plan.dt_s,
+            self._tau_s,
+            reach_m,
+            self.scenario.planning.safety_margin_m,
+            a_max,
+            self.explored.upper_m,
+            self.city.cell_m,
+            size_x,
+            size_y,
+        )
+        if math.isnan(cap):
+            raise InputError("position contains NaN or infinity")
+        return float(cap)
 
     def _record(
         self,
@@ -328,27 +339,6 @@ class Mission:
                 self.prepare_s,
             ),
         )
-
-
-def _plan_states(plan: Plan, taus_s: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Exact double-integrator positions and velocities ``(m, 3)`` at plan times ``taus_s``
-    (held at the plan's end; one vectorised evaluation serves the flight step and the
-    stop-before-unobserved check, which samples 81 times per step)."""
-    n = plan.accel_mps2.shape[0]
-    k = np.clip(np.floor(taus_s / plan.dt_s), 0, n).astype(np.intp)
-    inside = (k < n)[:, None]
-    kk = np.minimum(k, n - 1) if n > 0 else k
-    r = (taus_s - k * plan.dt_s)[:, None]
-    a = plan.accel_mps2[kk] if n > 0 else np.zeros((k.size, 3))
-    moving_p = plan.position_m[kk] + plan.velocity_mps[kk] * r + 0.5 * a * r * r
-    moving_v = plan.velocity_mps[kk] + a * r
-    return np.where(inside, moving_p, plan.position_m[k]), np.where(inside, moving_v, plan.velocity_mps[k])
-
-
-def _plan_state(plan: Plan, tau_s: float) -> tuple[FloatArray, FloatArray]:
-    """:func:`_plan_states` at one time."""
-    pos, vel = _plan_states(plan, np.array([tau_s]))
-    return pos[0], vel[0]
 
 
 def _norm3(v: FloatArray) -> float:
