@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.planning.belief import FunctionBelief
@@ -114,3 +115,24 @@ def test_warm_start_follows_the_slowed_plan_instead_of_reversing() -> None:
     np.testing.assert_allclose(results[True][1 : head + 1], pos[2:], atol=1e-12)  # the plan's own path
     resim_x = results[False][: head + 1, 0]
     assert resim_x.min() < p0[0] - 10.0  # the re-simulated head ran > 10 m back west
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_near_any_equals_scipy_dilation_at_the_cells(seed: int) -> None:
+    """The stale check's neighbourhood test is scipy's 6-neighbour binary dilation read at the
+    route's cells, edges and corners of the grid included."""
+    from scipy import ndimage
+
+    from ecaaf.planning.fieldmgr import near_any
+
+    rng = np.random.default_rng(seed)
+    shape = (int(rng.integers(1, 30)), int(rng.integers(1, 30)), int(rng.integers(1, 6)))
+    mask = rng.random(shape) < rng.choice([0.002, 0.02, 0.2])
+    want = ndimage.binary_dilation(mask, iterations=1)
+    i, j, l = (rng.integers(0, n, 400) for n in shape)
+    i = np.concatenate([i, [0, shape[0] - 1]])
+    j = np.concatenate([j, [shape[1] - 1, 0]])
+    l = np.concatenate([l, [0, shape[2] - 1]])
+    assert np.array_equal(near_any(mask, i, j, l), want[i, j, l])
+    all_cells = np.indices(shape).reshape(3, -1)
+    assert np.array_equal(near_any(mask, *all_cells), want.reshape(-1))

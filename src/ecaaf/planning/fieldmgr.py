@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from ecaaf.config import PlanningConfig, UavConfig
 from ecaaf.planning.belief import (
@@ -29,6 +28,24 @@ from ecaaf.planning.mpc import MpcProblem, MpcSettings
 from ecaaf.planning.obstacles import building_boxes, closed_window
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, cached_blocked_layers, compute_time_to_go
 from ecaaf.planning.trajectory import Plan
+
+
+def near_any(
+    mask: NDArray[np.bool_], i: NDArray[np.intp], j: NDArray[np.intp], l: NDArray[np.intp]
+) -> NDArray[np.bool_]:
+    """Whether ``mask`` holds a cell at or face-adjacent to each cell ``(i, j, l)``: the 3-D
+    binary dilation by the 6-neighbour cross (scipy's default structure), read at those cells
+    only -- a route of ~100 cells instead of dilating the whole 50 k-cell grid."""
+    hit = mask[i, j, l].copy()
+    for axis, idx in enumerate((i, j, l)):
+        for step in (-1, 1):
+            q = idx + step
+            ok = (q >= 0) & (q < mask.shape[axis])
+            qq = np.where(ok, q, idx)
+            cells = [i, j, l]
+            cells[axis] = qq
+            hit |= ok & mask[cells[0], cells[1], cells[2]]
+    return hit
 
 
 class _PlannerState:
@@ -252,9 +269,8 @@ class FieldManager(_PlannerState):
         new = blocked & ~fld.blocked
         if computed and not new.any():
             return False
-        new = ndimage.binary_dilation(new, iterations=1)
         i, j, l = fld.cell_index(fld.descent_path(p0, self.route_check_m, self.grid.xy_step_m))
-        return bool(new[i, j, l].any())
+        return bool(near_any(new, i, j, l).any())
 
     def _update_field(
         self, belief: PlannerBelief, infl_full: FloatArray, p0: FloatArray, escaping: bool

@@ -149,9 +149,12 @@ class BaselineStrategy(_ExploringBelief):
     def _speed_limit(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
         prob = self._los_probability(p)
-        bs = np.broadcast_to(np.asarray(self.serving_bs_m, dtype=float), p.shape)
-        c_los = np.asarray(self.uplink_capacity_bps(bs, p, np.ones(len(p), dtype=bool)), dtype=float)
-        c_nlos = np.asarray(self.uplink_capacity_bps(bs, p, np.zeros(len(p), dtype=bool)), dtype=float)
+        n = len(p)
+        # One call for both states (the capacity model is elementwise): half the per-call work.
+        both = np.concatenate([p, p])
+        bs = np.broadcast_to(np.asarray(self.serving_bs_m, dtype=float), both.shape)
+        c = np.asarray(self.uplink_capacity_bps(bs, both, np.arange(2 * n) < n), dtype=float)
+        c_los, c_nlos = c[:n], c[n:]
         expected = prob * c_los + (1 - prob) * c_nlos
         return np.asarray(self.speed_model(expected, None), dtype=float).reshape(shape)
 
