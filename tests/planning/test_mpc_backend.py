@@ -220,3 +220,24 @@ def test_terminal_hover_ends_every_plan_at_rest() -> None:
     assert np.linalg.norm(s_free.velocity_mps[-1]) > 1.0
     np.testing.assert_allclose(s_hover.velocity_mps[-1], 0.0, atol=1e-5)
     _assert_feasible(s_hover)
+
+
+def test_problems_with_the_same_constants_share_one_formulation() -> None:
+    """The NLP graph is built once per set of constants; its structure key is hashed once and
+    equals a fresh serialisation's; other constants give another NLP and another key."""
+    from ecaaf.planning.mpc import MpcProblem
+
+    from ._mpc_scene import AREA
+
+    a = MpcProblem(N, DT, AREA, ALT, VMAX, AMAX, 0.0, 1.0, MpcSettings(solver="ipopt"))
+    b = MpcProblem(
+        N, DT, AREA, ALT, VMAX, AMAX, 0.0, 2.0, MpcSettings(solver="ipopt")
+    )  # budget: options only
+    c = MpcProblem(N, DT, AREA, ALT, VMAX, AMAX, 0.5, 1.0, MpcSettings(solver="ipopt"))
+    assert a._nlp is b._nlp and a._nlp is not c._nlp
+    assert np.array_equal(a._lbg, c._lbg) and a._opts != b._opts
+    key = mpc_backend.structure_key(a._nlp, "ipopt", "x")
+    assert key == mpc_backend._structure_key(a._nlp, "ipopt", "x")
+    assert mpc_backend.structure_key(b._nlp, "ipopt", "x") == key
+    assert mpc_backend.structure_key(a._nlp, "ipopt", "y") != key
+    assert mpc_backend.structure_key(c._nlp, "ipopt", "x") != key

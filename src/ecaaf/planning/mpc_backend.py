@@ -62,8 +62,24 @@ def find_compiler(name: str | None = None) -> str | None:
     return shutil.which(name or os.environ.get("CC") or "gcc")
 
 
+#: id(nlp) -> (nlp, solver, extra, key): problems built with the same constants share their NLP
+#: dict (:func:`ecaaf.planning.mpc_nlp.formulate`), so its serialisation (~20 ms) is hashed once.
+_KEYS: dict[int, tuple[dict[str, Any], str, str, str]] = {}
+
+
 def structure_key(nlp: dict[str, Any], solver: str, extra: str) -> str:
-    """Hash of everything that determines the generated code."""
+    """Hash of everything that determines the generated code (memoised per NLP object)."""
+    hit = _KEYS.get(id(nlp))
+    if hit is not None and hit[0] is nlp and hit[1:3] == (solver, extra):
+        return hit[3]
+    key = _structure_key(nlp, solver, extra)
+    if len(_KEYS) >= 64:
+        _KEYS.clear()
+    _KEYS[id(nlp)] = (nlp, solver, extra, key)
+    return key
+
+
+def _structure_key(nlp: dict[str, Any], solver: str, extra: str) -> str:
     fn = ca.Function("nlp_key", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
     h = hashlib.sha256()
     for part in (str(getattr(ca, "__version__", "?")), solver, extra, " ".join(CFLAGS)):
