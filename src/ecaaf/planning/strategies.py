@@ -153,7 +153,9 @@ class BaselineStrategy(_ExploringBelief):
         # One call for both states (the capacity model is elementwise): half the per-call work.
         both = np.concatenate([p, p])
         bs = np.broadcast_to(np.asarray(self.serving_bs_m, dtype=float), both.shape)
-        c = np.asarray(self.uplink_capacity_bps(bs, both, np.arange(2 * n) < n), dtype=float)
+        los = np.zeros(2 * n, dtype=bool)
+        los[:n] = True
+        c = np.asarray(self.uplink_capacity_bps(bs, both, los), dtype=np.float64)
         c_los, c_nlos = c[:n], c[n:]
         expected = prob * c_los + (1 - prob) * c_nlos
         return np.asarray(self.speed_model(expected, None), dtype=float).reshape(shape)
