@@ -96,6 +96,33 @@ def test_enclosed_goal_is_unreachable() -> None:
     assert fld.query(np.array([20.0, 20.0, 30.0]))[0] >= fld.unreachable_time_s - 1e-9
 
 
+def test_is_reachable_equals_the_dense_neighbourhood_test() -> None:
+    """``is_reachable`` reads the box of rows, columns and layers near the point; it equals the
+    dense mask over the whole grid, at random points, on the grid's edges and beyond them."""
+    heights = np.zeros((200, 200))
+    heights[80:120, 80:120] = 100.0
+    heights[90:110, 90:110] = 0.0
+    fld = compute_time_to_go(
+        const_belief(heights, 8.0), np.array([100.0, 100.0, 30.0]), _grid(), MARGIN_M, 15.0
+    )
+    g = fld.grid
+    rng = np.random.default_rng(3)
+    pts = rng.uniform([-20.0, -20.0, 0.0], [220.0, 220.0, 70.0], size=(400, 3))
+    pts[:40, :2] = rng.choice(g.x_m, size=(40, 2))  # exactly on cell centres: ties at the bounds
+    seen = set()
+    for p in pts:
+        for cells in (0, 1, 3):
+            near = (
+                (np.abs(g.x_m - p[0]) <= cells * g.xy_step_m)[:, None, None]
+                & (np.abs(g.y_m - p[1]) <= cells * g.xy_step_m)[None, :, None]
+                & (np.abs(g.z_m - p[2]) <= g.z_step_m)[None, None, :]
+            )
+            want = bool(np.any(fld.reached & near))
+            assert fld.is_reachable(p, cells) == want
+            seen.add(want)
+    assert seen == {True, False}
+
+
 def test_low_building_is_overflown() -> None:
     heights = np.zeros((200, 200))
     heights[90:110, :] = 25.0  # a long low block: fly over it at 30 m or more

@@ -202,3 +202,42 @@ def test_incremental_inflation_equals_the_full_dilation(seed: int) -> None:
             assert np.array_equal(got, inflated_heights_m(after, 1.0, margin))
             before, infl = after, got
         assert np.array_equal(reinflated_heights_m(infl, before, before, 1.0, margin), infl)
+
+
+def _collision_mask_numpy(points_m: np.ndarray, inflated_m: np.ndarray, cell_m: float) -> np.ndarray:
+    """The vectorised numpy rule ``collision_mask`` used before its compiled kernel (reference)."""
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    nx, ny = inflated_m.shape
+    with np.errstate(invalid="ignore"):
+        ix = np.floor(pts[:, 0] / cell_m).astype(np.intp)
+        iy = np.floor(pts[:, 1] / cell_m).astype(np.intp)
+    ix = np.where(np.isclose(pts[:, 0], nx * cell_m), nx - 1, ix)
+    iy = np.where(np.isclose(pts[:, 1], ny * cell_m), ny - 1, iy)
+    outside = (ix < 0) | (iy < 0) | (ix >= nx) | (iy >= ny) | ~np.all(np.isfinite(pts), axis=1)
+    hit = np.ones(pts.shape[0], dtype=bool)
+    ok = ~outside
+    hit[ok] = pts[ok, 2] < inflated_m[ix[ok], iy[ok]]
+    return hit
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_collision_mask_equals_the_numpy_rule(seed: int) -> None:
+    """The compiled collision test equals the numpy rule: inside and outside the raster, on
+    its far edges (within numpy's isclose of them), on cell boundaries, at roof height exactly,
+    and at NaN / infinite points."""
+    from ecaaf.planning.belief import collision_mask
+
+    rng = np.random.default_rng(seed)
+    cell = float(rng.choice([1.0, 2.0, 2.5, 0.3]))
+    nx, ny = int(rng.integers(1, 40)), int(rng.integers(1, 40))
+    raster = np.where(rng.random((nx, ny)) < 0.4, rng.choice([10.0, 20.0, 35.5], (nx, ny)), 0.0)
+    ex, ey = nx * cell, ny * cell
+    pts = rng.uniform([-5.0, -5.0, 0.0], [ex + 5.0, ey + 5.0, 40.0], size=(600, 3))
+    pts[:50, 0] = ex + rng.choice([0.0, 1e-9, -1e-9, 1e-6 * ex, 2e-5 * ex], 50)
+    pts[50:100, 1] = ey + rng.choice([0.0, 1e-9, -1e-9, 1e-6 * ey, 2e-5 * ey], 50)
+    pts[100:150, :2] = rng.integers(0, max(nx, ny) + 1, (50, 2)) * cell  # cell boundaries
+    pts[150:200, 2] = rng.choice([10.0, 20.0, 35.5], 50)  # exactly at roof height: not inside
+    pts[200:210] = np.array([[np.nan, 1.0, 1.0], [1.0, np.inf, 1.0], [1.0, 1.0, -np.inf]] * 4)[:10]
+    got = collision_mask(pts, raster, cell)
+    assert got.dtype == np.bool_ and np.array_equal(got, _collision_mask_numpy(pts, raster, cell))
+    assert got.any() and not got.all()

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ecaaf.errors import InputError
-from ecaaf.planning.raster_kernels import square_max_filter
+from ecaaf.planning.raster_kernels import points_hit, square_max_filter
 
 FloatArray = NDArray[np.float64]
 
@@ -137,18 +137,8 @@ def sample_parabolas(
 
 def collision_mask(points_m: FloatArray, inflated_m: FloatArray, cell_m: float) -> NDArray[np.bool_]:
     """True where points (k, 3) are inside the inflated obstacles or outside the raster."""
-    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
-    nx, ny = inflated_m.shape
-    ix = np.floor(pts[:, 0] / cell_m).astype(np.intp)
-    iy = np.floor(pts[:, 1] / cell_m).astype(np.intp)
-    # The far edge x = nx * c belongs to the last cell (as in City.cell_of).
-    ix = np.where(np.isclose(pts[:, 0], nx * cell_m), nx - 1, ix)
-    iy = np.where(np.isclose(pts[:, 1], ny * cell_m), ny - 1, iy)
-    outside = (ix < 0) | (iy < 0) | (ix >= nx) | (iy >= ny) | ~np.all(np.isfinite(pts), axis=1)
-    hit = np.ones(pts.shape[0], dtype=bool)
-    ok = ~outside
-    hit[ok] = pts[ok, 2] < inflated_m[ix[ok], iy[ok]]
-    return hit
+    pts = np.ascontiguousarray(np.asarray(points_m, dtype=np.float64).reshape(-1, 3))
+    return np.asarray(points_hit(pts, np.asarray(inflated_m, dtype=np.float64), float(cell_m)))
 
 
 def segments_clear(

@@ -135,3 +135,28 @@ def eroded_at(mask: NDArray[np.bool_], ix: NDArray[np.intp], iy: NDArray[np.intp
             ok = mask[i, j + 1]
         out[n] = ok
     return out
+
+
+@numba.njit(cache=True)
+def points_hit(pts: NDArray[np.float64], raster: NDArray[np.float64], cell_m: float) -> NDArray[np.bool_]:
+    """True where points (k, 3) lie at or below ``raster`` under them or outside it (or are not
+    finite): :func:`ecaaf.planning.belief.collision_mask`'s rule, the far edge ``x = nx * c``
+    counting as the last cell when ``np.isclose`` to it (rtol 1e-5, atol 1e-8, as numpy)."""
+    nx, ny = raster.shape
+    ex, ey = nx * cell_m, ny * cell_m
+    tol_x, tol_y = 1e-8 + 1e-5 * abs(ex), 1e-8 + 1e-5 * abs(ey)
+    out = np.ones(pts.shape[0], dtype=np.bool_)
+    for k in range(pts.shape[0]):
+        x, y, z = pts[k, 0], pts[k, 1], pts[k, 2]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            continue
+        ix = int(np.floor(x / cell_m))
+        iy = int(np.floor(y / cell_m))
+        if abs(x - ex) <= tol_x or x == ex:
+            ix = nx - 1
+        if abs(y - ey) <= tol_y or y == ey:
+            iy = ny - 1
+        if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+            continue
+        out[k] = z < raster[ix, iy]
+    return out

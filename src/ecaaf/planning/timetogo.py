@@ -161,12 +161,11 @@ class TimeToGoField:
         """True when a free cell connected to the goal lies within ``cells`` cells of the point."""
         g = self.grid
         p = np.asarray(xyz_m, dtype=float).reshape(3)
-        near = (
-            (np.abs(g.x_m - p[0]) <= cells * g.xy_step_m)[:, None, None]
-            & (np.abs(g.y_m - p[1]) <= cells * g.xy_step_m)[None, :, None]
-            & (np.abs(g.z_m - p[2]) <= g.z_step_m)[None, None, :]
-        )
-        return bool(np.any(self.reached & near))
+        # The neighbourhood is a box of whole rows, columns and layers: read only those cells.
+        ix = np.flatnonzero(np.abs(g.x_m - p[0]) <= cells * g.xy_step_m)
+        iy = np.flatnonzero(np.abs(g.y_m - p[1]) <= cells * g.xy_step_m)
+        il = np.flatnonzero(np.abs(g.z_m - p[2]) <= g.z_step_m)
+        return bool(self.reached[np.ix_(ix, iy, il)].any())
 
     def carrots(
         self,
