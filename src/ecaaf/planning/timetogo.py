@@ -55,12 +55,12 @@ from typing import Any
 import numpy as np
 import skfmm
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from ecaaf.errors import InputError
 from ecaaf.planning import fastmarch
 from ecaaf.planning import timetogo_kernels as kernels
 from ecaaf.planning.belief import FloatArray, PlannerBelief
+from ecaaf.planning.edt import feature_transform_edt
 from ecaaf.planning.fieldgrid import FieldGrid
 from ecaaf.planning.timetogo_layers import blocked_layers, cached_blocked_layers, nearest_cell, seen_from_goal
 
@@ -334,9 +334,8 @@ def compute_time_to_go(
         edt_key = reached.tobytes()
         if cache.get("edt_key") != edt_key:
             cache["edt_key"] = edt_key
-            cache["edt"] = ndimage.distance_transform_edt(
-                ~reached, sampling=(grid.xy_step_m, grid.xy_step_m, grid.z_step_m), return_indices=True
-            )
+            # scipy's distance_transform_edt(..., return_indices=True), compiled: same bits, ~4x faster
+            cache["edt"] = feature_transform_edt(~reached, (grid.xy_step_m, grid.xy_step_m, grid.z_step_m))
         dist_cells, (ii, jj, ll) = cache["edt"]
         # Half the maximum speed, not the floor: at 0.5 m/s the fill made a blocked layer under a
         # roof a 2 s/m slope that swamped the horizontal gradient, and -grad T bounced between
