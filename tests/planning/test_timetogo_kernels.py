@@ -241,3 +241,57 @@ def test_collision_mask_equals_the_numpy_rule(seed: int) -> None:
     got = collision_mask(pts, raster, cell)
     assert got.dtype == np.bool_ and np.array_equal(got, _collision_mask_numpy(pts, raster, cell))
     assert got.any() and not got.all()
+
+
+def _query_numpy(fld: TimeToGoField, xyz_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vectorised numpy query ``TimeToGoField.query`` used before its compiled kernel."""
+    g = fld.grid
+    p = g.clamp(xyz_m)
+    idx, frac = [], []
+    with np.errstate(invalid="ignore"):
+        for k, ax in enumerate((g.x_m, g.y_m, g.z_m)):
+            step = ax[1] - ax[0]
+            u = (p[..., k] - ax[0]) / step
+            i = np.clip(np.floor(u).astype(np.intp), 0, ax.size - 2)
+            idx.append(i)
+            frac.append(u - i)
+    (i, j, l), (fx, fy, fz) = idx, frac
+    T = fld.time_s
+    c = [T[i + di, j + dj, l + dl] for di in (0, 1) for dj in (0, 1) for dl in (0, 1)]
+    z00, z01 = c[0] + fz * (c[1] - c[0]), c[2] + fz * (c[3] - c[2])
+    z10, z11 = c[4] + fz * (c[5] - c[4]), c[6] + fz * (c[7] - c[6])
+    y0, y1 = z00 + fy * (z01 - z00), z10 + fy * (z11 - z10)
+    val = y0 + fx * (y1 - y0)
+    sx, sy, sz = (g.x_m[1] - g.x_m[0], g.y_m[1] - g.y_m[0], g.z_m[1] - g.z_m[0])
+    gx = (y1 - y0) / sx
+    gy = ((1 - fx) * (z01 - z00) + fx * (z11 - z10)) / sy
+    dz = [c[2 * q + 1] - c[2 * q] for q in range(4)]
+    gz = ((1 - fx) * ((1 - fy) * dz[0] + fy * dz[1]) + fx * ((1 - fy) * dz[2] + fy * dz[3])) / sz
+    return np.asarray(val), np.stack([gx, gy, gz], axis=-1)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_query_equals_the_vectorised_formula(seed: int) -> None:
+    """The compiled query gives the vectorised formula's value and gradient bit for bit: inside
+    the grid, on cell centres, beyond every edge (clamped), at NaN and infinite coordinates,
+    for shapes (3,), (n, 3) and (a, b, 3)."""
+    rng = np.random.default_rng(seed)
+    heights = np.zeros((200, 200))
+    heights[60:140, 90:110] = rng.uniform(20.0, 80.0)
+    grid = FieldGrid.for_area(200.0, 200.0, 10.0, 50.0)
+    belief = FunctionBelief(
+        1.0, heights, lambda p: np.full(p.shape[:-1], 8.0), lambda p: np.zeros(p.shape[:-1])
+    )
+    fld = compute_time_to_go(belief, np.array([180.0, 30.0, 30.0]), grid, 2.0, 10.0)
+    pts = rng.uniform([-30.0, -30.0, 0.0], [230.0, 230.0, 70.0], size=(500, 3))
+    pts[:60] = np.stack(
+        [rng.choice(grid.x_m, 60), rng.choice(grid.y_m, 60), rng.choice(grid.z_m, 60)], axis=1
+    )
+    pts[60:66] = [[np.nan, 50, 30], [50, np.nan, 30], [50, 50, np.nan], [np.inf, 50, 30], [50, -np.inf, 30],
+                  [np.nan, np.nan, np.nan]]  # fmt: skip
+    for shaped in (pts, pts.reshape(10, 50, 3), pts[7]):
+        v, g = fld.query(shaped)
+        v0, g0 = _query_numpy(fld, shaped)
+        assert v.shape == np.shape(v0) and g.shape == g0.shape
+        np.testing.assert_array_equal(v, v0)
+        np.testing.assert_array_equal(g, g0)

@@ -7,6 +7,8 @@ bits; tested against the numpy/scipy calls).
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 from numpy.typing import NDArray
@@ -137,26 +139,26 @@ def eroded_at(mask: NDArray[np.bool_], ix: NDArray[np.intp], iy: NDArray[np.intp
     return out
 
 
-@numba.njit(cache=True)
-def points_hit(pts: NDArray[np.float64], raster: NDArray[np.float64], cell_m: float) -> NDArray[np.bool_]:
-    """True where points (k, 3) lie at or below ``raster`` under them or outside it (or are not
-    finite): :func:`ecaaf.planning.belief.collision_mask`'s rule, the far edge ``x = nx * c``
-    counting as the last cell when ``np.isclose`` to it (rtol 1e-5, atol 1e-8, as numpy)."""
+@numba.njit(cache=True, inline="always")
+def point_hit(x: float, y: float, z: float, raster: NDArray[np.float64], cell_m: float) -> bool:
+    """Whether a point lies below ``raster`` under it, outside it, or is not finite:
+    :func:`ecaaf.planning.belief.collision_mask`'s rule for one point. The far edge
+    ``x = nx * c`` counts as the last cell when ``np.isclose`` to it (rtol 1e-5, atol 1e-8)."""
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        return True
     nx, ny = raster.shape
     ex, ey = nx * cell_m, ny * cell_m
-    tol_x, tol_y = 1e-8 + 1e-5 * abs(ex), 1e-8 + 1e-5 * abs(ey)
-    out = np.ones(pts.shape[0], dtype=np.bool_)
+    ix = nx - 1 if abs(x - ex) <= 1e-8 + 1e-5 * abs(ex) else math.floor(x / cell_m)
+    iy = ny - 1 if abs(y - ey) <= 1e-8 + 1e-5 * abs(ey) else math.floor(y / cell_m)
+    if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+        return True
+    return z < raster[ix, iy]
+
+
+@numba.njit(cache=True)
+def points_hit(pts: NDArray[np.float64], raster: NDArray[np.float64], cell_m: float) -> NDArray[np.bool_]:
+    """:func:`point_hit` of each point (k, 3)."""
+    out = np.empty(pts.shape[0], dtype=np.bool_)
     for k in range(pts.shape[0]):
-        x, y, z = pts[k, 0], pts[k, 1], pts[k, 2]
-        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
-            continue
-        ix = int(np.floor(x / cell_m))
-        iy = int(np.floor(y / cell_m))
-        if abs(x - ex) <= tol_x or x == ex:
-            ix = nx - 1
-        if abs(y - ey) <= tol_y or y == ey:
-            iy = ny - 1
-        if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
-            continue
-        out[k] = z < raster[ix, iy]
+        out[k] = point_hit(pts[k, 0], pts[k, 1], pts[k, 2], raster, cell_m)
     return out

@@ -100,30 +100,13 @@ class TimeToGoField:
 
     def query(self, xyz_m: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Trilinear ``T`` and its gradient (s, s/m) at points (..., 3), clamped into the grid."""
-        g = self.grid
-        p = g.clamp(xyz_m)
-        idx, frac = [], []
-        for k, ax in enumerate((g.x_m, g.y_m, g.z_m)):
-            step = ax[1] - ax[0]
-            u = (p[..., k] - ax[0]) / step
-            i = np.clip(np.floor(u).astype(np.intp), 0, ax.size - 2)
-            idx.append(i)
-            frac.append(u - i)
-        (i, j, l), (fx, fy, fz) = idx, frac
-        T = self.time_s
-        c = [T[i + di, j + dj, l + dl] for di in (0, 1) for dj in (0, 1) for dl in (0, 1)]
-        # c[4 di + 2 dj + dl]; interpolate along z, then y, then x (with derivatives).
-        z00, z01 = c[0] + fz * (c[1] - c[0]), c[2] + fz * (c[3] - c[2])
-        z10, z11 = c[4] + fz * (c[5] - c[4]), c[6] + fz * (c[7] - c[6])
-        y0, y1 = z00 + fy * (z01 - z00), z10 + fy * (z11 - z10)
-        val = y0 + fx * (y1 - y0)
-        sx, sy, sz = (g.x_m[1] - g.x_m[0], g.y_m[1] - g.y_m[0], g.z_m[1] - g.z_m[0])
-        gx = (y1 - y0) / sx
-        gy = ((1 - fx) * (z01 - z00) + fx * (z11 - z10)) / sy
-        dz = [c[2 * q + 1] - c[2 * q] for q in range(4)]
-        gz = ((1 - fx) * ((1 - fy) * dz[0] + fy * dz[1]) + fx * ((1 - fy) * dz[2] + fy * dz[3])) / sz
-        grad = np.stack([gx, gy, gz], axis=-1)
-        return val, grad
+        p = np.asarray(xyz_m, dtype=np.float64)
+        lo, hi, st = self._axes()
+        flat = np.ascontiguousarray(p.reshape(-1, 3))
+        val, grad = kernels.query_points(
+            np.ascontiguousarray(self.time_s, dtype=np.float64), lo, hi, st, flat
+        )
+        return val.reshape(p.shape[:-1]), grad.reshape(p.shape)
 
     def _axes(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(first centre, last centre, step) per axis, as the compiled kernels take them."""

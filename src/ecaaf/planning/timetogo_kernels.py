@@ -19,6 +19,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from ecaaf.planning.raster_kernels import point_hit
+
 
 @numba.njit(cache=True, inline="always")
 def _clamp(v: float, lo: float, hi: float) -> float:
@@ -41,7 +43,14 @@ def trilinear(
     i = _cell(ux, T.shape[0] - 2)
     j = _cell(uy, T.shape[1] - 2)
     l = _cell(uz, T.shape[2] - 2)
-    fx, fy, fz = ux - i, uy - j, uz - l
+    return _trilinear_at(T, st, ux - i, uy - j, uz - l, i, j, l)
+
+
+@numba.njit(cache=True, inline="always")
+def _trilinear_at(
+    T: NDArray[np.float64], st: NDArray[np.float64], fx: float, fy: float, fz: float, i: int, j: int, l: int
+) -> tuple[float, float, float, float]:
+    """Value and gradient of the trilinear interpolant at fractions ``f`` in cell (i, j, l)."""
     c0, c1 = T[i, j, l], T[i, j, l + 1]
     c2, c3 = T[i, j + 1, l], T[i, j + 1, l + 1]
     c4, c5 = T[i + 1, j, l], T[i + 1, j, l + 1]
@@ -64,17 +73,35 @@ def _dist(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> f
 
 
 @numba.njit(cache=True)
-def _hit(x: float, y: float, z: float, infl: NDArray[np.float64], cell_m: float) -> bool:
-    """``collision_mask`` for one point: inside the inflated raster or outside it."""
-    nx, ny = infl.shape
-    ex, ey = nx * cell_m, ny * cell_m
-    ix = nx - 1 if abs(x - ex) <= 1e-8 + 1e-5 * abs(ex) else math.floor(x / cell_m)
-    iy = ny - 1 if abs(y - ey) <= 1e-8 + 1e-5 * abs(ey) else math.floor(y / cell_m)
-    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
-        return True
-    if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
-        return True
-    return z < infl[ix, iy]
+def query_points(
+    T: NDArray[np.float64],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    st: NDArray[np.float64],
+    pts: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``TimeToGoField.query`` of points (n, 3): ``T`` (n,) and its gradient (n, 3), each point
+    clamped into the grid. A NaN coordinate gives what the vectorised form gives (cell 0 on
+    that axis, a NaN fraction)."""
+    n = pts.shape[0]
+    val = np.empty(n)
+    grad = np.empty((n, 3))
+    u = np.empty(3)
+    cell = np.empty(3, dtype=np.int64)
+    for q in range(n):
+        for k in range(3):
+            c = pts[q, k]
+            if c < lo[k]:
+                c = lo[k]
+            elif c > hi[k]:
+                c = hi[k]
+            u[k] = (c - lo[k]) / st[k]
+            cell[k] = 0 if math.isnan(u[k]) else _cell(u[k], T.shape[k] - 2)
+        i, j, l = cell[0], cell[1], cell[2]
+        val[q], grad[q, 0], grad[q, 1], grad[q, 2] = _trilinear_at(
+            T, st, u[0] - i, u[1] - j, u[2] - l, i, j, l
+        )
+    return val, grad
 
 
 @numba.njit(cache=True)
@@ -124,7 +151,7 @@ def _in_sight(
         x = a[n, 0] + (b[n, 0] - a[n, 0]) * t
         y = a[n, 1] + (b[n, 1] - a[n, 1]) * t
         z = a[n, 2] + (b[n, 2] - a[n, 2]) * t
-        if _hit(x, y, z, infl, cell_m):
+        if point_hit(x, y, z, infl, cell_m):
             return False
     return True
 
