@@ -5,8 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from ecaaf.config import Scenario
-from ecaaf.world.city import boxes_from_raster, generate_manhattan, manhattan_layout, rasterize_boxes
+from ecaaf.config import Scenario, scenario_from_dict
+from ecaaf.errors import InputError
+from ecaaf.world.city import (
+    boxes_from_raster,
+    build_city,
+    generate_manhattan,
+    manhattan_layout,
+    rasterize_boxes,
+)
 
 
 def _independent_raster(boxes: np.ndarray, shape: tuple[int, int], cell_m: float) -> np.ndarray:
@@ -76,3 +83,31 @@ def test_boxes_from_raster_reproduces_any_raster() -> None:
     boxes = boxes_from_raster(h, 2.0)
     assert np.array_equal(rasterize_boxes(boxes, h.shape, 2.0), h)
     assert np.array_equal(_independent_raster(boxes, h.shape, 2.0), h)
+
+
+def test_cell_of_one_point_equals_the_vectorised_rule() -> None:
+    """The single-point fast path of ``cell_of`` gives the array rule's cells and errors:
+    interior points, cell boundaries, the far edges (the last cell) and points beyond them."""
+    s = scenario_from_dict({"seed": 4, "area": {"size_x_m": 120.0, "size_y_m": 90.0}})
+    city = build_city(s)
+    sx, sy = city.size_m
+    rng = np.random.default_rng(0)
+    pts = np.concatenate(
+        [
+            rng.uniform(0.0, [sx, sy], size=(300, 2)),
+            rng.integers(0, 60, size=(100, 2)) * city.cell_m,
+            [[sx, sy], [0.0, 0.0], [sx, 0.0], [0.0, sy], [np.nextafter(sx, 0), np.nextafter(sy, 0)]],
+        ]
+    )
+    pts = np.minimum(pts, [sx, sy])
+    ix, iy = city.cell_of(pts)
+    for k, p in enumerate(pts):
+        i, j = city.cell_of(p)
+        assert (int(i), int(j)) == (int(ix[k]), int(iy[k]))
+        assert city.height_at(p) == city.heights_m[ix[k], iy[k]]
+    for bad in ([-1e-9, 5.0], [5.0, sy + 1e-9], [np.nan, 1.0], [1.0, np.inf]):
+        with pytest.raises(InputError) as one:
+            city.cell_of(np.array(bad))
+        with pytest.raises(InputError) as many:
+            city.cell_of(np.array([bad]))
+        assert str(one.value) == str(many.value)

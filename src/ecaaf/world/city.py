@@ -12,7 +12,9 @@ S = 1000/sqrt(beta) - W, heights Rayleigh-distributed with scale gamma (paper Se
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,9 +44,18 @@ class City:
     def cell_of(self, xy_m: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
         """Raster indices of points (..., 2); raises :class:`InputError` outside the map."""
         xy = np.asarray(xy_m, dtype=float)
+        sx, sy = self.size_m
+        if xy.shape == (2,):  # one point (the mission's per-step check): the same rule on floats
+            x, y = float(xy[0]), float(xy[1])
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise InputError("position contains NaN or infinity")
+            if x < 0 or x > sx or y < 0 or y > sy:
+                raise InputError(f"position outside the map [0, {sx}] x [0, {sy}] m")
+            nx, ny = self.shape
+            i, j = np.intp(min(int(x / self.cell_m), nx - 1)), np.intp(min(int(y / self.cell_m), ny - 1))
+            return cast(NDArray[np.intp], i), cast(NDArray[np.intp], j)  # numpy scalars, as before
         if not np.all(np.isfinite(xy)):
             raise InputError("position contains NaN or infinity")
-        sx, sy = self.size_m
         if (
             np.any(xy[..., 0] < 0)
             or np.any(xy[..., 0] > sx)
