@@ -26,6 +26,7 @@ from ecaaf.comm.link import (
     downlink_noise_mw,
     uplink_noise_dbm,
 )
+from ecaaf.comm.link_kernel import gains_or_none, link_parameters
 from ecaaf.comm.pathloss import draw_shadow_fading_db
 from ecaaf.config import Scenario
 from ecaaf.errors import InputError
@@ -65,6 +66,7 @@ class TrueChannel:
         self._dl_noise_mw = downlink_noise_mw(scenario)
         self._ul_bandwidth_hz = np.asarray(r.uplink_bandwidth_hz, dtype=np.float64)
         self._dl_bandwidth_hz = np.asarray(r.downlink_bandwidth_hz, dtype=np.float64)
+        self._link_par = link_parameters(scenario)
         self._interferers = np.array([b for b in range(len(self.bs_xyz)) if b != serving_bs], dtype=np.intp)
 
     def link(self, uav_xyz: NDArray[np.float64]) -> TrueLink:
@@ -83,7 +85,9 @@ class TrueChannel:
             )
             == LOS
         )
-        gain = channel_gain_db(self.bs_xyz, np.broadcast_to(p, (n, 3)), los, self.scenario)
+        gain = gains_or_none(self.bs_xyz, p, los, self._link_par)  # compiled, same bits
+        if gain is None:  # outside what the kernel takes: the validating path names the problem
+            gain = channel_gain_db(self.bs_xyz, np.broadcast_to(p, (n, 3)), los, self.scenario)
         if self.scenario.radio.shadow_fading:
             gain = gain - draw_shadow_fading_db(np.full(n, p[2]), los, self._rng)
         # The gains come from validated positions (channel_gain_db checks them and the path-loss
