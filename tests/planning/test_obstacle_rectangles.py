@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ecaaf.planning.belief import inflated_heights_m, margin_cells
+from ecaaf.planning.belief import inflated_heights_m, margin_cells, refreshed_locally
 from ecaaf.planning.obstacles import (
     _band_rectangles,
     building_boxes,
@@ -110,6 +110,36 @@ def test_closing_leaves_the_inflated_raster_unchanged(seed: int) -> None:
     for win in [(5, 33, 7, 41), (0, 20, 30, 50), (50, 70, 0, 12)]:
         part = closed_window(lower, win, r)
         assert np.array_equal(part, whole[win[0] : win[1], win[2] : win[3]])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_kept_closing_refreshed_locally_equals_a_window_closing(seed: int) -> None:
+    """The planner's whole-map closing, refreshed where the map changed, equals every window's
+    own closing (near the raster's edges too) after each of a series of local changes, and
+    the locally refreshed inflated raster equals a fresh dilation."""
+    from ecaaf.planning.belief import reinflated_heights_m
+    from ecaaf.planning.obstacles import closed_heights_m
+
+    rng = np.random.default_rng(50 + seed)
+    nx, ny = int(rng.integers(30, 90)), int(rng.integers(30, 90))
+    lower = np.where(rng.random((nx, ny)) < 0.2, rng.uniform(0.0, 60.0, (nx, ny)), 0.0)
+    margin, cell = float(rng.choice([1.0, 2.0, 3.0])), 1.0
+    r = margin_cells(margin, cell)
+    closed = closed_heights_m(lower, r)
+    infl = inflated_heights_m(lower, cell, margin)
+    for _ in range(12):
+        before = lower.copy()
+        i, j = int(rng.integers(0, nx)), int(rng.integers(0, ny))
+        w, d = int(rng.integers(1, 15)), int(rng.integers(1, 15))
+        lower[i : i + w, j : j + d] = np.where(rng.random((w, d))[: nx - i, : ny - j] < 0.5, 40.0, 0.0)
+        closed = refreshed_locally(closed, before, lower, 2 * r, lambda a: closed_heights_m(a, r))
+        infl = reinflated_heights_m(infl, before, lower, cell, margin)
+        assert np.array_equal(closed, closed_heights_m(lower, r))
+        assert np.array_equal(infl, inflated_heights_m(lower, cell, margin))
+        for _ in range(4):
+            i0, j0 = int(rng.integers(0, nx - 1)), int(rng.integers(0, ny - 1))
+            win = (i0, int(rng.integers(i0 + 1, nx + 1)), j0, int(rng.integers(j0 + 1, ny + 1)))
+            assert np.array_equal(closed[win[0] : win[1], win[2] : win[3]], closed_window(lower, win, r))
 
 
 def test_face_retry_boxes_cover_both_walls_of_a_street() -> None:

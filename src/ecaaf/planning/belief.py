@@ -93,23 +93,42 @@ def reinflated_heights_m(
 ) -> FloatArray:
     """:func:`inflated_heights_m` of ``lower_m``, given ``inflated_m`` of ``before_m`` (same
     shape): only the bounding box of the changed cells, grown by the dilation radius, is
-    recomputed (from the raster grown by twice the radius, so its cells are exact). The map
-    grows by one camera frame per step; re-dilating the whole city raster cost ~4 ms a step.
+    recomputed (:func:`refreshed_locally`). The map grows by one camera frame per step;
+    re-dilating the whole city raster cost ~4 ms a step.
+    """
+    r = margin_cells(margin_m, cell_m)
+    return refreshed_locally(
+        inflated_m, before_m, lower_m, r, lambda part: inflated_heights_m(part, cell_m, margin_m)
+    )
+
+
+def refreshed_locally(
+    out_m: FloatArray,
+    before_m: FloatArray,
+    lower_m: FloatArray,
+    reach: int,
+    op: Callable[[FloatArray], FloatArray],
+) -> FloatArray:
+    """``op(lower_m)``, given ``out_m = op(before_m)``, for an ``op`` whose value at a cell depends
+    on the input within ``reach`` cells (chessboard) and that treats cells beyond its input as 0.
+
+    Only the bounding box of the changed cells grown by ``reach`` can change; it is recomputed
+    from the input grown by twice ``reach``: the zero padding ``op`` puts beyond that sub-raster
+    is exact at the raster's own edge and reaches no recomputed cell elsewhere (they lie
+    ``reach`` cells inside it).
     """
     lower = np.asarray(lower_m, dtype=np.float64)
     changed = lower != before_m
     rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
-    out = np.array(inflated_m, dtype=np.float64)
+    out = np.array(out_m, dtype=np.float64)
     if rows.size == 0:
         return out
-    r = margin_cells(margin_m, cell_m)
+    r = reach
     nx, ny = lower.shape
     i0, i1 = max(int(rows[0]) - r, 0), min(int(rows[-1]) + 1 + r, nx)
     j0, j1 = max(int(cols[0]) - r, 0), min(int(cols[-1]) + 1 + r, ny)
     a0, a1, b0, b1 = max(i0 - r, 0), min(i1 + r, nx), max(j0 - r, 0), min(j1 + r, ny)
-    # Zero padding beyond the sub-raster is exact at the raster's own edge and never reaches
-    # the recomputed cells elsewhere (they lie r cells inside it).
-    part = inflated_heights_m(lower[a0:a1, b0:b1], cell_m, margin_m)
+    part = op(lower[a0:a1, b0:b1])
     out[i0:i1, j0:j1] = part[i0 - a0 : i1 - a0, j0 - b0 : j1 - b0]
     return out
 

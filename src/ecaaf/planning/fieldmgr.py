@@ -22,10 +22,11 @@ from ecaaf.planning.belief import (
     PlannerBelief,
     inflated_heights_m,
     margin_cells,
+    refreshed_locally,
     reinflated_heights_m,
 )
 from ecaaf.planning.mpc import MpcProblem, MpcSettings
-from ecaaf.planning.obstacles import building_boxes, closed_window
+from ecaaf.planning.obstacles import building_boxes, closed_heights_m, closed_window
 from ecaaf.planning.timetogo import FieldGrid, TimeToGoField, cached_blocked_layers, compute_time_to_go
 from ecaaf.planning.trajectory import Plan
 
@@ -84,7 +85,11 @@ class _PlannerState:
     _field_age: int
     _field_cache: dict[str, object]
     _optimistic_cache: dict[str, object]
-    _box_cache: tuple[FloatArray, FloatArray, tuple[int, int, int, int] | None, FloatArray | None] | None
+    #: (lower raster, inflated raster, box window, its boxes, closed raster or None)
+    _box_cache: (
+        tuple[FloatArray, FloatArray, tuple[int, int, int, int] | None, FloatArray | None, FloatArray | None]
+        | None
+    )
 
     def _field_nlos_weight(self) -> float:
         """The NLoS weight of the field's slowness: the MPC's own unless overridden (0 = time only)."""
@@ -134,25 +139,41 @@ class FieldManager(_PlannerState):
             min(iy + r + 1, lower.shape[1]),
         )
         cache = self._box_cache
+        r_cells = margin_cells(self.planning.safety_margin_m, c)
+        # The closed raster is kept for the whole map and refreshed where the map changed
+        # (exact: a closing reads 2 r cells round it); only while every cell is finite, as
+        # closed_window leaves a window with a non-finite cell unclosed.
+        closing = self.box_closing and bool(np.isfinite(lower).all())
         if cache is None or cache[0].shape != lower.shape:
             infl = inflated_heights_m(lower, c, self.planning.safety_margin_m)
-            self._box_cache = cache = (lower.copy(), infl, None, None)
+            closed = closed_heights_m(lower, r_cells) if closing else None
+            self._box_cache = cache = (lower.copy(), infl, None, None, closed)
         elif not np.array_equal(cache[0], lower):
             infl = reinflated_heights_m(cache[1], cache[0], lower, c, self.planning.safety_margin_m)
-            self._box_cache = cache = (lower.copy(), infl, None, None)
+            closed = None
+            if closing:
+                closed = (
+                    closed_heights_m(lower, r_cells)
+                    if cache[4] is None
+                    else refreshed_locally(
+                        cache[4], cache[0], lower, 2 * r_cells, lambda a: closed_heights_m(a, r_cells)
+                    )
+                )
+            self._box_cache = cache = (lower.copy(), infl, None, None, closed)
         if cache[2] != win:
             relevant = self.uav.min_altitude_m - self.planning.safety_margin_m
             # Walls the UAV cannot overfly once inflated form one height band (see building_boxes).
             wall = self.uav.max_altitude_m - self.planning.safety_margin_m
-            part = (
-                closed_window(lower, win, margin_cells(self.planning.safety_margin_m, c))
-                if self.box_closing
-                else lower[win[0] : win[1], win[2] : win[3]]
-            )
+            if not self.box_closing:
+                part = lower[win[0] : win[1], win[2] : win[3]]
+            elif cache[4] is not None:
+                part = cache[4][win[0] : win[1], win[2] : win[3]]
+            else:
+                part = closed_window(lower, win, r_cells)
             boxes = building_boxes(part, c, relevant, wall_height_m=wall)
             boxes[:, [0, 2]] += win[0] * c
             boxes[:, [1, 3]] += win[2] * c
-            self._box_cache = cache = (cache[0], cache[1], win, boxes)
+            self._box_cache = cache = (cache[0], cache[1], win, boxes, cache[4])
         assert cache[3] is not None
         return cache[1], cache[3]
 

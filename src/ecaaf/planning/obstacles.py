@@ -126,6 +126,16 @@ def closed_window(lower_m: FloatArray, window: tuple[int, int, int, int], r: int
     return np.array(closed[g:-g, g:-g])
 
 
+def closed_heights_m(lower_m: FloatArray, r: int) -> FloatArray:
+    """:func:`closed_window` of the whole raster: the closing of every cell, cells beyond the
+    raster counting 0 (it is padded by ``2 r`` zeros, so the dilation beyond its edge counts as
+    in a window's closing). A cell's closing depends on the raster within ``2 r`` cells, so the
+    planner keeps this raster and refreshes it locally as the map grows
+    (:func:`ecaaf.planning.belief.refreshed_locally`)."""
+    lower = np.asarray(lower_m, dtype=np.float64)
+    return closed_window(lower, (0, lower.shape[0], 0, lower.shape[1]), r)
+
+
 @numba.njit(cache=True)
 def _label_stats(
     flat: NDArray[np.intp], values: NDArray[np.float64], wall: NDArray[np.bool_], n: int

@@ -150,9 +150,7 @@ class OnlinePlanner(FieldManager, SafetyGate):
             else None
         )
         self._prev: Plan | None = None
-        self._box_cache: (
-            tuple[FloatArray, FloatArray, tuple[int, int, int, int] | None, FloatArray | None] | None
-        ) = None
+        self._box_cache = None
         self._best_ttg: tuple[float, float] | None = None  # (best T since the stall clock started, when)
         self._ground: set[tuple[int, int]] = set()  # squares the UAV has been over (see _stalled)
         self.field: TimeToGoField | None = None
