@@ -61,7 +61,13 @@ def test_out_of_range_links_defer_to_the_validating_path() -> None:
     par = link_parameters(s)
     bs = np.array([[0.0, 0.0, 25.0], [100.0, 0.0, 25.0]])
     los = np.array([True, False])
-    for p in ([50.0, 0.0, 1.0], [50.0, 0.0, 301.0], [4100.0, 0.0, 50.0], [np.nan, 0.0, 50.0], [0.0, 0.0, 25.0]):
+    for p in (
+        [50.0, 0.0, 1.0],
+        [50.0, 0.0, 301.0],
+        [4100.0, 0.0, 50.0],
+        [np.nan, 0.0, 50.0],
+        [0.0, 0.0, 25.0],
+    ):
         p = np.array(p)
         assert gains_or_none(bs, p, los, par) is None
         with pytest.raises(InputError):
