@@ -73,3 +73,26 @@ def test_out_of_range_links_defer_to_the_validating_path() -> None:
         with pytest.raises(InputError):
             channel_gain_db(bs, np.broadcast_to(p, bs.shape), los, s)
     assert gains_or_none(bs, np.array([50.0, 10.0, 50.0]), los, par) is not None
+
+
+@pytest.mark.parametrize("over", SCENARIOS[:3])
+def test_gain_tables_equal_the_vectorised_link_budget(over: dict) -> None:
+    """A radio map's (LoS, NLoS) tables from the compiled pass equal ``channel_gain_db`` of each
+    state on the grid bit for bit (both path-loss regimes in one grid); a grid with points the
+    kernel does not take goes through ``channel_gain_db`` and raises its error."""
+    from ecaaf.mapping.linkmodel import comm_link_model
+
+    s = _scenario(**over)
+    model = comm_link_model(s)
+    x = np.linspace(0.0, 400.0, 41)
+    z = np.array([1.5, 10.0, 22.5, 22.6, 35.0, 60.0, 300.0])
+    pts = np.stack(np.meshgrid(x, x, z, indexing="ij"), axis=-1)
+    bs = np.array([123.0, 257.0, 25.0])
+    g_los, g_nlos = model.gain_tables_db(bs, pts)
+    assert g_los.shape == pts.shape[:-1]
+    np.testing.assert_array_equal(g_los, channel_gain_db(bs, pts, np.full(pts.shape[:-1], True), s))
+    np.testing.assert_array_equal(g_nlos, channel_gain_db(bs, pts, np.full(pts.shape[:-1], False), s))
+    far = pts.copy()
+    far[0, 0, -1] = [5000.0, 0.0, 60.0]  # beyond the 4 km validity range
+    with pytest.raises(InputError):
+        model.gain_tables_db(bs, far)

@@ -5,6 +5,8 @@ The radio map only needs two vectorised functions, so the channel is a parameter
 - ``gain_db(bs_xyz (3,), uav_xyz (..., 3), los (...) bool) -> (...) dB`` — channel gain
   ``-PL + G_bs + G_uav`` with the LoS or NLoS path loss;
 - ``capacity_bps(gain_db (...)) -> (...) bit/s`` — uplink capacity at that gain;
+- optionally ``gain_tables_db(bs_xyz, uav_xyz) -> (LoS, NLoS)``: ``gain_db`` of both states at
+  once (the comm model's is compiled), which the radio map uses for its tables when present;
 - ``path_loss_db(bs_xyz, uav_xyz, los) -> (...) dB`` and ``bs_antenna_gain_db(bs_xyz, uav_xyz)
   -> (...) dBi`` (best sector) — the link budget's terms, for the radio map's per-cell tables of
   them (:meth:`RadioMap.link_budget_tables`); a model without them still gives gain and capacity.
@@ -100,7 +102,9 @@ def comm_link_model(scenario: Scenario) -> LinkModel:
 
     This is the one place where the radio map meets ``ecaaf.comm``.
     """
-    from ecaaf.comm import antenna, link
+    from ecaaf.comm import antenna, link, link_kernel
+
+    params = link_kernel.link_parameters(scenario)
 
     class _CommLink:
         def gain_db(
@@ -110,6 +114,21 @@ def comm_link_model(scenario: Scenario) -> LinkModel:
 
         def capacity_bps(self, gain_db: NDArray[np.float64]) -> NDArray[np.float64]:
             return np.asarray(link.uplink_capacity_bps(gain_db, scenario), dtype=np.float64)
+
+        def gain_tables_db(
+            self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64]
+        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+            """(LoS, NLoS) ``gain_db`` at every point, compiled (same bits); points the kernel
+            does not take go through ``gain_db``, which names what is out of range."""
+            pts = np.ascontiguousarray(np.asarray(uav_xyz, dtype=np.float64).reshape(-1, 3))
+            bs = np.ascontiguousarray(np.asarray(bs_xyz, dtype=np.float64).reshape(3))
+            g_los, g_nlos = link_kernel.gain_tables_db(bs, pts, params)
+            shape = np.shape(uav_xyz)[:-1]
+            if np.isnan(g_los).any() or np.isnan(g_nlos).any():
+                return self.gain_db(bs_xyz, uav_xyz, np.full(shape, True)), self.gain_db(
+                    bs_xyz, uav_xyz, np.full(shape, False)
+                )
+            return g_los.reshape(shape), g_nlos.reshape(shape)
 
         def path_loss_db(
             self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64], los: NDArray[np.bool_]

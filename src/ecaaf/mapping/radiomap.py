@@ -130,11 +130,19 @@ class RadioMap(LinkBudgetViews):
         n_bins = math.ceil(360.0 / az_bin_deg) * math.ceil(180.0 / el_bin_deg)
         self.sticky_nlos = np.zeros((nb, n_bins), dtype=np.bool_)
         self._columns: dict[int, ColumnIndex] = {}
+        both = getattr(link, "gain_tables_db", None)  # both states in one pass, where offered
         for b in self.active:
             bs = self.bs_xyz_m[b]
-            for los, g, cap in ((True, self.gain_los_db, self.capacity_los_bps),
-                                (False, self.gain_nlos_db, self.capacity_nlos_bps)):  # fmt: skip
-                gain = link.gain_db(bs, pts, np.full(shape, los))
+            gains = (
+                both(bs, pts)
+                if both is not None
+                else (
+                    link.gain_db(bs, pts, np.full(shape, True)),
+                    link.gain_db(bs, pts, np.full(shape, False)),
+                )
+            )
+            for gain, g, cap in ((gains[0], self.gain_los_db, self.capacity_los_bps),
+                                 (gains[1], self.gain_nlos_db, self.capacity_nlos_bps)):  # fmt: skip
                 g[b] = gain
                 cap[b] = link.capacity_bps(gain)
             self.bins[b] = direction_bins(bs, pts, az_bin_deg, el_bin_deg)
