@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ecaaf.planning.belief import inflated_heights_m, margin_cells, refreshed_locally
+from ecaaf.planning.belief import changed_box, inflated_heights_m, margin_cells, refreshed_locally
 from ecaaf.planning.obstacles import (
     _band_rectangles,
     building_boxes,
@@ -132,7 +132,14 @@ def test_kept_closing_refreshed_locally_equals_a_window_closing(seed: int) -> No
         i, j = int(rng.integers(0, nx)), int(rng.integers(0, ny))
         w, d = int(rng.integers(1, 15)), int(rng.integers(1, 15))
         lower[i : i + w, j : j + d] = np.where(rng.random((w, d))[: nx - i, : ny - j] < 0.5, 40.0, 0.0)
+        box = changed_box(before, lower)
+        again = refreshed_locally(closed, before, lower, 2 * r, lambda a: closed_heights_m(a, r), box)
         closed = refreshed_locally(closed, before, lower, 2 * r, lambda a: closed_heights_m(a, r))
+        assert np.array_equal(again, closed)
+        assert (
+            box is None
+            or (lower != before)[box[0] : box[1], box[2] : box[3]].sum() == (lower != before).sum()
+        )
         infl = reinflated_heights_m(infl, before, lower, cell, margin)
         assert np.array_equal(closed, closed_heights_m(lower, r))
         assert np.array_equal(infl, inflated_heights_m(lower, cell, margin))

@@ -89,7 +89,12 @@ def inflated_heights_m(lower_m: FloatArray, cell_m: float, margin_m: float) -> F
 
 
 def reinflated_heights_m(
-    inflated_m: FloatArray, before_m: FloatArray, lower_m: FloatArray, cell_m: float, margin_m: float
+    inflated_m: FloatArray,
+    before_m: FloatArray,
+    lower_m: FloatArray,
+    cell_m: float,
+    margin_m: float,
+    changed: tuple[int, int, int, int] | None = None,
 ) -> FloatArray:
     """:func:`inflated_heights_m` of ``lower_m``, given ``inflated_m`` of ``before_m`` (same
     shape): only the bounding box of the changed cells, grown by the dilation radius, is
@@ -98,8 +103,17 @@ def reinflated_heights_m(
     """
     r = margin_cells(margin_m, cell_m)
     return refreshed_locally(
-        inflated_m, before_m, lower_m, r, lambda part: inflated_heights_m(part, cell_m, margin_m)
+        inflated_m, before_m, lower_m, r, lambda part: inflated_heights_m(part, cell_m, margin_m), changed
     )
+
+
+def changed_box(before_m: FloatArray, lower_m: FloatArray) -> tuple[int, int, int, int] | None:
+    """Bounding box ``(i0, i1, j0, j1)`` (exclusive ends) of the cells that differ; None if none."""
+    changed = np.asarray(lower_m) != before_m
+    rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
+    if rows.size == 0:
+        return None
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
 
 
 def refreshed_locally(
@@ -108,6 +122,7 @@ def refreshed_locally(
     lower_m: FloatArray,
     reach: int,
     op: Callable[[FloatArray], FloatArray],
+    changed: tuple[int, int, int, int] | None = None,
 ) -> FloatArray:
     """``op(lower_m)``, given ``out_m = op(before_m)``, for an ``op`` whose value at a cell depends
     on the input within ``reach`` cells (chessboard) and that treats cells beyond its input as 0.
@@ -115,18 +130,18 @@ def refreshed_locally(
     Only the bounding box of the changed cells grown by ``reach`` can change; it is recomputed
     from the input grown by twice ``reach``: the zero padding ``op`` puts beyond that sub-raster
     is exact at the raster's own edge and reaches no recomputed cell elsewhere (they lie
-    ``reach`` cells inside it).
+    ``reach`` cells inside it). ``changed``: :func:`changed_box` of the two rasters, when the
+    caller has it (several rasters refreshed for one change).
     """
     lower = np.asarray(lower_m, dtype=np.float64)
-    changed = lower != before_m
-    rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
+    box = changed_box(before_m, lower) if changed is None else changed
     out = np.array(out_m, dtype=np.float64)
-    if rows.size == 0:
+    if box is None:
         return out
     r = reach
     nx, ny = lower.shape
-    i0, i1 = max(int(rows[0]) - r, 0), min(int(rows[-1]) + 1 + r, nx)
-    j0, j1 = max(int(cols[0]) - r, 0), min(int(cols[-1]) + 1 + r, ny)
+    i0, i1 = max(box[0] - r, 0), min(box[1] + r, nx)
+    j0, j1 = max(box[2] - r, 0), min(box[3] + r, ny)
     a0, a1, b0, b1 = max(i0 - r, 0), min(i1 + r, nx), max(j0 - r, 0), min(j1 + r, ny)
     part = op(lower[a0:a1, b0:b1])
     out[i0:i1, j0:j1] = part[i0 - a0 : i1 - a0, j0 - b0 : j1 - b0]

@@ -20,6 +20,7 @@ from ecaaf.config import PlanningConfig, UavConfig
 from ecaaf.planning.belief import (
     FloatArray,
     PlannerBelief,
+    changed_box,
     inflated_heights_m,
     margin_cells,
     refreshed_locally,
@@ -148,15 +149,15 @@ class FieldManager(_PlannerState):
             infl = inflated_heights_m(lower, c, self.planning.safety_margin_m)
             closed = closed_heights_m(lower, r_cells) if closing else None
             self._box_cache = cache = (lower.copy(), infl, None, None, closed)
-        elif not np.array_equal(cache[0], lower):
-            infl = reinflated_heights_m(cache[1], cache[0], lower, c, self.planning.safety_margin_m)
+        elif (box := changed_box(cache[0], lower)) is not None:
+            infl = reinflated_heights_m(cache[1], cache[0], lower, c, self.planning.safety_margin_m, box)
             closed = None
             if closing:
                 closed = (
                     closed_heights_m(lower, r_cells)
                     if cache[4] is None
                     else refreshed_locally(
-                        cache[4], cache[0], lower, 2 * r_cells, lambda a: closed_heights_m(a, r_cells)
+                        cache[4], cache[0], lower, 2 * r_cells, lambda a: closed_heights_m(a, r_cells), box
                     )
                 )
             self._box_cache = cache = (lower.copy(), infl, None, None, closed)

@@ -203,7 +203,8 @@ class Mission:
             return empty, empty
         # the merge is the only writer of the explored map, so its coverage changes only here
         self._coverage = self.explored.coverage()
-        flat = np.unique(np.concatenate(changed))
+        # one merge's cells are already unique and sorted (ExploredMap.merge)
+        flat = changed[0] if len(changed) == 1 else np.unique(np.concatenate(changed))
         return flat // ny, flat % ny
 
     def _csi_report(self, link: TrueLink) -> None:
