@@ -83,3 +83,36 @@ def test_query_table_rejects_bad_points() -> None:
             rm.query_table(0, np.array(bad, dtype=float))
     with pytest.raises(InputError, match="index"):
         rm.query_table(rm.n_bs, np.array([1.0, 1.0, 20.0]))
+
+
+def _direction_bins_numpy(bs_xyz, xyz, az_bin_deg, el_bin_deg):
+    """The vectorised formula ``direction_bins`` computed before it was compiled (reference)."""
+    import math
+
+    d = np.asarray(xyz, dtype=np.float64) - bs_xyz
+    az = np.degrees(np.arctan2(d[..., 1], d[..., 0])) % 360.0
+    el = np.degrees(np.arctan2(d[..., 2], np.hypot(d[..., 0], d[..., 1])))
+    n_az, n_el = math.ceil(360.0 / az_bin_deg), math.ceil(180.0 / el_bin_deg)
+    ia = np.minimum(np.floor(az / az_bin_deg), n_az - 1).astype(np.int32)
+    ie = np.minimum(np.floor((el + 90.0) / el_bin_deg), n_el - 1).astype(np.int32)
+    return (ia * n_el + ie).astype(np.int32)
+
+
+@pytest.mark.parametrize("bins_deg", [(5.0, 5.0), (7.0, 3.0), (360.0, 180.0), (0.7, 1.3)])
+def test_direction_bins_equal_the_vectorised_formula(bins_deg: tuple[float, float]) -> None:
+    """Compiled CSI direction bins equal the numpy formula: random points, points on the axes
+    (azimuth 0 / 90 / 180 / 270 deg, straight above and below, the BS itself), shapes (3,),
+    (n, 3) and (a, b, 3)."""
+    from ecaaf.mapping.radiomap_axes import direction_bins
+
+    rng = np.random.default_rng(7)
+    bs = np.array([150.0, 220.0, 25.0])
+    pts = bs + rng.normal(0.0, 100.0, size=(2000, 3))
+    axes = np.array([[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1], [0, 0, 0],
+                     [-1, -1e-300, 0], [-1, 1e-300, 0], [1, -1e-17, 0]], dtype=float)  # fmt: skip
+    pts = np.concatenate([pts, bs + 50.0 * axes])
+    for shaped in (pts, pts[:1000].reshape(20, 50, 3), pts[-4]):
+        got = direction_bins(bs, shaped, *bins_deg)
+        want = _direction_bins_numpy(bs, shaped, *bins_deg)
+        assert got.dtype == np.int32 and got.shape == want.shape
+        assert np.array_equal(got, want)
