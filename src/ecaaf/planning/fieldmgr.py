@@ -141,18 +141,21 @@ class FieldManager(_PlannerState):
         )
         cache = self._box_cache
         r_cells = margin_cells(self.planning.safety_margin_m, c)
-        # The closed raster is kept for the whole map and refreshed where the map changed
-        # (exact: a closing reads 2 r cells round it); only while every cell is finite, as
-        # closed_window leaves a window with a non-finite cell unclosed.
-        closing = self.box_closing and bool(np.isfinite(lower).all())
+
+        def closing() -> bool:
+            """Keep a closed raster: it is kept for the whole map and refreshed where the map
+            changed (exact: a closing reads 2 r cells round it), only while every cell is
+            finite, as closed_window leaves a window with a non-finite cell unclosed."""
+            return self.box_closing and bool(np.isfinite(lower).all())
+
         if cache is None or cache[0].shape != lower.shape:
             infl = inflated_heights_m(lower, c, self.planning.safety_margin_m)
-            closed = closed_heights_m(lower, r_cells) if closing else None
+            closed = closed_heights_m(lower, r_cells) if closing() else None
             self._box_cache = cache = (lower.copy(), infl, None, None, closed)
         elif (box := changed_box(cache[0], lower)) is not None:
             infl = reinflated_heights_m(cache[1], cache[0], lower, c, self.planning.safety_margin_m, box)
             closed = None
-            if closing:
+            if closing():
                 closed = (
                     closed_heights_m(lower, r_cells)
                     if cache[4] is None
