@@ -35,6 +35,9 @@ from numpy.typing import NDArray
 __all__ = ["travel_time"]
 
 _FAR, _TRIAL, _ACCEPTED, _MASKED = 0, 1, 2, 3
+#: The padded grid's cell count must fit the heap's int32 indices (int32 halves the index
+#: arrays' memory traffic; measured ~20 % of a march on the default grid).
+_MAX_CELLS = 2**31 - 1
 
 
 @numba.njit(cache=True, inline="always")
@@ -132,11 +135,10 @@ def _march(source_s, speed, masked, h, order):
     size = px * py * pz
     strides = (py * pz, pz, 1)
     ih2 = (1.0 / (h[0] * h[0]), 1.0 / (h[1] * h[1]), 1.0 / (h[2] * h[2]))
-    T = np.full(size, np.inf)  # tentative and accepted times
-    acc = np.full(size, np.inf)  # accepted times only
+    acc = np.full(size, np.inf)  # accepted times only (a trial cell's time is in the heap)
     state = np.full(size, _MASKED, dtype=np.int8)
     inv_f2 = np.zeros(size)
-    sources = np.empty(nx * ny * nz, dtype=np.int64)
+    sources = np.empty(nx * ny * nz, dtype=np.int32)
     n_src = 0
     for i in range(nx):
         for j in range(ny):
@@ -148,12 +150,12 @@ def _march(source_s, speed, masked, h, order):
                 inv_f2[f] = 1.0 / (speed[i, j, l] * speed[i, j, l])
                 if math.isfinite(source_s[i, j, l]):
                     state[f] = _ACCEPTED
-                    T[f] = acc[f] = source_s[i, j, l]
+                    acc[f] = source_s[i, j, l]
                     sources[n_src] = f
                     n_src += 1
     heap_val = np.empty(nx * ny * nz)
-    heap_idx = np.empty(nx * ny * nz, dtype=np.int64)
-    pos = np.empty(size, dtype=np.int64)
+    heap_idx = np.empty(nx * ny * nz, dtype=np.int32)
+    pos = np.empty(size, dtype=np.int32)
     n_heap = 0
     # The sources' neighbours are the first trial cells; then accept the smallest trial cell,
     # update its neighbours, repeat.
@@ -164,13 +166,14 @@ def _march(source_s, speed, masked, h, order):
             k_src += 1
         elif n_heap > 0:
             flat = heap_idx[0]
+            t_flat = heap_val[0]
             n_heap -= 1
             if n_heap > 0:
                 heap_val[0], heap_idx[0] = heap_val[n_heap], heap_idx[n_heap]
                 pos[heap_idx[0]] = 0
                 _sift_down(heap_val, heap_idx, pos, 0, n_heap)
             state[flat] = _ACCEPTED
-            acc[flat] = T[flat]
+            acc[flat] = t_flat
         else:
             break
         for nb in (
@@ -187,13 +190,11 @@ def _march(source_s, speed, masked, h, order):
             t = _update(acc, inv_f2, nb, strides, ih2, order)
             if st == _FAR:
                 state[nb] = _TRIAL
-                T[nb] = t
                 heap_val[n_heap], heap_idx[n_heap] = t, nb
                 pos[nb] = n_heap
                 n_heap += 1
                 _sift_up(heap_val, heap_idx, pos, n_heap - 1)
-            elif t < T[nb]:
-                T[nb] = t
+            elif t < heap_val[pos[nb]]:
                 heap_val[pos[nb]] = t
                 _sift_up(heap_val, heap_idx, pos, pos[nb])
     return acc.reshape((px, py, pz))[2:-2, 2:-2, 2:-2].copy()
@@ -226,6 +227,8 @@ def travel_time(
         raise ValueError("travel_time needs a positive speed in every cell that is not masked")
     if order not in (1, 2):
         raise ValueError(f"order must be 1 or 2, got {order}")
+    if math.prod(n + 4 for n in src.shape) > _MAX_CELLS:
+        raise ValueError(f"travel_time: grid {src.shape} too large (the heap indexes cells with int32)")
     h = np.asarray(spacing_m, dtype=np.float64).reshape(3)
     out: NDArray[np.float64] = _march(src, spd, msk, h, order)
     return out
