@@ -8,7 +8,9 @@ machinery is exercised end to end. ``ECAAF_TEST_FAIL_ON=<i>`` makes test i raise
 
 from __future__ import annotations
 
+import dataclasses
 import os
+import time
 
 import numpy as np
 
@@ -30,6 +32,7 @@ def run_straight_test(scenario: Scenario, test_index: int) -> dict[str, MissionM
     dt = scenario.mission.dt_s
     out = {}
     for name in scenario.mission.strategies:
+        t0 = time.perf_counter()
         z, v = _PLAN[name]
         v *= scenario.rng("straight-runner", name).uniform(0.9, 1.1)
         length = float(np.linalg.norm(b - a))
@@ -65,5 +68,6 @@ def run_straight_test(scenario: Scenario, test_index: int) -> dict[str, MissionM
                 fallback=False,
             )
         result = MissionResult(name, rec.freeze(), "arrived", "reached the destination")
-        out[name] = compute_metrics(result, city)
+        # Timed like the package's runner, so the campaign's timing files get per-strategy figures.
+        out[name] = dataclasses.replace(compute_metrics(result, city), wall_s=time.perf_counter() - t0)
     return out

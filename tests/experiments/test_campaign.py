@@ -199,6 +199,19 @@ def test_timings_are_kept_apart_from_the_records(tmp_path: Path) -> None:
         doc = json.loads((out / "timing.json").read_text())
         assert doc["tests_timed"] == 2 and doc["tests_untimed"] == 0
         assert doc["worker_peak_rss_mib_max"] == max(x["worker_peak_rss_mib"] for x in doc["tests"])
+        # Per-strategy real-time factors: simulated time (the records' durations) over wall time.
+        rtf = doc["real_time_factor"]
+        assert sorted(rtf) == ["baseline", "ecaaf", "globemap"]
+        for name, r in rtf.items():
+            runs = [x["missions"][name] for x in doc["tests"]]
+            sims = [
+                json.loads(record_path(out, i).read_text())["metrics"][name]["duration_s"] for i in range(2)
+            ]
+            assert [m["sim_s"] for m in runs] == sims and all(m["wall_s"] > 0 for m in runs)
+            assert r["missions"] == 2 and r["rtf"] == pytest.approx(
+                sum(sims) / sum(m["wall_s"] for m in runs)
+            )
+            assert r["rtf_min"] == pytest.approx(min(m["sim_s"] / m["wall_s"] for m in runs))
 
 
 def test_threads_per_worker_share_the_cores() -> None:

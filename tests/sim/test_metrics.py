@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -111,6 +112,17 @@ def test_dict_round_trip_is_json_exact() -> None:
     assert back == m
     with pytest.raises(InputError):
         MissionMetrics.from_dict({**m.to_dict(), "extra": 1})
+
+
+def test_wall_time_is_not_part_of_the_record() -> None:
+    """A runner's wall time rides along (the campaign's timing files) but never enters the
+    record or equality: records stay byte-identical between runs."""
+    tr = _straight([0.0, 0.1, 0.2], [0.0, 1.0 / 3, 2.0 / 3], {1})
+    m = compute_metrics(MissionResult("ecaaf", tr, "arrived"))
+    timed = dataclasses.replace(m, wall_s=1.25)
+    assert timed == m and timed.to_dict() == m.to_dict() and "wall_s" not in m.to_dict()
+    with pytest.raises(InputError):
+        MissionMetrics.from_dict({**m.to_dict(), "wall_s": 1.25})
 
 
 def test_to_dict_coerces_numpy_scalars() -> None:

@@ -12,8 +12,10 @@ Output directory::
 
     manifest.json         config hash, runner, resolved scenario, package version
     tests/test_00007.json one record per finished test, written atomically the moment it ends
-    timing/test_00007.json wall time of the test and peak RSS of the worker that ran it
-    timing.json           those per-test timings gathered (wall clock: varies run to run)
+    timing/test_00007.json wall time of the test (and of each strategy's mission, where the
+                          runner timed them) and peak RSS of the worker that ran it
+    timing.json           those per-test timings gathered, with each strategy's real-time
+                          factor (wall clock: varies run to run)
     per_test.csv          tidy table: test, seed, strategy, metric columns
     summary.json          Table 1 with CIs and paired differences (ecaaf.experiments.report)
     table1.txt            the same as text, beside the paper's numbers
@@ -173,7 +175,7 @@ def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, A
     scenario = Scenario.model_validate_json(scenario_json)
     ts = derive_test_scenario(scenario, index)
     result = resolve_runner(runner_ref)(ts, index)
-    timing = {
+    timing: dict[str, Any] = {
         "wall_s": time.perf_counter() - t0,
         "worker_peak_rss_mib": worker_peak_rss_mib(),
         "numba_threads": numba_threads_in_use(),
@@ -192,6 +194,8 @@ def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, A
                 f"runner {runner_ref}: result for {s!r} in test {index} is not its MissionMetrics"
             )
         metrics[s] = m.to_dict()
+        if m.wall_s is not None:  # the runner timed its missions: per-strategy real-time factors
+            timing.setdefault("missions", {})[s] = {"wall_s": float(m.wall_s), "sim_s": float(m.duration_s)}
     assert ts.mission.start_m is not None and ts.mission.destination_m is not None
     return {
         "test": index,

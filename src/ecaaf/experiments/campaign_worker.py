@@ -8,10 +8,14 @@ one to three segments of a step then waits for a descheduled thread (measured on
 2-core machine, campaign test 8, ECAAF: the trace row's one-segment radio-map query took 1.7 to
 2.1 ms per step with 2 numba threads, 0.4 ms with 1).
 
-``timing/test_00007.json`` holds the wall time of one test and the peak resident memory of the
-worker process that ran it; ``timing.json`` gathers them (issue 6 targets: the 20-test campaign
-with 2 workers <= 5 min, peak memory per worker <= 1 GiB). A worker's peak RSS is its
-process's own high-water mark (``VmHWM``; see :func:`worker_peak_rss_mib`) so far, so it covers every test that worker ran.
+``timing/test_00007.json`` holds the wall time of one test, the peak resident memory of the
+worker process that ran it and, where the runner timed them (the default one does), each
+strategy's mission wall time and simulated time; ``timing.json`` gathers them, with each
+strategy's real-time factor over the campaign, measured under the campaign's own load (``W``
+workers share the cores). Issue 6 targets: RTF >= 20 per strategy, the 20-test campaign with 2
+workers <= 5 min, peak memory per worker <= 1 GiB. A worker's peak RSS is its process's own
+high-water mark (``VmHWM``; see :func:`worker_peak_rss_mib`) so far, so it covers every test
+that worker ran.
 """
 
 from __future__ import annotations
@@ -92,4 +96,24 @@ def write_timing_summary(out: Path, indices: list[int]) -> None:
         doc["test_wall_s_median"] = statistics.median(walls)
         doc["test_wall_s_total"] = sum(walls)
         doc["worker_peak_rss_mib_max"] = max(float(t["worker_peak_rss_mib"]) for t in tests)
+        doc["real_time_factor"] = _real_time_factors(tests)
     atomic_write_text(out / "timing.json", json.dumps(doc, sort_keys=True, indent=2) + "\n")
+
+
+def _real_time_factors(tests: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Per strategy over the timed missions: simulated s / wall s of all of them together
+    (``rtf``), and the median and minimum of the missions' own factors."""
+    per: dict[str, list[tuple[float, float]]] = {}
+    for t in tests:
+        for name, m in t.get("missions", {}).items():
+            per.setdefault(name, []).append((float(m["sim_s"]), float(m["wall_s"])))
+    out: dict[str, dict[str, float]] = {}
+    for name, runs in sorted(per.items()):
+        own = [sim / wall for sim, wall in runs if wall > 0]
+        out[name] = {
+            "missions": float(len(runs)),
+            "rtf": sum(sim for sim, _ in runs) / max(sum(wall for _, wall in runs), 1e-12),
+            "rtf_median": statistics.median(own) if own else float("nan"),
+            "rtf_min": min(own) if own else float("nan"),
+        }
+    return out

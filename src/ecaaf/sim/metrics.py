@@ -12,7 +12,7 @@ those of row k. The last row closes the mission and starts no step.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -58,11 +58,17 @@ class MissionMetrics:
     fallbacks: int
     collisions: int
     energy_j: float
+    #: Wall-clock seconds the mission took, where its runner timed it: a measurement of the
+    #: machine, not a result (it varies run to run), so it stays out of the record (``to_dict``,
+    #: ``from_dict``) and of equality. The campaign files it under ``timing/``.
+    wall_s: float | None = field(default=None, compare=False, metadata={"record": False})
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values (floats stay exact: ``json`` writes their round-trip repr)."""
         out: dict[str, Any] = {}
         for f in fields(self):
+            if not f.metadata.get("record", True):
+                continue
             v = getattr(self, f.name)
             # Coerce numpy scalars a runner may have passed in: json cannot write np.int64.
             out[f.name] = v if isinstance(v, str) else _PY_TYPES[f.name](v)
@@ -70,7 +76,7 @@ class MissionMetrics:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MissionMetrics:
-        names = {f.name for f in fields(cls)}
+        names = {f.name for f in fields(cls) if f.metadata.get("record", True)}
         if set(data) != names:
             raise InputError(f"metrics record has fields {sorted(data)}, expected {sorted(names)}")
         m = cls(**data)

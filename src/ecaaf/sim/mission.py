@@ -25,7 +25,9 @@ frames at 2 frames/m overlap almost entirely; rendering all of them would only c
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import time
 from collections import deque
 from dataclasses import dataclass
 
@@ -379,7 +381,10 @@ def run_campaign_test(scenario: Scenario, test_index: int) -> dict[str, MissionM
 
     city = build_city(scenario)
     start, goal = mission_endpoints(scenario, city)
-    return {
-        name: compute_metrics(run_mission(scenario, city, start, goal, name), city)
-        for name in scenario.mission.strategies
-    }
+    out: dict[str, MissionMetrics] = {}
+    for name in scenario.mission.strategies:
+        t0 = time.perf_counter()
+        result = run_mission(scenario, city, start, goal, name)
+        wall_s = time.perf_counter() - t0
+        out[name] = dataclasses.replace(compute_metrics(result, city), wall_s=wall_s)
+    return out
