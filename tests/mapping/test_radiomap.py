@@ -101,6 +101,62 @@ def test_incremental_update_equals_rebuild(seed: int) -> None:
         rm.update(ExploredMap.empty((3, 3), 1.0, 10.0), np.array([0]), np.array([0]))
 
 
+def _moved_bounds(rng: np.random.Generator, explored: ExploredMap, ix: np.ndarray, iy: np.ndarray) -> None:
+    """New intervals at cells (ix, iy), every way a bound can move: exact heights re-measured up
+    or down (by a hair, a few metres, or to walls above the top layer and back to ground),
+    intervals widened, shrunk, or moved with one bound fixed."""
+    lo, up = explored.lower_m[ix, iy], explored.upper_m[ix, iy]
+    kind = rng.integers(0, 5, ix.size)
+    h = np.where(
+        kind == 0, lo + rng.choice([-1e-7, 1e-7, -2.0, 3.0], ix.size), rng.uniform(0.0, 70.0, ix.size)
+    )
+    h = np.where(kind == 1, rng.choice([0.0, 60.0, 200.0], ix.size), h)  # 60, 200 m: above the 50 m top layer
+    new_lo = np.where(kind <= 1, h, np.where(kind == 2, 0.5 * lo, np.where(kind == 3, lo + 1.0, lo)))
+    new_up = np.where(kind <= 1, h, np.where(kind == 2, up + 4.0, np.where(kind == 3, up - 1.0, up + 2.0)))
+    new_lo = np.maximum(new_lo, 0.0)
+    explored.lower_m[ix, iy] = np.minimum(new_lo, new_up)
+    explored.upper_m[ix, iy] = np.maximum(new_lo, new_up)
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_bounds_moving_both_ways_update_equals_rebuild(seed: int) -> None:
+    """The relevance filter's tests for raised and lowered bounds: after every update of cells
+    whose bounds move up, down or both (near the BSs too, where walls block columns above the
+    top layer), the tables and the raw running maxima equal a rebuild's, bit for bit, while far
+    fewer columns are recomputed than the plain wedges hold."""
+    sc, city = small()
+    rng = np.random.default_rng(seed)
+    explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
+    for _ in explore_frames(rng, city, explored, 6):  # a partly explored map to start from
+        pass
+    rm = build(explored, sc, city)
+    recomputed = plain = 0
+    for _ in range(10):
+        near = rng.integers(0, len(city.stations))
+        bx, by = city.cell_of(city.stations[near].position_m[:2])
+        ix = np.concatenate(
+            [rng.integers(0, city.shape[0], 60), np.clip(bx + rng.integers(-6, 7, 60), 0, city.shape[0] - 1)]
+        )
+        iy = np.concatenate(
+            [rng.integers(0, city.shape[1], 60), np.clip(by + rng.integers(-6, 7, 60), 0, city.shape[1] - 1)]
+        )
+        cells = np.unique(ix * city.shape[1] + iy)
+        ix, iy = cells // city.shape[1], cells % city.shape[1]
+        keep = np.ones(ix.size, dtype=bool)  # leave the BS sites' own cells (a BS inside a wall is refused)
+        for st in city.stations:
+            sx, sy = city.cell_of(st.position_m[:2])
+            keep &= (np.abs(ix - sx) > 1) | (np.abs(iy - sy) > 1)
+        ix, iy = ix[keep], iy[keep]
+        _moved_bounds(rng, explored, ix, iy)
+        plain += sum(rm._columns[b].affected(rm.cell_m, ix, iy).size for b in rm.active)
+        recomputed += rm.update(explored, ix, iy)
+        ref = build(explored, sc, city)
+        for name in (*TABLES, "_raw_lower", "_raw_upper"):
+            np.testing.assert_array_equal(getattr(rm, name), getattr(ref, name), err_msg=name)
+    assert np.isinf(rm._raw_lower).any()  # some columns were blocked above the top layer
+    assert recomputed < 0.8 * plain
+
+
 def test_query_exact_state_and_interpolation() -> None:
     sc, city = small()
     explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)

@@ -11,17 +11,25 @@ rebuild's result. If b lies in a changed square, every column is affected.
 Columns are kept sorted by azimuth, so each changed cell costs a binary search plus the columns
 inside its wedge.
 
-**Relevance filter** (:meth:`ColumnIndex.relevant`). Explored-map evidence normally only
-shrinks a cell's interval (lower up, upper down). A column's z* is a running maximum of cell
-contributions ``z_b + (h - z_b)/t`` (:mod:`ecaaf.geometry.clearance`); with ``t`` bounded by
-the cell's nearest/farthest distance over the column's distance, a raised lower bound that
-cannot reach the column's current ``z_lower`` and a lowered upper bound whose *old*
-contribution was below the current ``z_upper`` leave both maxima bit-identical, so the column
-is skipped. The tests use the scan's raw running maxima (floored just below the lowest layer).
-A column blocked by the lower bound above the top layer (raw ``z_lower = +inf``, the scan
-stopped early) reports ``z_upper = +inf`` too and stays so under shrinking changes: it is
-never recomputed for them. Margins of 1e-9 relative keep rounding on the safe side;
-non-shrinking changes always recompute the whole wedge.
+**Relevance filter** (:meth:`ColumnIndex.relevant`). A column's z* is a running maximum of cell
+contributions ``z_b + (h - z_b)/t`` (:mod:`ecaaf.geometry.clearance`), non-decreasing in the
+cell's height ``h``; ``t`` is bounded by the cell's nearest/farthest distance over the column's
+distance, which bounds a cell's contribution from above. For each bound of a changed cell:
+
+* raised: the new contribution matters only if it can reach the column's current maximum;
+* lowered: the old contribution mattered only if it could have been the maximum.
+
+A column where no changed cell passes these tests keeps both maxima bit-identical: its
+maximum was attained by a cell whose contribution did not fall, and no contribution rose to
+it. The tests use the scan's raw running maxima (floored just below the lowest layer). A column
+blocked by the lower bound above the top layer (raw ``z_lower = +inf``: the scan stopped where
+the running maximum passed ``z_top``) reports ``z_upper = +inf`` too; it stays blocked unless a
+lowered lower bound's old contribution could have passed ``z_top`` (then it is recomputed), and
+upper-bound changes cannot alter it. Margins of 1e-9 relative keep rounding on the safe side
+(layers within the clearance module's tie tolerance of z* are decided by the segment kernel,
+where a contribution that cannot reach z* by the margin cannot decide a tie either).
+Explored-map evidence mostly shrinks a cell's interval, but a re-measured exact height moves
+both bounds up or down (about a quarter of the changed cells in the case study).
 """
 
 from __future__ import annotations
@@ -77,10 +85,12 @@ class ColumnIndex:
         z_bs_m: float,
         raw_lower_m: NDArray[np.float64],
         raw_upper_m: NDArray[np.float64],
+        z_top_m: float,
     ) -> NDArray[np.int64]:
         """Columns in the changed cells' wedges whose z_lower / z_upper the change can move.
 
-        ``raw_*`` are the columns' running maxima (:func:`ecaaf.geometry.clearance.column_states`).
+        ``raw_*`` are the columns' running maxima (:func:`ecaaf.geometry.clearance.column_states`),
+        ``z_top_m`` the ceiling above which its lower-bound scan stops (top layer + tie tolerance).
         """
         mark = np.zeros(self.dist_m.size, dtype=np.uint8)
         _mark_relevant(
@@ -100,6 +110,7 @@ class ColumnIndex:
             float(z_bs_m),
             np.ascontiguousarray(raw_lower_m).ravel(),
             np.ascontiguousarray(raw_upper_m).ravel(),
+            float(z_top_m),
         )
         return np.flatnonzero(mark).astype(np.int64)
 
@@ -140,13 +151,13 @@ def _mark_relevant(
     z0: float,
     zl_col: NDArray[np.float64],
     zu_col: NDArray[np.float64],
+    z_top: float,
 ) -> None:
     for n in range(ix.shape[0]):
         if lo_new[n] == lo_old[n] and up_new[n] == up_old[n]:
             continue
-        shrink = lo_new[n] >= lo_old[n] and up_new[n] <= up_old[n]  # else: the plain wedge
-        if _mark_cell(bx, by, c, theta, order, dist, ix[n], iy[n], mark, shrink,
-                      lo_old[n], up_old[n], lo_new[n], up_new[n], z0, zl_col, zu_col):  # fmt: skip
+        if _mark_cell(bx, by, c, theta, order, dist, ix[n], iy[n], mark, True,
+                      lo_old[n], up_old[n], lo_new[n], up_new[n], z0, zl_col, zu_col, z_top):  # fmt: skip
             return
 
 
@@ -165,7 +176,7 @@ def _mark_wedges(
     none = np.empty(0)
     for n in range(ix.shape[0]):
         if _mark_cell(
-            bx, by, c, theta, order, dist, ix[n], iy[n], mark, False, 0.0, 0.0, 0.0, 0.0, 0.0, none, none
+            bx, by, c, theta, order, dist, ix[n], iy[n], mark, False, 0.0, 0.0, 0.0, 0.0, 0.0, none, none, 0.0
         ):
             return
 
@@ -189,6 +200,7 @@ def _mark_cell(
     z0: float,
     zl_col: NDArray[np.float64],
     zu_col: NDArray[np.float64],
+    z_top: float,
 ) -> bool:
     """Mark the columns behind cell (i, j) (only the relevant ones if ``test``); True = all marked."""
     x0 = i * c
@@ -213,7 +225,7 @@ def _mark_cell(
     hi = tc + hi + _PAD
     r_min = math.hypot(min(max(bx, x0), x1) - bx, min(max(by, y0), y1) - by)
     r_max = math.hypot(max(abs(x0 - bx), abs(x1 - bx)), max(abs(y0 - by), abs(y1 - by)))
-    args = (r_min, r_max, theta, order, dist, mark, test, lo_o, up_o, lo_n, up_n, z0, zl_col, zu_col)
+    args = (r_min, r_max, theta, order, dist, mark, test, lo_o, up_o, lo_n, up_n, z0, zl_col, zu_col, z_top)
     if lo < -math.pi:
         _mark_range(lo + 2 * math.pi, math.pi, *args)
         _mark_range(-math.pi, hi, *args)
@@ -243,6 +255,7 @@ def _mark_range(
     z0: float,
     zl_col: NDArray[np.float64],
     zu_col: NDArray[np.float64],
+    z_top: float,
 ) -> None:
     k0 = np.searchsorted(theta, lo, side="left")
     k1 = np.searchsorted(theta, hi, side="right")
@@ -256,11 +269,24 @@ def _mark_range(
             continue
         t_min = (r_min - _PAD) / d
         t_max = min(1.0, (r_max + _PAD) / d)
-        # A raised lower bound matters only if its contribution can reach the running maximum
-        # (+inf: the column is blocked above the top layer and stays so).
-        if lo_n > lo_o and zl_col[col] != math.inf and _reaches(_bound(lo_n, z0, t_min, t_max), zl_col[col]):
-            mark[col] = 1
-        # A lowered upper bound matters only if its old contribution could have been the maximum
-        # (+inf: blocked by the lower bound above the top layer, which a shrinking change keeps).
-        elif up_n < up_o and _reaches(_bound(up_o, z0, t_min, t_max), zu_col[col]):
-            mark[col] = 1
+        zl = zl_col[col]
+        zu = zu_col[col]
+        # Lower bound. Raised: can the new contribution reach the maximum (+inf: the column is
+        # blocked above the top layer and stays so)? Lowered: could the old one have been the
+        # maximum, or, for a blocked column, have passed the top layer (what stopped the scan)?
+        if lo_n > lo_o:
+            if zl != math.inf and _reaches(_bound(lo_n, z0, t_min, t_max), zl):
+                mark[col] = 1
+                continue
+        elif lo_n < lo_o:
+            if _reaches(_bound(lo_o, z0, t_min, t_max), z_top if zl == math.inf else zl):
+                mark[col] = 1
+                continue
+        # Upper bound: the same tests against z_upper (+inf for a blocked column, which the upper
+        # bound cannot unblock: never reached).
+        if up_n < up_o:
+            if _reaches(_bound(up_o, z0, t_min, t_max), zu):
+                mark[col] = 1
+        elif up_n > up_o:
+            if _reaches(_bound(up_n, z0, t_min, t_max), zu):
+                mark[col] = 1

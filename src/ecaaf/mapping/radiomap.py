@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 
 from ecaaf.config import Scenario
 from ecaaf.errors import InputError
+from ecaaf.geometry.clearance import TIE_TOL_M
 from ecaaf.geometry.freedist import FreeDistance
 from ecaaf.geometry.los import (
     ASSUMED_LOS,
@@ -364,6 +365,7 @@ class RadioMap(LinkBudgetViews):
                 self.bs_xyz_m[b, 2],
                 self._raw_lower[b],
                 self._raw_upper[b],
+                float(self.z_m[-1]) + TIE_TOL_M,  # column_states' z_top
             )
             if cols.size:
                 self._recompute(b, cols)
