@@ -25,7 +25,8 @@ it. The tests use the scan's raw running maxima (floored just below the lowest l
 blocked by the lower bound above the top layer (raw ``z_lower = +inf``: the scan stopped where
 the running maximum passed ``z_top``) reports ``z_upper = +inf`` too; it stays blocked unless a
 lowered lower bound's old contribution could have passed ``z_top`` (then it is recomputed), and
-upper-bound changes cannot alter it. Margins of 1e-9 relative keep rounding on the safe side
+upper-bound changes cannot alter it. Margins of 1e-9 relative keep rounding on the safe side (the
+bound's own rounding too: it is evaluated as ``z0 + k * max(d, r)`` with the slope ``k`` per cell)
 (layers within the clearance module's tie tolerance of z* are decided by the segment kernel,
 where a contribution that cannot reach z* by the margin cannot decide a tie either).
 Explored-map evidence mostly shrinks a cell's interval, but a re-measured exact height moves
@@ -53,11 +54,12 @@ class ColumnIndex:
         self.order = np.argsort(theta, kind="stable").astype(np.int64)
         self.theta_sorted = np.ascontiguousarray(theta[self.order])
         self.dist_m = np.ascontiguousarray(np.hypot(dx, dy).ravel())
+        self.dist_sorted_m = np.ascontiguousarray(self.dist_m[self.order])  # read in wedge order
         self.bs_xy_m = np.asarray(bs_xy_m[:2], dtype=np.float64)
 
     @property
     def nbytes(self) -> int:
-        return int(self.order.nbytes + self.theta_sorted.nbytes + self.dist_m.nbytes)
+        return int(self.order.nbytes + self.theta_sorted.nbytes + 2 * self.dist_m.nbytes)
 
     def affected(self, cell_m: float, ix: NDArray[np.intp], iy: NDArray[np.intp]) -> NDArray[np.int64]:
         """Flat column indices (i * ny + j) whose BS ray may touch any of the given cells."""
@@ -68,7 +70,7 @@ class ColumnIndex:
             float(cell_m),
             self.theta_sorted,
             self.order,
-            self.dist_m,
+            self.dist_sorted_m,
             np.ascontiguousarray(ix, dtype=np.int64),
             np.ascontiguousarray(iy, dtype=np.int64),
             mark,
@@ -99,7 +101,7 @@ class ColumnIndex:
             float(cell_m),
             self.theta_sorted,
             self.order,
-            self.dist_m,
+            self.dist_sorted_m,
             np.ascontiguousarray(ix, dtype=np.int64),
             np.ascontiguousarray(iy, dtype=np.int64),
             mark,
@@ -116,11 +118,16 @@ class ColumnIndex:
 
 
 @numba.njit(cache=True, inline="always")
-def _bound(h: float, z0: float, t_min: float, t_max: float) -> float:
-    """Largest contribution z0 + (h - z0)/t of a cell whose crossing lies within [t_min, t_max]."""
+def _slope(h: float, z0: float, r_min: float, r_max: float) -> tuple[float, float]:
+    """``(k, r)`` with ``z0 + k * max(d, r)`` the largest contribution ``z0 + (h - z0)/t`` of a
+    cell of height h to a column at distance d, its crossing within ``t`` in [r_min/d, r_max/d]
+    (padded; the entry binds above the BS, the exit below). Per cell, so the per-column test
+    is one multiply-add instead of three divisions."""
     if h > z0:
-        return math.inf if t_min <= 0.0 else z0 + (h - z0) / t_min
-    return z0 + (h - z0) / t_max
+        lo = r_min - _PAD
+        return (math.inf if lo <= 0.0 else (h - z0) / lo), 0.0
+    hi = r_max + _PAD
+    return (h - z0) / hi, hi
 
 
 @numba.njit(cache=True, inline="always")
@@ -259,34 +266,36 @@ def _mark_range(
 ) -> None:
     k0 = np.searchsorted(theta, lo, side="left")
     k1 = np.searchsorted(theta, hi, side="right")
+    near = r_min - _PAD
+    # The bounds' changes (+1 raised, -1 lowered) and the contribution slope each test uses:
+    # a raised bound's new height, a lowered one's old height.
+    dl = 1 if lo_n > lo_o else (-1 if lo_n < lo_o else 0)
+    du = 1 if up_n > up_o else (-1 if up_n < up_o else 0)
+    kl, rl = _slope(lo_n if dl > 0 else lo_o, z0, r_min, r_max)
+    ku, ru = _slope(up_n if du > 0 else up_o, z0, r_min, r_max)
     for k in range(k0, k1):
+        d = dist[k]
+        if d < near:
+            continue
         col = order[k]
-        d = dist[col]
-        if mark[col] or d < r_min - _PAD:
+        if mark[col]:
             continue
         if not test or d <= 0.0:
             mark[col] = 1
             continue
-        t_min = (r_min - _PAD) / d
-        t_max = min(1.0, (r_max + _PAD) / d)
-        zl = zl_col[col]
-        zu = zu_col[col]
         # Lower bound. Raised: can the new contribution reach the maximum (+inf: the column is
         # blocked above the top layer and stays so)? Lowered: could the old one have been the
         # maximum, or, for a blocked column, have passed the top layer (what stopped the scan)?
-        if lo_n > lo_o:
-            if zl != math.inf and _reaches(_bound(lo_n, z0, t_min, t_max), zl):
+        zl = zl_col[col]
+        if dl > 0:
+            if zl != math.inf and _reaches(z0 + kl * max(d, rl), zl):
                 mark[col] = 1
                 continue
-        elif lo_n < lo_o:
-            if _reaches(_bound(lo_o, z0, t_min, t_max), z_top if zl == math.inf else zl):
+        elif dl < 0:
+            if _reaches(z0 + kl * max(d, rl), z_top if zl == math.inf else zl):
                 mark[col] = 1
                 continue
         # Upper bound: the same tests against z_upper (+inf for a blocked column, which the upper
         # bound cannot unblock: never reached).
-        if up_n < up_o:
-            if _reaches(_bound(up_o, z0, t_min, t_max), zu):
-                mark[col] = 1
-        elif up_n > up_o:
-            if _reaches(_bound(up_n, z0, t_min, t_max), zu):
-                mark[col] = 1
+        if du != 0 and _reaches(z0 + ku * max(d, ru), zu_col[col]):
+            mark[col] = 1
