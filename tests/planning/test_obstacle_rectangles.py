@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from ecaaf.planning.belief import changed_box, inflated_heights_m, margin_cells, refreshed_locally
+from ecaaf.planning.box_kernels import band_rectangles
 from ecaaf.planning.obstacles import (
-    _band_rectangles,
     building_boxes,
     closed_window,
     face_distance_m,
@@ -66,7 +66,7 @@ def test_band_rectangles_equal_the_reference(seed: int) -> None:
         height = rng.choice([rng.uniform(0.0, 20.0, (n, m)), rng.uniform(10.0, 60.0, (n, m))], axis=0)
         height = np.where(rng.random((n, m)) < 0.2, 150.0, height)
         spread = float(rng.choice([0.0, 2.0, 5.0, 100.0]))
-        rects, tops = _band_rectangles(mask, height, 47.0, spread)
+        rects, tops = band_rectangles(mask, height, 47.0, spread)
         got = {tuple(int(v) for v in r) for r in rects}
         assert got == _reference(mask, height, 47.0, spread)
         assert len(got) == rects.shape[0]
@@ -179,25 +179,59 @@ def test_face_retry_boxes_cover_both_walls_of_a_street() -> None:
     assert interleaved_nearest_boxes(boxes[:5], boxes[:5], rejected, 8).shape == (5, 5)
 
 
-def test_label_stats_equal_numpy_ufunc_at() -> None:
-    """The one-pass per-component statistics equal bincount / maximum.at / minimum.at (NaN too)."""
+def _scipy_building_boxes(
+    lower: np.ndarray, cell_m: float, min_height_m: float, min_fill: float, wall_m: float, band_m: float
+) -> np.ndarray:
+    """The SciPy version the compiled one replaced: label, find_objects, a loop per component."""
     from scipy import ndimage
 
-    from ecaaf.planning.obstacles import _label_stats
+    labels, n = ndimage.label(lower > max(min_height_m, 0.0))
+    if n == 0:
+        return np.zeros((0, 5))
+    out = []
+    for k, sl in enumerate(ndimage.find_objects(labels)):
+        comp = labels[sl] == k + 1
+        vals = lower[sl][comp]
+        area = comp.size
+        all_wall = bool(np.all(vals >= wall_m))
+        one_class = all_wall or (not np.any(vals >= wall_m) and vals.max() - vals.min() <= band_m)
+        if comp.sum() >= min_fill * area and one_class:
+            out.append([sl[0].start, sl[0].stop, sl[1].start, sl[1].stop, vals.max()])
+            continue
+        rects, tops = band_rectangles(comp, np.ascontiguousarray(lower[sl]), wall_m, band_m)
+        for (i0, i1, j0, j1), h in zip(rects, tops, strict=True):
+            out.append([i0 + sl[0].start, i1 + sl[0].start, j0 + sl[1].start, j1 + sl[1].start, h])
+    cells = np.array(out, dtype=float)
+    return np.column_stack(
+        [cells[:, 0] * cell_m, cells[:, 2] * cell_m, cells[:, 1] * cell_m, cells[:, 3] * cell_m, cells[:, 4]]
+    )
 
-    rng = np.random.default_rng(0)
-    for trial in range(30):
-        a = np.where(rng.random((60, 70)) < 0.5, rng.uniform(0.0, 60.0, (60, 70)), 0.0)
-        if trial % 10 == 0:
-            a[3, 4] = np.nan
-        labels, n = ndimage.label(a > 0)
-        flat, wall = labels.ravel(), (a >= 40.0).ravel()
-        top, low = np.zeros(n + 1), np.full(n + 1, np.inf)
-        with np.errstate(invalid="ignore"):
-            np.maximum.at(top, flat, a.ravel())
-            np.minimum.at(low, flat, a.ravel())
-        count, t, lo, w = _label_stats(flat, a.ravel(), wall, n)
-        np.testing.assert_array_equal(count, np.bincount(flat, minlength=n + 1))
-        np.testing.assert_array_equal(t, top)
-        np.testing.assert_array_equal(lo, low)
-        np.testing.assert_array_equal(w, np.bincount(flat, weights=wall, minlength=n + 1))
+
+@pytest.mark.parametrize("seed", range(4))
+def test_building_boxes_equal_the_scipy_version(seed: int) -> None:
+    """Compiled labelling (flood fill in raster order) gives SciPy's components in SciPy's order
+    and the same boxes, bit for bit: blocky rasters with walls, noisy wall hits, low street
+    cells, NaN and checkerboards (the most components a raster can hold)."""
+    rng = np.random.default_rng(seed)
+    for trial in range(25):
+        shape = (int(rng.integers(1, 90)), int(rng.integers(1, 90)))
+        blocks = rng.uniform(0.0, 60.0, (shape[0] // 6 + 1, shape[1] // 6 + 1))
+        a = np.kron(blocks, np.ones((6, 6)))[: shape[0], : shape[1]]
+        a = np.where(
+            rng.random(shape) < 0.3, 0.0, a + rng.normal(0.0, 2.0, shape) * (rng.random(shape) < 0.2)
+        )
+        if trial % 5 == 0:
+            a = np.where((np.add.outer(np.arange(shape[0]), np.arange(shape[1])) % 2) == 0, a, 0.0)
+        if trial % 7 == 0:
+            a[rng.integers(0, shape[0]), rng.integers(0, shape[1])] = np.nan
+        if trial % 4 == 0:
+            a[a > 45.0] = 150.0  # walls of unseen height
+        for min_h, fill, wall, band in (
+            (0.0, 1.0, np.inf, 5.0),
+            (7.0, 0.7, 100.0, 3.0),
+            (1.0, 1.0, 40.0, 0.5),
+        ):
+            got = building_boxes(a, 2.0, min_height_m=min_h, min_fill=fill, wall_height_m=wall, band_m=band)
+            ref = _scipy_building_boxes(a, 2.0, min_h, fill, wall, band)
+            np.testing.assert_array_equal(got, ref)
+    assert building_boxes(np.zeros((4, 5)), 1.0).shape == (0, 5)

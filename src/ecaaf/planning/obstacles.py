@@ -19,10 +19,9 @@ import math
 
 import numba
 import numpy as np
-from numpy.typing import NDArray
-from scipy import ndimage
 
 from ecaaf.planning.belief import FloatArray
+from ecaaf.planning.box_kernels import component_boxes
 from ecaaf.planning.raster_kernels import square_max_filter
 
 
@@ -63,39 +62,12 @@ def building_boxes(
     bands at multiples of 5 m a wall mapped at 14.8-15.6 m shattered into 1 m slivers that
     alternated between two bands, and the MPC's 8 nearest boxes were all slivers of one wall.
     """
-    lower = np.asarray(lower_m, dtype=float)
-    occupied = lower > max(min_height_m, 0.0)
-    labels, n = ndimage.label(occupied)
-    if n == 0:
-        return np.zeros((0, 5))
-    wall = lower >= wall_height_m
-    flat = labels.ravel()
-    count, top, low, walls = _label_stats(flat, np.ascontiguousarray(lower).ravel(), wall.ravel(), n)
-    whole: list[int] = []  # components that are one filled rectangle within one spread
-    parts: list[FloatArray] = []  # (m, 5) split components, in cells
-    part_of: list[NDArray[np.intp]] = []
-    slices = ndimage.find_objects(labels)
-    for k, sl in enumerate(slices):
-        assert sl is not None
-        area = (sl[0].stop - sl[0].start) * (sl[1].stop - sl[1].start)
-        all_wall = walls[k + 1] == count[k + 1]
-        one_class = all_wall or (walls[k + 1] == 0 and top[k + 1] - low[k + 1] <= band_m)
-        if count[k + 1] >= min_fill * area and one_class:
-            whole.append(k)
-            continue
-        rects, heights = _band_rectangles(
-            labels[sl] == k + 1, np.ascontiguousarray(lower[sl]), wall_height_m, band_m
-        )
-        offset = np.array([sl[0].start, sl[0].start, sl[1].start, sl[1].start])
-        parts.append(np.column_stack([rects + offset, heights]))
-        part_of.append(np.full(rects.shape[0], k))
-    # In component order (a stable sort: the nearest-box selection breaks ties by position).
-    sl_arr = np.array(
-        [[slices[k][0].start, slices[k][0].stop, slices[k][1].start, slices[k][1].stop] for k in whole],
-        dtype=float,
-    ).reshape(-1, 4)
-    cells = np.vstack([np.column_stack([sl_arr, top[np.asarray(whole, dtype=np.intp) + 1]]), *parts])
-    cells = cells[np.argsort(np.concatenate([np.asarray(whole, dtype=np.intp), *part_of]), kind="stable")]
+    lower = np.ascontiguousarray(lower_m, dtype=np.float64)
+    if lower.ndim != 2:
+        raise ValueError(f"building_boxes needs a 2D raster, got shape {lower.shape}")
+    cells = component_boxes(
+        lower, max(min_height_m, 0.0), float(min_fill), float(wall_height_m), float(band_m)
+    )
     boxes = np.empty_like(cells)
     boxes[:, [0, 2]] = cells[:, [0, 1]] * cell_m
     boxes[:, [1, 3]] = cells[:, [2, 3]] * cell_m
@@ -134,115 +106,6 @@ def closed_heights_m(lower_m: FloatArray, r: int) -> FloatArray:
     (:func:`ecaaf.planning.belief.refreshed_locally`)."""
     lower = np.asarray(lower_m, dtype=np.float64)
     return closed_window(lower, (0, lower.shape[0], 0, lower.shape[1]), r)
-
-
-@numba.njit(cache=True)
-def _label_stats(
-    flat: NDArray[np.intp], values: NDArray[np.float64], wall: NDArray[np.bool_], n: int
-) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Per label 0..n: cell count, highest and lowest value (0 / inf start, as ``np.maximum.at``
-    on zeros and ``np.minimum.at`` on inf; NaN propagates) and wall-cell count, in one pass
-    (the ``ufunc.at`` calls cost ~0.4 ms each per replanning step)."""
-    count = np.zeros(n + 1, dtype=np.int64)
-    top = np.zeros(n + 1)
-    low = np.full(n + 1, np.inf)
-    walls = np.zeros(n + 1)
-    for k in range(flat.shape[0]):
-        lab = flat[k]
-        v = values[k]
-        count[lab] += 1
-        # A NaN, once in, stays: no comparison with it is true, and a NaN value always enters.
-        if v > top[lab] or v != v:
-            top[lab] = v
-        if v < low[lab] or v != v:
-            low[lab] = v
-        if wall[k]:
-            walls[lab] += 1.0
-    return count, top, low, walls
-
-
-@numba.njit(cache=True)
-def _joins(lo: float, hi: float, wall: bool, h: float, wall_m: float, spread_m: float) -> bool:
-    """Whether a cell of height ``h`` may join a rectangle of heights [lo, hi] (walls or not)."""
-    if (h >= wall_m) != wall:
-        return False
-    return wall or (max(hi, h) - min(lo, h) <= spread_m)
-
-
-@numba.njit(cache=True)
-def _band_rectangles(
-    mask: NDArray[np.bool_], height: FloatArray, wall_m: float, spread_m: float
-) -> tuple[NDArray[np.int64], FloatArray]:
-    """Cover of ``mask`` by rectangles ``(i0, i1, j0, j1)`` whose heights spread over at most
-    ``spread_m`` (cells at or above ``wall_m`` only with each other), with each rectangle's
-    highest ``height`` (per replan the planner covers a few hundred components; the
-    row-by-row NumPy version cost ~25 ms).
-
-    Row by row: a run is a maximal stretch of masked cells, grown greedily along j while its
-    spread stays within ``spread_m``; the previous row's runs are the open rectangles
-    (disjoint, sorted by j0), and one continues while the next row has a run of the identical
-    extent that keeps the combined spread within ``spread_m``. Output order: by closing row,
-    then j0.
-    """
-    ni, nj = mask.shape
-    out = np.empty((ni * nj, 4), dtype=np.int64)
-    top = np.empty(ni * nj)
-    n_out = 0
-    # Open rectangles and this row's runs: j0, j1, first row, lowest and highest height, wall.
-    o_j0 = np.empty(nj + 1, dtype=np.int64)
-    o_j1 = np.empty(nj + 1, dtype=np.int64)
-    o_i0 = np.empty(nj + 1, dtype=np.int64)
-    o_lo, o_hi = np.empty(nj + 1), np.empty(nj + 1)
-    o_w = np.empty(nj + 1, dtype=np.bool_)
-    c_j0 = np.empty(nj + 1, dtype=np.int64)
-    c_j1 = np.empty(nj + 1, dtype=np.int64)
-    c_i0 = np.empty(nj + 1, dtype=np.int64)
-    c_lo, c_hi = np.empty(nj + 1), np.empty(nj + 1)
-    c_w = np.empty(nj + 1, dtype=np.bool_)
-    n_open = 0
-    for i in range(ni + 1):
-        n_cur = 0
-        if i < ni:
-            j = 0
-            while j < nj:
-                if mask[i, j]:
-                    a = j
-                    lo = hi = height[i, a]
-                    w = height[i, a] >= wall_m
-                    while (
-                        j + 1 < nj
-                        and mask[i, j + 1]
-                        and _joins(lo, hi, w, height[i, j + 1], wall_m, spread_m)
-                    ):
-                        j += 1
-                        lo, hi = min(lo, height[i, j]), max(hi, height[i, j])
-                    c_j0[n_cur], c_j1[n_cur], c_i0[n_cur] = a, j + 1, i
-                    c_lo[n_cur], c_hi[n_cur], c_w[n_cur] = lo, hi, w
-                    n_cur += 1
-                j += 1
-        # Two pointers over both sorted run lists: an identical run continues its rectangle.
-        q = 0
-        for r in range(n_open):
-            while q < n_cur and c_j0[q] < o_j0[r]:
-                q += 1
-            if (
-                q < n_cur
-                and c_j0[q] == o_j0[r]
-                and c_j1[q] == o_j1[r]
-                and c_w[q] == o_w[r]
-                and (o_w[r] or max(o_hi[r], c_hi[q]) - min(o_lo[r], c_lo[q]) <= spread_m)
-            ):
-                c_i0[q] = o_i0[r]
-                c_lo[q], c_hi[q] = min(o_lo[r], c_lo[q]), max(o_hi[r], c_hi[q])
-                continue
-            out[n_out, 0], out[n_out, 1], out[n_out, 2], out[n_out, 3] = o_i0[r], i, o_j0[r], o_j1[r]
-            top[n_out] = o_hi[r]
-            n_out += 1
-        for q in range(n_cur):
-            o_j0[q], o_j1[q], o_i0[q] = c_j0[q], c_j1[q], c_i0[q]
-            o_lo[q], o_hi[q], o_w[q] = c_lo[q], c_hi[q], c_w[q]
-        n_open = n_cur
-    return out[:n_out], top[:n_out]
 
 
 def face_distance_m(boxes: FloatArray, points_m: FloatArray) -> FloatArray:
