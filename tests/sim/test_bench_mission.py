@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import numpy as np
+
 import ecaaf.bench.mission as bm
 from ecaaf.bench import BENCH_MODULES
 from ecaaf.bench.harness import _REGISTRY
@@ -12,8 +14,30 @@ from ecaaf.bench.harness import _REGISTRY
 
 def test_mission_benchmark_registered() -> None:
     assert "ecaaf.bench.mission" in BENCH_MODULES
-    assert "mission" in _REGISTRY
+    assert "mission" in _REGISTRY and "mission-start" in _REGISTRY
     assert set(bm.STRATEGIES) == {"baseline", "ecaaf", "globemap"}
+
+
+def test_mission_benchmark_problems() -> None:
+    """``mission`` flies the case study's problem; ``mission-start`` campaign test 0, cut short."""
+    from ecaaf.config import load_scenario
+    from ecaaf.experiments.campaign import campaign_test_case
+    from ecaaf.sim.mission import mission_endpoints
+    from ecaaf.world.city import build_city
+
+    sc, _city, start, goal = bm._problem(None)
+    ref = load_scenario()
+    assert sc == ref and all(
+        np.array_equal(a, b)
+        for a, b in zip((start, goal), mission_endpoints(ref, build_city(ref)), strict=True)
+    )
+    sc20, _, start20, goal20 = bm._problem(bm.SIM_S)
+    t0 = campaign_test_case(load_scenario(), 0)
+    assert (
+        sc20.mission.time_limit_s == bm.SIM_S
+        and np.array_equal(start20, t0[2])
+        and np.array_equal(goal20, t0[3])
+    )
 
 
 def test_peak_rss_is_in_mib_and_not_inherited() -> None:
