@@ -151,10 +151,58 @@ def test_bounds_moving_both_ways_update_equals_rebuild(seed: int) -> None:
         plain += sum(rm._columns[b].affected(rm.cell_m, ix, iy).size for b in rm.active)
         recomputed += rm.update(explored, ix, iy)
         ref = build(explored, sc, city)
+        rm.flush()  # the raw maxima are private: no read flushes them
         for name in (*TABLES, "_raw_lower", "_raw_upper"):
             np.testing.assert_array_equal(getattr(rm, name), getattr(ref, name), err_msg=name)
     assert np.isinf(rm._raw_lower).any()  # some columns were blocked above the top layer
     assert recomputed < 0.8 * plain
+
+
+@pytest.mark.parametrize("seed", [21, 22])
+def test_lazy_recompute_reads_equal_an_eager_map(seed: int) -> None:
+    """Updates only mark columns dirty; every read recomputes what it needs first. Interleaving
+    updates (first observations and bounds moving both ways), table queries at random points
+    (near the changes too) and CSI corrections, the lazy map answers exactly as a twin flushed
+    after every update, and its whole tables equal the twin's; work was left pending."""
+    sc, city = small()
+    rng = np.random.default_rng(seed)
+    explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
+    lazy, eager = build(explored, sc, city), build(explored, sc, city)
+    frames = list(explore_frames(rng, city, explored, 0))  # none yet: the maps start equal
+    assert not frames
+    lo_xyz = np.array([lazy.x_m[0], lazy.y_m[0], lazy.z_m[0]])
+    hi_xyz = np.array([lazy.x_m[-1], lazy.y_m[-1], lazy.z_m[-1]])
+    pending_seen = 0
+    for k, (ix, iy) in enumerate(explore_frames(rng, city, explored, 14)):
+        if k >= 7:  # later frames also re-measure cells seen before
+            known = np.flatnonzero(explored.known.ravel())
+            pick = rng.choice(known, min(80, known.size), replace=False)
+            mx, my = pick // city.shape[1], pick % city.shape[1]
+            keep = np.ones(mx.size, dtype=bool)
+            for st in city.stations:
+                sx, sy = city.cell_of(st.position_m[:2])
+                keep &= (np.abs(mx - sx) > 1) | (np.abs(my - sy) > 1)
+            _moved_bounds(rng, explored, mx[keep], my[keep])
+            ix, iy = np.concatenate([ix, mx[keep]]), np.concatenate([iy, my[keep]])
+        marked = lazy.update(explored, ix, iy)  # newly dirty: fewer than the twin's when some were already
+        assert marked <= eager.update(explored, ix, iy)
+        eager.flush()
+        pending_seen = max(pending_seen, int(sum(np.count_nonzero(d) for d in lazy._dirty.values())))
+        for b in range(lazy.n_bs):
+            near = np.column_stack([(ix[:30] + 0.5) * city.cell_m, (iy[:30] + 0.5) * city.cell_m,
+                                    rng.uniform(lo_xyz[2], hi_xyz[2], min(30, ix.size))])  # fmt: skip
+            pts = np.vstack([rng.uniform(lo_xyz, hi_xyz, (200, 3)), near])
+            a, e = lazy.query_table(b, pts), eager.query_table(b, pts)
+            for name in ("state", "gain_db", "capacity_bps"):
+                np.testing.assert_array_equal(getattr(a, name), getattr(e, name), err_msg=name)
+            if k % 3 == 2:  # CSI verdicts at a few UAV positions
+                uav = rng.uniform(lo_xyz, hi_xyz, (4, 3))
+                verdict = rng.random(4) < 0.3
+                assert lazy.apply_csi(b, uav, verdict) == eager.apply_csi(b, uav, verdict)
+    assert pending_seen > 0  # the lazy map did leave work for later reads
+    for name in TABLES:
+        np.testing.assert_array_equal(getattr(lazy, name), getattr(eager, name), err_msg=name)
+    assert lazy.flush() == 0  # the whole-table reads above flushed everything
 
 
 def test_query_exact_state_and_interpolation() -> None:

@@ -331,6 +331,7 @@ def bench_update(repeats: int) -> BenchResult:
         rm = copy.deepcopy(rm0)
         t0 = time.perf_counter()
         recomputed = rm.update(explored, cx, cy)
+        rm.flush()  # the update marks its columns; time their recompute too, as a read would
         if r:  # the first is the warm-up
             samples.append(time.perf_counter() - t0)
     ref = RadioMap.build(explored, city.stations, sc, link=link)

@@ -95,6 +95,26 @@ class ColumnIndex:
         ``z_top_m`` the ceiling above which its lower-bound scan stops (top layer + tie tolerance).
         """
         mark = np.zeros(self.dist_m.size, dtype=np.uint8)
+        self.mark_relevant(mark, cell_m, ix, iy, old_lu, new_lu, z_bs_m, raw_lower_m, raw_upper_m, z_top_m)
+        return np.flatnonzero(mark).astype(np.int64)
+
+    def mark_relevant(
+        self,
+        mark: NDArray[np.uint8],
+        cell_m: float,
+        ix: NDArray[np.int64],
+        iy: NDArray[np.int64],
+        old_lu: tuple[NDArray[np.float64], NDArray[np.float64]],
+        new_lu: tuple[NDArray[np.float64], NDArray[np.float64]],
+        z_bs_m: float,
+        raw_lower_m: NDArray[np.float64],
+        raw_upper_m: NDArray[np.float64],
+        z_top_m: float,
+    ) -> None:
+        """:meth:`relevant`, setting ``mark[col] = 1`` (flat columns) in place; a column marked
+        already is skipped untested (its ``raw_*`` may be stale: it awaits a recompute)."""
+        if mark.shape != (self.dist_m.size,) or mark.dtype != np.uint8:
+            raise ValueError(f"mark must be a uint8 array of {self.dist_m.size} columns")
         _mark_relevant(
             float(self.bs_xy_m[0]),
             float(self.bs_xy_m[1]),
@@ -114,7 +134,6 @@ class ColumnIndex:
             np.ascontiguousarray(raw_upper_m).ravel(),
             float(z_top_m),
         )
-        return np.flatnonzero(mark).astype(np.int64)
 
 
 @numba.njit(cache=True, inline="always")

@@ -21,7 +21,14 @@ mixes a LoS and an NLoS cell.
 
 **Incremental update.** Only columns whose BS ray can touch a changed cell *and* whose
 minimum clear altitudes the change can move are recomputed (:mod:`ecaaf.geometry.wedge`), by
-the same kernel as the build: the result equals a rebuild bit for bit.
+the same kernel as the build: the result equals a rebuild bit for bit. Lazily: an update marks
+the columns dirty, and a column is recomputed when it is next read -- by a table query at a
+point whose nearest node lies in it, a CSI correction in its directions, or any read of a whole
+table (the public arrays below flush every dirty column first). A dirty column needs no
+relevance test (it is recomputed anyway); a clean one's raw maxima are current, so the tests
+stay exact. In the ECAAF missions most columns an update touches are touched again before any
+query reads them (the field asks for every other node), so 2-19 % of the eager recomputes remain
+(campaign tests 0, 3, 12 and the case study).
 
 **CSI correction.** ``apply_csi`` takes the BS's CSI-based verdicts at UAV positions. A NLoS
 verdict marks the point's (azimuth, elevation) bin for that BS as NLoS for good; every
@@ -50,36 +57,19 @@ from ecaaf.geometry.los import (
     FINE_CELLS,
     LOS,
     NLOS,
-    SERIAL_SEGMENTS,
     block_maxima,
     segment_states,
 )
-from ecaaf.geometry.traversal import _segment_states_kernel, _segment_states_serial
-from ecaaf.geometry.traversal_steps import FREE_MIN
 from ecaaf.geometry.wedge import ColumnIndex
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.linkmodel import LinkModel, comm_link_model
 from ecaaf.mapping.radiomap_axes import direction_bins, grid_axis
-from ecaaf.mapping.radiomap_budget import LinkBudgetViews
 from ecaaf.mapping.radiomap_kernel import recompute_columns, recompute_columns_serial, refresh_block_maxima
-from ecaaf.mapping.radiomap_query import (
-    POINTS_NONFINITE,
-    POINTS_OUTSIDE,
-    check_points,
-    interpolate_selected,
-    nearest_states,
-)
+from ecaaf.mapping.radiomap_reads import RadioMapReads, RadioQuery  # noqa: F401  (RadioQuery re-exported)
 from ecaaf.world.stations import BaseStation
 
 #: Column counts below this are recomputed on the calling thread (no thread-pool wake-up).
 SERIAL_COLUMNS = 2048
-
-
-@dataclass(frozen=True)
-class RadioQuery:
-    state: NDArray[np.int8]
-    gain_db: NDArray[np.float64]
-    capacity_bps: NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -89,7 +79,7 @@ class CsiCorrection:
     reports_ignored: int  # NLoS verdicts at points the map proves LoS (estimator errors)
 
 
-class RadioMap(LinkBudgetViews):
+class RadioMap(RadioMapReads):
     """Per-BS radio-map tables on a shared grid; build with :meth:`build`."""
 
     def __init__(
@@ -148,14 +138,16 @@ class RadioMap(LinkBudgetViews):
                 cap[b] = link.capacity_bps(gain)
             self.bins[b] = direction_bins(bs, pts, az_bin_deg, el_bin_deg)
             self._columns[b] = ColumnIndex(bs, x_m, y_m)
-        self.map_state = np.empty((nb, *shape), np.int8)
-        self.state = np.empty((nb, *shape), np.int8)
-        self.gain_db = np.empty((nb, *shape), f32)
-        self.capacity_bps = np.empty((nb, *shape), f32)
-        self.z_lower_m = np.empty((nb, x_m.size, y_m.size))
-        self.z_upper_m = np.empty((nb, x_m.size, y_m.size))
+        self._map_state = np.empty((nb, *shape), np.int8)
+        self._state = np.empty((nb, *shape), np.int8)
+        self._gain_db = np.empty((nb, *shape), f32)
+        self._capacity_bps = np.empty((nb, *shape), f32)
+        self._z_lower_m = np.empty((nb, x_m.size, y_m.size))
+        self._z_upper_m = np.empty((nb, x_m.size, y_m.size))
         self._raw_lower = np.empty((nb, x_m.size, y_m.size))  # running maxima, see column_states
         self._raw_upper = np.empty((nb, x_m.size, y_m.size))
+        # Per active BS, its columns (flat i * ny + j) awaiting a recompute: 1 = dirty.
+        self._dirty = {b: np.zeros(x_m.size * y_m.size, dtype=np.uint8) for b in self.active}
         all_cols = np.arange(x_m.size * y_m.size, dtype=np.int64)
         for b in self.active:
             self._recompute(b, all_cols)
@@ -219,11 +211,24 @@ class RadioMap(LinkBudgetViews):
         kernel(
             self._lower, self._upper, self.cell_m, self.bs_xyz_m[b], self.x_m, self.y_m, self.z_m, cols,
             self.sticky_nlos[b], self.bins[b], self.gain_los_db[b], self.gain_nlos_db[b],
-            self.capacity_los_bps[b], self.capacity_nlos_bps[b], self.map_state[b], self.state[b],
-            self.gain_db[b], self.capacity_bps[b], self.z_lower_m[b], self.z_upper_m[b],
+            self.capacity_los_bps[b], self.capacity_nlos_bps[b], self._map_state[b], self._state[b],
+            self._gain_db[b], self._capacity_bps[b], self._z_lower_m[b], self._z_upper_m[b],
             self._raw_lower[b], self._raw_upper[b], self._bmax_l, self._bmax_u, self._fmax_l, self._fmax_u,
             self._freedist.array,
         )  # fmt: skip
+
+    def flush(self, b: int | None = None, cols: NDArray[np.int64] | None = None) -> int:
+        """Recompute the dirty columns (of BS ``b``, or every active BS; among ``cols``, or all).
+        Returns how many. Reads flush by themselves; call it to time or free the pending work."""
+        total = 0
+        for bb in self.active if b is None else (b,):
+            dirty = self._dirty[bb]
+            todo = np.flatnonzero(dirty) if cols is None else cols[dirty[cols] != 0]
+            if todo.size:
+                self._recompute(bb, todo.astype(np.int64, copy=False))
+                dirty[todo] = 0
+            total += int(todo.size)
+        return total
 
     # -- views ----------------------------------------------------------------------------------
     @property
@@ -242,6 +247,7 @@ class RadioMap(LinkBudgetViews):
         if self._budget is not None:  # the link-budget tables, once computed
             arrays += [self._budget.path_loss_los_db, self._budget.path_loss_nlos_db, self._budget.bs_gain_db]
         arrays.append(self._freedist.array)
+        arrays += list(self._dirty.values())
         return int(sum(a.nbytes for a in arrays) + sum(c.nbytes for c in self._columns.values()))
 
     def _bs(self, b: int) -> NDArray[np.float64]:
@@ -258,84 +264,14 @@ class RadioMap(LinkBudgetViews):
             )
         return bs
 
-    def _check_points(self, xyz: NDArray[np.float64], name: str, z_any: bool = False) -> NDArray[np.float64]:
-        """``xyz`` as float64 (..., 3), checked finite and inside the map (one compiled pass)."""
-        p = np.asarray(xyz, dtype=np.float64)
-        if p.shape[-1:] != (3,):
-            raise InputError(f"{name} must have shape (..., 3), got {p.shape}")
-        zlo, zhi = (0.0, math.inf) if z_any else (float(self.z_m[0]), float(self.z_m[-1]))
-        x, y = self.x_m, self.y_m
-        code = check_points(np.ascontiguousarray(p.reshape(-1, 3)), x[0], x[-1], y[0], y[-1], zlo, zhi)
-        if code == POINTS_NONFINITE:
-            raise InputError(f"{name} contains NaN or infinity")
-        if code == POINTS_OUTSIDE:
-            raise InputError(
-                f"{name} outside the radio map [{x[0]}, {x[-1]}] x [{y[0]}, {y[-1]}] x [{zlo}, {zhi}] m"
-            )
-        return p
-
-    def _segments(self, b: int, p: NDArray[np.float64]) -> NDArray[np.int8]:
-        """Map-based states of BS b -> checked points ``p`` (..., 3) (trusted: no re-validation)."""
-        p1 = np.ascontiguousarray(p.reshape(-1, 3))
-        p0 = np.empty_like(p1)
-        p0[:] = self.bs_xyz_m[b]
-        out = np.empty(p1.shape[0], dtype=np.int8)
-        kernel = _segment_states_serial if out.size < SERIAL_SEGMENTS else _segment_states_kernel
-        kernel(
-            self._lower, self._upper, self.cell_m, p0, p1, out,
-            self._bmax_l, self._bmax_u, BLOCK_CELLS, self._fmax_l, self._fmax_u, FINE_CELLS,
-            self._freedist.array, FREE_MIN,
-        )  # fmt: skip
-        return out.reshape(p.shape[:-1])
-
-    # -- queries --------------------------------------------------------------------------------
-    def exact_state(self, b: int, xyz: NDArray[np.float64]) -> NDArray[np.int8]:
-        """Map-based state at arbitrary points plus the points' own sticky CSI bins."""
-        bs = self._tables(b)
-        p = self._check_points(xyz, "xyz")
-        s = self._segments(b, p)
-        sticky = self.sticky_nlos[b][direction_bins(bs, p, self.az_bin_deg, self.el_bin_deg)]
-        return np.where((s == ASSUMED_LOS) & sticky, np.int8(NLOS), s).astype(np.int8)
-
-    def _interpolate(self, b: int, p: NDArray[np.float64], state: NDArray[np.int8]) -> RadioQuery:
-        """Gain and capacity trilinear in the table ``state`` selects, at checked points ``p``."""
-        flat = np.ascontiguousarray(p.reshape(-1, 3))
-        gain = np.empty(flat.shape[0])
-        cap = np.empty(flat.shape[0])
-        interpolate_selected(
-            self.x_m, self.y_m, self.z_m, self.gain_los_db[b], self.gain_nlos_db[b],
-            self.capacity_los_bps[b], self.capacity_nlos_bps[b], flat, state.reshape(-1), gain, cap,
-        )  # fmt: skip
-        shape = p.shape[:-1]
-        return RadioQuery(state, gain.reshape(shape), cap.reshape(shape))
-
-    def query(self, b: int, xyz: NDArray[np.float64]) -> RadioQuery:
-        """State (exact), gain and capacity (trilinear in the state's table) at points (..., 3)."""
-        state = self.exact_state(b, xyz)
-        return self._interpolate(b, np.asarray(xyz, dtype=np.float64), state)
-
-    def query_table(self, b: int, xyz: NDArray[np.float64]) -> RadioQuery:
-        """Fast query for planning: the state of the nearest grid node (CSI corrections
-        included), gain and capacity trilinear in that state's table.
-
-        Exact at grid nodes; between them the state is the nearest node's, which is what a
-        planner sampling tens of thousands of points per replanning step can afford (the exact
-        per-point traversal of :meth:`query` is kept for the UAV's own position).
-        """
-        self._tables(b)
-        p = self._check_points(xyz, "xyz")
-        flat = np.ascontiguousarray(p.reshape(-1, 3))
-        state = np.empty(flat.shape[0], dtype=np.int8)
-        nearest_states(self.x_m, self.y_m, self.z_m, self.state[b], flat, state)
-        return self._interpolate(b, p, state.reshape(p.shape[:-1]))
-
     # -- updates --------------------------------------------------------------------------------
     def update(
         self, explored: ExploredMap, changed_ix: NDArray[np.intp], changed_iy: NDArray[np.intp]
     ) -> int:
         """Take the changed cells' bounds from ``explored`` and recompute affected columns.
 
-        Returns the number of (BS, column) pairs recomputed. Cells not listed are not read.
+        Returns the number of (BS, column) pairs newly marked for a recompute (done when they
+        are next read, see the module docstring). Cells not listed are not read.
         """
         if explored.shape != self.shape_cells or abs(explored.cell_m - self.cell_m) > 1e-9:
             raise InputError(f"explored map is {explored.shape} x {explored.cell_m} m, the radio map's is "
@@ -356,7 +292,12 @@ class RadioMap(LinkBudgetViews):
         self._refresh_blocks(ix, iy, old[1])
         total = 0
         for b in self.active:
-            cols = self._columns[b].relevant(
+            dirty = self._dirty[b]
+            before = int(np.count_nonzero(dirty))
+            # Dirty columns are marked already: no test (their raw maxima are stale); every
+            # clean one's are current.
+            self._columns[b].mark_relevant(
+                dirty,
                 self.cell_m,
                 ix,
                 iy,
@@ -367,9 +308,7 @@ class RadioMap(LinkBudgetViews):
                 self._raw_upper[b],
                 float(self.z_m[-1]) + TIE_TOL_M,  # column_states' z_top
             )
-            if cols.size:
-                self._recompute(b, cols)
-            total += int(cols.size)
+            total += int(np.count_nonzero(dirty)) - before
         return total
 
     def apply_csi(
@@ -390,9 +329,11 @@ class RadioMap(LinkBudgetViews):
         new = bins[~self.sticky_nlos[b][bins]]
         if new.size == 0:
             return CsiCorrection(0, 0, ignored)
+        in_new = np.isin(self.bins[b], new)
+        self.flush(b, np.flatnonzero(in_new.any(axis=-1)).astype(np.int64))  # map_state read below
         self.sticky_nlos[b][new] = True
-        hit = np.isin(self.bins[b], new) & (self.map_state[b] == ASSUMED_LOS)
-        self.state[b][hit] = NLOS
-        self.gain_db[b][hit] = self.gain_nlos_db[b][hit]
-        self.capacity_bps[b][hit] = self.capacity_nlos_bps[b][hit]
+        hit = in_new & (self._map_state[b] == ASSUMED_LOS)
+        self._state[b][hit] = NLOS
+        self._gain_db[b][hit] = self.gain_nlos_db[b][hit]
+        self._capacity_bps[b][hit] = self.capacity_nlos_bps[b][hit]
         return CsiCorrection(int(new.size), int(np.count_nonzero(hit)), ignored)

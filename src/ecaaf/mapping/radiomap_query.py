@@ -120,3 +120,21 @@ def nearest_states(
         out[k] = state_table[
             _nearest_index(gx, p[k, 0]), _nearest_index(gy, p[k, 1]), _nearest_index(gz, p[k, 2])
         ]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def take_nearest_dirty(
+    gx: NDArray[np.float64], gy: NDArray[np.float64], p: NDArray[np.float64], dirty: NDArray[np.uint8]
+) -> NDArray[np.int64]:
+    """The dirty columns (flat i * ny + j, each once) holding the nearest node of a point, in
+    order of first appearance; their flags become 2 (taken: the caller recomputes and clears)."""
+    ny = gy.shape[0]
+    out = np.empty(p.shape[0], dtype=np.int64)
+    n = 0
+    for k in range(p.shape[0]):
+        col = _nearest_index(gx, p[k, 0]) * ny + _nearest_index(gy, p[k, 1])
+        if dirty[col] == 1:
+            dirty[col] = 2
+            out[n] = col
+            n += 1
+    return out[:n]
