@@ -75,6 +75,7 @@ def test_incremental_update_equals_rebuild(seed: int) -> None:
     explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
     rm = build(explored, sc, city)
     n_cols = rm.x_m.size * rm.y_m.size * rm.n_bs
+    assert rm.flush() == n_cols  # the build is lazy: every column was pending
     recomputed = []
     for k, (ix, iy) in enumerate(explore_frames(rng, city, explored, 12)):
         recomputed.append(rm.update(explored, ix, iy))
@@ -168,6 +169,7 @@ def test_lazy_recompute_reads_equal_an_eager_map(seed: int) -> None:
     rng = np.random.default_rng(seed)
     explored = ExploredMap.empty(city.shape, city.cell_m, 150.0)
     lazy, eager = build(explored, sc, city), build(explored, sc, city)
+    eager.flush()  # the twin is eager from its build on
     frames = list(explore_frames(rng, city, explored, 0))  # none yet: the maps start equal
     assert not frames
     lo_xyz = np.array([lazy.x_m[0], lazy.y_m[0], lazy.z_m[0]])
@@ -326,6 +328,8 @@ def test_active_subset_equals_the_full_map_for_its_stations() -> None:
     b = 1
     one = RadioMap.build(explored, city.stations, sc, link=FreeSpaceLinkModel.from_scenario(sc), active=[b])
     assert one.active == (b,)
+    assert full.flush() == full.n_bs * full.x_m.size * full.y_m.size  # the lazy build, done now
+    assert one.flush() == one.x_m.size * one.y_m.size
     rng = np.random.default_rng(11)
     n_full = n_one = 0
     for ix, iy in explore_frames(rng, city, explored, 10):

@@ -196,7 +196,10 @@ def bench_grid(repeats: int) -> BenchResult:
     cases: dict[str, Any] = {
         "ecaaf LoS + gain selection (3 BS)": states_and_gain,
         "ecaaf same, incl. block maxima + free distances": with_structures,
-        "ecaaf RadioMap.build incl. gain tables": lambda: RadioMap.build(truth, city.stations, sc, link=link),
+        # The build is lazy (columns computed when first read): flush it to time all of it.
+        "ecaaf RadioMap.build incl. gain tables": lambda: RadioMap.build(
+            truth, city.stations, sc, link=link
+        ).flush(),
     }
     notes: dict[str, Any] = {
         "grid_points": int(rm.state.size),
@@ -317,6 +320,7 @@ def bench_update(repeats: int) -> BenchResult:
         nx_, ny_ = np.nonzero(near)
         explored.observe_exact(nx_, ny_, city.heights_m[near])
     rm0 = RadioMap.build(explored, city.stations, sc, link=link)
+    rm0.flush()  # the lazy build, completed: the timed update starts from a current map
     frame = (
         _sector(city, start + np.array([0.0, 20.0]), math.pi / 2, math.radians(v.fov_h_deg), v.max_range_m)
         & ~seen

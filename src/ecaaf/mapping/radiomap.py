@@ -146,11 +146,10 @@ class RadioMap(RadioMapReads):
         self._z_upper_m = np.empty((nb, x_m.size, y_m.size))
         self._raw_lower = np.empty((nb, x_m.size, y_m.size))  # running maxima, see column_states
         self._raw_upper = np.empty((nb, x_m.size, y_m.size))
-        # Per active BS, its columns (flat i * ny + j) awaiting a recompute: 1 = dirty.
-        self._dirty = {b: np.zeros(x_m.size * y_m.size, dtype=np.uint8) for b in self.active}
-        all_cols = np.arange(x_m.size * y_m.size, dtype=np.int64)
-        for b in self.active:
-            self._recompute(b, all_cols)
+        # Per active BS, its columns (flat i * ny + j) awaiting a recompute: 1 = dirty. The build
+        # is lazy too: every column starts dirty and is computed when first read (a mission's
+        # planner reads about a quarter of them before the map changes under the rest).
+        self._dirty = {b: np.ones(x_m.size * y_m.size, dtype=np.uint8) for b in self.active}
 
     # -- construction ---------------------------------------------------------------------------
     @classmethod
