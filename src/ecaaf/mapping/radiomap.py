@@ -328,11 +328,21 @@ class RadioMap(RadioMapReads):
         new = bins[~self.sticky_nlos[b][bins]]
         if new.size == 0:
             return CsiCorrection(0, 0, ignored)
-        in_new = np.isin(self.bins[b], new)
-        self.flush(b, np.flatnonzero(in_new.any(axis=-1)).astype(np.int64))  # map_state read below
+        # A column's points share one azimuth bin (bin = azimuth * n_el + elevation): only the
+        # columns of the new bins' azimuths can hold them. Recompute those if dirty (map_state
+        # is read below), then correct their points.
+        n_el = math.ceil(180.0 / self.el_bin_deg)
+        nz = self.z_m.size
+        col_az = self.bins[b][:, :, 0].ravel() // n_el
+        cols = np.flatnonzero(np.isin(col_az, np.unique(new // n_el))).astype(np.int64)
+        self.flush(b, cols)
         self.sticky_nlos[b][new] = True
-        hit = in_new & (self._map_state[b] == ASSUMED_LOS)
-        self._state[b][hit] = NLOS
-        self._gain_db[b][hit] = self.gain_nlos_db[b][hit]
-        self._capacity_bps[b][hit] = self.capacity_nlos_bps[b][hit]
-        return CsiCorrection(int(new.size), int(np.count_nonzero(hit)), ignored)
+        hit = np.isin(self.bins[b].reshape(-1, nz)[cols], new) & (
+            self._map_state[b].reshape(-1, nz)[cols] == ASSUMED_LOS
+        )
+        rows, layers = np.nonzero(hit)
+        at = (cols[rows], layers)
+        self._state[b].reshape(-1, nz)[at] = NLOS
+        self._gain_db[b].reshape(-1, nz)[at] = self.gain_nlos_db[b].reshape(-1, nz)[at]
+        self._capacity_bps[b].reshape(-1, nz)[at] = self.capacity_nlos_bps[b].reshape(-1, nz)[at]
+        return CsiCorrection(int(new.size), int(rows.size), ignored)
