@@ -11,7 +11,7 @@ rebuild's result. If b lies in a changed square, every column is affected.
 Columns are kept sorted by azimuth, so each changed cell costs a binary search plus the columns
 inside its wedge.
 
-**Relevance filter** (:meth:`ColumnIndex.relevant`). A column's z* is a running maximum of cell
+**Relevance filter** (:meth:`ColumnIndex.mark_relevant`). A column's z* is a running maximum of cell
 contributions ``z_b + (h - z_b)/t`` (:mod:`ecaaf.geometry.clearance`), non-decreasing in the
 cell's height ``h``; ``t`` is bounded by the cell's nearest/farthest distance over the column's
 distance, which bounds a cell's contribution from above. For each bound of a changed cell:
@@ -77,27 +77,6 @@ class ColumnIndex:
         )
         return np.flatnonzero(mark).astype(np.int64)
 
-    def relevant(
-        self,
-        cell_m: float,
-        ix: NDArray[np.int64],
-        iy: NDArray[np.int64],
-        old_lu: tuple[NDArray[np.float64], NDArray[np.float64]],
-        new_lu: tuple[NDArray[np.float64], NDArray[np.float64]],
-        z_bs_m: float,
-        raw_lower_m: NDArray[np.float64],
-        raw_upper_m: NDArray[np.float64],
-        z_top_m: float,
-    ) -> NDArray[np.int64]:
-        """Columns in the changed cells' wedges whose z_lower / z_upper the change can move.
-
-        ``raw_*`` are the columns' running maxima (:func:`ecaaf.geometry.clearance.column_states`),
-        ``z_top_m`` the ceiling above which its lower-bound scan stops (top layer + tie tolerance).
-        """
-        mark = np.zeros(self.dist_m.size, dtype=np.uint8)
-        self.mark_relevant(mark, cell_m, ix, iy, old_lu, new_lu, z_bs_m, raw_lower_m, raw_upper_m, z_top_m)
-        return np.flatnonzero(mark).astype(np.int64)
-
     def mark_relevant(
         self,
         mark: NDArray[np.uint8],
@@ -111,8 +90,13 @@ class ColumnIndex:
         raw_upper_m: NDArray[np.float64],
         z_top_m: float,
     ) -> None:
-        """:meth:`relevant`, setting ``mark[col] = 1`` (flat columns) in place; a column marked
-        already is skipped untested (its ``raw_*`` may be stale: it awaits a recompute)."""
+        """Mark (``mark[col] = 1``, flat columns i * ny + j) the columns in the changed cells'
+        wedges whose z_lower / z_upper the change can move; a column marked already is skipped
+        untested (its ``raw_*`` may be stale: it awaits a recompute).
+
+        ``raw_*`` are the columns' running maxima (:func:`ecaaf.geometry.clearance.column_states`),
+        ``z_top_m`` the ceiling above which its lower-bound scan stops (top layer + tie tolerance).
+        """
         if mark.shape != (self.dist_m.size,) or mark.dtype != np.uint8:
             raise ValueError(f"mark must be a uint8 array of {self.dist_m.size} columns")
         _mark_relevant(

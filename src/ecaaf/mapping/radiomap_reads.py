@@ -68,9 +68,6 @@ class RadioMapReads(LinkBudgetViews):
     def _tables(self, b: int) -> NDArray[np.float64]:
         raise NotImplementedError  # RadioMap's
 
-    def _recompute(self, b: int, cols: NDArray[np.int64]) -> None:
-        raise NotImplementedError  # RadioMap's
-
     def flush(self, b: int | None = None, cols: NDArray[np.int64] | None = None) -> int:
         raise NotImplementedError  # RadioMap's
 
@@ -172,10 +169,7 @@ class RadioMapReads(LinkBudgetViews):
         self._tables(b)
         p = self._check_points(xyz, "xyz")
         flat = np.ascontiguousarray(p.reshape(-1, 3))
-        pending = take_nearest_dirty(self.x_m, self.y_m, flat, self._dirty[b])
-        if pending.size:
-            self._recompute(b, pending)
-            self._dirty[b][pending] = 0
+        self.flush(b, take_nearest_dirty(self.x_m, self.y_m, flat, self._dirty[b]))
         state = np.empty(flat.shape[0], dtype=np.int8)
         nearest_states(self.x_m, self.y_m, self.z_m, self._state[b], flat, state)
         return self._interpolate(b, p, state.reshape(p.shape[:-1]))
