@@ -27,8 +27,9 @@ point whose nearest node lies in it, a CSI correction in its directions, or any 
 table (the public arrays below flush every dirty column first). A dirty column needs no
 relevance test (it is recomputed anyway); a clean one's raw maxima are current, so the tests
 stay exact. In the ECAAF missions most columns an update touches are touched again before any
-query reads them (the field asks for every other node), so 2-19 % of the eager recomputes remain
-(campaign tests 0, 3, 12 and the case study).
+query reads them (the field asks for every other node): the case study's ECAAF mission
+recomputes 42 k columns, build included, where the eager map recomputed 250 k (counted by
+wrapping ``RadioMap._recompute`` during the mission).
 
 **CSI correction.** ``apply_csi`` takes the BS's CSI-based verdicts at UAV positions. A NLoS
 verdict marks the point's (azimuth, elevation) bin for that BS as NLoS for good; every
