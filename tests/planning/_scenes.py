@@ -77,7 +77,7 @@ def fly(
         plans.append(plan)
         if on_plan is not None:
             on_plan(plan)
-        if plan.unreachable:
+        if plan.ends_mission:
             break
         n = round(period / plan.dt_s)
         p, v = plan.position_m[n].copy(), plan.velocity_mps[n].copy()

@@ -190,7 +190,14 @@ def test_stalled_mission_ends_instead_of_hovering_forever() -> None:
         1.0, np.zeros((200, 200)), lambda p: np.zeros(p.shape[:-1]), lambda p: np.zeros(p.shape[:-1])
     )
     _, plans = fly(planner, frozen, np.array([20.0, 100.0, 30.0]), steps=20)
-    assert plans[-1].unreachable and "no progress" in plans[-1].reason
+    # A stall is no verdict on the destination (the field reaches it): "stalled", not "unreachable".
+    assert plans[-1].stalled and not plans[-1].unreachable and "no progress" in plans[-1].reason
+    assert planner.fallbacks["stalled"] == 1 and planner.fallbacks["unreachable"] == 0
+    state = planner.state()
+    assert state is not None and state.field_reaches_position
+    assert state.goal_distance_m == pytest.approx(
+        float(np.linalg.norm(planner.goal_m - plans[-1].position_m[0]))
+    )
     assert len(plans) < 20
 
 

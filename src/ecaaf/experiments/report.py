@@ -9,7 +9,9 @@ Per strategy, over the campaign's tests:
 
 Paired differences against the reference strategy (Baseline) use the per-test differences
 (same city, same endpoints), t-based, scaled by n for totals. All tests are included, arrived
-or not; the arrival count is reported beside the table. A CI needs n >= 2 (else ``None``).
+or not; the arrival count is reported beside the table, and the counts of missions that ended
+``stalled`` or ``left_area`` (planner defects, not verdicts on the destination) below it when
+there are any. A CI needs n >= 2 (else ``None``).
 Optionally, percentile-bootstrap CIs of the Table 1 columns are added (``table1_bootstrap``).
 """
 
@@ -24,6 +26,13 @@ import numpy as np
 from scipy import stats
 
 from ecaaf.sim.metrics import NUMERIC_METRICS, MissionMetrics
+
+#: End reasons that are planner defects, counted per strategy beside the arrivals (Table 1 warns
+#: when any occurred): what a mission that ended so did.
+DEFECT_END_REASONS: dict[str, str] = {
+    "stalled": "stalled (no progress though the planner's field reaches the destination)",
+    "left_area": "left the area",
+}
 
 #: (Table 1 column, metric field, aggregation, scale to the column's unit).
 TABLE1_COLUMNS: tuple[tuple[str, str, str, float], ...] = (
@@ -157,6 +166,8 @@ def build_summary(
         }
         table[s]["arrived"] = int(sum(bool(r[s].arrived) for r in records))
         table[s]["missions_with_collisions"] = int(sum(r[s].collisions > 0 for r in records))
+        for reason in DEFECT_END_REASONS:
+            table[s][reason] = int(sum(r[s].end_reason == reason for r in records))
         means[s] = {f: mean_interval(_column(records, s, f), confidence).to_dict() for f in NUMERIC_METRICS}
         if reference in strategies and s != reference:
             paired[s] = {}
@@ -229,6 +240,10 @@ def format_table1(summary: dict[str, Any]) -> str:
         hit = summary["table1"][s]["missions_with_collisions"]
         if hit:
             lines.append(f"WARNING: {s}: {hit} of {summary['tests']} missions collided with a building")
+        for reason, what in DEFECT_END_REASONS.items():
+            count = summary["table1"][s].get(reason, 0)
+            if count:
+                lines.append(f"WARNING: {s}: {count} of {summary['tests']} missions {what}")
     ref = summary["reference"]
     if summary["paired_vs_reference"]:
         lines.append(f"Paired difference vs {ref} (mean over tests, totals x n) [{pct}% CI]")

@@ -5,9 +5,11 @@ Each call of :meth:`OnlinePlanner.replan` (every ``PlanningConfig.replan_period_
 1. the step's belief and obstacles (:class:`~ecaaf.planning.field_cache.FieldCache`): the
    cautious raster near the UAV, the inflated raster, the building boxes near the UAV; the
    time-to-go field on that belief, reused while it is not stale (:mod:`ecaaf.planning.field`);
-   if the UAV cannot reach the destination in the belief, or has made no progress for
-   ``stall_window_s``, return a clean ``unreachable`` plan (braking to hover) with the reason,
-   so the mission ends instead of hovering silently;
+   if the UAV cannot reach the destination in the belief, return a clean ``unreachable`` plan
+   (braking to hover) with the reason; if it has made no progress and found no new ground for
+   ``stall_window_s`` although the field reaches the destination, a ``stalled`` one (a planner
+   defect, not a verdict on the destination), so the mission ends instead of hovering silently
+   (:meth:`OnlinePlanner.state` then says where the planner stood);
 2. warm start = the previous solution's path from the stage the UAV has reached (the MPC retimes
    it from the measured state), its tail extended by following ``-grad T`` (first call: brake);
 3. per-stage data from the warm start: speed limit (floored by braking), collision margin
@@ -38,6 +40,7 @@ import dataclasses
 import math
 from collections import Counter
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -60,7 +63,15 @@ from ecaaf.planning.safety import SafetyGate, interleaved_nearest_boxes
 from ecaaf.planning.trajectory import BOUND_TOL, INFLATED_WHY, Plan, braking_accels, simulate
 from ecaaf.planning.warmstart import Horizon, stage_data, warm_start
 
-__all__ = ["OnlinePlanner", "Plan", "StallClock", "braking_accels", "connected_in_raster", "simulate"]
+__all__ = [
+    "OnlinePlanner",
+    "Plan",
+    "PlannerState",
+    "StallClock",
+    "braking_accels",
+    "connected_in_raster",
+    "simulate",
+]
 
 
 @dataclass
@@ -78,7 +89,8 @@ class OnlinePlanner:
     area_m: tuple[float, float]
     goal_m: FloatArray
     settings: MpcSettings | None = None
-    #: shifted | brake | unsafe | unreachable | retry_face | retry_soft | retry_lse | unconverged_accepted
+    #: shifted | brake | unsafe | unreachable | stalled | retry_face | retry_soft | retry_lse |
+    #: unconverged_accepted
     fallbacks: Counter[str] = dataclasses.field(default_factory=Counter)
     history: list[SolveStats] = dataclasses.field(default_factory=list)
 
@@ -139,6 +151,7 @@ class OnlinePlanner:
         self.gate = SafetyGate(p, self.uav, self.dt, self.N)
         self.stall = StallClock(sc.stall_window_s, sc.stall_ground_cell_m)
         self._prev: Plan | None = None
+        self._last: ReplanContext | None = None  # the last step's context (for :meth:`state`)
 
     def _mpc(self, settings: MpcSettings) -> MpcProblem:
         """The MPC of this mission's horizon, bounds and weights with ``settings``."""
@@ -242,9 +255,10 @@ class OnlinePlanner:
             prev=self._prev,
             current_limit_mps=current_speed_limit_mps,
         )
-        reason = self._end_reason(ctx, proven_m, search)
+        self._last = ctx
+        reason, stalled = self._end_reason(ctx, proven_m, search)
         if reason:
-            return self._finish(self.gate.brake(ctx, reason, None, unreachable=True))
+            return self._finish(self.gate.brake(ctx, reason, None, unreachable=not stalled, stalled=stalled))
 
         # 2.-3. Warm start and stage data.
         warm_p, warm_v, warm_a = warm_start(ctx, self.horizon)
@@ -302,8 +316,13 @@ class OnlinePlanner:
         plan, why = self.gate.check(sol, data, ctx)
         return _Attempt(sol, plan, why, sol.stats.status)
 
-    def _end_reason(self, ctx: ReplanContext, proven_m: FloatArray, search: int) -> str:
-        """Why the mission must end at this step ("" when it goes on).
+    def _end_reason(self, ctx: ReplanContext, proven_m: FloatArray, search: int) -> tuple[str, bool]:
+        """Why the mission must end at this step ("" when it goes on), and whether it is a stall.
+
+        Unreachable is a verdict of the belief: the destination lies in a mapped building, or
+        the field and the exact raster find no path from the UAV. A stall (no progress and no
+        new ground for the stall window, :class:`StallClock`) is no such verdict: the field
+        still reaches the destination, so the planner failed to follow it.
 
         Only a destination inside a mapped building itself ends the mission: endpoints are
         drawn with a clearance equal to the safety margin, so a wall mapped one cell off may put
@@ -317,18 +336,46 @@ class OnlinePlanner:
         """
         cell = ctx.belief.cell_m
         if collision_mask(self.goal_m[None], proven_m, cell)[0]:
-            return "destination lies inside a mapped building"
+            return "destination lies inside a mapped building", False
         fld = ctx.field
         if not (
             fld.is_reachable(ctx.p0, search)
             or connected_in_raster(ctx.p0, ctx.infl, cell, fld, self.planning.field.fine_reach_radius_m)
         ):
             return (
-                "destination unreachable in the current belief: known buildings enclose the UAV or the goal"
+                "destination unreachable in the current belief: known buildings enclose the UAV or the goal",
+                False,
             )
         if self.stall.stalled(ctx.p0, ctx.ttg, ctx.t_s):
-            return f"no progress towards the destination and no new ground for {self.stall.window_s:.0f} s"
-        return ""
+            return (
+                f"stalled: no progress towards the destination and no new ground for "
+                f"{self.stall.window_s:.0f} s, though the field reaches it",
+                True,
+            )
+        return "", False
+
+    def state(self) -> PlannerState | None:
+        """Where the planner stood at its last replanning step (None before the first): the
+        measured state, the field there, the stall clock, the plan and the last MPC solve."""
+        ctx, plan = self._last, self._prev
+        if ctx is None or plan is None:
+            return None
+        best = self.stall.best
+        return PlannerState(
+            t_s=float(ctx.t_s),
+            position_m=_xyz(ctx.p0),
+            velocity_mps=_xyz(ctx.v0),
+            goal_distance_m=float(np.linalg.norm(self.goal_m - ctx.p0)),
+            time_to_go_s=float(ctx.ttg),
+            field_reaches_position=bool(ctx.field.is_reachable(ctx.p0, 3)),
+            best_time_to_go_s=None if best is None else float(best[0]),
+            best_time_to_go_at_s=None if best is None else float(best[1]),
+            speed_limit_mps=None if ctx.current_limit_mps is None else float(ctx.current_limit_mps),
+            plan_source=plan.source,
+            plan_reason=plan.reason,
+            solver_status=self.history[-1].status if self.history else "",
+            fallbacks=dict(sorted(self.fallbacks.items())),
+        )
 
     def _presume_unobservable(self, plan: Plan, ctx: ReplanContext) -> Plan:
         """:meth:`FieldCache.presume_unobservable`; new presumed cells restart the stall clock
@@ -343,12 +390,63 @@ class OnlinePlanner:
     def _finish(self, plan: Plan) -> Plan:
         if plan.unreachable:
             self.fallbacks["unreachable"] += 1
+        elif plan.stalled:
+            self.fallbacks["stalled"] += 1
         elif plan.source != "mpc":
             self.fallbacks[plan.source] += 1
         if not plan.safe:
             self.fallbacks["unsafe"] += 1
         self._prev = plan
         return plan
+
+
+@dataclass(frozen=True)
+class PlannerState:
+    """The planner at one replanning step (:meth:`OnlinePlanner.state`), kept in the record of
+    a mission that ends without arriving, so that a stall can be read without a replay."""
+
+    t_s: float  #: time of the step, s
+    position_m: tuple[float, float, float]  #: measured position, m
+    velocity_mps: tuple[float, float, float]  #: measured velocity, m/s
+    goal_distance_m: float  #: straight distance to the destination, m
+    time_to_go_s: float  #: the field's T at the position, s
+    field_reaches_position: bool  #: a field cell connected to the goal lies next to the UAV
+    best_time_to_go_s: float | None  #: the stall clock's best T since its last restart, s
+    best_time_to_go_at_s: float | None  #: when it was set, s
+    speed_limit_mps: float | None  #: the speed limit in force (None: not given), m/s
+    plan_source: str  #: mpc | shifted | brake
+    plan_reason: str  #: why the plan is a fallback or ends the mission ("" if neither)
+    solver_status: str  #: the last MPC solve's status ("" before the first)
+    fallbacks: dict[str, int]  #: :attr:`OnlinePlanner.fallbacks` so far
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values."""
+        return {
+            **dataclasses.asdict(self),
+            "position_m": list(self.position_m),
+            "velocity_mps": list(self.velocity_mps),
+        }
+
+    def describe(self) -> str:
+        """One line: where, how far, the field and the last solve."""
+        x, y, z = self.position_m
+        best = (
+            ""
+            if self.best_time_to_go_s is None
+            else (f", best T {self.best_time_to_go_s:.1f} s at t = {self.best_time_to_go_at_s:.1f} s")
+        )
+        limit = "" if self.speed_limit_mps is None else f", speed limit {self.speed_limit_mps:.1f} m/s"
+        return (
+            f"t = {self.t_s:.1f} s at ({x:.1f}, {y:.1f}, {z:.1f}) m, {self.goal_distance_m:.1f} m from "
+            f"the destination, field T {self.time_to_go_s:.1f} s"
+            f"{'' if self.field_reaches_position else ' (field does not reach the UAV)'}{best}{limit}; "
+            f"plan {self.plan_source}{': ' + self.plan_reason if self.plan_reason else ''}; "
+            f"last solve {self.solver_status or 'none'}"
+        )
+
+
+def _xyz(v: FloatArray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
 
 
 @dataclass(frozen=True)
@@ -404,6 +502,11 @@ class StallClock:
     def restart(self) -> None:
         """Start the window again at the next step (the route changed)."""
         self._best = None
+
+    @property
+    def best(self) -> tuple[float, float] | None:
+        """(best time-to-go since the clock last started, s; when, s), None right after a restart."""
+        return self._best
 
 
 def connected_in_raster(

@@ -28,12 +28,20 @@ class Plan:
     accel_mps2: FloatArray  # (N, 3)
     source: str  # "mpc" | "shifted" | "brake"
     safe: bool  # passed the exact raster/bounds check against the belief
-    reason: str  # why a fallback was used or why the destination is unreachable ("" if none)
+    reason: str  # why a fallback was used or why the mission ends ("" if none)
     time_to_go_s: float  # T at the measured position
     field_wall_s: float  # time spent computing the time-to-go field
     stats: SolveStats | None  # the MPC solve of this step (None when no solve was attempted)
-    unreachable: bool = False  # the mission should end: the destination cannot be reached
+    unreachable: bool = False  # the mission should end: no path to the destination in the belief
     speed_limit_mps: FloatArray | None = None  # (N,) per-stage limits the MPC enforced (mpc plans)
+    #: The mission should end: the planner made no progress and found no new ground for its stall
+    #: window although its field reaches the destination (a planner defect, not a verdict).
+    stalled: bool = False
+
+    @property
+    def ends_mission(self) -> bool:
+        """Whether the mission ends with this plan (``unreachable`` or ``stalled``)."""
+        return self.unreachable or self.stalled
 
     def accel_at(self, t_s: float) -> FloatArray:
         """The commanded acceleration at time ``t_s``; 0 outside ``[t0, t0 + N dt)``.
@@ -62,8 +70,15 @@ def simulate(p0: FloatArray, v0: FloatArray, accel: FloatArray, dt: float) -> tu
     return p, v
 
 
-def braking_accels(v0: FloatArray, n: int, dt: float, a_max: float) -> FloatArray:
-    """Maximum deceleration to hover: vertical speed first (altitude bounds), then horizontal."""
+def braking_accels(
+    v0: FloatArray, n: int, dt: float, a_max: float, first_axes: tuple[int, ...] = (2,)
+) -> FloatArray:
+    """Maximum deceleration to hover: the velocity components of ``first_axes`` first (default
+    the vertical one: the altitude bounds), with the whole budget, then the others with what is
+    left. Each component only shrinks to 0 (no reversal), so a braking path's extreme along an
+    axis is where it stops."""
+    if tuple(first_axes) != (2,):
+        return _braking_accels_first(v0, n, dt, a_max, tuple(first_axes))
     out, v = np.zeros((n, 3)), np.array(v0, dtype=float)
     for k in range(n):
         az = -np.sign(v[2]) * min(a_max, abs(v[2]) / dt)
@@ -78,11 +93,37 @@ def braking_accels(v0: FloatArray, n: int, dt: float, a_max: float) -> FloatArra
     return out
 
 
+def _braking_accels_first(
+    v0: FloatArray, n: int, dt: float, a_max: float, first_axes: tuple[int, ...]
+) -> FloatArray:
+    """:func:`braking_accels` with any group of axes braked first."""
+    first = np.zeros(3, dtype=bool)
+    first[list(first_axes)] = True
+    out, v = np.zeros((n, 3)), np.array(v0, dtype=float)
+    for k in range(n):
+        a = np.zeros(3)
+        budget = a_max
+        for group in (first, ~first):
+            speed = float(np.linalg.norm(v[group]))
+            if speed > 0 and budget > 0:
+                mag = min(budget, speed / dt)
+                a[group] = -v[group] / speed * mag
+                budget = math.sqrt(max(budget**2 - mag**2, 0.0))
+        out[k] = a
+        v = v + a * dt
+    return out
+
+
+def axes_leaving_area(pos: FloatArray, area_m: tuple[float, float]) -> tuple[int, ...]:
+    """The horizontal axes (0 = x, 1 = y) along which positions (n, 3) leave ``[0, size]``."""
+    return tuple(i for i in (0, 1) if bool(np.any(pos[:, i] < 0.0)) or bool(np.any(pos[:, i] > area_m[i])))
+
+
 def shifted_accels(
     prev: Plan | None, t_s: float, p0: FloatArray, v0: FloatArray, max_accel_mps2: float
 ) -> FloatArray | None:
     """The previous plan's accelerations from the stage the UAV has reached at ``t_s``, measured
-    at ``(p0, v0)``; None when there is no plan to shift (none, or an unreachable one).
+    at ``(p0, v0)``; None when there is no plan to shift (none, or one that ended the mission).
 
     The mission flies plans time-scaled (slower than planned where the actual speed limit is
     lower), so the elapsed time overestimates the progress: the shift is the plan stage
@@ -94,7 +135,7 @@ def shifted_accels(
     from it leads the MPC away from the goal). Its remaining stages are therefore braking from
     the measured velocity.
     """
-    if prev is None or prev.unreachable:
+    if prev is None or prev.ends_mission:
         return None
     elapsed = round((t_s - prev.t0_s) / prev.dt_s)
     n = prev.accel_mps2.shape[0]

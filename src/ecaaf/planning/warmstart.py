@@ -154,12 +154,19 @@ def stage_data(
     def central(f: FloatArray) -> FloatArray:
         return np.stack([(f[1 + i] - f[4 + i]) / span[:, i] for i in range(3)], axis=1)
 
-    # Speed limit per stage: the belief's at the warm-start point (a linearised, clipped
-    # model of it inside the NLP was tried and measured worse: median 58 vs 21 fatrop
-    # iterations and 27 of 56 steps in fallback on the random-city test).
-    sp = np.clip(
-        np.nan_to_num(np.asarray(belief.predicted_speed_limit_mps(warm), dtype=float)), 0, u.max_speed_mps
+    # Speed limit per stage: the belief's lowest at the warm-start point and at its neighbours
+    # one stage before and after (a linearised, clipped model of it inside the NLP was tried and
+    # measured worse: median 58 vs 21 fatrop iterations and 27 of 56 steps in fallback on the
+    # random-city test). The limit binds a stage, not a place: with the warm point's own limit
+    # alone, a plan one stage behind its warm start crossed a slow band under the next stage's
+    # higher limit; the next warm start, capped at the band, then fell behind again, and the
+    # plan that always waits one stage was a fixed point (the UAV hovered until the stall window
+    # ran out). With the neighbours' limits too, crossing a stage later gains nothing.
+    at = np.clip(
+        np.nan_to_num(np.asarray(belief.predicted_speed_limit_mps(warm_p), dtype=float)), 0, u.max_speed_mps
     )
+    ends = np.concatenate([at, at[-1:]])  # the last stage has no successor: its own point twice
+    sp = np.minimum(np.minimum(ends[:-2], ends[1:-1]), ends[2:])
     if current_limit is not None and np.isfinite(current_limit):
         first = k * dt <= h.current_limit_horizon_s + 1e-9
         sp = np.where(first, np.minimum(sp, max(float(current_limit), h.speed_floor_mps)), sp)

@@ -62,22 +62,31 @@ class MissionMetrics:
     #: machine, not a result (it varies run to run), so it stays out of the record (``to_dict``,
     #: ``from_dict``) and of equality. The campaign files it under ``timing/``.
     wall_s: float | None = field(default=None, compare=False, metadata={"record": False})
+    #: The planner's state at its last replanning step when the mission did not arrive
+    #: (:meth:`ecaaf.planning.planner.PlannerState.to_dict`), so that a stall can be read from
+    #: the record; in the record only when set (the records of arrived missions are unchanged).
+    planner_state: dict[str, Any] | None = field(default=None, metadata={"record": "when set"})
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values (floats stay exact: ``json`` writes their round-trip repr)."""
         out: dict[str, Any] = {}
         for f in fields(self):
-            if not f.metadata.get("record", True):
-                continue
             v = getattr(self, f.name)
+            rec = f.metadata.get("record", True)
+            if rec is False or (rec == "when set" and v is None):
+                continue
+            if f.name == "planner_state":
+                out[f.name] = dict(v)
+                continue
             # Coerce numpy scalars a runner may have passed in: json cannot write np.int64.
             out[f.name] = v if isinstance(v, str) else _PY_TYPES[f.name](v)
         return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MissionMetrics:
-        names = {f.name for f in fields(cls) if f.metadata.get("record", True)}
-        if set(data) != names:
+        names = {f.name for f in fields(cls) if f.metadata.get("record", True) is True}
+        optional = {f.name for f in fields(cls) if f.metadata.get("record", True) == "when set"}
+        if not names <= set(data) <= names | optional:
             raise InputError(f"metrics record has fields {sorted(data)}, expected {sorted(names)}")
         m = cls(**data)
         if m.end_reason not in END_REASONS:
@@ -165,4 +174,5 @@ def compute_metrics(
         fallbacks=int(np.count_nonzero(tr["fallback"])),
         collisions=collisions,
         energy_j=mission_energy_j(tr, energy_params),
+        planner_state=None if result.planner_state is None else result.planner_state.to_dict(),
     )

@@ -78,8 +78,8 @@ class Mission:
         strategy: a registered strategy name (``"baseline"``, ``"ecaaf"``, ``"globemap"`` or
             one of :func:`ecaaf.register_strategy`).
 
-    :meth:`run` flies until arrival, the time limit, a collision or an unreachable destination
-    and returns the :class:`~ecaaf.sim.trace.MissionResult` (one trace row per
+    :meth:`run` flies until arrival, the time limit, a collision, a destination the belief
+    cannot reach (``unreachable``) or a planner stall (``stalled``) and returns the :class:`~ecaaf.sim.trace.MissionResult` (one trace row per
     ``mission.dt_s``); :meth:`step` advances one step (the paper's Fig. 4, top to bottom).
     """
 
@@ -150,7 +150,7 @@ class Mission:
             self._tau_s = 0.0
             self._next_replan_s += self.scenario.planning.replan_period_s
             status, replanned = _status_of(self.plan), True
-            if self.plan.unreachable:  # the last row: it starts no step
+            if self.plan.ends_mission:  # the last row: it starts no step
                 self._record(
                     p_k,
                     link,
@@ -160,12 +160,15 @@ class Mission:
                     status,
                     replanned,
                 )
-                return "unreachable"
+                return "stalled" if self.plan.stalled else "unreachable"
         self._fly(decision.speed_limit_mps, dt)  # 7.
         self._record(
             p_k, link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned
         )  # 8.
         self.t_s += dt
+        sx, sy = self.city.size_m
+        if not (0.0 <= self.p[0] <= sx and 0.0 <= self.p[1] <= sy):
+            return "left_area"
         if not bool(self.city.is_free(self.p)):
             return "collision"
         if np.linalg.norm(self.p - self.goal_m) <= self.scenario.mission.goal_tolerance_m:
@@ -358,7 +361,9 @@ class Mission:
             if report and (now := time.perf_counter()) >= next_report:
                 next_report = now + PROGRESS_EVERY_WALL_S
                 self._log_progress(now - t0)
-        if reason != "unreachable":  # close the trace with the end state (a row that starts no step)
+        # Close the trace with the end state (a row that starts no step); an unreachable or stalled
+        # ending's row is already the last, and the truth has no link outside the area.
+        if reason not in ("unreachable", "stalled", "left_area"):
             link = self.truth.link(self.p)
             d = self.offload.decide(
                 link.uplink_bps,
@@ -374,7 +379,10 @@ class Mission:
             "arrived": "reached the destination",
             "time_limit": f"time limit {self.scenario.mission.time_limit_s} s reached",
             "collision": "entered a building (a bug: the planner must never allow this)",
+            "left_area": f"left the {self.city.size_m[0]:.0f} x {self.city.size_m[1]:.0f} m area "
+            "(a bug: the planner must never allow this)",
             "unreachable": self.plan.reason if self.plan is not None else "unreachable",
+            "stalled": self.plan.reason if self.plan is not None else "stalled",
         }[reason]
         hist = self.planner.history
         return MissionResult(
@@ -390,6 +398,7 @@ class Mission:
                 tuple(self._field_wall_s),
                 self.prepare_s,
             ),
+            None if reason == "arrived" else self.planner.state(),
         )
 
 

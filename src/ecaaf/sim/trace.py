@@ -25,13 +25,16 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from enum import IntEnum
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.errors import InputError
 from ecaaf.io import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from ecaaf.planning.planner import PlannerState
 
 #: Column name -> numpy dtype, in file order.
 TRACE_COLUMNS: dict[str, np.dtype[Any]] = {
@@ -74,8 +77,12 @@ class ProcessingMode(IntEnum):
     LOCAL = 1
 
 
-EndReason = Literal["arrived", "time_limit", "unreachable", "collision"]
-END_REASONS: tuple[str, ...] = ("arrived", "time_limit", "unreachable", "collision")
+#: How a mission ends: "unreachable" only on a verdict of the planner's belief (no path to the
+#: destination); "stalled" when the planner made no progress although its field reaches it,
+#: "collision" (inside a building) and "left_area" (outside the map) are planner defects that
+#: campaigns count.
+EndReason = Literal["arrived", "time_limit", "unreachable", "stalled", "collision", "left_area"]
+END_REASONS: tuple[str, ...] = ("arrived", "time_limit", "unreachable", "stalled", "collision", "left_area")
 
 
 @dataclass(frozen=True, eq=False)
@@ -318,6 +325,9 @@ class MissionResult:
     end_reason: EndReason
     reason_text: str = ""
     solver: SolverStats = field(default_factory=SolverStats)
+    #: The planner's state at its last replanning step, for a mission that did not arrive
+    #: (None when it arrived or never replanned).
+    planner_state: PlannerState | None = None
 
     def __post_init__(self) -> None:
         if self.end_reason not in END_REASONS:

@@ -1,7 +1,8 @@
 """The compiled descent and carrots reproduce the vectorised formulas bit for bit.
 
-The references below are the former numpy implementations of ``TimeToGoField.carrots`` (with
-``segments_clear`` as its line-of-sight test) and the scalar descent loop, kept verbatim.
+The references below are numpy implementations of ``TimeToGoField.carrots`` (with
+``segments_clear`` as its line-of-sight test; the walk ends at the goal inside the goal ball
+when the goal is in sight) and the scalar descent loop.
 """
 
 from __future__ import annotations
@@ -22,7 +23,23 @@ def _reference_carrots(fld: TimeToGoField, points_m, lookahead_m, step_m, speed_
     start = p.copy()
     t_start = fld.query(p)[0]
     length = np.zeros(p.shape[0])
-    done = np.linalg.norm(p - fld.goal_m, axis=1) <= step_m
+    goal = fld.goal_m
+    reach = max(step_m, fld.goal_radius_m)
+
+    def at_goal(p, length, done):
+        """Walks that end: within step_m (where they are), or inside the goal ball with the goal
+        in sight of their start (their point becomes the goal, the rest of the way counts)."""
+        d = np.linalg.norm(p - goal, axis=1)
+        near = ~done & (d <= step_m)
+        ball = ~done & ~near & (d <= reach)
+        if clear is not None:
+            for q in np.flatnonzero(ball):
+                ball[q] = bool(clear(start[q : q + 1], goal[None])[0])
+        p[ball] = goal
+        length[ball] += d[ball]
+        return done | near | ball
+
+    done = at_goal(p, length, np.zeros(p.shape[0], dtype=bool))
     best_p, best_len, sighted = p.copy(), length.copy(), np.ones(p.shape[0], dtype=bool)
     for k in range(max(1, round(lookahead_m / step_m))):
         _, g = fld.query(p)
@@ -31,18 +48,19 @@ def _reference_carrots(fld: TimeToGoField, points_m, lookahead_m, step_m, speed_
         d = np.where(move[:, None], -g / np.maximum(gn, 1e-12)[:, None] * step_m, 0.0)
         p = fld.grid.clamp(p + d)
         length += np.where(move, step_m, 0.0)
-        done |= np.linalg.norm(p - fld.goal_m, axis=1) <= step_m
+        done = at_goal(p, length, done)
         if clear is not None:
             ok = sighted & (np.asarray(clear(start, p), dtype=bool) | (k == 0))
             best_p[ok], best_len[ok], sighted = p[ok], length[ok], ok
     if clear is not None:
         p, length = best_p, best_len
-    at_goal = np.linalg.norm(p - fld.goal_m, axis=1) <= step_m
-    p[at_goal] = fld.goal_m
-    t_end = np.where(at_goal, 0.0, fld.query(p)[0])
+    at_goal_now = np.linalg.norm(p - goal, axis=1) <= step_m
+    p[at_goal_now] = goal
+    t_end = np.where(at_goal_now, 0.0, fld.query(p)[0])
     saved = t_start - t_end
     lo, hi = speed_bounds_mps
-    s = np.where(saved > 1e-6, length / np.maximum(saved, 1e-6), hi)
+    s = np.where(saved > 1e-6, np.linalg.norm(p - start, axis=1) / np.maximum(saved, 1e-6), hi)
+    s = np.where(at_goal_now & (length == 0.0), lo, s)
     return p, t_end, np.clip(s, lo, hi)
 
 

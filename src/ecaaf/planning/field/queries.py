@@ -157,6 +157,37 @@ def _in_sight(
 
 
 @numba.njit(cache=True)
+def _at_goal(
+    start: NDArray[np.float64],
+    p: NDArray[np.float64],
+    q: int,
+    goals: NDArray[np.float64],
+    step_m: float,
+    goal_radius_m: float,
+    sight: bool,
+    infl: NDArray[np.float64],
+    cell_m: float,
+    length: NDArray[np.float64],
+) -> bool:
+    """Whether walk ``q`` ends at the goal (see :func:`carrots`). Within ``step_m`` it stops
+    where it is (the caller puts its apex on the goal, its length unchanged); inside the goal
+    ball, with the goal in sight, its point becomes the goal and the straight rest of the way is
+    added to its length."""
+    d = _dist(p[q, 0], p[q, 1], p[q, 2], goals[0, 0], goals[0, 1], goals[0, 2])
+    if d <= step_m:
+        return True
+    if d > goal_radius_m:
+        return False
+    if sight:
+        reach = _dist(start[q, 0], start[q, 1], start[q, 2], goals[0, 0], goals[0, 1], goals[0, 2])
+        if not _in_sight(start[q : q + 1], goals, 0, max(1, math.ceil(reach / (0.5 * cell_m))), infl, cell_m):
+            return False
+    p[q, 0], p[q, 1], p[q, 2] = goals[0, 0], goals[0, 1], goals[0, 2]
+    length[q] += d
+    return True
+
+
+@numba.njit(cache=True)
 def carrots(
     T: NDArray[np.float64],
     lo: NDArray[np.float64],
@@ -169,8 +200,16 @@ def carrots(
     infl: NDArray[np.float64],
     cell_m: float,
     sight: bool,
+    goal_radius_m: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """(apex (n, 3), path length to it, ``T`` at the start) of ``TimeToGoField.carrots``.
+
+    A walk ends once it is within ``step_m`` of the goal (as before the goal ball counted: its
+    length stays the walked one, so a stage already at the goal gets the steepest cone the
+    speed bounds allow, which keeps the plan's end there), or within ``goal_radius_m`` (the
+    field's goal ball, where ``T`` is the exact cone to the goal) with the goal in sight of the
+    start (always without ``sight``): the apex is then the goal and the straight rest of the way
+    counts in the path length.
 
     With ``sight`` the apex is the last descent point whose segment from the start is clear in
     ``infl`` (the first step always); the sample count per step comes from the longest segment
@@ -186,9 +225,11 @@ def carrots(
     t_start = np.empty(n)
     length = np.zeros(n)
     done = np.empty(n, dtype=np.bool_)
+    goals = np.empty((1, 3))
+    goals[0, 0], goals[0, 1], goals[0, 2] = goal[0], goal[1], goal[2]
     for q in range(n):
         t_start[q] = trilinear(T, lo, st, p[q, 0], p[q, 1], p[q, 2])[0]
-        done[q] = _dist(p[q, 0], p[q, 1], p[q, 2], goal[0], goal[1], goal[2]) <= step_m
+        done[q] = _at_goal(start, p, q, goals, step_m, goal_radius_m, sight, infl, cell_m, length)
     best_p = p.copy()
     best_len = length.copy()
     sighted = np.ones(n, dtype=np.bool_)
@@ -202,8 +243,8 @@ def carrots(
                 p[q, 1] = _clamp(p[q, 1] + -gy / m * step_m, lo[1], hi[1])
                 p[q, 2] = _clamp(p[q, 2] + -gz / m * step_m, lo[2], hi[2])
                 length[q] += step_m
-            if _dist(p[q, 0], p[q, 1], p[q, 2], goal[0], goal[1], goal[2]) <= step_m:
-                done[q] = True
+            if not done[q]:
+                done[q] = _at_goal(start, p, q, goals, step_m, goal_radius_m, sight, infl, cell_m, length)
         if sight:
             longest = 0.0
             for q in range(n):

@@ -44,7 +44,10 @@ one coarse cell per corner of detour.
 Queries: trilinear interpolation with the point clamped into the grid of cell centres (no
 extrapolation beyond the grid's edge). Blocked cells carry the time of their nearest free cell
 plus the distance to it at half the maximum speed, so the interpolant rises smoothly into walls instead
-of jumping to infinity; cells that fast marching cannot reach get ``unreachable_time_s``.
+of jumping to infinity; where that nearest cell lies on the wall's far side and the wall would
+sit below a free cell next to it, the wall is raised to rise from all its free neighbours
+(:mod:`ecaaf.planning.field.fill`): the interpolant never descends from free space into a wall.
+Cells that fast marching cannot reach get ``unreachable_time_s``.
 """
 
 from __future__ import annotations
@@ -60,6 +63,7 @@ from ecaaf.errors import InputError
 from ecaaf.planning.belief import FloatArray, PlannerBelief
 from ecaaf.planning.field import fastmarch, queries
 from ecaaf.planning.field.edt import feature_transform_edt
+from ecaaf.planning.field.fill import raise_pits
 from ecaaf.planning.field.grid import FieldGrid, nearest_cell
 from ecaaf.planning.field.inputs import cached_blocked_layers, seen_from_goal
 
@@ -82,6 +86,9 @@ class TimeToGoField:
     unreachable_time_s: float
     speed_mps: FloatArray | None = None  # (nx, ny, nz) the clipped speed field it was solved with
     nlos_prob: FloatArray | None = None  # (nx, ny, nz) predicted NLoS it was charged with (w > 0)
+    #: Radius of the goal ball, m: within it ``T`` is the exact cone ``|p - g| / v_goal`` (the
+    #: march's sources), so a descent that enters it with the goal in sight ends at the goal.
+    goal_radius_m: float = 0.0
 
     def speed_at(self, xyz_m: FloatArray) -> FloatArray:
         """The field's speed at the nearest cell of points (..., 3) (cheap; for warm starts)."""
@@ -153,10 +160,17 @@ class TimeToGoField:
         """Local cone models of ``T`` for the MPC: ``T(p) ~ T(a) + |p - a| / s`` near each point.
 
         From every point (n, 3) follow ``-grad T`` for ``lookahead_m`` (steps of ``step_m``; stop
-        inside the goal ball, where the carrot is the goal itself). ``a`` = where the descent
-        ends, ``s`` = path length / time saved along it (clipped to ``speed_bounds_mps``). The
-        cone is exact along the descent path of a straight field and convex everywhere, unlike
-        the grid interpolant (piecewise linear: IPOPT stalls on its kinks).
+        within a step of the goal, or inside the goal ball with the goal in sight: the carrot is
+        then the goal itself). ``a`` = where the descent ends, ``s`` = the straight distance to
+        it / the time saved (clipped to ``speed_bounds_mps``), so that the cone is exact at the
+        point and at its apex (the secant of ``T``) and convex everywhere, unlike the grid
+        interpolant (piecewise linear: IPOPT stalls on its kinks). The walked length in place of
+        the distance underestimated ``T`` at the point wherever the walk was longer than the
+        chord: above a goal the descent zigzags across the valley of the trilinear ``T`` of the
+        10 m layers, the cone at a UAV hovering 20 m above its goal said 2.6 s instead of
+        4.7 s, and the descent through NLoS did not seem worth it. A point already within a
+        step of the goal gets the steepest cone (``speed_bounds_mps[0]``): the plan's end stays
+        at the goal.
 
         ``sight = (inflated raster, cell_m)``: each carrot is the farthest descent point (at
         least the first step) whose straight segment from its start avoids the inflated
@@ -180,13 +194,17 @@ class TimeToGoField:
             np.ascontiguousarray(infl, dtype=np.float64),
             float(cell_m),
             sight is not None,
+            float(self.goal_radius_m),
         )
         at_goal = np.linalg.norm(p - self.goal_m, axis=1) <= step_m
         p[at_goal] = self.goal_m
         t_end = np.where(at_goal, 0.0, self.query(p)[0])
         saved = t_start - t_end
         lo_s, hi_s = speed_bounds_mps
-        s = np.where(saved > 1e-6, length / np.maximum(saved, 1e-6), hi_s)
+        chord = np.linalg.norm(p - self.grid.clamp(pts), axis=1)
+        s = np.where(saved > 1e-6, chord / np.maximum(saved, 1e-6), hi_s)
+        # A stage already at the goal keeps the steepest cone: the plan's end stays there.
+        s = np.where(at_goal & (length == 0.0), lo_s, s)
         return p, t_end, np.clip(s, lo_s, hi_s)
 
 
@@ -321,7 +339,11 @@ def compute_time_to_go(
         filled = np.where(~reached & ~mask, unreachable, filled)
         if not reached.any():
             filled = np.full(tt.shape, unreachable)
-    field = TimeToGoField(grid, goal, filled, blocked, reached, unreachable, speed, nlos)
+        else:
+            # A wall whose nearest reached cell lies on its far side, where T is lower, would sit
+            # below the free cells on this side: raise it to rise from each of them (see fill).
+            filled = raise_pits(filled, reached, mask, spacing, fill_speed, unreachable)
+    field = TimeToGoField(grid, goal, filled, blocked, reached, unreachable, speed, nlos, r_goal)
     cache["field_key"], cache["field"] = field_key, field
     return field
 

@@ -19,7 +19,14 @@ from ecaaf.config import PlanningConfig, UavConfig
 from ecaaf.planning.context import ReplanContext
 from ecaaf.planning.mpc import MpcSolution, SolveStats, StageData
 from ecaaf.planning.raster import FloatArray, eroded_at, sample_parabolas
-from ecaaf.planning.trajectory import Plan, braking_accels, shifted_accels, simulate, trajectory_violation
+from ecaaf.planning.trajectory import (
+    Plan,
+    axes_leaving_area,
+    braking_accels,
+    shifted_accels,
+    simulate,
+    trajectory_violation,
+)
 
 __all__ = ["SafetyGate"]
 
@@ -137,12 +144,30 @@ class SafetyGate:
         return self.brake(ctx, why, stats)
 
     def brake(
-        self, ctx: ReplanContext, why: str, stats: SolveStats | None, unreachable: bool = False
+        self,
+        ctx: ReplanContext,
+        why: str,
+        stats: SolveStats | None,
+        unreachable: bool = False,
+        stalled: bool = False,
     ) -> Plan:
-        """Braking to hover at maximum deceleration from the measured state; ``unreachable``:
-        the mission should end (``why`` says why)."""
-        acc = braking_accels(ctx.v0, self.N, self.dt, self.uav.max_accel_mps2)
+        """Braking to hover at maximum deceleration from the measured state; ``unreachable`` or
+        ``stalled``: the mission should end (``why`` says why; see :class:`Plan`).
+
+        Braking along ``-v`` (vertical first) from a plan that runs along the area's edge with
+        a small outward velocity drifted out of the area before it stopped (the MPC's plans may
+        touch the edge: the area bound has no margin); then the components heading out of the
+        area are braked first, with the vertical one.
+        """
+        a_max = self.uav.max_accel_mps2
+        acc = braking_accels(ctx.v0, self.N, self.dt, a_max)
         pos, vel = simulate(ctx.p0, ctx.v0, acc, self.dt)
+        cell = ctx.belief.cell_m
+        area = (ctx.infl.shape[0] * cell, ctx.infl.shape[1] * cell)
+        out = axes_leaving_area(pos, area)
+        if out:
+            acc = braking_accels(ctx.v0, self.N, self.dt, a_max, first_axes=(*out, 2))
+            pos, vel = simulate(ctx.p0, ctx.v0, acc, self.dt)
         unsafe = self.violation(pos, vel, acc, ctx.infl, ctx.belief.cell_m)
         reason = why + (f"; braking path unsafe: {unsafe}" if unsafe else "")
         return self._plan(
@@ -155,6 +180,7 @@ class SafetyGate:
             reason=reason,
             stats=stats,
             unreachable=unreachable,
+            stalled=stalled,
         )
 
     def _plan(
@@ -169,6 +195,7 @@ class SafetyGate:
         reason: str,
         stats: SolveStats | None,
         unreachable: bool = False,
+        stalled: bool = False,
     ) -> Plan:
         """A fallback plan of this step (no enforced per-stage speed limits: no MPC solution)."""
         return Plan(
@@ -184,4 +211,5 @@ class SafetyGate:
             field_wall_s=ctx.field_wall,
             stats=stats,
             unreachable=unreachable,
+            stalled=stalled,
         )

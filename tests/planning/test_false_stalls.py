@@ -1,0 +1,166 @@
+"""The mechanisms of missions that ended "unreachable" (now ``stalled``) with a reachable goal,
+and of one that flew out of the area, each rebuilt by hand at the level where it lived.
+
+The notes name the campaign missions; ``tests/sim/test_campaign_stalls.py`` replays them whole.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ecaaf.planning.belief import FunctionBelief
+from ecaaf.planning.field import FieldGrid, compute_time_to_go
+from ecaaf.planning.raster import inflated_heights_m
+from ecaaf.planning.trajectory import axes_leaving_area, braking_accels, simulate
+from ecaaf.planning.warmstart import stage_data
+
+from ._scenes import replan_context, small_planner
+
+
+def _goal_column_belief(goal_m: np.ndarray) -> FunctionBelief:
+    """LoS only in the top metres under the 50 m ceiling, NLoS below (onboard SLAM's 3 m/s up
+    to 42 m, 7 m/s up to 47 m, 9.9 m/s above), one building 7 m from the goal: the situation
+    round the destination of campaign seed 7, test 47 (GlobeMap)."""
+    heights = np.zeros((120, 120))
+    heights[int(goal_m[0]) - 40 : int(goal_m[0]) - 7, :] = 45.0  # a block 7 m west of the goal
+
+    def speed(p: np.ndarray) -> np.ndarray:
+        z = p[..., 2]
+        return np.where(z < 42.0, 3.0, np.where(z < 47.0, 7.0, 9.9))
+
+    def nlos(p: np.ndarray) -> np.ndarray:
+        return (p[..., 2] < 47.0).astype(float)
+
+    return FunctionBelief(1.0, heights, speed, nlos)
+
+
+def test_carrot_of_a_walk_into_the_goal_ball_is_the_goal() -> None:
+    """Campaign seed 7, test 47 (GlobeMap): the UAV came over its destination at the 50 m ceiling
+    (the only LoS layer), 0.5 m from it horizontally and 20 m above, and hovered there for 60 s.
+    The MPC's cone models of T walked -grad T in 2 m steps from each stage; above the goal the
+    trilinear T of the 10 m layers is a valley whose steepest descent zigzags across the goal's
+    column, so the 30 m walk ended 4 m above the goal at T = 1.8 s, never within a step of it,
+    and its speed (walked length / time saved) made the cone say 3.4 s where T is 4.7 s: the
+    cones promised too little for descending through 17 m of NLoS. Now a walk that enters the
+    goal ball (where T is the exact cone to the goal) with the goal in sight ends at the goal,
+    and the cone is the secant of T: exact at the point and at its apex."""
+    goal = np.array([60.0, 60.0, 30.0])
+    belief = _goal_column_belief(goal)
+    grid = FieldGrid.for_area(120.0, 120.0, 10.0, 50.0)
+    fld = compute_time_to_go(belief, goal, grid, 3.0, 15.0, nlos_weight=1.0)
+    start = goal + np.array([[0.5, -0.3, 19.96]])
+    infl = np.zeros((120, 120))
+    apex, t_apex, s = fld.carrots(start, 30.0, 2.0, (0.25, 15.0), (infl, 1.0))
+    np.testing.assert_array_equal(apex[0], goal)
+    assert t_apex[0] == 0.0
+    # The cone is the secant of T: exact at the point (T there) and at the apex (0).
+    t0 = float(fld.query(start)[0][0])
+    assert s[0] == pytest.approx(float(np.linalg.norm(goal - start[0])) / t0, rel=1e-12)
+    # A roof over the goal with a shaft narrower than the margins (inflated, closed): the goal
+    # is not in sight, so the walk keeps its farthest point in sight, above the roof.
+    roof = np.zeros((120, 120))
+    roof[55:66, 55:66] = 34.0
+    roof[58:63, 58:63] = 0.0
+    infl = inflated_heights_m(roof, 1.0, 3.0)
+    apex2, t2, _ = fld.carrots(start, 30.0, 2.0, (0.25, 15.0), (infl, 1.0))
+    assert apex2[0, 2] > 37.0 and t2[0] > 0.0
+
+
+def test_wall_with_lower_time_to_go_behind_it_is_no_shortcut() -> None:
+    """Campaign seed 3, test 6 (Baseline; and seed 0, test 9 with the nadir antenna): the UAV
+    started in a street next to a block whose face it mapped at once (its top unseen: a wall
+    to the 150 m prior), the street beside the face blocked up to the UAV's layer by columns
+    only crossed above (the cautious raster); behind the face the block was unknown, hence
+    free, and its time-to-go lower (the straight way to the goal). Blocked cells took the time
+    of their nearest reached cell plus the distance at the fill speed; for the face's cells at
+    the UAV's layer that cell lay behind the face: the wall sat below the street, -grad T at
+    the UAV pointed into it, the MPC's cones pulled the plan against it and the UAV hovered
+    there for 60 s. Now no blocked cell lies below a reached cell next to it, and the descent
+    next to the face climbs over the street's low part and goes round the face's end."""
+    heights = np.zeros((200, 120))
+    heights[100:101, 0:100] = 150.0  # the mapped face, open north of y = 100
+    heights[104:108, 0:100] = 30.0  # the street beside it, crossed above only up to 30 m
+    belief = FunctionBelief(
+        1.0, heights, lambda p: np.full(p.shape[:-1], 10.0), lambda p: np.zeros(p.shape[:-1])
+    )
+    goal = np.array([20.0, 50.0, 30.0])
+    fld = compute_time_to_go(belief, goal, FieldGrid.for_area(200.0, 120.0, 10.0, 50.0), 3.0, 15.0)
+    T, reached, blocked = fld.time_s, fld.reached, fld.blocked
+    # Every blocked cell is at least as high as each reached cell next to it (26-neighbourhood).
+    for i, j, k in np.argwhere(blocked & ~reached):
+        box = (slice(max(i - 1, 0), i + 2), slice(max(j - 1, 0), j + 2), slice(max(k - 1, 0), k + 2))
+        if reached[box].any():
+            assert T[i, j, k] >= T[box][reached[box]].max(), (i, j, k)
+    # Beside the face, 1.5 m from its margin, above the street's low part: the descent leads
+    # up and away from the face, then round its end, never through it.
+    for y in (20.0, 50.0, 80.0):
+        p = np.array([104.5, y, 35.0])
+        _, g = fld.query(p)
+        assert -g[0] > 0.0, (y, g)
+        path = fld.descent_path(p, 120.0, 2.0)
+        west = np.flatnonzero(path[:, 0] < 101.0)
+        assert west.size and path[west[0], 1] > 100.0, path[::6]  # it crosses past the face's end
+
+
+def test_a_stage_speed_limit_holds_at_its_neighbours_too() -> None:
+    """Campaign seed 0, test 9 (GlobeMap, one BS element, BS-aimed antenna; test 6 with NLoS
+    weight 5 alike): at rest before a 2 m band of low predicted speed (3 m/s: the serving link
+    turns NLoS while an interferer is in LoS) between LoS (10.5 m/s) and NLoS (7.5 m/s). Each
+    stage's limit was the belief's at its own warm-start point, so a plan one stage behind its
+    warm start crossed the band under the next stage's higher limit; the next warm start (that
+    plan shifted, capped at the band) fell behind again, the faces chosen from it pinned the
+    horizon's end short of the corner ahead, and every plan waited one stage: the UAV flew none
+    of them for 60 s. A stage's limit is now the lowest at its warm point and at the warm points
+    one stage before and after (hand-computed below)."""
+
+    def speed(p: np.ndarray) -> np.ndarray:
+        y = p[..., 1]
+        return np.where(y > 106.0, 10.5, np.where(y > 104.0, 3.0, 7.5))
+
+    belief = FunctionBelief(1.0, np.zeros((200, 200)), speed, lambda p: np.zeros(p.shape[:-1]))
+    planner = small_planner((200.0, 200.0), np.array([110.0, 20.0, 25.0]))
+    p0 = np.array([110.0, 121.0, 25.0])
+    planner.replan(belief, p0, np.zeros(3), 0.0)  # a field for the context
+    N = planner.N
+    # A warm start 2 m per stage southwards from p0: stage 8 alone (y = 105) lies in the band.
+    y = 121.0 - 2.0 * np.arange(N + 1)
+    warm_p = np.column_stack([np.full(N + 1, 110.0), y, np.full(N + 1, 25.0)])
+    warm_v = np.tile([0.0, -4.0, 0.0], (N + 1, 1))
+    ctx = replan_context(planner, belief, p0, np.zeros(3), 0.0, None)
+    data = stage_data(ctx, warm_p, warm_v, planner.horizon, planner.planning, planner.problem.settings, 1.0)
+    own = speed(warm_p)  # the belief's limit at p0 and at each stage's warm point
+    assert own[8] == 3.0 and (own[[7, 9]] != 3.0).all()
+    want = [min(own[max(k - 1, 0)], own[k], own[min(k + 1, N)]) for k in range(1, N + 1)]
+    np.testing.assert_array_equal(data.speed_limit_mps, np.maximum(want, 1e-3))
+    assert (data.speed_limit_mps[6:9] == 3.0).all() and data.speed_limit_mps[9] == 7.5
+
+
+def test_braking_at_the_area_edge_stays_inside_the_area() -> None:
+    """Campaign seed 0, test 9 with NLoS weight 0 (Baseline): a plan ran along the area's south
+    edge (y = 0.08 m: the MPC's area bound has no margin) with a small outward velocity
+    (-0.25 m/s) when the next solves failed; braking along -v (vertical first) drifted 0.2 m
+    out of the area before it stopped and the mission crashed (``position outside the map``).
+    Braking now takes the components heading out of the area first, with the vertical one."""
+    planner = small_planner((400.0, 400.0), np.array([50.0, 200.0, 30.0]))
+    belief = FunctionBelief(
+        1.0, np.zeros((400, 400)), lambda p: np.full(p.shape[:-1], 10.0), lambda p: np.zeros(p.shape[:-1])
+    )
+    p0, v0 = np.array([302.9, 0.08, 13.2]), np.array([-8.3, -0.25, -1.3])
+    planner.replan(belief, np.array([302.9, 5.0, 13.2]), np.zeros(3), 0.0)  # a field for the context
+    a_max = planner.uav.max_accel_mps2
+    plain = braking_accels(v0, planner.N, planner.dt, a_max)
+    plain_p, _ = simulate(p0, v0, plain, planner.dt)
+    assert axes_leaving_area(plain_p, (400.0, 400.0)) == (1,)  # along -v it leaves through y = 0
+    ctx = replan_context(planner, belief, p0, v0, 0.5, None)
+    plan = planner.gate.brake(ctx, "test", None)
+    assert plan.safe, plan.reason
+    assert plan.position_m[:, 1].min() >= 0.0
+    assert np.linalg.norm(plan.velocity_mps[-1]) < 1e-9  # it stops
+    assert np.linalg.norm(plan.accel_mps2, axis=1).max() <= a_max + 1e-9
+    # (y, z) braked first stop within one stage (|v_yz| / dt = 2.65 m/s^2 < a_max): y moves
+    # v_y dt / 2 = 0.0625 m, to 0.0175 m, and stays there.
+    np.testing.assert_allclose(plan.position_m[1:, 1], 0.08 - 0.25 * planner.dt / 2, atol=1e-12)
+    # The default (vertical first) is the former braking, value for value.
+    z_first = braking_accels(v0, planner.N, planner.dt, a_max, first_axes=(2,))
+    np.testing.assert_array_equal(z_first, plain)
