@@ -1,4 +1,4 @@
-"""Link-model benchmark: what the opt-in link models cost per mission step, beside the defaults.
+"""Link-model benchmark: what the paper's link models cost per mission step, beside v1's.
 
 Issue 18's target: the new link models cost <= 10 % of a mission's wall time. Whole missions
 flown with another model take other paths, so the models are timed on one fixed path instead:
@@ -6,14 +6,14 @@ the case study's Baseline mission (default models) is flown once, and its trace'
 link states are replayed through
 
 - ``truth-isotropic`` / ``truth-aimed``: the true link of step 1 (:class:`~ecaaf.sim.truth.TrueChannel`
-  with ``uav.antenna`` isotropic, the default, and aimed at the serving BS);
+  with ``uav.antenna`` isotropic, v1's default, and aimed at the serving BS, today's);
 - ``offload-threshold`` / ``offload-fading``: the offloading decision of step 2
-  (:meth:`~ecaaf.offload.model.OffloadModel.decide` with the hard SINR threshold, the default,
-  and the fading delivery model).
+  (:meth:`~ecaaf.offload.model.OffloadModel.decide` with the hard SINR threshold, v1's default,
+  and the fading delivery model, today's).
 
 Each case reports its cost per step and its share of the reference mission's wall time per step
 (the Baseline mission's wall time / its steps, measured in the same run); the extra cost of a
-model is its share minus the default's.
+model is its share minus v1's.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from benchmarks.harness import BenchResult, compare, register
 TARGET_EXTRA_SHARE = 0.10
 
 
-@register("links", "per-step cost of the aimed UAV antenna and the fading delivery beside the defaults")
+@register("links", "per-step cost of the aimed UAV antenna and the fading delivery beside v1's models")
 def bench_links(repeats: int) -> BenchResult:
     from ecaaf.config import load_scenario
     from ecaaf.experiments.endpoints import mission_endpoints

@@ -13,7 +13,8 @@ from ecaaf.comm.pathloss import al_hourani_excess_db, fspl_db
 from ecaaf.config import Scenario, scenario_from_dict
 from ecaaf.experiments.endpoints import mission_endpoints
 from ecaaf.mapping.explored import ExploredMap
-from ecaaf.offload.model import OffloadModel
+from ecaaf.offload.model import OffloadModel, predicted_speed_limit_mps
+from ecaaf.planning.strategies import make_strategy
 from ecaaf.sim.mission import Mission
 from ecaaf.sim.truth import TrueChannel
 from ecaaf.sim.wiring import strategy_inputs
@@ -70,7 +71,7 @@ def test_beliefs_use_the_serving_beam(world) -> None:
     serving = 1
     bs = np.stack([b.position_m for b in city.stations])
     explored = ExploredMap.empty(city.shape, city.cell_m, prior_max_m=s.city.height_max_m)
-    offload = OffloadModel(s.vision, s.offload, s.uav)
+    offload = OffloadModel(s.vision, s.offload, s.uav, radio=s.radio)
     # GlobeMap: every BS's table through the serving BS's beam (its SINR prediction)
     glob = strategy_inputs("globemap", s, city, serving, explored, offload)
     rm = glob.true_radio_map.radio_map
@@ -99,6 +100,33 @@ def test_beliefs_use_the_serving_beam(world) -> None:
     np.testing.assert_allclose(
         base.uplink_capacity_bps(bs[serving], p, flag), uplink_capacity_bps(g, s), rtol=1e-12
     )
+
+
+def test_globemap_predicts_delivery_with_the_link_state_it_knows(world) -> None:
+    """Fading delivery: GlobeMap knows each point's true link state, so its predicted speed uses
+    the Rician fading of LoS points and Rayleigh only where the link is NLoS."""
+    s, city = world
+    assert s.offload.downlink_model == "fading"
+    serving = 1
+    explored = ExploredMap.empty(city.shape, city.cell_m, prior_max_m=s.city.height_max_m)
+    offload = OffloadModel(s.vision, s.offload, s.uav, radio=s.radio)
+    inputs = strategy_inputs("globemap", s, city, serving, explored, offload)
+    glob = make_strategy("globemap", inputs)
+    rng = np.random.default_rng(3)
+    pts = np.column_stack([rng.uniform(0, 200, 400), rng.uniform(0, 200, 400), rng.uniform(10, 50, 400)])
+    pts = pts[city.is_free(pts)]
+    q = inputs.true_radio_map.query(serving, pts)
+    los = np.asarray(q.state) != 2
+    assert 0 < los.sum() < len(los)  # both states among the points
+    sinr = glob.downlink_sinr_at(pts)
+    want = predicted_speed_limit_mps(
+        offload, np.asarray(q.capacity_bps), downlink_sinr_db=sinr, downlink_los=los
+    )
+    got = glob.predicted_speed_limit_mps(pts)
+    np.testing.assert_array_equal(got, want)
+    rayleigh = predicted_speed_limit_mps(offload, np.asarray(q.capacity_bps), downlink_sinr_db=sinr)
+    np.testing.assert_array_equal(got[~los], rayleigh[~los])
+    assert np.all(got[los] >= rayleigh[los] - 1e-12) and np.any(got[los] > rayleigh[los])
 
 
 @pytest.mark.parametrize("strategy", ["baseline", "ecaaf", "globemap"])

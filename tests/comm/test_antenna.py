@@ -102,7 +102,7 @@ def test_sector_selection_and_best_gain() -> None:
 def test_uav_isotropic_and_nadir() -> None:
     uav = np.array([[0.0, 0.0, 50.0], [0.0, 0.0, 50.0]])
     peer = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 50.0]])
-    np.testing.assert_array_equal(uav_gain_dbi(uav, peer, UavConfig()), [0.0, 0.0])
+    np.testing.assert_array_equal(uav_gain_dbi(uav, peer, UavConfig(antenna="isotropic")), [0.0, 0.0])
     cfg = UavConfig(antenna="nadir", directional_beamwidth_deg=90.0)
     g0 = nadir_peak_gain_dbi(90.0)
     g = uav_gain_dbi(uav, peer, cfg)

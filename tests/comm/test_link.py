@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ecaaf.comm.antenna import bs_gain_dbi
+from ecaaf.comm.antenna import aimed_peak_gain_dbi, bs_gain_dbi
 from ecaaf.comm.link import (
     baseline_expected_uplink_capacity_bps,
     channel_gain_db,
@@ -50,7 +50,10 @@ def test_channel_gain_combines_pathloss_and_antennas() -> None:
     uav = np.array([[200.0, 0.0, 50.0], [0.0, 300.0, 30.0]])
     los = np.array([True, False])
     d2d = np.array([200.0, 300.0])
-    expected = -uma_av_pathloss_db(d2d, uav[:, 2], los, 2.0, 25.0) + bs_gain_dbi(bs, uav, sc.radio)
+    # the default UAV antenna is aimed at the link's own BS: its boresight (peak) gain counts
+    uav_peak = aimed_peak_gain_dbi(sc.uav.aimed_beamwidth_deg)
+    assert uav_peak == pytest.approx(10 * np.log10(41253 / 60.0**2))
+    expected = -uma_av_pathloss_db(d2d, uav[:, 2], los, 2.0, 25.0) + bs_gain_dbi(bs, uav, sc.radio) + uav_peak
     np.testing.assert_allclose(channel_gain_db(bs, uav, los, sc), expected)
     g_los = channel_gain_db(bs, uav, np.ones(2, dtype=bool), sc)
     g_nlos = channel_gain_db(bs, uav, np.zeros(2, dtype=bool), sc)
@@ -81,7 +84,7 @@ def test_baseline_belief() -> None:
     np.testing.assert_allclose(theta, np.degrees(np.arctan2(25.0, [300.0, 30.0])))
     p = al_hourani_los_probability(theta, "dense_urban")
     d3d = np.linalg.norm(uav - bs, axis=1)
-    ant = bs_gain_dbi(bs, uav, sc.radio)
+    ant = bs_gain_dbi(bs, uav, sc.radio) + aimed_peak_gain_dbi(sc.uav.aimed_beamwidth_deg)
     c_los = uplink_capacity_bps(ant - fspl_db(d3d, 2.0) - 1.6, sc)
     c_nlos = uplink_capacity_bps(ant - fspl_db(d3d, 2.0) - 23.0, sc)
     got = baseline_expected_uplink_capacity_bps(bs, uav, sc)

@@ -193,7 +193,11 @@ BEFORE_NADIR_UAV = [
 @pytest.mark.parametrize("antenna", ["isotropic", "nadir", "directional"])
 def test_isotropic_and_nadir_are_unchanged(antenna: str) -> None:
     """'directional' (the old name of the nadir pattern) still reads as 'nadir', with a warning."""
-    data = {"uav": {"antenna": antenna}, "radio": {"uplink_interference_margin_db": 2.5}}
+    # the values below were recorded at the then-default 1.08 MHz uplink
+    data = {
+        "uav": {"antenna": antenna},
+        "radio": {"uplink_interference_margin_db": 2.5, "uplink_bandwidth_hz": 1.08e6},
+    }
     if antenna == "directional":
         with pytest.warns(DeprecationWarning, match="'nadir'"):
             s = scenario_from_dict(data)

@@ -124,10 +124,14 @@ def test_keyword_overrides_merge_into_the_files_sections(tmp_path) -> None:
     assert s.planning.mpc.max_iter == 30 and s.planning.mpc.tol == 0.01
 
 
-def test_link_model_defaults_keep_todays_behaviour_and_name_the_papers_reading() -> None:
+def test_link_model_defaults_are_the_papers_reading_and_say_so() -> None:
     s = Scenario()
-    assert s.uav.antenna == "isotropic"  # this step: opt-in; the paper's reading is 'aimed'
+    assert s.uav.antenna == "aimed"  # Sec. V-A: "a directional pattern as in [Zeng2019]"
     assert "paper's reading" in type(s.uav).model_fields["antenna"].description
+    assert s.offload.downlink_model == "fading"  # Sec. IV-B/V-B: loss and extra delay
+    assert "paper's reading" in type(s.offload).model_fields["downlink_model"].description
+    # calibrated with the aimed antenna (docs/calibration.md): 5 LTE resource blocks
+    assert s.radio.uplink_bandwidth_hz == 5 * 180e3
     assert (s.uav.aimed_beamwidth_deg, s.uav.aimed_side_lobe_db) == (60.0, 30.0)
     assert s.radio.non_serving_cell_load == 1.0  # full buffer
 

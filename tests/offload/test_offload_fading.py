@@ -18,6 +18,10 @@ def fading() -> Scenario:
     return scenario_from_dict({"offload": {"downlink_model": "fading"}})
 
 
+def threshold() -> Scenario:
+    return scenario_from_dict({"offload": {"downlink_model": "threshold"}})
+
+
 def model(s: Scenario, *, pipelined: bool = False) -> OffloadModel:
     return OffloadModel(s.vision, s.offload, s.uav, radio=s.radio, pipelined=pipelined)
 
@@ -26,7 +30,8 @@ def test_fading_model_needs_the_radio_section() -> None:
     s = fading()
     with pytest.raises(InputError, match="radio"):
         OffloadModel(s.vision, s.offload, s.uav)
-    assert OffloadModel(Scenario().vision, Scenario().offload, Scenario().uav).delivery is None
+    t = threshold()
+    assert OffloadModel(t.vision, t.offload, t.uav).delivery is None
 
 
 @pytest.mark.parametrize("los", [None, False, True])
@@ -74,7 +79,7 @@ def test_mode_follows_the_delivery_probability(los: bool) -> None:
 def test_smooth_instead_of_a_cliff() -> None:
     """Threshold model: the edge's update rate jumps from 0 to full at -5 dB; fading: it rises
     over several dB."""
-    s_thr, s_fad = Scenario(), fading()
+    s_thr, s_fad = threshold(), fading()
     m_thr = OffloadModel(s_thr.vision, s_thr.offload, s_thr.uav)
     m_fad = model(s_fad)
     sinr = np.linspace(-15.0, 10.0, 251)
@@ -135,9 +140,9 @@ def test_message_latency_draws_from_the_given_stream() -> None:
 
 
 def test_threshold_model_unchanged_by_the_new_fields() -> None:
-    """The default (threshold) gives exactly the old arithmetic, with or without the radio
-    section, and never touches the delivery stream."""
-    s = Scenario()
+    """The threshold model gives exactly the old arithmetic, with or without the radio section,
+    and never touches the delivery stream."""
+    s = threshold()
     old = OffloadModel(s.vision, s.offload, s.uav)
     new = OffloadModel(s.vision, s.offload, s.uav, radio=s.radio)
     rng = np.random.default_rng(0)
@@ -181,7 +186,7 @@ def test_predicted_speed_field_equals_scalar_decisions(pipelined: bool) -> None:
     ]
     np.testing.assert_allclose(field_unknown, scalar_unknown, rtol=1e-12, atol=0)
     # no SINR predicted (baseline, ECAAF): no loss, as with the threshold model
-    thr = Scenario()
+    thr = threshold()
     m_thr = OffloadModel(thr.vision, thr.offload, thr.uav, pipelined=pipelined)
     assert np.array_equal(predicted_speed_limit_mps(m, up), predicted_speed_limit_mps(m_thr, up))
 

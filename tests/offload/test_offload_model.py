@@ -21,7 +21,7 @@ from ecaaf.offload.model import (
 )
 
 V = VisionConfig()  # 1 Mbit/frame, 2 frames/m
-O = OffloadConfig()  # T_p = 0, threshold -5 dB, local 6 frames/s
+O = OffloadConfig(downlink_model="threshold")  # T_p = 0, lost below -5 dB, local 6 frames/s
 U = UavConfig()  # 15 m/s
 
 
@@ -143,10 +143,10 @@ def test_bad_config_names_the_field(section: str, field: str, value: float) -> N
 
 
 def test_predicted_speed_field_equals_scalar_decisions() -> None:
-    from ecaaf.config import Scenario
+    from ecaaf.config import scenario_from_dict
     from ecaaf.offload.model import OffloadModel, predicted_speed_limit_mps
 
-    s = Scenario()
+    s = scenario_from_dict({"offload": {"downlink_model": "threshold"}})
     rng = np.random.default_rng(0)
     up = rng.uniform(0, 40e6, 200)
     dn = rng.uniform(1e5, 50e6, 200)

@@ -1,6 +1,6 @@
 """The mission's downlink delivery: with the fading model the mode column follows the delivery
 probability, each feature message's fate is drawn from its own seeded stream and the delivered
-share matches the closed form; with the default (threshold) model that stream is never drawn."""
+share matches the closed form; with the threshold model that stream is never drawn."""
 
 from __future__ import annotations
 
@@ -19,13 +19,17 @@ from ecaaf.world import build_city
 
 
 def short_scenario(model: str, seed: int = 1) -> Scenario:
-    """A 200 x 200 m city, a 110 m mission of at most 40 s (Baseline mixes edge and onboard)."""
+    """A 200 x 200 m city, a 110 m mission of at most 40 s in which Baseline mixes edge and
+    onboard: v1's link budget (isotropic UAV antenna, 1.08 MHz uplink), whose weaker downlink and
+    faster uplink put both modes in play on this route."""
     return scenario_from_dict(
         {
             "seed": seed,
             "area": {"size_x_m": 200.0, "size_y_m": 200.0},
             "mission": {"start_dest_distance_m": 110.0, "time_limit_s": 40.0},
             "offload": {"downlink_model": model},
+            "uav": {"antenna": "isotropic"},
+            "radio": {"uplink_bandwidth_hz": 1.08e6},
         }
     )
 
@@ -121,9 +125,9 @@ def test_threshold_mission_never_draws_the_delivery_stream() -> None:
             "seed": 1,
             "area": {"size_x_m": 200.0, "size_y_m": 200.0},
             "mission": {"start_dest_distance_m": 110.0, "time_limit_s": 15.0},
+            "offload": {"downlink_model": "threshold"},
         }
     )
-    assert s.offload.downlink_model == "threshold"  # the default this release
     city = build_city(s)
     start, goal = mission_endpoints(s, city)
     m = Mission(s, city, start, goal, "baseline")

@@ -78,15 +78,14 @@ class OffloadConfig(Section):
         description=("Threshold model: downlink SINR below which a feature message is lost, dB (assumed)."),
     )
     downlink_model: DownlinkModel = Field(
-        "threshold",
+        "fading",
         description=(
-            "How a feature message crosses the downlink (ecaaf.offload.delivery): 'threshold' = lost when"
-            " the step's SINR is below downlink_sinr_threshold_db, delivered in B / C_dn otherwise (the"
-            " default this release, kept for bit-identical results); 'fading' = per-attempt outage over a"
-            " block-fading downlink (Rician K = radio.los_rician_k_db in LoS, Rayleigh in NLoS) with HARQ"
-            " retransmissions within downlink_deadline_s, the paper's reading (Sec. IV-B: a missing"
-            " downlink message lowers the update rate; Sec. V-B: the degraded downlink 'leads to extra"
-            " delays')."
+            "How a feature message crosses the downlink (ecaaf.offload.delivery): 'fading' (default) ="
+            " per-attempt outage over a block-fading downlink (Rician K = radio.los_rician_k_db in LoS,"
+            " Rayleigh in NLoS) with HARQ retransmissions within downlink_deadline_s, the paper's reading"
+            " (Sec. IV-B: a missing downlink message lowers the update rate; Sec. V-B: the degraded"
+            " downlink 'leads to extra delays'); 'threshold' = lost when the step's SINR is below"
+            " downlink_sinr_threshold_db, delivered in B / C_dn otherwise (the v1 model)."
         ),
     )
     downlink_slot_s: float = Field(

@@ -12,12 +12,13 @@ class RadioConfig(Section):
         2.0, gt=0.5, le=6.0, description="Carrier frequency, GHz (TR 36.777 / 38.901 UMa: 2 GHz)."
     )
     uplink_bandwidth_hz: float = Field(
-        1.08e6,
+        0.9e6,
         gt=0,
         le=400e6,
         description=(
-            "Uplink bandwidth given to the UAV, Hz: 6 LTE resource blocks x 180 kHz (a 1.4 MHz carrier),"
-            " calibrated so case-study capacities span ~5-24 Mbit/s, mean 14.5 (docs/calibration.md)."
+            "Uplink bandwidth given to the UAV, Hz: 5 LTE resource blocks x 180 kHz, calibrated with the"
+            " aimed UAV antenna so that capacities over the case-study area span ~8-23 Mbit/s, mean 15.4"
+            " (the paper's 13.6-16.8 Mbit/s; docs/calibration.md)."
         ),
     )
     downlink_bandwidth_hz: float = Field(

@@ -126,15 +126,15 @@ class UavConfig(Section):
         30.0, ge=-30, le=50, description="UAV transmit power, dBm (paper Sec. V-A: 30 dBm)."
     )
     antenna: Literal["isotropic", "nadir", "aimed"] = Field(
-        "isotropic",
+        "aimed",
         description=(
-            "UAV antenna pattern (ecaaf.comm.antenna): 'isotropic' = 0 dBi (TR 36.777's aerial-UE"
-            " default; the default here for now); 'nadir' = a 3GPP-style parabolic lobe looking"
-            " straight down (directional_beamwidth_deg, normalised to 0 dBi mean); 'aimed' = the TR"
-            " 38.901 Table 7.3-1 element pattern (aimed_beamwidth_deg, aimed_side_lobe_db) rotated to"
-            " point at the serving BS on uplink and downlink, interferers seen off boresight -- the"
-            " paper's reading (Sec. V-A: 'The UAV antenna adopts a directional pattern as in"
-            " [Zeng2019]'). 'directional' is read as 'nadir' (deprecated name)."
+            "UAV antenna pattern (ecaaf.comm.antenna): 'aimed' (default) = the TR 38.901 Table 7.3-1"
+            " element pattern (aimed_beamwidth_deg, aimed_side_lobe_db) rotated to point at the serving"
+            " BS on uplink and downlink, interferers seen off boresight -- the paper's reading (Sec."
+            " V-A: 'The UAV antenna adopts a directional pattern as in [Zeng2019]');"
+            " 'isotropic' = 0 dBi (TR 36.777's aerial-UE default); 'nadir' = a 3GPP-style parabolic"
+            " lobe looking straight down (directional_beamwidth_deg, normalised to 0 dBi mean)."
+            " 'directional' is read as 'nadir' (deprecated name)."
         ),
     )
     directional_beamwidth_deg: float = Field(

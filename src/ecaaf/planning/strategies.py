@@ -18,9 +18,10 @@ as objects/callables, so this module imports none of them.
   serving BS against every other BS (the paper: flying towards a non-serving BS degrades the
   downlink, delays SLAM feedback and lowers the speed).
 
-The speed model ``speed_model(uplink_capacity_bps, downlink_sinr_db | None) -> m/s`` is the
-offloading model (capacity -> update rate -> speed, ``ecaaf.offload.model``); the baseline and
-ECAAF pass ``None`` for the SINR they cannot predict.
+The speed model ``speed_model(uplink_capacity_bps, downlink_sinr_db | None, downlink_los=None)
+-> m/s`` is the offloading model (capacity -> update rate -> speed, ``ecaaf.offload.model``); the
+baseline and ECAAF pass ``None`` for the SINR they cannot predict; GlobeMap also passes the serving
+link's true state, which sets the fading of a feature message's delivery (Rician in LoS).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from ecaaf.planning.belief import FloatArray
 #: Link-state code of the radio map (``ecaaf.geometry.los.NLOS``).
 NLOS_CODE = 2
 
-SpeedModel = Callable[[FloatArray, FloatArray | None], FloatArray]
+SpeedModel = Callable[..., FloatArray]  # (uplink_bps, downlink_sinr_db | None, downlink_los=None)
 LosProbability = Callable[[FloatArray], FloatArray]  # elevation_deg -> P_LoS
 CapacityModel = Callable[[FloatArray, FloatArray, FloatArray], FloatArray]  # (bs_xyz, uav_xyz, los) -> bps
 SinrModel = Callable[[FloatArray, FloatArray], FloatArray]  # (gain_serving_db, gain_interferers_db) -> dB
@@ -232,9 +233,11 @@ class GlobeMapStrategy:
 
     def _speed_limit(self, xyz_m: FloatArray) -> FloatArray:
         p, shape = _flat(xyz_m)
-        cap = np.asarray(self.radio_map.query(self.serving_bs, p).capacity_bps, dtype=float)
+        q = self.radio_map.query(self.serving_bs, p)
+        cap = np.asarray(q.capacity_bps, dtype=float)
         sinr = self.downlink_sinr_at(p)
-        return np.asarray(self.speed_model(cap, sinr), dtype=float).reshape(shape)
+        los = np.asarray(q.state) != NLOS_CODE
+        return np.asarray(self.speed_model(cap, sinr, downlink_los=los), dtype=float).reshape(shape)
 
     def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
         return _memoised(self._memo, "nlos", xyz_m, self._nlos)

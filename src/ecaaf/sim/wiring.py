@@ -116,7 +116,9 @@ def strategy_inputs(
         ExploredMap.from_truth(city.heights_m, city.cell_m) if name == "globemap" or not builtin else None
     )
     return StrategyInputs(
-        speed_model=lambda up, sinr: predicted_speed_limit_mps(offload, up, downlink_sinr_db=sinr),
+        speed_model=lambda up, sinr, downlink_los=None: predicted_speed_limit_mps(
+            offload, up, downlink_sinr_db=sinr, downlink_los=downlink_los
+        ),
         serving_bs=serving_bs,
         bs_positions_m=bs_xyz,
         explored=explored,
