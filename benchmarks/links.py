@@ -7,13 +7,16 @@ link states are replayed through
 
 - ``truth-isotropic`` / ``truth-aimed``: the true link of step 1 (:class:`~ecaaf.sim.truth.TrueChannel`
   with ``uav.antenna`` isotropic, v1's default, and aimed at the serving BS, today's);
+- ``tables-isotropic`` / ``tables-aimed``: the true-map radio map of every BS (GlobeMap's, built
+  once per mission; the aimed antenna's tables hold every BS's gain through the serving beam);
 - ``offload-threshold`` / ``offload-fading``: the offloading decision of step 2
   (:meth:`~ecaaf.offload.model.OffloadModel.decide` with the hard SINR threshold, v1's default,
   and the fading delivery model, today's).
 
-Each case reports its cost per step and its share of the reference mission's wall time per step
-(the Baseline mission's wall time / its steps, measured in the same run); the extra cost of a
-model is its share minus v1's.
+Each per-step case reports its cost per step and its share of the reference mission's wall time
+per step (the Baseline mission's wall time / its steps, measured in the same run); the extra cost
+of a model is its share minus v1's. The once-per-mission table build is reported as its share of
+the reference mission's whole wall time.
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ TARGET_EXTRA_SHARE = 0.10
 def bench_links(repeats: int) -> BenchResult:
     from ecaaf.config import load_scenario
     from ecaaf.experiments.endpoints import mission_endpoints
+    from ecaaf.mapping.explored import ExploredMap
+    from ecaaf.mapping.radiomap import RadioMap, comm_link_model
     from ecaaf.offload.model import OffloadModel
     from ecaaf.sim.mission import Mission
     from ecaaf.sim.truth import TrueChannel
@@ -65,6 +70,18 @@ def bench_links(repeats: int) -> BenchResult:
 
         return run
 
+    true_map = ExploredMap.from_truth(city.heights_m, city.cell_m)
+    bs_xyz = np.stack([b.position_m for b in city.stations])
+
+    def tables_case(antenna: str) -> Callable[[], Any]:
+        sc = scenario(uav={"antenna": antenna})
+        link = comm_link_model(sc, aim_xyz=bs_xyz[mission.serving])
+
+        def run() -> Any:
+            RadioMap.build(true_map, city.stations, sc, link=link)
+
+        return run
+
     def offload_case(model: str) -> Callable[[], Any]:
         sc = scenario(offload={"downlink_model": model})
         off = OffloadModel(sc.vision, sc.offload, sc.uav, radio=sc.radio)
@@ -79,6 +96,8 @@ def bench_links(repeats: int) -> BenchResult:
         {
             "truth-isotropic": truth_case("isotropic"),
             "truth-aimed": truth_case("aimed"),
+            "tables-isotropic": tables_case("isotropic"),
+            "tables-aimed": tables_case("aimed"),
             "offload-threshold": offload_case("threshold"),
             "offload-fading": offload_case("fading"),
         },
@@ -86,6 +105,9 @@ def bench_links(repeats: int) -> BenchResult:
     )
     by_name = {c.name: c for c in cases}
     for c in cases:
+        if c.name.startswith("tables-"):
+            c.extra["share_of_mission"] = c.median_s / mission_wall_s
+            continue
         c.extra["us_per_step"] = 1e6 * c.median_s / steps
         c.extra["share_of_step"] = c.median_s / steps / per_step_s
     extra = {
@@ -93,6 +115,8 @@ def bench_links(repeats: int) -> BenchResult:
         - by_name["truth-isotropic"].extra["share_of_step"],
         "fading_delivery": by_name["offload-fading"].extra["share_of_step"]
         - by_name["offload-threshold"].extra["share_of_step"],
+        "aimed_tables": by_name["tables-aimed"].extra["share_of_mission"]
+        - by_name["tables-isotropic"].extra["share_of_mission"],
     }
     return BenchResult(
         "links",

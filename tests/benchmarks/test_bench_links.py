@@ -14,10 +14,21 @@ def test_links_benchmark_registered() -> None:
 def test_links_benchmark_times_each_model_on_the_same_path() -> None:
     res = bench_links(repeats=1)
     names = [c.name for c in res.cases]
-    assert names == ["truth-isotropic", "truth-aimed", "offload-threshold", "offload-fading"]
+    assert names == [
+        "truth-isotropic",
+        "truth-aimed",
+        "tables-isotropic",
+        "tables-aimed",
+        "offload-threshold",
+        "offload-fading",
+    ]
     for c in res.cases:
-        assert c.median_s > 0 and c.extra["us_per_step"] > 0 and 0 < c.extra["share_of_step"] < 1
+        assert c.median_s > 0
+        if c.name.startswith("tables-"):  # built once per mission: a share of the whole mission
+            assert 0 < c.extra["share_of_mission"] < 1
+        else:
+            assert c.extra["us_per_step"] > 0 and 0 < c.extra["share_of_step"] < 1
     extra = res.notes["extra_share_of_mission"]
-    assert set(extra) == {"aimed_antenna", "fading_delivery"}
+    assert set(extra) == {"aimed_antenna", "fading_delivery", "aimed_tables"}
     assert res.notes["target_extra_share"] == TARGET_EXTRA_SHARE
     assert res.notes["met"] == all(v <= TARGET_EXTRA_SHARE for v in extra.values())
