@@ -183,7 +183,8 @@ class ProbabilisticRadioMap:
         )  # fmt: skip
 
     def _speed(self, capacity_bps: NDArray[np.float32]) -> NDArray[np.float32]:
-        assert self.speed_model is not None
+        if self.speed_model is None:
+            raise InputError("the probabilistic radio map was built without a speed model")
         v = np.asarray(self.speed_model(np.asarray(capacity_bps, dtype=np.float64)), dtype=np.float64)
         if v.shape != capacity_bps.shape or not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise InputError("speed_model must return one positive finite speed per capacity")
