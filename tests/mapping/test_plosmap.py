@@ -300,7 +300,7 @@ def test_incremental_update_equals_rebuild(layout: Layout) -> None:
     rng = np.random.default_rng(11)
     explored = ExploredMap.empty(city.shape, city.cell_m, sc.city.height_max_m)
     prior = CityPrior.from_scenario(sc, city.stations, layout=layout)
-    om = OffloadModel(sc.vision, sc.offload, sc.uav)
+    om = OffloadModel(sc.vision, sc.offload, sc.uav, radio=sc.radio)
 
     def speed(c: np.ndarray) -> np.ndarray:
         return predicted_speed_limit_mps(om, c)
@@ -342,7 +342,7 @@ def test_expected_capacity_and_speed_follow_from_p() -> None:
     explored = ExploredMap.empty(city.shape, city.cell_m, sc.city.height_max_m)
     for _ in explore(rng, city, explored, 4):
         pass
-    om = OffloadModel(sc.vision, sc.offload, sc.uav)
+    om = OffloadModel(sc.vision, sc.offload, sc.uav, radio=sc.radio)
     pm = build(explored, sc, city, speed_model=lambda c: predicted_speed_limit_mps(om, c))
     p = pm.p_los[0]
     c_l, c_n = pm.capacity_los_bps[0].astype(float), pm.capacity_nlos_bps[0].astype(float)
