@@ -26,8 +26,11 @@ BAND = (90.0, 130.0)  # the LoS corridor: y in [90, 130], 30 m north of the stra
 BS = np.array([[120.0, 600.0, 25.0], [-300.0, 100.0, 25.0]])  # serving BS far north
 
 
-def speed_model(uplink_bps: np.ndarray, sinr_db: np.ndarray | None) -> np.ndarray:
-    """Paper Sec. IV-B: 1 Mbit frames, 2 frames/m, 15 m/s cap; a lost downlink (SINR < 0 dB) halves it."""
+def speed_model(
+    uplink_bps: np.ndarray, sinr_db: np.ndarray | None, downlink_los: np.ndarray | None = None
+) -> np.ndarray:
+    """Paper Sec. IV-B: 1 Mbit frames, 2 frames/m, 15 m/s cap; a lost downlink (SINR < 0 dB) halves
+    it (the link state, which sets the fading of a delivery, is not used here)."""
     v = np.minimum(15.0, np.asarray(uplink_bps) / 1e6 / 2.0)
     return v if sinr_db is None else np.where(np.asarray(sinr_db) < 0.0, 0.5 * v, v)
 
