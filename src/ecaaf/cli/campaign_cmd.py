@@ -8,8 +8,8 @@ from typing import Annotated
 import typer
 
 from ecaaf.config import load_scenario
-from ecaaf.errors import InputError
 from ecaaf.experiments.campaign_worker import available_cores
+from ecaaf.io import check_output_dir
 
 
 def campaign(
@@ -29,28 +29,45 @@ def campaign(
         typer.Option(help="Run on Dask: a scheduler address, or 'local' for a LocalCluster."),
     ] = None,
     dask_timeout_s: Annotated[
-        float, typer.Option(min=0.1, help="Seconds to wait for the Dask scheduler.")
+        float,
+        typer.Option(
+            min=0.1, help="Seconds the connection to the Dask scheduler may take, handshake included."
+        ),
     ] = 5.0,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
     bootstrap: Annotated[
         int, typer.Option(min=0, help="Also give percentile-bootstrap CIs with this many resamples.")
     ] = 0,
+    rerun_invalid: Annotated[
+        bool,
+        typer.Option(
+            "--rerun-invalid",
+            help="Run again the tests whose records are unreadable, malformed or fail their checksum "
+            "(default: such a record is an error naming the file).",
+        ),
+    ] = False,
 ) -> None:
     """Run (or resume) the Monte Carlo campaign; print Table 1 beside the paper's numbers."""
+    from ecaaf.config.resources import check_scenario_memory
     from ecaaf.experiments.campaign import DEFAULT_RUNNER, run_campaign
 
-    if out.exists() and not out.is_dir():
-        raise InputError(f"output directory {out} is a file")
+    check_output_dir(out)
+    scenario = load_scenario(config, seed=seed)
+    n_workers = workers or available_cores()
+    if dask is None or dask == "local":  # a remote scheduler's workers are other machines
+        n_tests = tests or scenario.campaign.tests
+        check_scenario_memory(scenario, "the campaign", missions=min(n_workers, n_tests))
     outcome = run_campaign(
-        load_scenario(config, seed=seed),
+        scenario,
         out,
         tests=tests,
         runner=DEFAULT_RUNNER,
-        workers=workers or available_cores(),
+        workers=n_workers,
         dask=dask,
         dask_timeout_s=dask_timeout_s,
         progress=progress,
         bootstrap_resamples=bootstrap,
+        rerun_invalid=rerun_invalid,
     )
     typer.echo(outcome.table_text)
     typer.echo(

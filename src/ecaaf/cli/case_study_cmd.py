@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from ecaaf.config import load_scenario
+from ecaaf.io import check_output_dir
 
 
 class AnimationFormat(StrEnum):
@@ -31,13 +32,19 @@ def case_study(
     ] = None,
 ) -> None:
     """Fly Baseline, ECAAF and GlobeMap through one city; print the table, write figures and traces."""
+    from ecaaf.config.resources import check_scenario_memory
+    from ecaaf.experiments.campaign import check_strategy_names
     from ecaaf.experiments.case_study import run_case_study
 
+    check_output_dir(out)
     if animate is not None:
         from ecaaf.plots.animation import check_animation_format
 
         check_animation_format(animate.value)  # before the missions: mp4 without ffmpeg fails at once
     scenario = load_scenario(config, seed=seed)
+    check_strategy_names(scenario)
+    # The case study prepares every strategy's mission before the first flies.
+    check_scenario_memory(scenario, "the case study", missions=len(scenario.mission.strategies))
     cs = run_case_study(scenario, out, trace_format=trace_format)
     typer.echo(
         f"case study, seed {scenario.seed}: start {tuple(round(float(v), 1) for v in cs.start_m)}, destination "

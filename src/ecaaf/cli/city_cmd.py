@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from ecaaf.config import load_scenario
-from ecaaf.errors import InputError
+from ecaaf.io import check_output_file
 
 
 def city(
@@ -18,13 +18,18 @@ def city(
     png: Annotated[Path | None, typer.Option(help="Also write a top-view PNG.")] = None,
 ) -> None:
     """Build the city from config + seed and write it as GeoJSON (and optionally a PNG)."""
+    from ecaaf.config.resources import RASTER_BYTES_PER_CELL, check_memory
     from ecaaf.world import build_city
     from ecaaf.world.geojson import write_city_geojson
 
     for target in (out, png):
-        if target is not None and target.is_dir():
-            raise InputError(f"output path {target} is a directory")
+        if target is not None:
+            check_output_file(target, "output path")
     scenario = load_scenario(config, seed=seed)
+    a = scenario.area
+    check_memory(
+        round(a.size_x_m / a.cell_m) * round(a.size_y_m / a.cell_m) * RASTER_BYTES_PER_CELL, "the city"
+    )
     c = build_city(scenario)
     if png is not None:
         from ecaaf.plots.city import save_city_png

@@ -27,5 +27,8 @@ def show(
 @app.command("validate")
 def validate(file: Annotated[Path, typer.Argument(help="TOML scenario file to check.")]) -> None:
     """Check a config file; on error name the first bad field and its allowed range (exit 2)."""
-    load_scenario(file)
+    from ecaaf.experiments.campaign import check_strategy_names
+
+    scenario = load_scenario(file)
+    check_strategy_names(scenario)
     typer.echo(f"{file}: valid")

@@ -59,7 +59,8 @@ def radiomap(
 ) -> None:
     """Build per-BS link state, channel gain and uplink capacity on the scenario's 3D grid."""
     from ecaaf.config import load_scenario
-    from ecaaf.io import atomic_write_bytes
+    from ecaaf.config.resources import check_memory, estimate_mission_memory
+    from ecaaf.io import atomic_write_bytes, check_output_file
     from ecaaf.mapping.explored import ExploredMap
     from ecaaf.mapping.radiomap import FreeSpaceLinkModel, LinkModel, RadioMap, comm_link_model
     from ecaaf.world import build_city
@@ -68,13 +69,15 @@ def radiomap(
     if (city_file is None) == (seed is None):
         raise InputError("give exactly one of --city FILE or --seed S")
     for target in (out, png):
-        if target is not None and target.is_dir():
-            raise InputError(f"output path {target} is a directory")
+        if target is not None:
+            check_output_file(target, "output path")
     if link_model not in ("comm", "free-space"):
         raise InputError(f"--link-model must be 'comm' or 'free-space', got {link_model!r}")
     if not np.isfinite(z):
         raise InputError("--z must be a finite altitude")
     scenario = load_scenario(config, seed=seed)
+    est = estimate_mission_memory(scenario)
+    check_memory(est.parts["height rasters"] + est.parts["radio map"], "the radio map")
     city = read_city_geojson(city_file, scenario) if city_file is not None else build_city(scenario)
     belief = (
         ExploredMap.load(explored, city.shape, city.cell_m)

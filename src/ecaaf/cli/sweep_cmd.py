@@ -9,6 +9,7 @@ import typer
 
 from ecaaf.config import load_scenario
 from ecaaf.experiments.campaign_worker import available_cores
+from ecaaf.io import check_output_dir
 
 
 def sweep(
@@ -33,17 +34,28 @@ def sweep(
         typer.Option(help="Run on Dask: a scheduler address, or 'local' for a LocalCluster."),
     ] = None,
     dask_timeout_s: Annotated[
-        float, typer.Option(min=0.1, help="Seconds to wait for the Dask scheduler.")
+        float,
+        typer.Option(
+            min=0.1, help="Seconds the connection to the Dask scheduler may take, handshake included."
+        ),
     ] = 5.0,
     table_format: Annotated[
         str, typer.Option("--format", help="csv, or parquet: also sweep.parquet (needs pyarrow).")
     ] = "csv",
     progress: Annotated[bool, typer.Option(help="Show a progress bar over all missions.")] = True,
+    rerun_invalid: Annotated[
+        bool,
+        typer.Option(
+            "--rerun-invalid",
+            help="Run again the tests whose records are unreadable, malformed or fail their checksum.",
+        ),
+    ] = False,
 ) -> None:
     """Run (or resume) one campaign per configuration; write sweep.csv, sweep.png, sweep.json."""
     from ecaaf.experiments import campaign
     from ecaaf.experiments.sweep import run_sweep
 
+    check_output_dir(out)
     outcome = run_sweep(
         sweep_file,
         out,
@@ -55,6 +67,8 @@ def sweep(
         dask_timeout_s=dask_timeout_s,
         progress=progress,
         table_format=table_format,
+        rerun_invalid=rerun_invalid,
+        check_memory=dask is None or dask == "local",
     )
     typer.echo(outcome.text)
     typer.echo(

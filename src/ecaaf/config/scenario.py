@@ -80,9 +80,19 @@ def describe_validation_error(err: ValidationError, model: type[BaseModel] = Sce
     allowed = _allowed_range(model, [p for p in first["loc"] if isinstance(p, str)])
     got = first.get("input")
     got_txt = (
-        "" if first["type"] in ("missing", "value_error") or isinstance(got, dict) else f" (got {got!r})"
+        ""
+        if first["type"] in ("missing", "value_error") or isinstance(got, dict)
+        else f" (got {_short_repr(got)})"
     )
     return f"{loc}: {msg}{got_txt}" + (f"; allowed: {allowed}" if allowed else "")
+
+
+def _short_repr(value: Any, limit: int = 60) -> str:
+    try:
+        text = repr(value)
+    except RecursionError:
+        text = f"a {type(value).__name__} nested too deeply"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _allowed_range(model: type[BaseModel], loc: list[str]) -> str:
@@ -130,6 +140,8 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
         return Scenario.model_validate(data)
     except ValidationError as err:
         raise ConfigError(describe_validation_error(err)) from None
+    except RecursionError:
+        raise ConfigError("scenario: a value is nested too deeply to validate") from None
 
 
 def load_scenario(path: str | Path | None = None, **overrides: Any) -> Scenario:
@@ -158,6 +170,10 @@ def load_scenario(path: str | Path | None = None, **overrides: Any) -> Scenario:
             data = tomllib.loads(p.read_text(encoding="utf-8"))
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
             raise ConfigError(f"{p}: not valid TOML: {err}") from None
+        except RecursionError:
+            raise ConfigError(f"{p}: not valid TOML: arrays or tables nested too deeply") from None
+        except OSError as err:
+            raise ConfigError(f"config file {p}: {err.strerror or err}") from None
     _merge(data, {k: v for k, v in overrides.items() if v is not None})
     return scenario_from_dict(data)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from ecaaf.config._base import Section
 
@@ -40,6 +40,16 @@ class MissionConfig(Section):
         min_length=1,
         description="Planner strategies, by name.",
     )
+
+    @field_validator("strategies")
+    @classmethod
+    def _distinct(cls, names: list[str]) -> list[str]:
+        for k, name in enumerate(names):
+            if not name.strip():
+                raise ValueError(f"strategy {k} has an empty name")
+            if name in names[:k]:
+                raise ValueError(f"strategy {name!r} is listed twice")
+        return names
 
 
 class CampaignConfig(Section):

@@ -22,7 +22,17 @@ Output directory::
 
 A rerun with the same arguments skips finished tests; a different configuration (other seed,
 city, strategies, runner ...) in the same directory is refused, never mixed. The number of
-tests is not part of the hash: asking for more tests extends a finished campaign.
+tests is not part of the hash: asking for more tests extends a finished campaign. Each record
+carries a checksum of its content and is checked before reuse
+(:mod:`ecaaf.experiments.campaign_store`): an unreadable, malformed or edited record is an
+:class:`~ecaaf.errors.InputError` naming the file, or, with ``rerun_invalid``, a test to run again.
+
+Stopping. A test whose run was interrupted (SIGINT, SIGTERM: :mod:`ecaaf.errors`) saves no
+record, even when the solver swallowed the signal and the runner returned; the worker processes
+are terminated, not waited for, and the next run resumes with exactly the tests not on file.
+Pool workers ignore SIGINT (the parent, which gets it too from the terminal, stops them) and exit
+when their parent dies. On Dask, a scheduler or worker lost mid-campaign fails the tests it held:
+the finished records stay, the run ends in one :class:`CampaignIncomplete` line, a rerun resumes.
 
 Everything but ``timing/`` and ``timing.json`` is byte-identical for the same configuration;
 those two hold wall-clock and memory figures (issue 6: peak memory per worker <= 1 GiB), kept
@@ -38,11 +48,13 @@ regime study's configurations through them.
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import importlib
 import json
 import logging
 import multiprocessing
+import os
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -52,12 +64,22 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ecaaf.config import Scenario, scenario_from_dict
-from ecaaf.errors import EcaafError, InputError
+from ecaaf.errors import (
+    EcaafError,
+    InputError,
+    Interrupted,
+    acknowledge_stop,
+    raise_if_stopped_since,
+    stop_signals_received,
+    stops_deferred,
+)
 from ecaaf.experiments.campaign_store import (
+    InvalidRecord,
     check_manifest,
     check_out_dir,
     load_record,
     record_path,
+    seal_record,
     tidy_csv,
 )
 from ecaaf.experiments.campaign_worker import (
@@ -83,7 +105,7 @@ if TYPE_CHECKING:
     from ecaaf.world.city import City
 
 DEFAULT_RUNNER = "ecaaf.experiments.runner:run_campaign_test"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: records carry a checksum
 RunTest = Callable[[Scenario, int], dict[str, MissionMetrics]]
 TIMING_KEY = "timing"
 Task = tuple[str, int, str]  # (scenario JSON, test index, runner reference): run_one_test's arguments
@@ -182,12 +204,31 @@ def campaign_test_case(
     return derived, city, start, goal
 
 
+def check_strategy_names(scenario: Scenario, where: str = "mission.strategies") -> None:
+    """Every strategy the scenario names is registered (:func:`ecaaf.planning.strategies.register_strategy`)."""
+    from ecaaf.planning.strategies import known_strategies
+
+    known = known_strategies()
+    unknown = [s for s in scenario.mission.strategies if s not in known]
+    if unknown:
+        raise InputError(f"{where}: unknown strategy {unknown[0]!r}; known: {', '.join(known)}")
+
+
 def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, Any]:
-    """One test, in a worker: derive its scenario, run the runner, return a JSON-ready record."""
+    """One test, in a worker: derive its scenario, run the runner, return a JSON-ready record.
+
+    Raises :class:`~ecaaf.errors.Interrupted` instead of returning when a stop signal arrived
+    while the test ran (whatever swallowed it on the way: the result may have changed)."""
     t0 = time.perf_counter()
+    stops = stop_signals_received()
     scenario = Scenario.model_validate_json(scenario_json)
     ts = derive_test_scenario(scenario, index)
-    result = resolve_runner(runner_ref)(ts, index)
+    try:
+        result = resolve_runner(runner_ref)(ts, index)
+    except Interrupted:
+        acknowledge_stop()
+        raise
+    raise_if_stopped_since(stops)
     timing: dict[str, Any] = {
         "wall_s": time.perf_counter() - t0,
         "worker_peak_rss_mib": worker_peak_rss_mib(),
@@ -240,11 +281,12 @@ def _pool_results(tasks: list[Task], workers: int) -> Iterable[tuple[int, Any]]:
         return
     # spawn: no fork of a parent that holds threads (tqdm, Dask); same start method as Dask.
     n = min(workers, len(tasks))
+    before = set(multiprocessing.active_children())
     with ProcessPoolExecutor(
         n,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=init_worker,
-        initargs=(threads_per_worker(n),),
+        initargs=(threads_per_worker(n), os.getpid()),
     ) as pool:
         futures = {pool.submit(run_one_test, *t): k for k, t in enumerate(tasks)}
         try:
@@ -252,12 +294,32 @@ def _pool_results(tasks: list[Task], workers: int) -> Iterable[tuple[int, Any]]:
                 exc = f.exception()
                 yield futures[f], (exc if exc is not None else f.result())
         except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
+            # Stopped (a signal, or the consumer gave up): terminate the workers rather than
+            # wait for their tests; a second Ctrl-C must not cut this short.
+            with stops_deferred():
+                acknowledge_stop()
+                pool.shutdown(wait=False, cancel_futures=True)
+                workers_left = [p for p in multiprocessing.active_children() if p not in before]
+                for p in workers_left:
+                    p.terminate()
+                for p in workers_left:
+                    p.join(5.0)
             raise
 
 
+async def _dask_handshake(address: str, timeout_s: float) -> None:
+    from distributed.comm import connect
+
+    comm = await connect(address, timeout=timeout_s)
+    await comm.close()
+
+
 def connect_dask(address: str, workers: int, timeout_s: float) -> Any:
-    """A Dask client: a process LocalCluster for ``"local"``, else the scheduler at ``address``."""
+    """A Dask client: a process LocalCluster for ``"local"``, else the scheduler at ``address``.
+
+    ``timeout_s`` bounds the whole connection to a scheduler: the TCP connect, the protocol
+    handshake (a peer that accepts and never answers would otherwise hang ``Client`` for good)
+    and the client's registration."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -267,8 +329,10 @@ def connect_dask(address: str, workers: int, timeout_s: float) -> Any:
             n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
         )
         return Client(cluster)
+    deadline = time.monotonic() + timeout_s
     try:
-        return Client(address, timeout=timeout_s)
+        asyncio.run(asyncio.wait_for(_dask_handshake(address, timeout_s), timeout_s))
+        return Client(address, timeout=max(deadline - time.monotonic(), 0.1))
     except ValueError as err:
         raise InputError(f"invalid Dask scheduler address {address!r}: {first_line(err)}") from None
     # Anything else means no usable scheduler there (a non-Dask peer can even answer garbage).
@@ -278,23 +342,36 @@ def connect_dask(address: str, workers: int, timeout_s: float) -> Any:
         ) from None
 
 
-def close_dask(client: Any) -> None:
-    """Close a client of :func:`connect_dask` and the LocalCluster it started, if any."""
+def close_dask(client: Any, timeout_s: float = 10.0) -> None:
+    """Close a client of :func:`connect_dask` and the LocalCluster it started, if any, waiting
+    at most about ``timeout_s`` each (a lost scheduler must not hang the exit)."""
     cluster = getattr(client, "cluster", None)
-    client.close()
+    try:
+        client.close(timeout=timeout_s)
+    except Exception as err:  # a scheduler already gone: nothing left to close there
+        log.debug("closing the Dask client: %s", first_line(err))
     if cluster is not None:
-        cluster.close()
+        cluster.close(timeout=timeout_s)
 
 
 def _dask_results(client: Any, tasks: list[Task]) -> Iterable[tuple[int, Any]]:
     from distributed import as_completed as dask_completed
 
     futures = {client.submit(run_one_test, *t, pure=False): k for k, t in enumerate(tasks)}
-    for f in dask_completed(list(futures)):
-        try:
-            yield futures[f], f.result()
-        except Exception as err:
-            yield futures[f], err
+    try:
+        for f in dask_completed(list(futures)):
+            try:
+                yield futures[f], f.result()
+            except (Exception, asyncio.CancelledError) as err:  # a lost scheduler cancels them
+                yield futures[f], err
+    except BaseException:
+        with stops_deferred():
+            acknowledge_stop()
+            try:
+                client.cancel(list(futures), force=True)
+            except Exception as err:
+                log.debug("cancelling the Dask tasks: %s", first_line(err))
+        raise
 
 
 @dataclass
@@ -331,6 +408,7 @@ class CampaignPlan:
         """File test ``index``'s record (from :func:`run_one_test`) atomically, its timing apart."""
         timing = record.pop(TIMING_KEY, None)
         record["config_hash"] = self.config_hash
+        seal_record(record)
         atomic_write_text(record_path(self.out_dir, index), dumps(record))
         if timing is not None:
             atomic_write_text(timing_path(self.out_dir, index), dumps({"test": index, **timing}))
@@ -353,11 +431,13 @@ def plan_campaign(
     *,
     tests: int | None = None,
     runner: str | Callable[..., Any] = DEFAULT_RUNNER,
+    rerun_invalid: bool = False,
 ) -> CampaignPlan:
     """Everything :func:`run_campaign` checks before any test runs: the test count, the output
-    directory, the runner, the configuration hash against the directory's manifest; load the
-    finished tests' records and derive the first pending test's scenario (a configuration that
-    cannot give endpoints fails here, once). Writes nothing. Arguments as for :func:`run_campaign`."""
+    directory, the runner, the strategy names, the configuration hash against the directory's
+    manifest; load and check the finished tests' records and derive the first pending test's
+    scenario (a configuration that cannot give endpoints fails here, once). Writes nothing.
+    Arguments as for :func:`run_campaign`."""
     if tests is not None:
         if tests < 1:
             raise InputError(f"tests must be >= 1, got {tests}")
@@ -368,14 +448,23 @@ def plan_campaign(
     check_out_dir(out)
     ref = runner_reference(runner)
     resolve_runner(ref)  # fail here, with one line, before any work
+    check_strategy_names(scenario)  # the runner's module may register strategies on import
     chash = config_hash(scenario, ref)
     check_manifest(out, chash)
     n = scenario.campaign.tests
+    strategies = list(scenario.mission.strategies)
     records: dict[int, dict[str, Any]] = {}
     for i in range(n):
         p = record_path(out, i)
-        if p.exists():
-            records[i] = load_record(p, i, chash)
+        if p.exists() or p.is_symlink():
+            try:
+                records[i] = load_record(p, i, chash, strategies)
+            except InvalidRecord as err:
+                if not rerun_invalid:
+                    raise InvalidRecord(
+                        f"{err}; delete it, or pass --rerun-invalid to run that test again"
+                    ) from None
+                log.warning("%s; running that test again", err)
     skipped = tuple(sorted(records))
     pending = tuple(i for i in range(n) if i not in records)
     if pending:
@@ -397,6 +486,7 @@ def run_campaign(
     dask_timeout_s: float = 5.0,
     progress: bool = True,
     bootstrap_resamples: int = 0,
+    rerun_invalid: bool = False,
 ) -> CampaignOutcome:
     """Run (or resume) the Monte Carlo campaign (paper Sec. V-B) and write the outputs above.
 
@@ -417,6 +507,8 @@ def run_campaign(
         progress: show a progress bar on stderr.
         bootstrap_resamples: > 0 adds percentile-bootstrap CIs to the summary, drawn from
             ``scenario.rng("campaign", "bootstrap")`` (reporting only: records are unaffected).
+        rerun_invalid: run again the tests whose records on file are unreadable, malformed or
+            fail their checksum (default: such a record is an error naming the file).
 
     Returns:
         The :class:`CampaignOutcome`: the tests run and reused, the summary (Table 1 per
@@ -433,7 +525,7 @@ def run_campaign(
         raise InputError(f"workers must be >= 1, got {workers}")
     if bootstrap_resamples < 0:
         raise InputError(f"bootstrap_resamples must be >= 0, got {bootstrap_resamples}")
-    plan = plan_campaign(scenario, out_dir, tests=tests, runner=runner)
+    plan = plan_campaign(scenario, out_dir, tests=tests, runner=runner, rerun_invalid=rerun_invalid)
     out, n, skipped, pending = plan.out_dir, plan.scenario.campaign.tests, plan.skipped, plan.pending
     client = connect_dask(dask, workers, dask_timeout_s) if dask is not None and pending else None
     if pending:
@@ -465,7 +557,8 @@ def run_campaign(
     finally:
         bar.close()
         if client is not None:
-            close_dask(client)
+            with stops_deferred():
+                close_dask(client, dask_timeout_s)
     if failures:
         failures.sort(key=lambda f: f[0])
         first, exc = failures[0]

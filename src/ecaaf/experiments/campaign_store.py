@@ -1,30 +1,112 @@
-"""A campaign's output directory: record paths, the checks that refuse mixing configurations, the tidy table."""
+"""A campaign's output directory: record paths, the records' checksums and structural checks,
+the checks that refuse mixing configurations, the tidy table.
+
+A test record carries ``checksum``, the SHA-256 of its canonical content (:func:`record_checksum`:
+every other key, as compact JSON with sorted keys). A record is reused only when it parses,
+has the structure the campaign writes (its test index, the configuration hash, a seed, two
+endpoints, one metrics record per strategy that reads back as a ``MissionMetrics`` with the
+same values and types) and its checksum matches: an edited record would otherwise change
+Table 1 silently.
+"""
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
+import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from ecaaf.errors import InputError
-from ecaaf.sim.metrics import NUMERIC_METRICS
+from ecaaf.sim.metrics import NUMERIC_METRICS, MissionMetrics
+
+CHECKSUM_KEY = "checksum"
+
+
+class InvalidRecord(InputError):
+    """A test record that cannot be reused (unreadable, malformed, tampered, or of another
+    configuration); the message names the file and what is wrong."""
 
 
 def record_path(out_dir: Path, index: int) -> Path:
     return out_dir / "tests" / f"test_{index:05d}.json"
 
 
-def load_record(path: Path, index: int, chash: str) -> dict[str, Any]:
+def record_checksum(record: dict[str, Any]) -> str:
+    """SHA-256 of the record's canonical content: every key but the checksum, compact JSON,
+    sorted keys, floats as their exact round-trip reprs."""
+    body = {k: v for k, v in record.items() if k != CHECKSUM_KEY}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def seal_record(record: dict[str, Any]) -> dict[str, Any]:
+    """The record with its checksum set (in place; returned for convenience)."""
+    record.pop(CHECKSUM_KEY, None)
+    record[CHECKSUM_KEY] = record_checksum(record)
+    return record
+
+
+def _point(v: Any) -> bool:
+    return (
+        isinstance(v, list)
+        and len(v) == 2
+        and all(isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c) for c in v)
+    )
+
+
+def record_problem(rec: Any, index: int, chash: str, strategies: Sequence[str]) -> str | None:
+    """What makes ``rec`` unusable as test ``index``'s record of the configuration ``chash``;
+    None for a valid record (module doc)."""
+    if not isinstance(rec, dict):
+        return f"not a JSON object but a {type(rec).__name__}"
+    for key in ("test", "seed", "start_m", "destination_m", "metrics", "config_hash", CHECKSUM_KEY):
+        if key not in rec:
+            return f"no {key!r}"
+    if rec["config_hash"] != chash:
+        return "written by a different campaign configuration"
+    if type(rec["test"]) is not int or rec["test"] != index:
+        return f"'test' is {rec['test']!r}, not {index}"
+    if type(rec["seed"]) is not int or rec["seed"] < 0:
+        return f"'seed' is {rec['seed']!r}, not a seed"
+    for key in ("start_m", "destination_m"):
+        if not _point(rec[key]):
+            return f"{key!r} is not an (x, y) pair of finite numbers"
+    metrics = rec["metrics"]
+    if not isinstance(metrics, dict) or sorted(metrics) != sorted(strategies):
+        got = sorted(metrics) if isinstance(metrics, dict) else type(metrics).__name__
+        return f"'metrics' has {got}, expected the strategies {list(strategies)}"
+    for name in strategies:
+        m = metrics[name]
+        if not isinstance(m, dict):
+            return f"metrics of {name!r} are not an object"
+        try:
+            back = MissionMetrics.from_dict(m).to_dict()
+        except (InputError, TypeError, ValueError, OverflowError) as err:
+            return f"metrics of {name!r}: {err}"
+        if back != m or any(type(back[k]) is not type(m[k]) for k in back):
+            return f"metrics of {name!r} do not read back as a MissionMetrics record"
+        if m.get("strategy") != name:
+            return f"metrics of {name!r} are those of {m.get('strategy')!r}"
+    if not isinstance(rec[CHECKSUM_KEY], str) or rec[CHECKSUM_KEY] != record_checksum(rec):
+        return "checksum mismatch (the record was edited or damaged)"
+    return None
+
+
+def load_record(path: Path, index: int, chash: str, strategies: Sequence[str]) -> dict[str, Any]:
+    """Test ``index``'s record from ``path``, checked (:func:`record_problem`); raises
+    :class:`InvalidRecord` naming the file."""
     try:
         rec = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
-        raise InputError(f"{path}: unreadable test record ({err}); delete it to rerun that test") from None
-    if not isinstance(rec, dict) or rec.get("config_hash") != chash or rec.get("test") != index:
-        raise InputError(
-            f"{path} was written by a different campaign configuration; use another --out directory"
-        )
+    except (OSError, ValueError, RecursionError) as err:
+        reason = "nested too deeply" if isinstance(err, RecursionError) else str(err).splitlines()[0]
+        raise InvalidRecord(f"{path}: unreadable test record ({reason})") from None
+    problem = record_problem(rec, index, chash, strategies)
+    if problem is not None:
+        raise InvalidRecord(f"{path}: invalid test record: {problem}")
     return rec
 
 
@@ -33,7 +115,7 @@ def check_manifest(out_dir: Path, chash: str) -> None:
     if path.exists():
         try:
             old = json.loads(path.read_text(encoding="utf-8")).get("config_hash")
-        except (OSError, ValueError, AttributeError):
+        except (OSError, ValueError, AttributeError, RecursionError):
             raise InputError(f"{path} is not a campaign manifest; use another --out directory") from None
         if old != chash:
             raise InputError(

@@ -23,8 +23,11 @@ from __future__ import annotations
 import json
 import os
 import resource
+import signal
 import statistics
 import sys
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -40,12 +43,29 @@ def threads_per_worker(workers: int, cores: int | None = None) -> int:
     return max(1, (available_cores() if cores is None else cores) // max(1, workers))
 
 
-def init_worker(numba_threads: int) -> None:
-    """Process-pool initializer: cap the worker's numba thread pool (results are unaffected)."""
+def init_worker(numba_threads: int, parent_pid: int | None = None) -> None:
+    """Process-pool initializer: cap the worker's numba thread pool (results are unaffected);
+    ignore SIGINT (the parent gets it too from the terminal and stops the pool) and, given the
+    parent's pid, exit as soon as the parent is gone (no orphan outlives a killed campaign)."""
     import numba
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent_pid is not None:
+        threading.Thread(
+            target=_exit_with_parent, args=(parent_pid,), name="ecaaf-parent", daemon=True
+        ).start()
 
     ceiling = int(getattr(numba.config, "NUMBA_NUM_THREADS", numba_threads))  # the pool's size
     numba.set_num_threads(max(1, min(numba_threads, ceiling)))
+
+
+PARENT_POLL_S = 1.0  # how often a worker checks that its parent is alive, s
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(PARENT_POLL_S)
+    os._exit(143)  # the parent is gone: nobody will read this worker's results
 
 
 def numba_threads_in_use() -> int:

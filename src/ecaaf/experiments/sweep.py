@@ -64,7 +64,8 @@ from typing import Any
 from pydantic import BaseModel
 
 from ecaaf.config import Scenario, scenario_from_dict
-from ecaaf.errors import ConfigError, EcaafError, InputError
+from ecaaf.config.resources import check_scenario_memory
+from ecaaf.errors import ConfigError, EcaafError, InputError, stops_deferred
 from ecaaf.experiments.campaign import (
     DEFAULT_RUNNER,
     CampaignIncomplete,
@@ -82,7 +83,7 @@ from ecaaf.experiments.campaign import (
     runner_reference,
 )
 from ecaaf.experiments.report import TABLE1_COLUMNS, paired_difference
-from ecaaf.io import atomic_write, atomic_write_text
+from ecaaf.io import atomic_write, atomic_write_text, check_output_dir
 from ecaaf.logs import announce_compilation
 
 log = logging.getLogger(__name__)
@@ -399,6 +400,8 @@ def run_sweep(
     dask_timeout_s: float = 5.0,
     progress: bool = True,
     table_format: str = "csv",
+    rerun_invalid: bool = False,
+    check_memory: bool = True,
 ) -> SweepOutcome:
     """Run (or resume) a regime study: one campaign per configuration; write the outputs above.
 
@@ -418,6 +421,11 @@ def run_sweep(
         progress: a progress bar over all missions (tests x strategies) on stderr.
         table_format: ``"csv"``, or ``"parquet"`` for a ``sweep.parquet`` beside ``sweep.csv``
             (needs pyarrow; checked before any work).
+        rerun_invalid: run again the tests whose records on file are unreadable, malformed or
+            fail their checksum (default: such a record is an error naming the file).
+        check_memory: refuse, before any work, a sweep whose largest configuration's grids
+            would not fit ``workers`` times in the memory cap (:mod:`ecaaf.config.resources`);
+            off for a remote Dask scheduler, whose workers are other machines.
 
     Returns:
         The :class:`SweepOutcome`: per configuration its campaign outcome (Table 1 summary),
@@ -439,16 +447,29 @@ def run_sweep(
             raise InputError(
                 "a Parquet table needs pyarrow: pip install 'ecaaf[parquet]' (or use --format csv)"
             )
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"output directory {out} is a file")
+    out = check_output_dir(out_dir)
     plan = load_sweep(sweep, base, tests=tests, runner=runner)
     campaigns: list[CampaignPlan] = []
     for c in plan.configs:
         try:
-            campaigns.append(plan_campaign(c.scenario, out / "configs" / c.slug, runner=plan.runner_ref))
+            campaigns.append(
+                plan_campaign(
+                    c.scenario, out / "configs" / c.slug, runner=plan.runner_ref, rerun_invalid=rerun_invalid
+                )
+            )
         except EcaafError as err:
             raise type(err)(f"{plan.origin}: configuration {c.name!r}: {err}") from None
+    if check_memory:
+        from ecaaf.config.resources import estimate_mission_memory
+
+        n_tasks = sum(len(p.pending) for p in campaigns)
+        if n_tasks:
+            largest = max(plan.configs, key=lambda c: estimate_mission_memory(c.scenario).total_bytes)
+            check_scenario_memory(
+                largest.scenario,
+                f"{plan.origin}: configuration {largest.name!r}",
+                missions=min(workers, n_tasks),
+            )
     reused = sum(len(p.skipped) for p in campaigns)
     # Test-major order: a sweep stopped early has about as many tests of every configuration.
     tasks: list[Task] = []
@@ -497,7 +518,8 @@ def run_sweep(
     finally:
         bar.close()
         if client is not None:
-            close_dask(client)
+            with stops_deferred():
+                close_dask(client, dask_timeout_s)
     if failures:
         failures.sort(key=lambda f: (f[0], f[1]))
         ci, i, exc = failures[0]
