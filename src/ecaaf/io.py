@@ -88,12 +88,15 @@ def check_output_dir(path: str | Path, what: str = "output directory") -> Path:
     return p
 
 
-def npz_declared_arrays(path: str | Path) -> dict[str, tuple[tuple[int, ...], str, int]]:
+def npz_declared_arrays(
+    path: str | Path, what: str = "a readable .npz archive"
+) -> dict[str, tuple[tuple[int, ...], str, int]]:
     """Per array of an ``.npz`` archive: (shape, dtype string, bytes it inflates to), read from
     each member's ``.npy`` header without reading its data.
 
-    Raises :class:`InputError` for a file that is not such an archive (a member that is not
-    an ``.npy``, a header numpy cannot read, an object dtype that would need a pickle).
+    Raises :class:`InputError` "``path``: not ``what`` (why)" for a file that is not such an
+    archive (a member that is not an ``.npy``, a header numpy cannot read, an object dtype that
+    would need a pickle).
     """
     import numpy as np
 
@@ -103,7 +106,7 @@ def npz_declared_arrays(path: str | Path) -> dict[str, tuple[tuple[int, ...], st
         with zipfile.ZipFile(p) as zf:
             for info in zf.infolist():
                 if not info.filename.endswith(".npy"):
-                    raise InputError(f"{p}: member {info.filename!r} is not a .npy array")
+                    raise InputError(f"{p}: not {what} (member {info.filename!r} is not a .npy array)")
                 with zf.open(info) as fh:
                     version = np.lib.format.read_magic(fh)
                     if version == (1, 0):
@@ -111,9 +114,11 @@ def npz_declared_arrays(path: str | Path) -> dict[str, tuple[tuple[int, ...], st
                     elif version in ((2, 0), (3, 0)):
                         shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
                     else:
-                        raise InputError(f"{p}: member {info.filename!r} has npy format {version}")
+                        raise InputError(
+                            f"{p}: not {what} (member {info.filename!r} has npy format {version})"
+                        )
                 if dtype.hasobject:
-                    raise InputError(f"{p}: member {info.filename!r} holds Python objects (needs a pickle)")
+                    raise InputError(f"{p}: not {what} (member {info.filename!r} holds Python objects)")
                 n = 1
                 for s in shape:
                     n *= int(s)
@@ -125,5 +130,5 @@ def npz_declared_arrays(path: str | Path) -> dict[str, tuple[tuple[int, ...], st
     except InputError:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, RuntimeError) as err:
-        raise InputError(f"{p}: not a readable .npz archive ({type(err).__name__}: {err})") from None
+        raise InputError(f"{p}: not {what} ({type(err).__name__}: {err})") from None
     return out

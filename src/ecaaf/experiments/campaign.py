@@ -299,12 +299,17 @@ def _pool_results(tasks: list[Task], workers: int) -> Iterable[tuple[int, Any]]:
             with stops_deferred():
                 acknowledge_stop()
                 pool.shutdown(wait=False, cancel_futures=True)
-                workers_left = [p for p in multiprocessing.active_children() if p not in before]
-                for p in workers_left:
-                    p.terminate()
-                for p in workers_left:
-                    p.join(5.0)
+                _terminate_children(before)
             raise
+
+
+def _terminate_children(before: set[Any], timeout_s: float = 5.0) -> None:
+    """Terminate (SIGTERM) this process's multiprocessing children not in ``before`` and reap them."""
+    children = [p for p in multiprocessing.active_children() if p not in before]
+    for p in children:
+        p.terminate()
+    for p in children:
+        p.join(timeout_s)
 
 
 async def _dask_handshake(address: str, timeout_s: float) -> None:
@@ -326,7 +331,11 @@ def connect_dask(address: str, workers: int, timeout_s: float) -> Any:
         raise InputError("--dask needs the 'distributed' package: pip install 'ecaaf[dask]'") from None
     if address == "local":
         cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,  # the workers' own warnings would break the progress bar
         )
         return Client(cluster)
     deadline = time.monotonic() + timeout_s
@@ -346,18 +355,29 @@ def close_dask(client: Any, timeout_s: float = 10.0) -> None:
     """Close a client of :func:`connect_dask` and the LocalCluster it started, if any, waiting
     at most about ``timeout_s`` each (a lost scheduler must not hang the exit)."""
     cluster = getattr(client, "cluster", None)
+    # Closing cancels the client's reconnection to a lost scheduler, which Dask reports as an
+    # error with a traceback: the campaign has already said in one line what happened.
+    disabled = logging.root.manager.disable
+    logging.disable(logging.CRITICAL)
     try:
-        client.close(timeout=timeout_s)
-    except Exception as err:  # a scheduler already gone: nothing left to close there
-        log.debug("closing the Dask client: %s", first_line(err))
-    if cluster is not None:
-        cluster.close(timeout=timeout_s)
+        for close in (client.close, *((cluster.close,) if cluster is not None else ())):
+            try:
+                close(timeout=timeout_s)
+            except Exception as err:  # a scheduler already gone: nothing left to close there
+                log.debug("closing Dask: %s: %s", type(err).__name__, first_line(err))
+    finally:
+        logging.disable(disabled)
 
 
 def _dask_results(client: Any, tasks: list[Task]) -> Iterable[tuple[int, Any]]:
     from distributed import as_completed as dask_completed
 
     futures = {client.submit(run_one_test, *t, pure=False): k for k, t in enumerate(tasks)}
+    # A lost scheduler cancels every task: each comes back as that failure, and the campaign
+    # says so in one line; the client's own report of it (an ERROR log line) would be a second.
+    client_log = logging.getLogger("distributed.client")
+    level = client_log.level
+    client_log.setLevel(logging.CRITICAL)
     try:
         for f in dask_completed(list(futures)):
             try:
@@ -367,11 +387,17 @@ def _dask_results(client: Any, tasks: list[Task]) -> Iterable[tuple[int, Any]]:
     except BaseException:
         with stops_deferred():
             acknowledge_stop()
-            try:
-                client.cancel(list(futures), force=True)
-            except Exception as err:
-                log.debug("cancelling the Dask tasks: %s", first_line(err))
+            # Stopping is not news: Dask's warnings about tasks cancelled and workers killed
+            # would bury the one line that says why the run ended.
+            logging.getLogger("distributed").setLevel(logging.CRITICAL)
+            if getattr(client, "cluster", None) is None:  # a LocalCluster's workers go with it
+                try:
+                    client.cancel(list(futures), force=True)
+                except Exception as err:
+                    log.debug("cancelling the Dask tasks: %s", first_line(err))
         raise
+    finally:
+        client_log.setLevel(level)
 
 
 @dataclass

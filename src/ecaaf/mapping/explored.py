@@ -30,6 +30,7 @@ height unless it comes from a lower-quality source (onboard SLAM never overwrite
 
 from __future__ import annotations
 
+import math
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -39,8 +40,12 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from ecaaf.config.resources import check_memory
 from ecaaf.errors import InputError
-from ecaaf.io import atomic_write
+from ecaaf.io import atomic_write, npz_declared_arrays
+
+#: The arrays of a saved explored map (:meth:`ExploredMap.save`).
+_SAVED = ("lower_m", "upper_m", "quality", "cell_m", "prior_max_m")
 
 #: Observation quality levels: higher may overwrite lower, never the reverse.
 QUALITY_NONE = 0
@@ -305,17 +310,50 @@ class ExploredMap:
     def load(
         cls, path: str | Path, shape: tuple[int, int] | None = None, cell_m: float | None = None
     ) -> ExploredMap:
-        """Read a map saved by :meth:`save`; check it against the expected grid when given."""
+        """Read a map saved by :meth:`save`; check it against the expected grid when given.
+
+        The arrays' shapes and dtypes are read from their headers and checked (against ``shape``,
+        and their inflated size against the memory cap, :mod:`ecaaf.config.resources`) before
+        any array is inflated: a small archive can declare arrays of many GiB."""
         p = Path(path)
         if not p.is_file():
             raise InputError(f"explored-map file not found: {p}")
         if not zipfile.is_zipfile(p):  # np.load would take other bytes for a pickle or .npy
             raise InputError(f"{p}: not an ecaaf explored-map file (not an .npz archive)")
+        declared = npz_declared_arrays(p, "an ecaaf explored-map file")
+        missing = [k for k in _SAVED if k not in declared]
+        if missing:
+            raise InputError(f"{p}: not an ecaaf explored-map file (no array {missing[0]!r})")
+        grid = [declared[k][0] for k in ("lower_m", "upper_m", "quality")]
+        if len(grid[0]) != 2 or len(set(grid)) != 1:
+            raise InputError(f"{p}: arrays lower_m/upper_m/quality must be 2-D and of one shape")
+        if shape is not None and tuple(grid[0]) != tuple(shape):
+            raise InputError(f"{p}: explored map has shape {tuple(grid[0])}, the city grid is {tuple(shape)}")
+        if any(declared[k][0] != () for k in ("cell_m", "prior_max_m")):
+            raise InputError(f"{p}: cell_m and prior_max_m must be scalars")
+        for k in _SAVED:
+            kinds = "biu" if k == "quality" else "biuf"
+            if np.dtype(declared[k][1]).kind not in kinds:
+                raise InputError(
+                    f"{p}: array {k!r} has dtype {declared[k][1]}, not {'an integer' if k == 'quality' else 'a number'}"
+                )
+        # Inflated, then converted to float64 / int8 beside the file's arrays.
+        cells = int(np.prod(grid[0]))
+        check_memory(sum(declared[k][2] for k in _SAVED) + cells * 17, f"explored map {p}")
         try:
             with np.load(p, allow_pickle=False) as z:
                 lower, upper, quality = z["lower_m"], z["upper_m"], z["quality"]
                 c, prior = float(z["cell_m"]), float(z["prior_max_m"])
-        except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+        except (
+            OSError,
+            KeyError,
+            ValueError,
+            TypeError,
+            EOFError,
+            zipfile.BadZipFile,
+            zlib.error,
+            RuntimeError,
+        ) as err:
             # EOFError too: click would turn it into an "aborted" exit instead of this message
             raise InputError(f"{p}: not an ecaaf explored-map file ({type(err).__name__}: {err})") from None
         if lower.ndim != 2 or lower.shape != upper.shape or lower.shape != quality.shape:
@@ -332,4 +370,8 @@ class ExploredMap:
             or np.any(lower > upper)
         ):
             raise InputError(f"{p}: bounds must be finite with 0 <= lower_m <= upper_m")
+        if not (math.isfinite(c) and c > 0 and math.isfinite(prior) and prior >= 0):
+            raise InputError(f"{p}: cell_m must be a positive and prior_max_m a non-negative finite number")
+        if np.any(quality < np.iinfo(np.int8).min) or np.any(quality > np.iinfo(np.int8).max):
+            raise InputError(f"{p}: quality must fit in int8")
         return cls(c, lower.astype(np.float64), upper.astype(np.float64), quality.astype(np.int8), prior)
