@@ -6,9 +6,10 @@ raise :class:`Interrupted`. Native code may swallow that exception: CasADi's IPO
 catches it during a solve, reports the solve as failed and carries on, so a mission would go on
 flying with changed results. Two guards: a stop signal that is not acknowledged (by
 :func:`acknowledge_stop`, called wherever the exception is caught and handled) within
-:data:`RESIGNAL_S` is raised again, and :func:`stop_signals_received` counts the signals so that
-code that finished a unit of work can tell that the unit was interrupted (a campaign then saves
-no record of it).
+:data:`RESIGNAL_S` is signalled again, and that repeat raises it at the next line of Python code
+run (a trace function: native code cannot catch it there); and :func:`stop_signals_received`
+counts the signals so that code that finished a unit of work can tell that the unit was
+interrupted (a campaign then saves no record of it).
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from types import FrameType
+from typing import Any
 
 
 class EcaafError(Exception):
@@ -81,6 +84,8 @@ class _StopState:
         self.closing = False
         self.deferring = False
         self.repeater: threading.Thread | None = None
+        self.tracing = False  # the next-line trace function is armed
+        self.saved_trace: Any = None  # the trace function it replaced
 
 
 _STATE = _StopState()
@@ -115,7 +120,37 @@ def _repeat_unacknowledged() -> None:
             os.kill(os.getpid(), _STATE.last_signum)
 
 
-def _on_stop_signal(signum: int, frame: object) -> None:
+def _raise_at_next_line(frame: FrameType, event: str, arg: object) -> Any:
+    """Trace function armed by a repeated stop: raises it at the next line of Python code run,
+    which native code cannot swallow, unless the stop was acknowledged meanwhile."""
+    with _STATE.lock:
+        live = _STATE.pending and not (_STATE.deferring or _STATE.closing)
+        signum = _STATE.last_signum
+    if not live or event in ("call", "line"):
+        with _STATE.lock:
+            if _STATE.tracing:
+                _STATE.tracing = False
+                sys.settrace(_STATE.saved_trace)
+        if live:
+            raise Interrupted(signum)
+        return None
+    return _raise_at_next_line
+
+
+def _arm_next_line(frame: FrameType | None) -> None:
+    with _STATE.lock:
+        if not _STATE.tracing:
+            _STATE.saved_trace = sys.gettrace()
+            _STATE.tracing = True
+    f = frame
+    while f is not None:
+        f.f_trace = _raise_at_next_line
+        f.f_trace_lines = True
+        f = f.f_back
+    sys.settrace(_raise_at_next_line)
+
+
+def _on_stop_signal(signum: int, frame: FrameType | None) -> None:
     with _STATE.lock:
         if _STATE.closing:
             return
@@ -123,10 +158,17 @@ def _on_stop_signal(signum: int, frame: object) -> None:
         _STATE.last_signum = int(signum)
         if _STATE.deferring:  # cleanup under way: it re-raises the stop that started it
             return
+        repeated = _STATE.pending
         _STATE.pending = True
         if _STATE.repeater is None:
             _STATE.repeater = threading.Thread(target=_repeat_unacknowledged, name="ecaaf-stop", daemon=True)
             _STATE.repeater.start()
+    if repeated:
+        # The stop raised before was not acknowledged: native code (a solver polling for
+        # signals) swallowed it, and would swallow this one too. Raise it at the next line of
+        # Python instead, once that code has returned.
+        _arm_next_line(frame)
+        return
     raise Interrupted(signum)
 
 

@@ -22,7 +22,7 @@ from ecaaf.sim.metrics import MissionMetrics
 def _solve_for(seconds: float) -> None:
     import casadi as ca
 
-    n = 60
+    n = 60  # small: each solve is short, the process spends nearly all its time inside IPOPT
     x = ca.MX.sym("x", n)
     objective = ca.sumsqr(x - 1) + 100 * ca.sum1(ca.sin(x) ** 4)
     g = ca.vertcat(*[x[i] ** 2 + x[i + 1] ** 2 for i in range(n - 1)])

@@ -87,6 +87,10 @@ def record_problem(rec: Any, index: int, chash: str, strategies: Sequence[str]) 
             back = MissionMetrics.from_dict(m).to_dict()
         except (InputError, TypeError, ValueError, OverflowError) as err:
             return f"metrics of {name!r}: {err}"
+        for k in NUMERIC_METRICS:
+            v = m.get(k)
+            if not isinstance(v, int | float) or not math.isfinite(v):
+                return f"metrics of {name!r}: {k} is {v!r}, not a finite number"
         if back != m or any(type(back[k]) is not type(m[k]) for k in back):
             return f"metrics of {name!r} do not read back as a MissionMetrics record"
         if m.get("strategy") != name:

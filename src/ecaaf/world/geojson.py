@@ -15,7 +15,7 @@ import logging
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 from matplotlib.path import Path as MplPath
@@ -236,7 +236,7 @@ def _cell_range(lo_m: float, hi_m: float, cell_m: float, n: int) -> tuple[int, i
     return max(i0, 0), min(i1, n)
 
 
-def _number(v: Any) -> bool:
+def _number(v: Any) -> TypeGuard[int | float]:
     return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
 
