@@ -134,8 +134,7 @@ class MemoryEstimate:
     def describe(self) -> str:
         largest = sorted(self.parts.items(), key=lambda kv: -kv[1])
         each = ", ".join(f"{name} {format_bytes(b)}" for name, b in largest)
-        times = f"{self.missions} worker(s) x " if self.missions > 1 else ""
-        return f"{times}({each})"
+        return f"{self.missions} missions at once, each: {each}" if self.missions > 1 else each
 
 
 def estimate_mission_memory(scenario: Scenario, missions: int = 1) -> MemoryEstimate:
@@ -165,7 +164,7 @@ def check_scenario_memory(scenario: Scenario, what: str, missions: int = 1) -> M
     if cap is not None and est.total_bytes > cap:
         raise InputError(
             f"{what} would need about {format_bytes(est.total_bytes)} of memory for its grids "
-            f"{est.describe()}, above the cap of {format_bytes(cap)} "
+            f"({est.describe()}), above the cap of {format_bytes(cap)} "
             f"(coarser area.cell_m or radiomap steps, fewer --workers, or --max-memory-gib)"
         )
     return est

@@ -31,8 +31,9 @@ Stopping. A test whose run was interrupted (SIGINT, SIGTERM: :mod:`ecaaf.errors`
 record, even when the solver swallowed the signal and the runner returned; the worker processes
 are terminated, not waited for, and the next run resumes with exactly the tests not on file.
 Pool workers ignore SIGINT (the parent, which gets it too from the terminal, stops them) and exit
-when their parent dies. On Dask, a scheduler or worker lost mid-campaign fails the tests it held:
-the finished records stay, the run ends in one :class:`CampaignIncomplete` line, a rerun resumes.
+when their parent dies. On Dask, a scheduler lost mid-campaign fails the tests it held (Dask
+retries a lost worker's on another): the finished records stay, the run ends in one
+:class:`CampaignIncomplete` line, a rerun resumes.
 
 Everything but ``timing/`` and ``timing.json`` is byte-identical for the same configuration;
 those two hold wall-clock and memory figures (issue 6: peak memory per worker <= 1 GiB), kept
@@ -389,12 +390,10 @@ def _dask_results(client: Any, tasks: list[Task]) -> Iterable[tuple[int, Any]]:
             acknowledge_stop()
             # Stopping is not news: Dask's warnings about tasks cancelled and workers killed
             # would bury the one line that says why the run ended.
+            # The tasks go with the client (close_dask): the scheduler drops what no client
+            # wants, a LocalCluster its workers. No cancel call here: with a lost scheduler it
+            # would wait for an answer.
             logging.getLogger("distributed").setLevel(logging.CRITICAL)
-            if getattr(client, "cluster", None) is None:  # a LocalCluster's workers go with it
-                try:
-                    client.cancel(list(futures), force=True)
-                except Exception as err:
-                    log.debug("cancelling the Dask tasks: %s", first_line(err))
         raise
     finally:
         client_log.setLevel(level)
