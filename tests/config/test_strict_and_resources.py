@@ -146,7 +146,7 @@ def test_a_scenario_above_the_cap_is_refused_saying_what_it_needs(monkeypatch: p
     text = str(err.value)
     need = 3 * est.total_bytes / 2**30
     assert need > 3 * 62 and f"would need about {need:.1f} GiB" in text and "cap of 8.0 GiB" in text
-    assert "(3 missions at once, each: radio map" in text and "\n" not in text
+    assert "(3 missions at once, each: height rasters 62.6 GiB, radio map" in text and "\n" not in text
     # the default scenario fits a 1 GiB cap with room (its grids take tens of MiB)
     monkeypatch.setenv("ECAAF_MAX_MEMORY_GIB", "1")
     assert memory_cap_bytes() == 2**30
