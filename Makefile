@@ -1,6 +1,6 @@
 # Two targets do all set-up on a fresh machine: `make case-study` (the main job) and `make test`.
-# Both create .venv and install ecaaf editable with the dev tools and the dask extra (so that the
-# tests cover `--dask`), pinned by requirements/constraints.txt, first.
+# Both create .venv and install ecaaf editable with the dev tools and the dask and gym extras (so
+# that the tests cover `--dask` and the Gymnasium environment), pinned by requirements/constraints.txt, first.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
@@ -12,7 +12,7 @@ OUT ?= out
 $(STAMP): pyproject.toml requirements/constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c requirements/constraints.txt -e '.[dev,dask]'
+	$(BIN)/python -m pip install --quiet -c requirements/constraints.txt -e '.[dev,dask,gym]'
 	touch $(STAMP)
 
 # The main job: the paper's case study on built-in defaults.

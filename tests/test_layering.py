@@ -43,6 +43,7 @@ STAGES: tuple[tuple[str, ...], ...] = (
     ("sim",),
     ("plots",),
     ("experiments",),
+    ("env",),
     ("cli",),
 )
 

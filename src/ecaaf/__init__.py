@@ -53,6 +53,24 @@ if TYPE_CHECKING:
     from ecaaf.sim.trace import MissionResult
     from ecaaf.world import City, build_city
 
+#: The Gymnasium id of :mod:`ecaaf.env`'s environment, registered on import when gymnasium is
+#: installed (the ``[gym]`` extra); its entry point is imported only by ``gymnasium.make``.
+GYM_ENV_ID = "ecaaf/CityFlight-v0"
+
+
+def _register_gym_env() -> None:
+    from importlib.util import find_spec
+
+    if find_spec("gymnasium") is None:
+        return
+    from gymnasium.envs.registration import register, registry
+
+    if GYM_ENV_ID not in registry:
+        register(id=GYM_ENV_ID, entry_point="ecaaf.env.city_flight:CityFlightEnv")
+
+
+_register_gym_env()
+
 #: Exported name -> the module that defines it (imported on first access, PEP 562).
 _EXPORTS: dict[str, str] = {
     "Scenario": "ecaaf.config",
@@ -87,6 +105,7 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
+    "GYM_ENV_ID",
     "CampaignOutcome",
     "CaseStudy",
     "City",

@@ -142,6 +142,11 @@ class ExploredMap:
         """Cells with any evidence at all (a bound moved away from the prior)."""
         return (self.lower_m > 0) | (self.upper_m < self.prior_max_m)
 
+    def unobserved_upper_m(self) -> NDArray[np.float64]:
+        """Upper height bounds of the cells whose height is not known exactly, -inf where it is:
+        what a UAV must stop before when mapped buildings are its policy's to avoid."""
+        return np.where(self.known, -np.inf, self.upper_m)
+
     def coverage(self) -> float:
         """Fraction of cells whose height is known exactly."""
         return float(self.known.mean())

@@ -100,3 +100,42 @@ def stop_before_unobserved_mps(
             return math.sqrt(2 * a_max * max(arc - margin_m, 0.0))
         prev[0], prev[1], prev[2] = p[0], p[1], p[2]
     return math.inf
+
+
+def fence_command(p_m, command_mps, lo_m, hi_m, max_speed_mps, max_accel_mps2):
+    """A velocity command (3,) made flyable: its norm capped at ``max_speed_mps``, then each
+    component heading toward a face of the box ``[lo_m, hi_m]`` (the area and the altitude
+    band) capped at ``sqrt(2 a d)``, the speed from which the UAV brakes at ``max_accel_mps2``
+    before the face ``d`` metres away. Pure numpy (three components, once per step)."""
+    cmd = np.asarray(command_mps, dtype=np.float64).copy()
+    speed = float(np.linalg.norm(cmd))
+    if speed > max_speed_mps:
+        cmd *= max_speed_mps / speed
+    p = np.asarray(p_m, dtype=np.float64)
+    up = np.sqrt(2.0 * max_accel_mps2 * np.maximum(np.asarray(hi_m) - p, 0.0))
+    down = np.sqrt(2.0 * max_accel_mps2 * np.maximum(p - np.asarray(lo_m), 0.0))
+    return np.clip(cmd, -down, up)
+
+
+@numba.njit(cache=True)
+def command_plan(p0, v0, command, a_max, dt, n):
+    """The plan (positions (n+1, 3), velocities (n+1, 3), accelerations (n, 3)) that steers the
+    velocity from ``v0`` toward ``command`` at most ``a_max`` (norm) per stage of ``dt`` and
+    then holds it: the double integrator of :func:`plan_state`, exact at the stage ends."""
+    pos = np.empty((n + 1, 3))
+    vel = np.empty((n + 1, 3))
+    acc = np.zeros((n, 3))
+    for d in range(3):
+        pos[0, d] = p0[d]
+        vel[0, d] = v0[d]
+    for k in range(n):
+        dx = command[0] - vel[k, 0]
+        dy = command[1] - vel[k, 1]
+        dz = command[2] - vel[k, 2]
+        gap = math.sqrt(dx * dx + dy * dy + dz * dz)
+        scale = 0.0 if gap == 0.0 else min(a_max, gap / dt) / gap
+        acc[k, 0], acc[k, 1], acc[k, 2] = dx * scale, dy * scale, dz * scale
+        for d in range(3):
+            pos[k + 1, d] = pos[k, d] + vel[k, d] * dt + 0.5 * acc[k, d] * dt * dt
+            vel[k + 1, d] = vel[k, d] + acc[k, d] * dt
+    return pos, vel, acc

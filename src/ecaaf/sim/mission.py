@@ -43,7 +43,7 @@ from ecaaf.errors import InputError
 from ecaaf.geometry.los import LOS, NLOS
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.offload.edge import default_processors
-from ecaaf.offload.model import OffloadModel
+from ecaaf.offload.model import ModeDecision, OffloadModel
 from ecaaf.planning.planner import OnlinePlanner
 from ecaaf.planning.strategies import Strategy, make_strategy
 from ecaaf.planning.trajectory import Plan
@@ -60,6 +60,28 @@ FloatArray = NDArray[np.float64]
 log = logging.getLogger(__name__)
 #: Wall-clock interval of the progress log lines of a running mission, s.
 PROGRESS_EVERY_WALL_S = 5.0
+
+
+@dataclass(frozen=True)
+class Sensed:
+    """What stages 1-5 of a step found (:meth:`Mission.sense`)."""
+
+    position_m: FloatArray  # (3,) the UAV at the step's start
+    link: TrueLink  # the true link there
+    decision: ModeDecision  # the offloading mode, map-update rate and speed limit in force
+    replan_due: bool  # a replanning step (the serving BS reported CSI)
+
+
+@dataclass(frozen=True)
+class CommandReport:
+    """How a velocity command was flown (:meth:`Mission.act_velocity`), m/s."""
+
+    command_mps: FloatArray  # (3,) as given
+    fenced_mps: FloatArray  # (3,) after the altitude-band and area fences
+    speed_limit_mps: float  # the map-update speed limit in force
+    unobserved_cap_mps: float  # stop-before-unobserved (inf: nothing unobserved within reach)
+    speed_mps: float  # the speed flown at the step's end
+    geofence_held: bool  # the position was held at the area's or the altitude band's edge
 
 
 @dataclass(frozen=True)
@@ -120,13 +142,39 @@ class Mission:
         self._feature_bits = 0.0  # size of the last feature message (0 before the first)
         self._in_flight: deque[_InFlight] = deque()
         self._coverage = self.explored.coverage()  # refreshed by _receive_features after merges
+        self.map_version = 0  # counts the merges that changed the explored map
+        self._unobserved: tuple[int, FloatArray] | None = None  # (map_version, its unobserved_upper_m)
+        self.last_csi_los: bool | None = None  # the serving BS's last CSI verdict (None before the first)
+        self._last_stop_cap_mps = math.inf  # the stop-before-unobserved cap of the last step flown
         self._field_wall_s: list[float] = []  # time-to-go field wall time per replanning step
         self.prepare_s = 0.0  # the pre-flight field solve (OnlinePlanner.prepare), set by run
 
     # -- the step, as in Fig. 4 -------------------------------------------------------------------
     def step(self) -> str | None:
-        """Advance one time step; return an end reason or ``None`` to go on."""
-        dt = self.scenario.mission.dt_s
+        """Advance one time step; return an end reason or ``None`` to go on.
+
+        :meth:`sense` (stages 1-5), the strategy's replanning when due (6), :meth:`act` (7-8):
+        a policy other than the MPC (:mod:`ecaaf.env`) calls :meth:`sense` and
+        :meth:`act_velocity` instead of this method.
+        """
+        sensed = self.sense()
+        status, replanned = SolverStatus.NOT_REPLANNED, False
+        if sensed.replan_due:
+            self.plan = self.planner.replan(
+                self.strategy, self.p, self.v, self.t_s, sensed.decision.speed_limit_mps
+            )  # 6.
+            self._field_wall_s.append(self.plan.field_wall_s)
+            self._tau_s = 0.0
+            status, replanned = _status_of(self.plan), True
+            if self.plan.ends_mission:  # the last row: it starts no step
+                self._record_sensed(sensed, status, replanned)
+                return "stalled" if self.plan.stalled else "unreachable"
+        return self.act(sensed, status, replanned)
+
+    def sense(self) -> Sensed:
+        """Stages 1-5 of a step: the true link, the offloading decision, the frames captured,
+        the features that arrived merged into the explored map (the strategy told), and, when a
+        replanning is due (every ``planning.replan_period_s``), the serving BS's CSI verdict."""
         p_k = self.p.copy()  # the row records the state at t_k and the velocity flown over the step
         link = self.truth.link(self.p)  # 1. truth
         decision = self.offload.decide(
@@ -140,32 +188,34 @@ class Mission:
         changed = self._receive_features()  # 4.
         if changed[0].size:
             self.strategy.observe_map(*changed)
-        status, replanned = SolverStatus.NOT_REPLANNED, False
-        if self.t_s + 1e-9 >= self._next_replan_s:
-            self._csi_report(link)  # 5.
-            self.plan = self.planner.replan(
-                self.strategy, self.p, self.v, self.t_s, decision.speed_limit_mps
-            )  # 6.
-            self._field_wall_s.append(self.plan.field_wall_s)
-            self._tau_s = 0.0
+        due = self.t_s + 1e-9 >= self._next_replan_s
+        if due:
+            self.last_csi_los = self._csi_report(link)  # 5.
             self._next_replan_s += self.scenario.planning.replan_period_s
-            status, replanned = _status_of(self.plan), True
-            if self.plan.ends_mission:  # the last row: it starts no step
-                self._record(
-                    p_k,
-                    link,
-                    decision.mode,
-                    decision.update_rate_hz,
-                    decision.speed_limit_mps,
-                    status,
-                    replanned,
-                )
-                return "stalled" if self.plan.stalled else "unreachable"
-        self._fly(decision.speed_limit_mps, dt)  # 7.
-        self._record(
-            p_k, link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned
-        )  # 8.
-        self.t_s += dt
+        return Sensed(p_k, link, decision, due)
+
+    def act(
+        self,
+        sensed: Sensed,
+        status: int = SolverStatus.NOT_REPLANNED,
+        replanned: bool = False,
+        stop_upper_m: FloatArray | None = None,
+    ) -> str | None:
+        """Stages 7-8 of a step: fly the current plan for ``mission.dt_s`` under the speed limit
+        in force and stop-before-unobserved, record the row; return an end reason or ``None``.
+
+        ``stop_upper_m``: the heights the UAV must stop before (default: the explored map's upper
+        bounds, every cell not proven free)."""
+        if stop_upper_m is None:
+            self._fly(sensed.decision.speed_limit_mps, self.scenario.mission.dt_s)  # 7.
+        else:
+            self._fly(sensed.decision.speed_limit_mps, self.scenario.mission.dt_s, stop_upper_m)
+        return self._close_step(sensed, status, replanned)
+
+    def _close_step(self, sensed: Sensed, status: int, replanned: bool) -> str | None:
+        """Stage 8 (the row) and the end checks after the flight of a step."""
+        self._record_sensed(sensed, status, replanned)  # 8.
+        self.t_s += self.scenario.mission.dt_s
         sx, sy = self.city.size_m
         if not (0.0 <= self.p[0] <= sx and 0.0 <= self.p[1] <= sy):
             return "left_area"
@@ -176,6 +226,51 @@ class Mission:
         if self.t_s >= self.scenario.mission.time_limit_s - 1e-9:
             return "time_limit"
         return None
+
+    def act_velocity(self, sensed: Sensed, command_mps: FloatArray) -> tuple[str | None, CommandReport]:
+        """Stages 7-8 with a velocity command in place of the MPC's plan.
+
+        The command becomes a plan (:func:`ecaaf.sim.flight.command_plan`: toward the commanded
+        velocity at most ``uav.max_accel_mps2``, then held; its vertical and horizontal parts
+        capped so that the UAV can brake before the altitude band's and the area's edges), and
+        the plan is flown as the MPC's is, under the speed limit in force and
+        stop-before-unobserved (:meth:`_fly`). Buildings already mapped do not stop it: a
+        command into one is a collision, which the policy must learn to avoid.
+        """
+        uav = self.scenario.uav
+        cmd = np.asarray(command_mps, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(cmd)):
+            raise InputError("velocity command contains NaN or infinity")
+        sx, sy = self.city.size_m
+        lo = np.array([0.0, 0.0, uav.min_altitude_m])
+        hi = np.array([sx, sy, uav.max_altitude_m])
+        capped = flight.fence_command(self.p, cmd, lo, hi, uav.max_speed_mps, uav.max_accel_mps2)
+        dt = self.scenario.mission.dt_s
+        n = max(1, math.ceil(self.scenario.planning.horizon_s / dt - 1e-9))
+        pos, vel, acc = flight.command_plan(self.p, self.v, capped, uav.max_accel_mps2, dt, n)
+        self.plan = Plan(self.t_s, dt, pos, vel, acc, "command", True, "", math.nan, 0.0, None)
+        self._tau_s = 0.0
+        if self._unobserved is None or self._unobserved[0] != self.map_version:
+            self._unobserved = (self.map_version, self.explored.unobserved_upper_m())
+        self._fly(sensed.decision.speed_limit_mps, dt, self._unobserved[1])  # 7.
+        # The fence's braking is exact in continuous time; a step's discretisation (and an
+        # acceleration shared with a horizontal change) can still carry the UAV a few
+        # centimetres past a face: the autopilot's geofence holds it there (counted).
+        inside = np.clip(self.p, lo, hi)
+        fenced = not np.array_equal(inside, self.p)
+        if fenced:
+            self.v = np.where(inside != self.p, 0.0, self.v)
+            self.p = inside
+        reason = self._close_step(sensed, SolverStatus.NOT_REPLANNED, False)
+        report = CommandReport(
+            command_mps=cmd,
+            fenced_mps=capped,
+            speed_limit_mps=float(sensed.decision.speed_limit_mps),
+            unobserved_cap_mps=self._last_stop_cap_mps,
+            speed_mps=_norm3(self.v),
+            geofence_held=fenced,
+        )
+        return reason, report
 
     # -- stages ---------------------------------------------------------------------------------
     def _capture(self, mode: str, frame_rate_hz: float, link: TrueLink) -> None:
@@ -237,17 +332,19 @@ class Mission:
             return empty, empty
         # the merge is the only writer of the explored map, so its coverage changes only here
         self._coverage = self.explored.coverage()
+        self.map_version += 1
         # one merge's cells are already unique and sorted (ExploredMap.merge)
         flat = changed[0] if len(changed) == 1 else np.unique(np.concatenate(changed))
         return flat // ny, flat % ny
 
-    def _csi_report(self, link: TrueLink) -> None:
+    def _csi_report(self, link: TrueLink) -> bool:
         true_los = bool(link.los[self.serving])
         inferred = bool(self.csi.infer(np.array([true_los]), self._csi_rng)[0])
         self.csi_tally.record(true_los, inferred)
         self.strategy.observe_csi(self.p, np.array(inferred))
+        return inferred
 
-    def _fly(self, speed_limit_mps: float, dt: float) -> None:
+    def _fly(self, speed_limit_mps: float, dt: float, stop_upper_m: FloatArray | None = None) -> None:
         """Follow the plan's verified path, time-scaled so the speed never exceeds the limit.
 
         Two limits apply: the *actual* map-update speed limit (paper Sec. IV-B) and "stop before
@@ -263,7 +360,8 @@ class Mission:
         if plan is None:
             self.v = np.zeros(3)
             return
-        limit = min(speed_limit_mps, self.scenario.uav.max_speed_mps, self._stop_before_unobserved_mps(plan))
+        self._last_stop_cap_mps = self._stop_before_unobserved_mps(plan, stop_upper_m)
+        limit = min(speed_limit_mps, self.scenario.uav.max_speed_mps, self._last_stop_cap_mps)
         pos, vel, acc, dt_plan = plan.position_m, plan.velocity_mps, plan.accel_mps2, plan.dt_s
         _, v_now = flight.plan_state(pos, vel, acc, dt_plan, self._tau_s)
         speed = _norm3(v_now)
@@ -285,7 +383,7 @@ class Mission:
             _norm3(self.goal_m - self.p),
         )
 
-    def _stop_before_unobserved_mps(self, plan: Plan) -> float:
+    def _stop_before_unobserved_mps(self, plan: Plan, stop_upper_m: FloatArray | None = None) -> float:
         """The speed from which the UAV can still stop before leaving proven-free space: the
         plan's path sampled 81 times over its horizon from the plan time flown so far, the first
         sample within braking reach that the map does not prove free (``upper_m`` at or above
@@ -305,7 +403,7 @@ class Mission:
             reach_m,
             self.scenario.planning.safety_margin_m,
             a_max,
-            self.explored.upper_m,
+            self.explored.upper_m if stop_upper_m is None else stop_upper_m,
             self.city.cell_m,
             size_x,
             size_y,
@@ -313,6 +411,12 @@ class Mission:
         if math.isnan(cap):
             raise InputError("position contains NaN or infinity")
         return float(cap)
+
+    def _record_sensed(self, sensed: Sensed, status: int, replanned: bool) -> None:
+        d = sensed.decision
+        self._record(
+            sensed.position_m, sensed.link, d.mode, d.update_rate_hz, d.speed_limit_mps, status, replanned
+        )
 
     def _record(
         self,
@@ -361,6 +465,12 @@ class Mission:
             if report and (now := time.perf_counter()) >= next_report:
                 next_report = now + PROGRESS_EVERY_WALL_S
                 self._log_progress(now - t0)
+        return self.finish(reason)
+
+    def finish(self, reason: str) -> MissionResult:
+        """The mission's result once a step returned the end ``reason``: the trace closed with
+        the end state, the reason's text, the solver statistics (and the planner's state when
+        the mission did not arrive)."""
         # Close the trace with the end state (a row that starts no step); an unreachable or stalled
         # ending's row is already the last, and the truth has no link outside the area.
         if reason not in ("unreachable", "stalled", "left_area"):
