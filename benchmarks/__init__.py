@@ -16,4 +16,5 @@ BENCH_MODULES = [
     "benchmarks.planning",
     "benchmarks.mission",
     "benchmarks.links",
+    "benchmarks.gym_env",
 ]

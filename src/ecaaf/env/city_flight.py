@@ -19,8 +19,9 @@ Observation (``Dict``; metres, m/s, Mbit/s, dB): ``goal_m`` (destination minus p
 offloaded), ``uplink_mbps``, ``downlink_sinr_db``, ``csi`` (the serving BS's last LoS verdict:
 0 none yet, 1 NLoS, 2 LoS), ``map_lower_m`` / ``map_upper_m`` (egocentric patches of the
 explored map's height bounds, :mod:`ecaaf.env.patches`; beyond the area: the ceiling) and
-``radio_nlos`` / ``radio_speed_mps`` (egocentric patches, at the UAV's altitude, of the belief's
-predicted NLoS and speed limit: the radio map of the strategy named by ``belief``). Reward:
+``radio_nlos`` / ``radio_speed_mps`` (coarse patches around the UAV, at its altitude, of the
+belief's predicted NLoS and speed limit: the radio map of the strategy named by ``belief``;
+centred on the UAV's cell of the patch's lattice). Reward:
 :mod:`ecaaf.env.reward`.
 """
 
@@ -36,7 +37,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from ecaaf.config import Scenario, load_scenario
-from ecaaf.env.patches import egocentric_patch, patch_points_m
+from ecaaf.env.patches import egocentric_patches, lattice_center_m, patch_points_m
 from ecaaf.env.render import top_view_rgb
 from ecaaf.env.reward import RewardConfig, step_reward
 from ecaaf.errors import InputError
@@ -142,6 +143,7 @@ class CityFlightEnv(gymnasium.Env[Observation, NDArray[np.float32]]):
         self.sensed: Sensed | None = None
         self.last_report: CommandReport | None = None
         self._path: list[FloatArray] = []
+        self._radio_cache: tuple[tuple[float, ...], NDArray[np.float32], NDArray[np.float32]] | None = None
 
     # -- gymnasium API --------------------------------------------------------------------------
     def reset(
@@ -176,6 +178,7 @@ class CityFlightEnv(gymnasium.Env[Observation, NDArray[np.float32]]):
         self.mission = Mission(scenario, city, start, goal, self.belief)
         self.sensed = self.mission.sense()
         self.last_report = None
+        self._radio_cache = None
         self._path = [self.mission.p.copy()]
         return self._observation(), self._info(None)
 
@@ -236,17 +239,11 @@ class CityFlightEnv(gymnasium.Env[Observation, NDArray[np.float32]]):
         p = m.p
         ex = m.explored
         ceiling = self._ceiling_m
-        pts = patch_points_m(p[:2], self._radio_n, self._radio_step).reshape(-1, 2)
-        sx, sy = m.city.size_m
-        inside = (pts[:, 0] >= 0) & (pts[:, 0] <= sx) & (pts[:, 1] >= 0) & (pts[:, 1] <= sy)
-        xyz = np.column_stack([pts[inside], np.full(int(inside.sum()), p[2])])
-        nlos = np.ones(pts.shape[0])
-        speed = np.zeros(pts.shape[0])
-        if xyz.shape[0]:
-            nlos[inside] = np.asarray(m.strategy.predicted_nlos(xyz), dtype=np.float64).ravel()
-            speed[inside] = np.asarray(m.strategy.predicted_speed_limit_mps(xyz), dtype=np.float64).ravel()
+        lower, upper = egocentric_patches(
+            (ex.lower_m, ex.upper_m), ex.cell_m, p[:2], self._map_n, self._map_step, ceiling
+        )
+        nlos, speed = self._radio_patches()
         v_max = m.scenario.uav.max_speed_mps
-        shape = (self._radio_n, self._radio_n)
         csi = 0 if m.last_csi_los is None else (2 if m.last_csi_los else 1)
         return {
             "goal_m": (m.goal_m - p).astype(np.float32),
@@ -264,15 +261,41 @@ class CityFlightEnv(gymnasium.Env[Observation, NDArray[np.float32]]):
                 dtype=np.float32,
             ),
             "csi": csi,
-            "map_lower_m": np.minimum(
-                egocentric_patch(ex.lower_m, ex.cell_m, p[:2], self._map_n, self._map_step, ceiling), ceiling
-            ),
-            "map_upper_m": np.minimum(
-                egocentric_patch(ex.upper_m, ex.cell_m, p[:2], self._map_n, self._map_step, ceiling), ceiling
-            ),
-            "radio_nlos": np.clip(nlos, 0.0, 1.0).reshape(shape).astype(np.float32),
-            "radio_speed_mps": np.clip(speed, 0.0, v_max).reshape(shape).astype(np.float32),
+            "map_lower_m": np.minimum(lower, ceiling),
+            "map_upper_m": np.minimum(upper, ceiling),
+            "radio_nlos": nlos,
+            "radio_speed_mps": speed,
         }
+
+    def _radio_patches(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """The belief's predicted NLoS and speed limit on the coarse patch at the UAV's altitude
+        (rounded to 1 m), recomputed when the lattice cell, that altitude, the explored map or
+        the CSI reports change (the belief changes only with the last two)."""
+        m = self.mission
+        assert m is not None
+        p = m.p
+        center = lattice_center_m(p[:2], self._radio_step)
+        z = float(np.round(p[2]))
+        key = (float(center[0]), float(center[1]), z, m.map_version, m.csi_reports)
+        if self._radio_cache is not None and self._radio_cache[0] == key:
+            return self._radio_cache[1].copy(), self._radio_cache[2].copy()  # observations own their data
+        pts = patch_points_m(center, self._radio_n, self._radio_step).reshape(-1, 2)
+        sx, sy = m.city.size_m
+        inside = (pts[:, 0] >= 0) & (pts[:, 0] <= sx) & (pts[:, 1] >= 0) & (pts[:, 1] <= sy)
+        xyz = np.column_stack([pts[inside], np.full(int(inside.sum()), z)])
+        nlos = np.ones(pts.shape[0])
+        speed = np.zeros(pts.shape[0])
+        if xyz.shape[0]:
+            nlos[inside] = np.asarray(m.strategy.predicted_nlos(xyz), dtype=np.float64).ravel()
+            speed[inside] = np.asarray(m.strategy.predicted_speed_limit_mps(xyz), dtype=np.float64).ravel()
+        shape = (self._radio_n, self._radio_n)
+        v_max = m.scenario.uav.max_speed_mps
+        out = (
+            np.clip(nlos, 0.0, 1.0).reshape(shape).astype(np.float32),
+            np.clip(speed, 0.0, v_max).reshape(shape).astype(np.float32),
+        )
+        self._radio_cache = (key, out[0].copy(), out[1].copy())
+        return out
 
     def _info(self, reason: str | None) -> dict[str, Any]:
         m = self.mission

@@ -4,7 +4,9 @@ A patch is ``n x n`` samples on a square lattice of pitch ``step_m`` centred on 
 and aligned with the area's axes (x along the first index, y along the second, as the rasters
 are): sample ``(i, j)`` lies at ``centre + ((i - (n - 1) / 2) step, (j - (n - 1) / 2) step)``
 and takes the value of the raster cell it falls in (nearest cell, no interpolation: a wall is a
-wall), or ``outside`` beyond the area's edges.
+wall), or ``outside`` beyond the area's edges. Coarse patches (the radio belief's) are centred on
+:func:`lattice_center_m` instead, so that they are recomputed only when the UAV moves to the next
+lattice cell or the belief changes.
 """
 
 from __future__ import annotations
@@ -28,6 +30,37 @@ def patch_points_m(center_xy_m: FloatArray, n: int, step_m: float) -> FloatArray
     return np.stack(np.meshgrid(x, y, indexing="ij"), axis=-1)
 
 
+def egocentric_patches(
+    rasters: tuple[NDArray[np.floating], ...],
+    cell_m: float,
+    center_xy_m: FloatArray,
+    n: int,
+    step_m: float,
+    outside: float,
+) -> tuple[NDArray[np.float32], ...]:
+    """The (n, n) float32 patches of ``rasters`` (each (nx, ny), cells of ``cell_m``, one shape)
+    around ``center_xy_m``; the sample indices are computed once for all of them."""
+    nx, ny = rasters[0].shape
+    off = patch_offsets_m(n, step_m)
+    x = float(center_xy_m[0]) + off
+    y = float(center_xy_m[1]) + off
+    fx = np.floor(x / cell_m).astype(np.intp)
+    fy = np.floor(y / cell_m).astype(np.intp)
+    # the area's far edge belongs to its last cell (City.cell_of)
+    fx[(fx == nx) & (x <= nx * cell_m)] = nx - 1
+    fy[(fy == ny) & (y <= ny * cell_m)] = ny - 1
+    in_x = (fx >= 0) & (fx < nx)
+    in_y = (fy >= 0) & (fy < ny)
+    rows, cols = np.ix_(in_x, in_y)
+    src = np.ix_(fx[in_x], fy[in_y])
+    out = []
+    for raster in rasters:
+        patch = np.full((n, n), outside, dtype=np.float32)
+        patch[rows, cols] = raster[src]
+        out.append(patch)
+    return tuple(out)
+
+
 def egocentric_patch(
     raster: NDArray[np.floating],
     cell_m: float,
@@ -37,16 +70,10 @@ def egocentric_patch(
     outside: float,
 ) -> NDArray[np.float32]:
     """The (n, n) float32 patch of ``raster`` (nx, ny; cells of ``cell_m``) around ``center_xy_m``."""
-    nx, ny = raster.shape
-    off = patch_offsets_m(n, step_m)
-    fx = np.floor((float(center_xy_m[0]) + off) / cell_m).astype(np.intp)
-    fy = np.floor((float(center_xy_m[1]) + off) / cell_m).astype(np.intp)
-    # the area's far edge belongs to its last cell (City.cell_of)
-    sx, sy = nx * cell_m, ny * cell_m
-    fx[(fx == nx) & (float(center_xy_m[0]) + off <= sx)] = nx - 1
-    fy[(fy == ny) & (float(center_xy_m[1]) + off <= sy)] = ny - 1
-    in_x = (fx >= 0) & (fx < nx)
-    in_y = (fy >= 0) & (fy < ny)
-    out = np.full((n, n), outside, dtype=np.float32)
-    out[np.ix_(in_x, in_y)] = raster[np.ix_(fx[in_x], fy[in_y])]
-    return out
+    return egocentric_patches((raster,), cell_m, center_xy_m, n, step_m, outside)[0]
+
+
+def lattice_center_m(xy_m: FloatArray, step_m: float) -> FloatArray:
+    """The centre of the lattice cell of pitch ``step_m`` that holds ``xy_m`` (2,): a coarse patch
+    centred there changes only when the UAV crosses into the next lattice cell."""
+    return (np.floor(np.asarray(xy_m, dtype=np.float64) / step_m) + 0.5) * step_m

@@ -144,7 +144,8 @@ class Mission:
         self._coverage = self.explored.coverage()  # refreshed by _receive_features after merges
         self.map_version = 0  # counts the merges that changed the explored map
         self._unobserved: tuple[int, FloatArray] | None = None  # (map_version, its unobserved_upper_m)
-        self.last_csi_los: bool | None = None  # the serving BS's last CSI verdict (None before the first)
+        self.last_csi_los: bool | None = None
+        self.csi_reports = 0  # the serving BS's last CSI verdict (None before the first)
         self._last_stop_cap_mps = math.inf  # the stop-before-unobserved cap of the last step flown
         self._field_wall_s: list[float] = []  # time-to-go field wall time per replanning step
         self.prepare_s = 0.0  # the pre-flight field solve (OnlinePlanner.prepare), set by run
@@ -191,6 +192,7 @@ class Mission:
         due = self.t_s + 1e-9 >= self._next_replan_s
         if due:
             self.last_csi_los = self._csi_report(link)  # 5.
+            self.csi_reports += 1
             self._next_replan_s += self.scenario.planning.replan_period_s
         return Sensed(p_k, link, decision, due)
 

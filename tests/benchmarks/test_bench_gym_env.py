@@ -1,0 +1,20 @@
+"""The environment benchmark times the env step beside the mission's own step and reports the
+targets it measured against."""
+
+from __future__ import annotations
+
+from benchmarks.gym_env import FLOOR_STEPS_PER_S, TARGET_STEPS_PER_S, bench_gym_env
+from benchmarks.harness import available
+
+
+def test_gym_env_benchmark_registered_and_reports_its_targets() -> None:
+    assert "gym-env" in available()
+    res = bench_gym_env(repeats=1)
+    assert [c.name for c in res.cases] == ["reset", "env-step-random", "mission-step-no-planner"]
+    notes = res.notes
+    assert notes["env_steps_per_s"] > 0 and notes["reset_s"] > 0
+    assert (
+        notes["target_steps_per_s"] == TARGET_STEPS_PER_S and notes["floor_steps_per_s"] == FLOOR_STEPS_PER_S
+    )
+    assert notes["met_floor"] == (notes["env_steps_per_s"] >= FLOOR_STEPS_PER_S)
+    assert -1.0 < notes["observation_share"] < 1.0
