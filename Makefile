@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: case-study city campaign test lint bench clean
+.PHONY: case-study city campaign test test-rl lint bench clean
 
 $(STAMP): pyproject.toml requirements/constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -36,6 +36,14 @@ test: $(STAMP) lint
 # Benchmarks live outside the package (benchmarks/ at the repository root); peers: pip install '.[bench]'.
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks --json $(OUT)/bench.json
+
+# The PPO example's test (examples/train_ppo.py): the rl extra on a CPU build of PyTorch (PyPI's
+# default torch wheel pulls ~2.5 GB of CUDA libraries). TORCH_PIP overrides where torch comes from.
+TORCH_PIP ?= torch --index-url https://download.pytorch.org/whl/cpu
+test-rl: $(STAMP)
+	$(BIN)/python -m pip install --quiet $(TORCH_PIP)
+	$(BIN)/python -m pip install --quiet -c requirements/constraints.txt -e '.[rl]'
+	$(BIN)/python -m pytest -q tests/test_examples.py -k ppo -rs
 
 clean:
 	rm -rf $(VENV) $(OUT)

@@ -41,3 +41,18 @@ def test_custom_strategy_example_runs_and_its_strategy_ignores_csi() -> None:
         m.run()
         sticky[name] = bool(np.any(m.strategy.radio_map.radio_map.sticky_nlos[m.serving]))
     assert sticky == {"ecaaf": True, "ecaaf-no-csi": False}
+
+
+def test_train_ppo_example_trains_and_scores_beside_the_mpc_strategies() -> None:
+    """The PPO example in its minute-long mode (needs the ``rl`` extra: PyTorch and
+    Stable-Baselines3, which ``make test`` does not install; ``make test-rl`` does)."""
+    import pytest
+
+    pytest.importorskip("stable_baselines3", reason="the rl extra (PyTorch) is not installed")
+    example = _load("train_ppo")
+    lines = example.main(["--quick"])
+    assert [line.split()[0] for line in lines[1:5]] == ["ppo", "baseline", "ecaaf", "globemap"]
+    for line in lines[1:5]:
+        arrived, total = line.split()[1].split("/")
+        assert 0 <= int(arrived) <= int(total) == 1
+    assert all(line.split()[1] == "1/1" for line in lines[2:5])  # the MPC strategies arrive
