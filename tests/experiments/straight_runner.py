@@ -16,6 +16,7 @@ import numpy as np
 
 from ecaaf.config import Scenario
 from ecaaf.sim.metrics import MissionMetrics, compute_metrics
+from ecaaf.sim.safety import compute_safety
 from ecaaf.sim.trace import MissionResult, TraceRecorder
 from ecaaf.world import build_city
 
@@ -69,5 +70,9 @@ def run_straight_test(scenario: Scenario, test_index: int) -> dict[str, MissionM
             )
         result = MissionResult(name, rec.freeze(), "arrived", "reached the destination")
         # Timed like the package's runner, so the campaign's timing files get per-strategy figures.
-        out[name] = dataclasses.replace(compute_metrics(result, city), wall_s=time.perf_counter() - t0)
+        out[name] = dataclasses.replace(
+            compute_metrics(result, city),
+            wall_s=time.perf_counter() - t0,
+            safety=compute_safety(result, city, scenario.uav),
+        )
     return out

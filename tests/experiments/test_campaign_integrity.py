@@ -89,6 +89,11 @@ def _edit(path: Path, change: object) -> None:
         (lambda r: r["metrics"]["baseline"].update(arrived=1), "do not read back"),
         (lambda r: r.update(start_m=[1.0]), "'start_m' is not an (x, y) pair"),
         (lambda r: r.update(test=True), "'test' is True"),
+        # the safety figures are part of the record: edited, missing or malformed
+        (lambda r: r["safety"]["ecaaf"].update(collisions=1), "checksum mismatch"),
+        (lambda r: r.pop("safety"), "no 'safety'"),
+        (lambda r: r["safety"].pop("ecaaf"), "'safety' has ['baseline', 'globemap']"),
+        (lambda r: r["safety"]["baseline"].update(steps="many"), "safety figures of 'baseline': safety figure steps"),
     ],
 )
 def test_a_tampered_or_malformed_record_is_one_line_naming_the_file(

@@ -158,3 +158,27 @@ def test_mission_result_validates_reason() -> None:
     assert res.arrived and res.solver.fallback_count == 0
     with pytest.raises(InputError, match="end_reason"):
         MissionResult("ecaaf", _trace(), "crashed")  # type: ignore[arg-type]
+
+
+def test_optional_faults_column_round_trips_and_is_checked(tmp_path: Path) -> None:
+    tr = _trace()
+    flagged = tr.with_column("faults", np.array([0, 1, 5, 32, 0], dtype=np.int16))
+    assert flagged.names == (*TRACE_COLUMNS, "faults") and list(tr) == list(TRACE_COLUMNS)
+    assert not flagged.equals(tr) and not tr.equals(flagged)
+    path = write_trace(flagged, tmp_path / "f.csv")
+    assert path.read_text().splitlines()[0] == ",".join([*TRACE_COLUMNS, "faults"])
+    assert read_trace(path).equals(flagged)
+    if parquet_available():
+        assert read_trace(write_trace(flagged, tmp_path / "f.parquet")).equals(flagged)
+    with pytest.raises(InputError, match="faults must be 1-D int16"):
+        tr.with_column("faults", np.zeros(5))
+    with pytest.raises(InputError, match="different lengths"):
+        tr.with_column("faults", np.zeros(4, dtype=np.int16))
+    with pytest.raises(InputError, match="not an optional trace column"):
+        tr.with_column("x_m", np.zeros(5))
+    text = path.read_text().splitlines()
+    for header in (text[0] + ",faults", text[0].replace(",faults", ",meteor")):
+        bad = tmp_path / "bad.csv"
+        bad.write_text("\n".join([header, *text[1:]]) + "\n")
+        with pytest.raises(InputError, match="not an ecaaf trace"):
+            read_trace(bad)

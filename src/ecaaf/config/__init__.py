@@ -10,6 +10,7 @@ turned into one readable line by :func:`describe_validation_error`.
 """
 
 from ecaaf.config._base import ITU_P1410_STATISTICS, Environment
+from ecaaf.config.faults import FAULT_KINDS, FaultsConfig
 from ecaaf.config.pipeline import OffloadConfig, VisionConfig
 from ecaaf.config.planning import (
     CollisionModel,
@@ -33,6 +34,7 @@ from ecaaf.config.study import CampaignConfig, MissionConfig
 from ecaaf.config.world import AreaConfig, CityConfig, StationsConfig, UavConfig
 
 __all__ = [
+    "FAULT_KINDS",
     "ITU_P1410_STATISTICS",
     "AreaConfig",
     "CampaignConfig",
@@ -40,6 +42,7 @@ __all__ = [
     "CollisionModel",
     "CsiConfig",
     "Environment",
+    "FaultsConfig",
     "FieldConfig",
     "MissionConfig",
     "MpcConfig",

@@ -10,6 +10,7 @@ import tomli_w
 from pydantic import BaseModel, Field, ValidationError, model_validator
 
 from ecaaf.config._base import Section
+from ecaaf.config.faults import FaultsConfig
 from ecaaf.config.pipeline import OffloadConfig, VisionConfig
 from ecaaf.config.planning import PlanningConfig
 from ecaaf.config.radio import CsiConfig, RadioConfig, RadioMapConfig
@@ -39,6 +40,7 @@ class Scenario(Section):
     planning: PlanningConfig = Field(default_factory=PlanningConfig)
     mission: MissionConfig = Field(default_factory=MissionConfig)
     campaign: CampaignConfig = Field(default_factory=CampaignConfig)
+    faults: FaultsConfig = Field(default_factory=FaultsConfig)
 
     @model_validator(mode="after")
     def _cross_checks(self) -> Scenario:

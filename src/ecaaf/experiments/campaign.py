@@ -17,8 +17,11 @@ Output directory::
     timing.json           those per-test timings gathered, with each strategy's real-time
                           factor (wall clock: varies run to run)
     per_test.csv          tidy table: test, seed, strategy, metric columns
-    summary.json          Table 1 with CIs and paired differences (ecaaf.experiments.report)
-    table1.txt            the same as text, beside the paper's numbers
+    safety.csv            per test and strategy: the safety figures (ecaaf.sim.safety) and faults
+    summary.json          Table 1 with CIs and paired differences (ecaaf.experiments.report),
+                          the safety figures and faults over the campaign ("safety")
+    table1.txt            Table 1 as text, beside the paper's numbers
+    safety.txt            the safety table and, with faults enabled, faults injected vs survived
 
 A rerun with the same arguments skips finished tests; a different configuration (other seed,
 city, strategies, runner ...) in the same directory is refused, never mixed. The number of
@@ -80,6 +83,7 @@ from ecaaf.experiments.campaign_store import (
     check_out_dir,
     load_record,
     record_path,
+    safety_csv,
     seal_record,
     tidy_csv,
 )
@@ -92,7 +96,7 @@ from ecaaf.experiments.campaign_worker import (
     write_timing_summary,
 )
 from ecaaf.experiments.endpoints import draw_endpoints, mission_endpoints
-from ecaaf.experiments.report import build_summary, format_table1
+from ecaaf.experiments.report import build_safety_summary, build_summary, format_safety, format_table1
 from ecaaf.io import atomic_write_text
 from ecaaf.logs import announce_compilation
 from ecaaf.sim.metrics import MissionMetrics
@@ -106,7 +110,7 @@ if TYPE_CHECKING:
     from ecaaf.world.city import City
 
 DEFAULT_RUNNER = "ecaaf.experiments.runner:run_campaign_test"
-FORMAT_VERSION = 2  # 2: records carry a checksum
+FORMAT_VERSION = 3  # 2: records carry a checksum; 3: and the missions' safety figures
 RunTest = Callable[[Scenario, int], dict[str, MissionMetrics]]
 TIMING_KEY = "timing"
 Task = tuple[str, int, str]  # (scenario JSON, test index, runner reference): run_one_test's arguments
@@ -241,14 +245,20 @@ def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, A
         raise InputError(
             f"runner {runner_ref} returned {got} for test {index}, expected strategies {strategies}"
         )
-    metrics = {}
+    metrics, safety = {}, {}
     for s in strategies:
         m = result[s]
         if not isinstance(m, MissionMetrics) or m.strategy != s:
             raise InputError(
                 f"runner {runner_ref}: result for {s!r} in test {index} is not its MissionMetrics"
             )
+        if m.safety is None:
+            raise InputError(
+                f"runner {runner_ref}: result for {s!r} in test {index} has no safety figures "
+                "(set MissionMetrics.safety with ecaaf.sim.safety.compute_safety)"
+            )
         metrics[s] = m.to_dict()
+        safety[s] = m.safety.to_dict()
         if m.wall_s is not None:  # the runner timed its missions: per-strategy real-time factors
             timing.setdefault("missions", {})[s] = {"wall_s": float(m.wall_s), "sim_s": float(m.duration_s)}
     assert ts.mission.start_m is not None and ts.mission.destination_m is not None
@@ -258,6 +268,7 @@ def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, A
         "start_m": list(ts.mission.start_m),
         "destination_m": list(ts.mission.destination_m),
         "metrics": metrics,
+        "safety": safety,
         TIMING_KEY: timing,  # taken out by the parent into timing/, never written into the record
     }
 
@@ -614,11 +625,15 @@ def _finish(
     )
     summary["config_hash"] = ordered[0]["config_hash"]
     summary["seed"] = scenario.seed
+    summary["safety"] = build_safety_summary(ordered, strategies, scenario)
     atomic_write_text(out / "summary.json", dumps(summary))
+    atomic_write_text(out / "safety.csv", safety_csv(ordered, strategies))
     text = format_table1(summary)
     atomic_write_text(out / "table1.txt", text + "\n")
+    safety_text = format_safety(summary["safety"])
+    atomic_write_text(out / "safety.txt", safety_text + "\n")
     write_timing_summary(out, sorted(records))
-    return CampaignOutcome(out, ran, skipped, summary, text)
+    return CampaignOutcome(out, ran, skipped, summary, text + "\n" + safety_text)
 
 
 def first_line(err: BaseException) -> str:

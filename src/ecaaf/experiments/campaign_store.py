@@ -5,7 +5,8 @@ A test record carries ``checksum``, the SHA-256 of its canonical content (:func:
 every other key, as compact JSON with sorted keys). A record is reused only when it parses,
 has the structure the campaign writes (its test index, the configuration hash, a seed, two
 endpoints, one metrics record per strategy that reads back as a ``MissionMetrics`` with the
-same values and types) and its checksum matches: an edited record would otherwise change
+same values and types, one block of safety figures per strategy that reads back as a
+``MissionSafety``) and its checksum matches: an edited record would otherwise change
 Table 1 silently.
 """
 
@@ -20,8 +21,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ecaaf.config import FAULT_KINDS
 from ecaaf.errors import InputError
 from ecaaf.sim.metrics import NUMERIC_METRICS, MissionMetrics
+from ecaaf.sim.safety import MissionSafety
 
 CHECKSUM_KEY = "checksum"
 
@@ -63,7 +66,7 @@ def record_problem(rec: Any, index: int, chash: str, strategies: Sequence[str]) 
     None for a valid record (module doc)."""
     if not isinstance(rec, dict):
         return f"not a JSON object but a {type(rec).__name__}"
-    for key in ("test", "seed", "start_m", "destination_m", "metrics", "config_hash", CHECKSUM_KEY):
+    for key in ("test", "seed", "start_m", "destination_m", "metrics", "safety", "config_hash", CHECKSUM_KEY):
         if key not in rec:
             return f"no {key!r}"
     if rec["config_hash"] != chash:
@@ -95,6 +98,17 @@ def record_problem(rec: Any, index: int, chash: str, strategies: Sequence[str]) 
             return f"metrics of {name!r} do not read back as a MissionMetrics record"
         if m.get("strategy") != name:
             return f"metrics of {name!r} are those of {m.get('strategy')!r}"
+    safety = rec["safety"]
+    if not isinstance(safety, dict) or sorted(safety) != sorted(strategies):
+        got = sorted(safety) if isinstance(safety, dict) else type(safety).__name__
+        return f"'safety' has {got}, expected the strategies {list(strategies)}"
+    for name in strategies:
+        try:
+            back = MissionSafety.from_dict(safety[name]).to_dict()
+        except (InputError, TypeError, ValueError) as err:
+            return f"safety figures of {name!r}: {err}"
+        if back != safety[name]:
+            return f"safety figures of {name!r} do not read back as a MissionSafety record"
     if not isinstance(rec[CHECKSUM_KEY], str) or rec[CHECKSUM_KEY] != record_checksum(rec):
         return "checksum mismatch (the record was edited or damaged)"
     return None
@@ -147,6 +161,44 @@ def tidy_csv(records: list[dict[str, Any]], strategies: list[str]) -> str:
         for s in strategies:
             m = r["metrics"][s]
             w.writerow([r["test"], r["seed"], s, m["end_reason"], *(_cell(m[k]) for k in NUMERIC_METRICS)])
+    return buf.getvalue()
+
+
+#: The scalar safety figures of ``safety.csv``, in order (then per fault kind: injected, survived, steps).
+SAFETY_COLUMNS: tuple[str, ...] = (
+    "min_clearance_m",
+    "min_altitude_m",
+    "max_altitude_m",
+    "altitude_violations",
+    "max_speed_excess_mps",
+    "overspeed_steps",
+    "collisions",
+    "steps",
+    "steps_shifted",
+    "steps_brake",
+    "steps_onboard",
+    "messages_lost",
+    "edge_timeouts",
+)
+
+
+def safety_csv(records: list[dict[str, Any]], strategies: list[str]) -> str:
+    """One row per (test, strategy) of the safety figures; an empty cell for no clearance (a city
+    without buildings) and, per fault kind, its injected / survived / active-step counts."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    per_kind = [f"{kind}_{k}" for kind in FAULT_KINDS for k in ("injected", "survived", "steps")]
+    w.writerow(["test", "seed", "strategy", "end_reason", *SAFETY_COLUMNS, *per_kind])
+    for r in records:
+        for s in strategies:
+            f = r["safety"][s]
+            tallies = [
+                f["faults"].get(kind, {}).get(k, 0)
+                for kind in FAULT_KINDS
+                for k in ("injected", "survived", "steps")
+            ]
+            cells = ["" if f[k] is None else _cell(f[k]) for k in SAFETY_COLUMNS]
+            w.writerow([r["test"], r["seed"], s, r["metrics"][s]["end_reason"], *cells, *tallies])
     return buf.getvalue()
 
 

@@ -11,19 +11,32 @@ Paired differences against the reference strategy (Baseline) use the per-test di
 (same city, same endpoints), t-based, scaled by n for totals. All tests are included, arrived
 or not; the arrival count is reported beside the table. A CI needs n >= 2 (else ``None``).
 Optionally, percentile-bootstrap CIs of the Table 1 columns are added (``table1_bootstrap``).
+
+Below Table 1, the safety figures of every mission (:mod:`ecaaf.sim.safety`) gathered per
+strategy (:func:`build_safety_summary`, :func:`format_safety`): collisions, the smallest
+clearance to a building, the altitude range and the rows outside its bounds, the largest speed
+over the limit in force and the steps above it, the steps flown on each fallback, the end
+reasons; with faults enabled, per fault kind the faults injected and survived.
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy import stats
 
+from ecaaf.config import FAULT_KINDS
 from ecaaf.sim.metrics import NUMERIC_METRICS, MissionMetrics
+from ecaaf.sim.safety import ALTITUDE_TOL_M, SPEED_TOL_MPS, MissionSafety
+from ecaaf.sim.trace import END_REASONS
+
+if TYPE_CHECKING:
+    from ecaaf.config import Scenario
 
 #: (Table 1 column, metric field, aggregation, scale to the column's unit).
 TABLE1_COLUMNS: tuple[tuple[str, str, str, float], ...] = (
@@ -236,3 +249,108 @@ def format_table1(summary: dict[str, Any]) -> str:
             cells = [f"{_ci(row[c], _LABELS[c][1]):>{width}s}" for c in cols]
             lines.append(f"{s:10s} " + " ".join(cells))
     return "\n".join(lines)
+
+
+def build_safety_summary(
+    records: Sequence[dict[str, Any]], strategies: Sequence[str], scenario: Scenario
+) -> dict[str, Any]:
+    """The safety figures of the campaign's records (``record["safety"][strategy]``, and the end
+    reason from ``record["metrics"]``) per strategy: extremes over the missions, counts summed;
+    per fault kind injected, survived, active steps, missions hit and of those arrived."""
+    uav = scenario.uav
+    per: dict[str, Any] = {}
+    for s in strategies:
+        figs = [MissionSafety.from_dict(r["safety"][s]) for r in records]
+        ends = [r["metrics"][s]["end_reason"] for r in records]
+        clear = [f.min_clearance_m for f in figs if f.min_clearance_m is not None]
+        count = Counter(ends)
+        faults: dict[str, Any] = {}
+        for kind in FAULT_KINDS:
+            hit = [(f.faults[kind], end) for f, end in zip(figs, ends, strict=True) if kind in f.faults]
+            if not hit:
+                continue
+            faults[kind] = {
+                "injected": sum(t.injected for t, _ in hit),
+                "survived": sum(t.survived for t, _ in hit),
+                "steps": sum(t.steps for t, _ in hit),
+                "missions": sum(t.injected > 0 for t, _ in hit),
+                "missions_arrived": sum(t.injected > 0 and end == "arrived" for t, end in hit),
+            }
+        per[s] = {
+            "missions": len(figs),
+            "end_reasons": {reason: count.get(reason, 0) for reason in END_REASONS},
+            "min_clearance_m": min(clear) if clear else None,
+            "min_altitude_m": min(f.min_altitude_m for f in figs),
+            "max_altitude_m": max(f.max_altitude_m for f in figs),
+            "altitude_violations": sum(f.altitude_violations for f in figs),
+            "max_speed_excess_mps": max(f.max_speed_excess_mps for f in figs),
+            "overspeed_steps": sum(f.overspeed_steps for f in figs),
+            "collisions": sum(f.collisions for f in figs),
+            "missions_with_violations": sum(f.violations > 0 for f in figs),
+            "steps": sum(f.steps for f in figs),
+            "steps_shifted": sum(f.steps_shifted for f in figs),
+            "steps_brake": sum(f.steps_brake for f in figs),
+            "steps_onboard": sum(f.steps_onboard for f in figs),
+            "messages_lost": sum(f.messages_lost for f in figs),
+            "edge_timeouts": sum(f.edge_timeouts for f in figs),
+            "faults": faults,
+        }
+    return {
+        "missions_per_strategy": len(records),
+        "altitude_bounds_m": [uav.min_altitude_m, uav.max_altitude_m],
+        "altitude_tol_m": ALTITUDE_TOL_M,
+        "speed_tol_mps": SPEED_TOL_MPS,
+        "faults_enabled": scenario.faults.enabled,
+        "strategies": per,
+    }
+
+
+def format_safety(safety: dict[str, Any]) -> str:
+    """The safety table (one line per strategy) and, with faults enabled, the table of faults
+    injected vs survived (module doc)."""
+    lo, hi = safety["altitude_bounds_m"]
+    per = safety["strategies"]
+    lines = [
+        f"Safety over {safety['missions_per_strategy']} missions per strategy (true city; altitude "
+        f"bounds [{lo:g}, {hi:g}] m; speed limit in force + {safety['speed_tol_mps']:g} m/s)",
+        f"{'strategy':10s} {'collisions':>10s} {'min clear m':>11s} {'altitude m':>13s} {'outside':>7s} "
+        f"{'max v-limit m/s':>15s} {'above':>5s} {'shifted':>7s} {'brake':>6s} {'onboard':>7s} "
+        f"{'of steps':>9s}  ends",
+    ]
+    for s, f in per.items():
+        clear = "-" if f["min_clearance_m"] is None else _num(f["min_clearance_m"], 2)
+        alt = f"{_num(f['min_altitude_m'], 2)}-{_num(f['max_altitude_m'], 2)}"
+        ends = ", ".join(f"{k} {v}" for k, v in f["end_reasons"].items() if v)
+        lines.append(
+            f"{s:10s} {f['collisions']:>10d} {clear:>11s} {alt:>13s} {f['altitude_violations']:>7d} "
+            f"{_num(f['max_speed_excess_mps'], 3):>15s} {f['overspeed_steps']:>5d} {f['steps_shifted']:>7d} "
+            f"{f['steps_brake']:>6d} {f['steps_onboard']:>7d} {f['steps']:>9d}  {ends}"
+        )
+    if safety["faults_enabled"]:
+        lines.extend(format_faults(safety))
+    return "\n".join(lines)
+
+
+def format_faults(safety: dict[str, Any]) -> list[str]:
+    """Per fault kind and strategy: ``injected / survived (missions hit, of them arrived)``; then
+    the feature messages lost to faults and the edge outages detected by the timeout."""
+    per = safety["strategies"]
+    width = 24
+    lines = [
+        "Faults injected / survived (missions hit, of them arrived)",
+        f"{'fault':16s}" + "".join(f"{s:>{width}s}" for s in per),
+    ]
+    for kind in FAULT_KINDS:
+        cells = []
+        for f in per.values():
+            t = f["faults"].get(kind)
+            txt = (
+                "0"
+                if t is None
+                else f"{t['injected']} / {t['survived']} ({t['missions']}, {t['missions_arrived']})"
+            )
+            cells.append(f"{txt:>{width}s}")
+        lines.append(f"{kind:16s}" + "".join(cells))
+    for key, label in (("messages_lost", "messages lost"), ("edge_timeouts", "edge timeouts")):
+        lines.append(f"{label:16s}" + "".join(f"{f[key]:>{width}d}" for f in per.values()))
+    return lines

@@ -15,6 +15,7 @@ from ecaaf.config import Scenario
 from ecaaf.experiments.endpoints import mission_endpoints
 from ecaaf.sim.metrics import MissionMetrics, compute_metrics
 from ecaaf.sim.mission import run_mission
+from ecaaf.sim.safety import compute_safety
 from ecaaf.world import build_city
 
 
@@ -29,7 +30,8 @@ def run_campaign_test(scenario: Scenario, test_index: int) -> dict[str, MissionM
 
     Returns:
         Per strategy name (``scenario.mission.strategies``, in order), its
-        :class:`~ecaaf.sim.metrics.MissionMetrics` with ``wall_s`` set to the mission's wall time, s.
+        :class:`~ecaaf.sim.metrics.MissionMetrics` with ``wall_s`` set to the mission's wall time, s,
+        and ``safety`` to its safety figures on the true city (:func:`ecaaf.sim.safety.compute_safety`).
     """
     city = build_city(scenario)
     start, goal = mission_endpoints(scenario, city)
@@ -38,5 +40,7 @@ def run_campaign_test(scenario: Scenario, test_index: int) -> dict[str, MissionM
         t0 = time.perf_counter()
         result = run_mission(scenario, city, start, goal, name)
         wall_s = time.perf_counter() - t0
-        out[name] = dataclasses.replace(compute_metrics(result, city), wall_s=wall_s)
+        out[name] = dataclasses.replace(
+            compute_metrics(result, city), wall_s=wall_s, safety=compute_safety(result, city, scenario.uav)
+        )
     return out

@@ -26,7 +26,9 @@ class EdgeServer(Protocol):
     @property
     def mode(self) -> str: ...
 
-    def process(self, frame: DepthFrame) -> SlamFeatures: ...
+    def process(self, frame: DepthFrame, pose_noise_m: float | None = None) -> SlamFeatures:
+        """Features of ``frame``; ``pose_noise_m`` overrides the pose noise (1-sigma, m) for it."""
+        ...
 
 
 class InProcessEdgeServer:
@@ -39,8 +41,8 @@ class InProcessEdgeServer:
     def mode(self) -> str:
         return "edge"
 
-    def process(self, frame: DepthFrame) -> SlamFeatures:
-        return self._slam.process(frame)
+    def process(self, frame: DepthFrame, pose_noise_m: float | None = None) -> SlamFeatures:
+        return self._slam.process(frame, pose_noise_m)
 
 
 class OnboardSlam:
@@ -53,8 +55,8 @@ class OnboardSlam:
     def mode(self) -> str:
         return "local"
 
-    def process(self, frame: DepthFrame) -> SlamFeatures:
-        return self._slam.process(frame)
+    def process(self, frame: DepthFrame, pose_noise_m: float | None = None) -> SlamFeatures:
+        return self._slam.process(frame, pose_noise_m)
 
 
 def default_processors(scenario: Scenario) -> tuple[InProcessEdgeServer, OnboardSlam]:

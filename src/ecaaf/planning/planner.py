@@ -79,6 +79,7 @@ class OnlinePlanner:
     goal_m: FloatArray
     settings: MpcSettings | None = None
     #: shifted | brake | unsafe | unreachable | retry_face | retry_soft | retry_lse | unconverged_accepted
+    #: | solver_fault
     fallbacks: Counter[str] = dataclasses.field(default_factory=Counter)
     history: list[SolveStats] = dataclasses.field(default_factory=list)
 
@@ -191,12 +192,15 @@ class OnlinePlanner:
         velocity_mps: FloatArray,
         t_s: float,
         current_speed_limit_mps: float | None = None,
+        solver_fault: bool = False,
     ) -> Plan:
         """One replanning step from the measured state; see the module docstring.
 
         ``current_speed_limit_mps``: the speed limit in force now (the UAV knows its own map-update
         rate); it caps the stages of the first ``current_limit_horizon_s`` so that the plan is
         flown as planned instead of time-scaled (optional; None = predicted limits only).
+        ``solver_fault``: this step's MPC solve fails (an injected fault, :mod:`ecaaf.sim.faults`):
+        no solution, the fallback of step 5 (counted as ``solver_fault`` too).
         """
         p0 = np.asarray(position_m, dtype=float).reshape(3)
         v0 = np.asarray(velocity_mps, dtype=float).reshape(3)
@@ -245,6 +249,14 @@ class OnlinePlanner:
         reason = self._end_reason(ctx, proven_m, search)
         if reason:
             return self._finish(self.gate.brake(ctx, reason, None, unreachable=True))
+        if solver_fault:
+            stats = SolveStats(
+                self.problem.settings.solver, "failed (injected fault)", False, 0, 0.0, math.nan
+            )
+            self.history.append(stats)
+            self.fallbacks["solver_fault"] += 1
+            plan = self.gate.fallback(ctx, "MPC solver failed (injected fault)", stats)
+            return self._finish(self._presume_unobservable(plan, ctx))
 
         # 2.-3. Warm start and stage data.
         warm_p, warm_v, warm_a = warm_start(ctx, self.horizon)

@@ -22,6 +22,7 @@ from ecaaf.sim.energy import DEFAULT_ROTARY_WING, RotaryWingParams, mission_ener
 from ecaaf.sim.trace import END_REASONS, MissionResult
 
 if TYPE_CHECKING:
+    from ecaaf.sim.safety import MissionSafety
     from ecaaf.world.city import City
 
 NLOS_CODE = 2  # ecaaf.geometry.los.NLOS
@@ -62,6 +63,10 @@ class MissionMetrics:
     #: machine, not a result (it varies run to run), so it stays out of the record (``to_dict``,
     #: ``from_dict``) and of equality. The campaign files it under ``timing/``.
     wall_s: float | None = field(default=None, compare=False, metadata={"record": False})
+    #: The mission's safety figures (:func:`ecaaf.sim.safety.compute_safety`), where its runner
+    #: computed them (the campaign's does): the campaign files them in their own block of the
+    #: record, so they stay out of ``to_dict``/``from_dict`` and of equality.
+    safety: MissionSafety | None = field(default=None, compare=False, metadata={"record": False})
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values (floats stay exact: ``json`` writes their round-trip repr)."""

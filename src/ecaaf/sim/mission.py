@@ -21,6 +21,10 @@ Per step of ``mission.dt_s`` (default 0.1 s):
 7. **flight** — the UAV follows the plan, never faster than the limit in force;
 8. **record** — one trace row.
 
+Faults (the scenario's ``[faults]``, off by default) enter at the stage where each lives, through
+:class:`~ecaaf.sim.faults.FaultInjector`: uplink drops at 1, edge outages at 2-3, downlink loss
+bursts and pose-noise spikes at 3, wrong CSI verdicts at 5, solver failures at 6.
+
 Frames: the speed limit follows the full achievable update rate, but only
 ``mission.mapping_frame_rate_hz`` frames per second are actually rendered and fused (consecutive
 frames at 2 frames/m overlap almost entirely; rendering all of them would only cost time).
@@ -48,6 +52,7 @@ from ecaaf.planning.planner import OnlinePlanner
 from ecaaf.planning.strategies import Strategy, make_strategy
 from ecaaf.planning.trajectory import Plan
 from ecaaf.sim import flight
+from ecaaf.sim.faults import FAULT_COLUMN, FaultInjector
 from ecaaf.sim.trace import MissionResult, ProcessingMode, SolverStats, SolverStatus, TraceRecorder
 from ecaaf.sim.truth import TrueChannel, TrueLink, pick_serving_bs
 from ecaaf.sim.wiring import predicted_state, strategy_inputs
@@ -107,6 +112,7 @@ class Mission:
         )
         self.planner = OnlinePlanner(scenario.planning, scenario.uav, city.size_m, self.goal_m)
         self.trace = TraceRecorder()
+        self.faults = FaultInjector(scenario)  # hands everything back unchanged with no fault enabled
         # state
         self.t_s = 0.0
         self.p = self.start_m.copy()
@@ -128,7 +134,8 @@ class Mission:
         """Advance one time step; return an end reason or ``None`` to go on."""
         dt = self.scenario.mission.dt_s
         p_k = self.p.copy()  # the row records the state at t_k and the velocity flown over the step
-        link = self.truth.link(self.p)  # 1. truth
+        self.faults.begin_step(self.t_s)
+        link = self.faults.truth_link(self.truth.link(self.p))  # 1. truth
         decision = self.offload.decide(
             link.uplink_bps,
             link.downlink_bps,
@@ -136,15 +143,22 @@ class Mission:
             self._feature_bits,
             los=bool(link.los[self.serving]),
         )  # 2.
+        decision = self.faults.offload_decision(decision)
         self._capture(decision.mode, decision.frame_rate_hz, link)  # 3.
         changed = self._receive_features()  # 4.
         if changed[0].size:
             self.strategy.observe_map(*changed)
         status, replanned = SolverStatus.NOT_REPLANNED, False
         if self.t_s + 1e-9 >= self._next_replan_s:
-            self._csi_report(link)  # 5.
+            injected = self.faults.replanning()
+            self._csi_report(link, injected.csi_error)  # 5.
             self.plan = self.planner.replan(
-                self.strategy, self.p, self.v, self.t_s, decision.speed_limit_mps
+                self.strategy,
+                self.p,
+                self.v,
+                self.t_s,
+                decision.speed_limit_mps,
+                solver_fault=injected.solver_failure,
             )  # 6.
             self._field_wall_s.append(self.plan.field_wall_s)
             self._tau_s = 0.0
@@ -186,7 +200,10 @@ class Mission:
         self._next_render_s = self.t_s + 1.0 / self.scenario.mission.mapping_frame_rate_hz
         frame = self.camera.render(self.city, self.p, yaw_rad=self._camera_yaw())
         processor = self.edge if mode == "edge" else self.onboard
-        features = processor.process(frame)
+        if mode == "edge" and not self.faults.edge_answers():  # a down edge: no reply ever comes
+            return
+        spike_m = self.faults.pose_noise_m(mode)
+        features = processor.process(frame) if spike_m is None else processor.process(frame, spike_m)
         if mode == "edge":
             self._feature_bits = float(features.size_bits)
             delivered_after = self.offload.message_latency_s(
@@ -197,8 +214,8 @@ class Mission:
                 features.size_bits,
                 los=bool(link.los[self.serving]),
             )
-            if delivered_after is None:  # lost on the downlink: the map does not grow
-                return
+            if delivered_after is None or not self.faults.downlink_delivers():
+                return  # lost on the downlink: the map does not grow
             latency = delivered_after
         else:
             latency = self.offload.local.latency_s
@@ -238,9 +255,9 @@ class Mission:
         flat = changed[0] if len(changed) == 1 else np.unique(np.concatenate(changed))
         return flat // ny, flat % ny
 
-    def _csi_report(self, link: TrueLink) -> None:
+    def _csi_report(self, link: TrueLink, inverted: bool = False) -> None:
         true_los = bool(link.los[self.serving])
-        inferred = bool(self.csi.infer(np.array([true_los]), self._csi_rng)[0])
+        inferred = bool(self.csi.infer(np.array([true_los]), self._csi_rng)[0]) != inverted
         self.csi_tally.record(true_los, inferred)
         self.strategy.observe_csi(self.p, np.array(inferred))
 
@@ -344,6 +361,7 @@ class Mission:
                 replanned and status in (SolverStatus.FALLBACK_SHIFTED, SolverStatus.FALLBACK_BRAKE)
             ),
         )
+        self.faults.end_step()
 
     # -- whole mission ---------------------------------------------------------------------------
     def run(self) -> MissionResult:
@@ -359,7 +377,8 @@ class Mission:
                 next_report = now + PROGRESS_EVERY_WALL_S
                 self._log_progress(now - t0)
         if reason != "unreachable":  # close the trace with the end state (a row that starts no step)
-            link = self.truth.link(self.p)
+            self.faults.begin_step(self.t_s)
+            link = self.faults.truth_link(self.truth.link(self.p))
             d = self.offload.decide(
                 link.uplink_bps,
                 link.downlink_bps,
@@ -367,6 +386,7 @@ class Mission:
                 self._feature_bits,
                 los=bool(link.los[self.serving]),
             )
+            d = self.faults.offload_decision(d)
             self._record(
                 self.p, link, d.mode, d.update_rate_hz, d.speed_limit_mps, SolverStatus.NOT_REPLANNED, False
             )
@@ -377,9 +397,13 @@ class Mission:
             "unreachable": self.plan.reason if self.plan is not None else "unreachable",
         }[reason]
         hist = self.planner.history
+        trace = self.trace.freeze()
+        flags = self.faults.flags()
+        if flags is not None:
+            trace = trace.with_column(FAULT_COLUMN, flags)
         return MissionResult(
             self.strategy.name,
-            self.trace.freeze(),
+            trace,
             reason,  # type: ignore[arg-type]
             text,
             SolverStats(
@@ -390,6 +414,7 @@ class Mission:
                 tuple(self._field_wall_s),
                 self.prepare_s,
             ),
+            self.faults.log(),
         )
 
 

@@ -12,6 +12,13 @@ Code columns (int8):
 * ``solver_status``: :class:`SolverStatus` — 0 ok, 1 fallback-shifted (previous plan shifted
   by one stage), 2 fallback-brake (emergency braking plan), 3 not replanned this step.
 
+Optional columns (:data:`OPTIONAL_TRACE_COLUMNS`), present only in the traces of missions that
+have them, after the others:
+
+* ``faults`` (int16): the faults active at the step, bit ``1 << k`` for
+  ``ecaaf.config.FAULT_KINDS[k]`` (:mod:`ecaaf.sim.faults`); only with a fault enabled, so that
+  a mission without faults writes the trace it always wrote.
+
 Traces are written atomically as CSV (the default, always available) or, when asked for, as
 Parquet (needs ``pyarrow``, the ``parquet`` extra); :func:`read_trace` reads either back into the
 same columns and dtypes. The format is always the caller's choice, never the installation's.
@@ -25,13 +32,16 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from enum import IntEnum
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ecaaf.errors import InputError
 from ecaaf.io import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from ecaaf.sim.faults import FaultLog
 
 #: Column name -> numpy dtype, in file order.
 TRACE_COLUMNS: dict[str, np.dtype[Any]] = {
@@ -56,6 +66,9 @@ TRACE_COLUMNS: dict[str, np.dtype[Any]] = {
     "fallback": np.dtype(np.bool_),
 }
 _NAMES = tuple(TRACE_COLUMNS)
+#: Columns a trace may have after the others (module doc), name -> dtype, in file order.
+OPTIONAL_TRACE_COLUMNS: dict[str, np.dtype[Any]] = {"faults": np.dtype(np.int16)}
+_ALL_COLUMNS = {**TRACE_COLUMNS, **OPTIONAL_TRACE_COLUMNS}
 
 
 class SolverStatus(IntEnum):
@@ -86,17 +99,22 @@ class Trace:
 
     def __post_init__(self) -> None:
         missing = [n for n in _NAMES if n not in self.columns]
-        extra = [n for n in self.columns if n not in TRACE_COLUMNS]
+        extra = [n for n in self.columns if n not in _ALL_COLUMNS]
         if missing or extra:
             raise InputError(f"trace columns do not match: missing {missing}, unknown {extra}")
-        lengths = {len(self.columns[n]) for n in _NAMES}
+        lengths = {len(a) for a in self.columns.values()}
         if len(lengths) > 1:
             raise InputError(f"trace columns have different lengths {sorted(lengths)}")
-        for n in _NAMES:
+        for n in self.names:
             a = self.columns[n]
-            if a.dtype != TRACE_COLUMNS[n] or a.ndim != 1:
-                raise InputError(f"trace column {n} must be 1-D {TRACE_COLUMNS[n]}, got {a.ndim}-D {a.dtype}")
+            if a.dtype != _ALL_COLUMNS[n] or a.ndim != 1:
+                raise InputError(f"trace column {n} must be 1-D {_ALL_COLUMNS[n]}, got {a.ndim}-D {a.dtype}")
             a.setflags(write=False)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The trace's columns in file order: :data:`TRACE_COLUMNS`, then the optional ones it has."""
+        return _NAMES + tuple(n for n in OPTIONAL_TRACE_COLUMNS if n in self.columns)
 
     def __len__(self) -> int:
         return len(self.columns["t_s"])
@@ -105,7 +123,15 @@ class Trace:
         return self.columns[name]
 
     def __iter__(self) -> Iterator[str]:
-        return iter(_NAMES)
+        return iter(self.names)
+
+    def with_column(self, name: str, values: NDArray[Any]) -> Trace:
+        """This trace with optional column ``name`` (:data:`OPTIONAL_TRACE_COLUMNS`) set."""
+        if name not in OPTIONAL_TRACE_COLUMNS:
+            raise InputError(
+                f"{name!r} is not an optional trace column ({', '.join(OPTIONAL_TRACE_COLUMNS)})"
+            )
+        return Trace({**self.columns, name: np.asarray(values)})
 
     @property
     def positions_m(self) -> NDArray[np.float64]:
@@ -118,9 +144,13 @@ class Trace:
         return np.stack([self.columns["vx_mps"], self.columns["vy_mps"], self.columns["vz_mps"]], axis=1)
 
     def equals(self, other: Trace) -> bool:
-        """Column-wise exact equality (NaN equals NaN)."""
-        return len(self) == len(other) and all(
-            np.array_equal(self[n], other[n], equal_nan=self[n].dtype.kind == "f") for n in _NAMES
+        """Same columns, column-wise exactly equal (NaN equals NaN)."""
+        return (
+            len(self) == len(other)
+            and self.names == other.names
+            and all(
+                np.array_equal(self[n], other[n], equal_nan=self[n].dtype.kind == "f") for n in self.names
+            )
         )
 
 
@@ -229,7 +259,7 @@ def check_trace_format(fmt: str) -> TraceFormat:
 
 
 def _format(name: str, v: Any) -> str:
-    if TRACE_COLUMNS[name].kind == "f":
+    if _ALL_COLUMNS[name].kind == "f":
         return repr(float(v))  # shortest repr that round-trips exactly
     return str(int(v))
 
@@ -237,10 +267,11 @@ def _format(name: str, v: Any) -> str:
 def trace_to_csv_bytes(trace: Trace) -> bytes:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(_NAMES)
-    cols = [trace[n] for n in _NAMES]
+    names = trace.names
+    w.writerow(names)
+    cols = [trace[n] for n in names]
     for i in range(len(trace)):
-        w.writerow([_format(n, c[i]) for n, c in zip(_NAMES, cols, strict=True)])
+        w.writerow([_format(n, c[i]) for n, c in zip(names, cols, strict=True)])
     return buf.getvalue().encode("utf-8")
 
 
@@ -256,7 +287,7 @@ def write_trace(trace: Trace, path: str | Path, fmt: Literal["auto", "csv", "par
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.table({n: trace[n] for n in _NAMES})
+    table = pa.table({n: trace[n] for n in trace.names})
     sink = io.BytesIO()
     pq.write_table(table, sink)
     atomic_write_bytes(path, sink.getvalue())
@@ -274,14 +305,25 @@ def read_trace(path: str | Path) -> Trace:
         import pyarrow.parquet as pq
 
         table = pq.read_table(path)
-        return Trace({n: np.asarray(table.column(n).to_numpy(), dtype=d) for n, d in TRACE_COLUMNS.items()})
+        return Trace(
+            {
+                n: np.asarray(table.column(n).to_numpy(), dtype=d)
+                for n, d in _ALL_COLUMNS.items()
+                if n in TRACE_COLUMNS or n in table.column_names
+            }
+        )
     with path.open(newline="", encoding="utf-8") as fh:
         rows = list(csv.reader(fh))
-    if not rows or tuple(rows[0]) != _NAMES:
+    header = tuple(rows[0]) if rows else ()
+    optional = header[len(_NAMES) :]
+    if header[: len(_NAMES)] != _NAMES or optional != tuple(
+        n for n in OPTIONAL_TRACE_COLUMNS if n in optional
+    ):
         raise InputError(f"{path}: not an ecaaf trace (header does not match the trace columns)")
     body = rows[1:]
     cols: dict[str, NDArray[Any]] = {}
-    for j, (name, dtype) in enumerate(TRACE_COLUMNS.items()):
+    for j, name in enumerate(header):
+        dtype = _ALL_COLUMNS[name]
         try:
             vals = [r[j] for r in body]
             if dtype.kind == "f":
@@ -318,6 +360,8 @@ class MissionResult:
     end_reason: EndReason
     reason_text: str = ""
     solver: SolverStats = field(default_factory=SolverStats)
+    #: The faults that took effect (:mod:`ecaaf.sim.faults`); None when no fault was enabled.
+    faults: FaultLog | None = None
 
     def __post_init__(self) -> None:
         if self.end_reason not in END_REASONS:

@@ -161,19 +161,19 @@ class SlamProcessor:
             raise InputError(f"vision.local_decimation must be >= 1 (got {self.decimation})")
         self._scratch: TraceScratch | None = None
 
-    def process(self, frame: DepthFrame) -> SlamFeatures:
-        e = (
-            self.rng.normal(0.0, self.pose_noise_m, size=3)
-            if self.pose_noise_m > 0
-            else np.zeros(3, dtype=np.float64)
-        )
+    def process(self, frame: DepthFrame, pose_noise_m: float | None = None) -> SlamFeatures:
+        """The frame's features; ``pose_noise_m`` (1-sigma, m) replaces the configured pose noise
+        for this frame (a pose-noise spike, which the SLAM reports like its covariance: the
+        features are eroded for it), None = the configured one."""
+        sigma = self.pose_noise_m if pose_noise_m is None else float(pose_noise_m)
+        e = self.rng.normal(0.0, sigma, size=3) if sigma > 0 else np.zeros(3, dtype=np.float64)
         full = self.decimation == 1 and self.range_m >= frame.max_range_m
         if full and not np.any(e):
             tr = frame.trace  # same rays, same frame: the camera's own reduction is the answer
             pose = frame.position_m.copy()
         else:
             tr, pose = self._retrace(frame, e)
-        return self._features(tr, pose, frame)
+        return self._features(tr, pose, frame, sigma)
 
     def _retrace(self, frame: DepthFrame, e: NDArray[np.float64]) -> tuple[TraceResult, NDArray[np.float64]]:
         """Re-bin the kept rays from the estimated pose (the frame shifted by ``e``)."""
@@ -206,6 +206,7 @@ class SlamProcessor:
         has_exact: NDArray[np.bool_],
         has_lower: NDArray[np.bool_],
         has_free: NDArray[np.bool_],
+        sigma_m: float,
     ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
         """Drop ground and free-space readings within 3 sigma of the localisation error of any
         cell where this frame hit matter (a wall, or a roof above ground).
@@ -215,7 +216,7 @@ class SlamProcessor:
         UAV into a wall. Readings of matter are kept (a shifted roof or wall is conservative).
         """
         ny = frame.map_shape[1]
-        r = math.ceil(3.0 * self.pose_noise_m / frame.cell_m) + 1  # + the cell a shift lands in
+        r = math.ceil(3.0 * sigma_m / frame.cell_m) + 1  # + the cell a shift lands in
         cells = tr.cells
         matter = has_lower | (has_exact & (tr.exact_m > 0))
         if r == 0 or not matter.any():
@@ -229,15 +230,17 @@ class SlamProcessor:
         ground = has_exact & (tr.exact_m <= 0)
         return has_exact & ~(ground & near_cell), has_free & ~near_cell
 
-    def _features(self, tr: TraceResult, pose: NDArray[np.float64], frame: DepthFrame) -> SlamFeatures:
+    def _features(
+        self, tr: TraceResult, pose: NDArray[np.float64], frame: DepthFrame, sigma_m: float
+    ) -> SlamFeatures:
         ny = frame.map_shape[1]
         cells = tr.cells
         has_exact = tr.exact_m > -np.inf
         has_lower = tr.lower_m > -np.inf
         up = quantise_up(tr.upper_m)
         has_free = np.isfinite(up)
-        if self.pose_noise_m > 0:
-            has_exact, has_free = self._erode_near_matter(tr, frame, has_exact, has_lower, has_free)
+        if sigma_m > 0:
+            has_exact, has_free = self._erode_near_matter(tr, frame, has_exact, has_lower, has_free, sigma_m)
         ex_cells, lo_cells, fr_cells = cells[has_exact], cells[has_lower], cells[has_free]
         size = feature_message_bits(ex_cells, lo_cells, fr_cells)
         return SlamFeatures(
