@@ -41,6 +41,7 @@ from ecaaf.errors import InputError
 from ecaaf.io import atomic_write_bytes
 
 if TYPE_CHECKING:
+    from ecaaf.planning.planner import PlannerState
     from ecaaf.sim.faults import FaultLog
 
 #: Column name -> numpy dtype, in file order.
@@ -87,8 +88,12 @@ class ProcessingMode(IntEnum):
     LOCAL = 1
 
 
-EndReason = Literal["arrived", "time_limit", "unreachable", "collision"]
-END_REASONS: tuple[str, ...] = ("arrived", "time_limit", "unreachable", "collision")
+#: How a mission ends: "unreachable" only on a verdict of the planner's belief (no path to the
+#: destination); "stalled" when the planner made no progress although its field reaches it,
+#: "collision" (inside a building) and "left_area" (outside the map) are planner defects that
+#: campaigns count.
+EndReason = Literal["arrived", "time_limit", "unreachable", "stalled", "collision", "left_area"]
+END_REASONS: tuple[str, ...] = ("arrived", "time_limit", "unreachable", "stalled", "collision", "left_area")
 
 
 @dataclass(frozen=True, eq=False)
@@ -360,6 +365,9 @@ class MissionResult:
     end_reason: EndReason
     reason_text: str = ""
     solver: SolverStats = field(default_factory=SolverStats)
+    #: The planner's state at its last replanning step, for a mission that did not arrive
+    #: (None when it arrived or never replanned).
+    planner_state: PlannerState | None = None
     #: The faults that took effect (:mod:`ecaaf.sim.faults`); None when no fault was enabled.
     faults: FaultLog | None = None
 
