@@ -12,4 +12,6 @@ from ecaaf.sim.metrics import MissionMetrics
 
 
 def run_bare_test(scenario: Scenario, test_index: int) -> dict[str, MissionMetrics]:
-    return {k: dataclasses.replace(m, safety=None) for k, m in run_straight_test(scenario, test_index).items()}
+    return {
+        k: dataclasses.replace(m, safety=None) for k, m in run_straight_test(scenario, test_index).items()
+    }

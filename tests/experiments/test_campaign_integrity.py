@@ -93,7 +93,10 @@ def _edit(path: Path, change: object) -> None:
         (lambda r: r["safety"]["ecaaf"].update(collisions=1), "checksum mismatch"),
         (lambda r: r.pop("safety"), "no 'safety'"),
         (lambda r: r["safety"].pop("ecaaf"), "'safety' has ['baseline', 'globemap']"),
-        (lambda r: r["safety"]["baseline"].update(steps="many"), "safety figures of 'baseline': safety figure steps"),
+        (
+            lambda r: r["safety"]["baseline"].update(steps="many"),
+            "safety figures of 'baseline': safety figure steps",
+        ),
     ],
 )
 def test_a_tampered_or_malformed_record_is_one_line_naming_the_file(

@@ -29,7 +29,9 @@ def test_ring_search_equals_brute_force(seed: int) -> None:
     heights = np.where(rng.random((30, 24)) < 0.08, rng.uniform(3.0, 40.0, (30, 24)), 0.0)
     size = np.array([30 * cell, 24 * cell])
     # inside the area, beyond its edges, inside buildings and right on roofs
-    pts = np.column_stack([rng.uniform(-10, size[0] + 10, 400), rng.uniform(-10, size[1] + 10, 400), rng.uniform(0, 60, 400)])
+    pts = np.column_stack(
+        [rng.uniform(-10, size[0] + 10, 400), rng.uniform(-10, size[1] + 10, 400), rng.uniform(0, 60, 400)]
+    )
     ix, iy = np.nonzero(heights > 0)
     roofs = np.column_stack([(ix + 0.5) * cell, (iy + 0.5) * cell, heights[ix, iy]])
     pts = np.vstack([pts, roofs, roofs - [0.0, 0.0, 1.0]])

@@ -87,9 +87,9 @@ def test_faults_off_hands_everything_back() -> None:
 def test_bad_fault_settings_are_one_line_errors() -> None:
     with pytest.raises(ConfigError, match=r"faults.solver_failure_rate: .*allowed: \[0, 1\]"):
         _scenario(solver_failure_rate=1.5)
-    with pytest.raises(ConfigError, match="faults.edge_timeout_s"):
+    with pytest.raises(ConfigError, match=r"faults\.edge_timeout_s"):
         _scenario(edge_timeout_s=0.0)
-    with pytest.raises(ConfigError, match="faults.csi_error_rat"):
+    with pytest.raises(ConfigError, match=r"faults\.csi_error_rat"):
         scenario_from_dict({"faults": {"csi_error_rat": 0.1}})
 
 
@@ -129,8 +129,8 @@ def flown() -> dict[str, tuple[Scenario, Any, Mission, Any, list[Any]]]:
         for proc in (m.edge, m.onboard):
             original = proc.process
 
-            def spy(frame: Any, *args: Any, _orig: Any = original) -> Any:
-                calls.append(args[0] if args else None)
+            def spy(frame: Any, *args: Any, _orig: Any = original, _calls: list[Any] = calls) -> Any:
+                _calls.append(args[0] if args else None)
                 return _orig(frame, *args)
 
             proc.process = spy  # type: ignore[method-assign]
@@ -140,7 +140,7 @@ def flown() -> dict[str, tuple[Scenario, Any, Mission, Any, list[Any]]]:
 
 @pytest.mark.parametrize("kind", list(CASES))
 def test_fault_is_survived_with_the_invariants_and_counted(flown, kind: str) -> None:
-    s, city, m, result, _ = flown[kind]
+    s, city, _, result, _ = flown[kind]
     tr = result.trace
     p = tr.positions_m
     assert result.end_reason in END_REASONS and result.end_reason != "collision" and result.reason_text
@@ -179,7 +179,7 @@ def test_edge_outage_timeout_switches_to_onboard(flown) -> None:
 
 
 def test_uplink_drop_cuts_the_true_uplink(flown) -> None:
-    s, city, m, result, _ = flown["uplink_drop"]
+    s, _, m, result, _ = flown["uplink_drop"]
     tr = result.trace
     hit = np.flatnonzero(tr[FAULT_COLUMN] & FAULT_BITS["uplink_drop"])
     for k in hit:
@@ -193,7 +193,9 @@ def test_solver_failures_fall_back(flown) -> None:
     _, _, m, result, _ = flown["solver_failure"]
     tr = result.trace
     hit = (tr[FAULT_COLUMN] & FAULT_BITS["solver_failure"]) > 0
-    assert np.all(np.isin(tr["solver_status"][hit], [SolverStatus.FALLBACK_SHIFTED, SolverStatus.FALLBACK_BRAKE]))
+    assert np.all(
+        np.isin(tr["solver_status"][hit], [SolverStatus.FALLBACK_SHIFTED, SolverStatus.FALLBACK_BRAKE])
+    )
     assert m.planner.fallbacks["solver_fault"] == int(hit.sum()) == result.faults.count("solver_failure")
 
 
@@ -219,7 +221,15 @@ def test_same_seed_same_faulted_mission(flown) -> None:
 
 
 def test_all_faults_at_once_keep_every_kind_apart() -> None:
-    rates = {k: 20.0 for k in ("edge_outage_per_min", "downlink_burst_per_min", "uplink_drop_per_min", "pose_spike_per_min")}
+    rates = {
+        k: 20.0
+        for k in (
+            "edge_outage_per_min",
+            "downlink_burst_per_min",
+            "uplink_drop_per_min",
+            "pose_spike_per_min",
+        )
+    }
     s = _scenario(time_limit_s=10.0, solver_failure_rate=0.3, csi_error_rate=0.3, **rates)
     city = build_city(s)
     start, goal = mission_endpoints(s, city)
@@ -227,3 +237,20 @@ def test_all_faults_at_once_keep_every_kind_apart() -> None:
     safety = compute_safety(result, city, s.uav)
     assert set(safety.faults) == set(FAULT_KINDS) and safety.violations == 0
     assert all(t.injected >= 1 and t.survived == t.injected for t in safety.faults.values())
+
+
+@pytest.mark.parametrize("kind", list(CASES))
+def test_fault_counts_match_the_plan(flown, kind: str) -> None:
+    """The onsets counted are exactly the plan's: each window that holds a step's time (its
+    start, once), each replanning whose draw hit (its time), recomputed from the trace."""
+    _, _, m, result, _ = flown[kind]
+    tr = result.trace
+    t = tr["t_s"]
+    plan = m.faults.plan
+    if kind in plan.windows:
+        w = plan.windows[kind]
+        want = [float(a) for a, b in zip(w.start_s, w.end_s, strict=True) if np.any((t >= a) & (t < b))]
+    else:
+        replans = t[tr["solver_status"] != SolverStatus.NOT_REPLANNED]
+        want = [float(x) for x in replans[plan.per_replan[kind][: replans.size]]]
+    assert list(result.faults.onsets_s[kind]) == want and len(want) >= 1

@@ -60,7 +60,9 @@ def _result(rng: np.random.Generator, with_faults: bool, end: str = "time_limit"
     if not with_faults:
         return MissionResult("b", trace, end)  # type: ignore[arg-type]
     flags = rng.integers(0, 1 << len(FAULT_KINDS), n).astype(np.int16)
-    onsets = {kind: tuple(sorted(rng.uniform(0, 12, int(rng.integers(0, 4))).tolist())) for kind in FAULT_KINDS}
+    onsets = {
+        kind: tuple(sorted(rng.uniform(0, 12, int(rng.integers(0, 4))).tolist())) for kind in FAULT_KINDS
+    }
     return MissionResult("b", trace.with_column(FAULT_COLUMN, flags), end, faults=FaultLog(onsets, 3, 1))  # type: ignore[arg-type]
 
 
@@ -122,9 +124,19 @@ def test_safety_figures_equal_brute_force(seed: int) -> None:
     want = _brute_force(result, city, uav)
     for key in ("min_clearance_m", "min_altitude_m", "max_altitude_m", "max_speed_excess_mps"):
         assert getattr(got, key) == pytest.approx(want[key], abs=1e-12), key
-    for key in ("altitude_violations", "overspeed_steps", "collisions", "steps", "steps_shifted", "steps_brake", "steps_onboard"):
+    for key in (
+        "altitude_violations",
+        "overspeed_steps",
+        "collisions",
+        "steps",
+        "steps_shifted",
+        "steps_brake",
+        "steps_onboard",
+    ):
         assert getattr(got, key) == want[key], key
-    assert got.collisions > 0 and got.altitude_violations > 0 and got.overspeed_steps > 0  # the walk hits all three
+    assert (
+        got.collisions > 0 and got.altitude_violations > 0 and got.overspeed_steps > 0
+    )  # the walk hits all three
     for kind in FAULT_KINDS if result.faults is not None else ():
         t = got.faults.get(kind)
         injected, survived, steps = want[kind]  # type: ignore[misc]

@@ -486,7 +486,7 @@ def plan_campaign(
     resolve_runner(ref)  # fail here, with one line, before any work
     check_strategy_names(scenario)  # the runner's module may register strategies on import
     chash = config_hash(scenario, ref)
-    check_manifest(out, chash)
+    check_manifest(out, chash, FORMAT_VERSION)
     n = scenario.campaign.tests
     strategies = list(scenario.mission.strategies)
     records: dict[int, dict[str, Any]] = {}

@@ -128,13 +128,23 @@ def load_record(path: Path, index: int, chash: str, strategies: Sequence[str]) -
     return rec
 
 
-def check_manifest(out_dir: Path, chash: str) -> None:
+def check_manifest(out_dir: Path, chash: str, format_version: int) -> None:
+    """Refuse a directory that holds another configuration's results, or records of another
+    format (``format_version``: the campaign's record format; an older record lacks what this
+    version writes, so it is rerun in a new directory, never mixed)."""
     path = out_dir / "manifest.json"
     if path.exists():
         try:
-            old = json.loads(path.read_text(encoding="utf-8")).get("config_hash")
+            manifest = json.loads(path.read_text(encoding="utf-8"))
+            old, old_format = manifest.get("config_hash"), manifest.get("format")
         except (OSError, ValueError, AttributeError, RecursionError):
             raise InputError(f"{path} is not a campaign manifest; use another --out directory") from None
+        if old_format != format_version:
+            raise InputError(
+                f"{out_dir} holds campaign records of format {old_format} (this ecaaf writes format "
+                f"{format_version}, whose records also carry each mission's safety figures); rerun "
+                "the campaign into another --out directory, or delete this one"
+            )
         if old != chash:
             raise InputError(
                 f"{out_dir} holds results of a different configuration (hash {str(old)[:12]} != "

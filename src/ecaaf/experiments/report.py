@@ -14,8 +14,9 @@ or not; the arrival count is reported beside the table, and the counts of missio
 there are any. A CI needs n >= 2 (else ``None``).
 Optionally, percentile-bootstrap CIs of the Table 1 columns are added (``table1_bootstrap``).
 
-Below Table 1, the safety figures of every mission (:mod:`ecaaf.sim.safety`) gathered per
-strategy (:func:`build_safety_summary`, :func:`format_safety`): collisions, the smallest
+Below Table 1, the safety figures of every mission (:mod:`ecaaf.sim.safety`): one line over all
+missions (:func:`safety_line`), then per strategy (:func:`build_safety_summary`,
+:func:`format_safety`): collisions, the smallest
 clearance to a building, the altitude range and the rows outside its bounds, the largest speed
 over the limit in force and the steps above it, the steps flown on each fallback, the end
 reasons; with faults enabled, per fault kind the faults injected and survived.
@@ -320,12 +321,41 @@ def build_safety_summary(
     }
 
 
+def safety_line(safety: dict[str, Any]) -> str:
+    """One line over every mission of every strategy: the invariants' counts (collisions, rows
+    outside the altitude bounds, steps above the speed limit in force), the extremes, the steps on
+    each fallback, the faults injected and survived, the end reasons."""
+    per = list(safety["strategies"].values())
+    n = sum(f["missions"] for f in per)
+    clear = [f["min_clearance_m"] for f in per if f["min_clearance_m"] is not None]
+    ends: Counter[str] = Counter()
+    for f in per:
+        ends.update(f["end_reasons"])
+    injected = sum(t["injected"] for f in per for t in f["faults"].values())
+    survived = sum(t["survived"] for f in per for t in f["faults"].values())
+    lo, hi = safety["altitude_bounds_m"]
+    faults = f"; faults injected {injected}, survived {survived}" if safety["faults_enabled"] else ""
+    return (
+        f"Safety: {n} missions, {sum(f['collisions'] for f in per)} collisions, "
+        f"{sum(f['altitude_violations'] for f in per)} rows outside [{lo:g}, {hi:g}] m "
+        f"(altitude {_num(min(f['min_altitude_m'] for f in per), 2)}-"
+        f"{_num(max(f['max_altitude_m'] for f in per), 2)} m), "
+        f"{sum(f['overspeed_steps'] for f in per)} steps above the speed limit in force "
+        f"(max |v| - limit {max(f['max_speed_excess_mps'] for f in per):.3g} m/s), min clearance "
+        f"{_num(min(clear), 2) + ' m' if clear else '-'}; fallback steps: shifted "
+        f"{sum(f['steps_shifted'] for f in per)}, brake {sum(f['steps_brake'] for f in per)}, onboard "
+        f"{sum(f['steps_onboard'] for f in per)} of {sum(f['steps'] for f in per)}{faults}; ends: "
+        + ", ".join(f"{k} {v}" for k, v in ends.items() if v)
+    )
+
+
 def format_safety(safety: dict[str, Any]) -> str:
-    """The safety table (one line per strategy) and, with faults enabled, the table of faults
-    injected vs survived (module doc)."""
+    """The safety line (:func:`safety_line`), the safety table (one line per strategy) and, with
+    faults enabled, the table of faults injected vs survived (module doc)."""
     lo, hi = safety["altitude_bounds_m"]
     per = safety["strategies"]
     lines = [
+        safety_line(safety),
         f"Safety over {safety['missions_per_strategy']} missions per strategy (true city; altitude "
         f"bounds [{lo:g}, {hi:g}] m; speed limit in force + {safety['speed_tol_mps']:g} m/s)",
         f"{'strategy':10s} {'collisions':>10s} {'min clear m':>11s} {'altitude m':>13s} {'outside':>7s} "

@@ -268,8 +268,8 @@ class OnlinePlanner:
             )
             self.history.append(stats)
             self.fallbacks["solver_fault"] += 1
-            plan = self.gate.fallback(ctx, "MPC solver failed (injected fault)", stats)
-            return self._finish(self._presume_unobservable(plan, ctx))
+            fallback = self.gate.fallback(ctx, "MPC solver failed (injected fault)", stats)
+            return self._finish(self._presume_unobservable(fallback, ctx))
 
         # 2.-3. Warm start and stage data.
         warm_p, warm_v, warm_a = warm_start(ctx, self.horizon)
