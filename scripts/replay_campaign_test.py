@@ -1,14 +1,15 @@
 """Replay one campaign test's mission for one strategy, e.g. to study a mission that stalled.
 
-    .venv/bin/python scripts/replay_campaign_test.py TEST STRATEGY [--seed S] [--set KEY=VALUE ...]
-        [--profile]
+    .venv/bin/python scripts/replay_campaign_test.py TEST STRATEGY [--seed S] [-c CONFIG]
+        [--set KEY=VALUE ...] [--profile]
 
-Test TEST of ``ecaaf campaign --seed S`` gets the same derived scenario, city and endpoints
-here; ``--set planning.nlos_weight=0`` (repeatable) overrides a field of the base scenario by
+Test TEST of ``ecaaf campaign --seed S [-c CONFIG]`` gets the same derived scenario, city,
+endpoints and faults here; ``--set planning.nlos_weight=0`` (repeatable) overrides a field of the base scenario by
 its dotted path first, as a sweep configuration does (the value is read as TOML, else as a
 string). The campaign's workers run numba with max(1, cores // workers) threads (set
 NUMBA_NUM_THREADS to match). Prints the end reason, distance, duration, fallbacks and the
-real-time factor, and for a mission that did not arrive the planner's state at its end;
+real-time factor, the safety figures (faults injected and survived among them), and for a
+mission that did not arrive the planner's state at its end;
 ``--profile`` adds the 40 most expensive calls (cProfile).
 """
 
@@ -27,6 +28,7 @@ from ecaaf.errors import ConfigError
 from ecaaf.experiments.campaign import campaign_test_case
 from ecaaf.sim.metrics import compute_metrics
 from ecaaf.sim.mission import Mission
+from ecaaf.sim.safety import compute_safety
 
 
 def overrides(pairs: list[str]) -> dict[str, Any]:
@@ -53,11 +55,12 @@ def main() -> None:
     ap.add_argument("test", type=int)
     ap.add_argument("strategy")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("-c", "--config", default=None, help="the campaign's scenario TOML")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets")
     ap.add_argument("--profile", action="store_true")
     args = ap.parse_args()
     try:
-        base = load_scenario(seed=args.seed, **overrides(args.sets))
+        base = load_scenario(args.config, seed=args.seed, **overrides(args.sets))
     except ConfigError as err:
         sys.exit(f"error: {err}")
     scenario, city, start, goal = campaign_test_case(base, args.test)
@@ -76,6 +79,7 @@ def main() -> None:
         f"{m.distance_m:.1f} m, {m.duration_s:.1f} s, {m.fallbacks} fallbacks; "
         f"wall {wall_s:.1f} s, real-time factor {m.duration_s / wall_s:.1f}"
     )
+    print("safety:", compute_safety(result, city, scenario.uav).to_dict())
     if getattr(result, "planner_state", None) is not None:
         print("planner state at the end:", result.planner_state.describe())
 
