@@ -59,7 +59,9 @@ class MpcPolicy:
             raise RuntimeError("the environment's episode has ended: reset it")
         dt = m.scenario.mission.dt_s
         if sensed.replan_due and not self.ended_reason:
-            plan = m.planner.replan(m.strategy, m.p, m.v, m.t_s, sensed.decision.speed_limit_mps)
+            plan = m.planner.replan(
+                m.strategy, m.p, m.v, m.t_s, sensed.decision.speed_limit_mps, solver_fault=sensed.solver_fault
+            )
             if plan.ends_mission:
                 self.ended_reason, self.plan = (
                     plan.reason or ("stalled" if plan.stalled else "unreachable"),
