@@ -60,7 +60,8 @@ def main(argv: list[str] | None = None) -> list[str]:
     steps, episodes = (256, 1) if args.quick else (args.steps, args.episodes)
     scenario = small_city(args.seed)
 
-    train_env = gym.wrappers.RescaleAction(CityFlightEnv(scenario), -1.0, 1.0)
+    unit = (np.full(3, -1.0, dtype=np.float32), np.full(3, 1.0, dtype=np.float32))
+    train_env = gym.wrappers.RescaleAction(CityFlightEnv(scenario), *unit)
     train_env.reset(seed=args.seed)
     n_steps = min(2048, max(64, steps // 2))
     model = PPO("MultiInputPolicy", train_env, n_steps=n_steps, batch_size=64, seed=args.seed, verbose=0)
@@ -72,7 +73,7 @@ def main(argv: list[str] | None = None) -> list[str]:
 
     tests = range(FIRST_EVAL_TEST, FIRST_EVAL_TEST + episodes)
     lines = [f"{'policy':10s} arrived duration_s distance_m uplink_Mbps NLoS_% coll."]
-    eval_env = gym.wrappers.RescaleAction(CityFlightEnv(scenario), -1.0, 1.0)
+    eval_env = gym.wrappers.RescaleAction(CityFlightEnv(scenario), *unit)
     lines.append(row("ppo", score_policy(eval_env, ppo_policy, tests, seed=args.seed)))
     for strategy in ("baseline", "ecaaf", "globemap"):
         env = CityFlightEnv(scenario, belief=strategy)
