@@ -66,6 +66,7 @@ def run_straight_test(scenario: Scenario, test_index: int) -> dict[str, MissionM
                 coverage=0.5,
                 solver_status=0,
                 fallback=False,
+                camera_yaw_rad=0.0,
             )
         result = MissionResult(name, rec.freeze(), "arrived", "reached the destination")
         # Timed like the package's runner, so the campaign's timing files get per-strategy figures.

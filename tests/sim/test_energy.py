@@ -65,6 +65,7 @@ def _row(rec: TraceRecorder, t: float, vx: float, vz: float = 0.0) -> None:
         coverage=0.0,
         solver_status=0,
         fallback=False,
+        camera_yaw_rad=0.0,
     )
 
 

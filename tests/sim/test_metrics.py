@@ -46,6 +46,7 @@ def _straight(
             coverage=0.0,
             solver_status=0,
             fallback=k in fallback_rows,
+            camera_yaw_rad=0.0,
         )
     return rec.freeze()
 

@@ -45,6 +45,7 @@ def _trace(n: int = 5) -> Trace:
             coverage=0.125 * k,
             solver_status=int(SolverStatus.NOT_REPLANNED),
             fallback=k == 4,
+            camera_yaw_rad=0.1 * k,
         )
     return rec.freeze()
 
@@ -88,6 +89,7 @@ def test_integer_column_rejects_floats() -> None:
         coverage=0.0,
         solver_status=0,
         fallback=False,
+        camera_yaw_rad=0.0,
     )
     rec.append(**row)  # type: ignore[arg-type]
     with pytest.raises(InputError, match="true_state"):

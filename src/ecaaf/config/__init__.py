@@ -17,6 +17,7 @@ from ecaaf.config.planning import (
     MpcConfig,
     MpcSolver,
     PlanningConfig,
+    PlusConfig,
     SafetyConfig,
     WarmStart,
 )
@@ -46,6 +47,7 @@ __all__ = [
     "MpcSolver",
     "OffloadConfig",
     "PlanningConfig",
+    "PlusConfig",
     "RadioConfig",
     "RadioMapConfig",
     "SafetyConfig",

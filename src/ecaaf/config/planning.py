@@ -1,9 +1,11 @@
-"""The online-planning section and its three parts: time-to-go field, MPC, obstacles and safety.
+"""The online-planning section and its parts: time-to-go field, MPC, obstacles and safety, and the
+``ecaaf-plus`` explorer's constants.
 
 ``[planning]`` holds the paper's planning settings (horizon, stage length, replanning period,
 safety margin, NLoS weight) and the solver choices; ``[planning.field]``, ``[planning.mpc]`` and
 ``[planning.safety]`` hold the algorithm constants of :mod:`ecaaf.planning` (the time-to-go field,
-the MPC, the obstacle boxes and the safety rules). The paper (Sec. V-A) refers its MPC's
+the MPC, the obstacle boxes and the safety rules); ``[planning.plus]`` those of the ``ecaaf-plus``
+strategies (:mod:`ecaaf.planning.explorer`). The paper (Sec. V-A) refers its MPC's
 algorithm parameters to Zhu & Alonso-Mora (ICRA 2020) without giving values; the formulation here
 is this project's own (:mod:`ecaaf.planning.mpc`), so these constants are design choices, several
 of them measured (``docs/planning.md``).
@@ -14,6 +16,7 @@ compiled MPC) are not part of the Scenario: they come from ``$CC`` and ``$ECAAF_
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import Field, model_validator
@@ -293,6 +296,103 @@ class SafetyConfig(Section):
     )
 
 
+class PlusConfig(Section):
+    """The ``ecaaf-plus`` explorer strategies (:mod:`ecaaf.planning.explorer`): the objective's
+    weight, the learned speed belief (:class:`ecaaf.offload.speed_belief.LearnedSpeedBelief`) and
+    active perception (the camera's heading)."""
+
+    nlos_weight: float | None = Field(
+        None,
+        ge=0,
+        le=1000,
+        description="Weight of the expected NLoS time against the expected flight time in the "
+        "ecaaf-plus objective (MPC and time-to-go field), 1; unset = planning.nlos_weight (the "
+        "paper's objective, Sec. IV-C: duration and NLoS time, weighted equally).",
+    )
+    speed_altitude_edges_m: list[float] = Field(
+        [22.5, 30.0, 40.0],
+        min_length=1,
+        max_length=50,
+        description="Altitude band edges of the learned speed belief, m: 22.5 m is TR 36.777's switch "
+        "from the terrestrial to the aerial path-loss model; above the 25 m BS two 10 m bands cover its "
+        "array's side lobes (gains swing by 10 dB within 10 m there).",
+    )
+    speed_distance_edges_m: list[float] = Field(
+        [50.0, 100.0, 200.0],
+        min_length=1,
+        max_length=50,
+        description="Horizontal-distance band edges (to the serving BS) of the learned speed belief, m: "
+        "doubling distances, one band per 6 dB of free-space loss.",
+    )
+    speed_state_strength_s: float = Field(
+        10.0,
+        gt=0,
+        le=10_000,
+        description="Prior strength of the offloading model's prediction in each link state's pooled "
+        "slowness correction, s of observations: the link decorrelates over TR 38.901 UMa's shadow-"
+        "fading correlation distance (37-50 m), 7-10 s of flight at 5 m/s, so the prior counts as one "
+        "independent observation.",
+    )
+    speed_bin_strength_s: float = Field(
+        10.0,
+        gt=0,
+        le=10_000,
+        description="Prior strength of the state's pooled correction in each (altitude, distance) band, "
+        "s of observations (the same reason as speed_state_strength_s).",
+    )
+    speed_current_radius_m: float = Field(
+        5.0,
+        gt=0,
+        le=1000,
+        description="Radius round the UAV within which the measured speed limit replaces the belief's, "
+        "blended out to twice it, m: the radio map's vertical step, within which its prediction cannot "
+        "resolve a change.",
+    )
+    perception_heading_step_deg: float = Field(
+        10.0,
+        gt=0,
+        le=90,
+        description="Spacing of the candidate camera headings round the velocity, deg: a twelfth of the "
+        "120 deg field of view; a finer step moves the view by less than the region near its edge "
+        "that the guard keeps free.",
+    )
+    perception_guard_deg: float = Field(
+        10.0,
+        ge=0,
+        le=90,
+        description="How far inside the horizontal field of view every point of the plan within "
+        "braking reach must stay for a heading to be a candidate, deg: a depth ray near the edge of "
+        "the view grazes the walls along the path and observes little of them (13 of 160 px).",
+    )
+    perception_route_stride_s: float = Field(
+        2.0,
+        gt=0,
+        le=60,
+        description="Plan time between the route points whose rays to the serving BS the camera may "
+        "look at, s: 16 m at a typical 8 m/s, a third of a street block, closer rays cross nearly the "
+        "same buildings; 6 rays over the 10 s horizon.",
+    )
+    perception_min_gain: float = Field(
+        0.05,
+        ge=0,
+        le=100,
+        description="Smallest gain in the expected information on the route's link states (sum over "
+        "route points of P_LoS (1 - P_LoS) times the share of their ray's undecided cells in view) "
+        "for which the camera turns away from the velocity, 1: a twentieth of one undecided route "
+        "point, below which the gain is within the error of ignoring occlusion in the estimate.",
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> PlusConfig:
+        for name in ("speed_altitude_edges_m", "speed_distance_edges_m"):
+            edges = getattr(self, name)
+            if any(b <= a for a, b in zip(edges, edges[1:], strict=False)) or not all(
+                math.isfinite(e) for e in edges
+            ):
+                raise ValueError(f"{name} must be finite and strictly increasing (got {edges})")
+        return self
+
+
 class PlanningConfig(Section):
     horizon_s: float = Field(
         10.0, gt=0, le=120, description="MPC planning horizon, s (paper Sec. V-A: 10 s)."
@@ -325,6 +425,7 @@ class PlanningConfig(Section):
     field: FieldConfig = Field(default_factory=FieldConfig)
     mpc: MpcConfig = Field(default_factory=MpcConfig)
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
+    plus: PlusConfig = Field(default_factory=PlusConfig)
 
     @model_validator(mode="after")
     def _check(self) -> PlanningConfig:

@@ -13,6 +13,7 @@ raster: the definition of safety), and the sub-packages :mod:`.field` (the time-
 :mod:`.mpc` (the MPC) and :mod:`.safety` (building boxes and the safety gate).
 """
 
+from ecaaf.planning import explorer as _explorer  # noqa: F401  (registers the ecaaf-plus strategies)
 from ecaaf.planning.planner import OnlinePlanner
 from ecaaf.planning.strategies import Strategy, StrategyInputs, make_strategy, register_strategy
 from ecaaf.planning.trajectory import Plan

@@ -53,7 +53,16 @@ class RadioMapLike(Protocol):
 
 
 class Strategy(Protocol):
-    """A planner belief with a name and the hooks through which it learns."""
+    """A planner belief with a name and the hooks through which it learns.
+
+    Optional hooks, called by the mission only where a strategy has them (the ``ecaaf-plus``
+    explorers of :mod:`ecaaf.planning.explorer` do): ``planning_config(planning) ->
+    PlanningConfig`` (the planning section it plans with), ``observe_link(uav_xyz_m,
+    speed_limit_mps, inferred_los, dt_s)`` (each step: the speed limit the link allowed and the
+    last CSI verdict, None before the first) and ``camera_yaw_rad(uav_xyz_m, velocity_mps,
+    route_m, default_yaw_rad) -> rad`` (each frame: the camera's heading; ``route_m`` the plan's
+    positions from the stage reached, None without a plan; the default looks along the velocity).
+    """
 
     name: str
 
@@ -297,6 +306,8 @@ class StrategyInputs:
     explored_radio_map: Any = None  # ecaaf: RadioMap over `explored`, with update/apply_csi
     true_radio_map: Any = None  # globemap: RadioMap over the true map, all BSs
     downlink_sinr_db: SinrModel | None = None  # globemap: SINR(serving gain, interferer gains)
+    probabilistic_radio_map: Any = None  # ecaaf-plus: ProbabilisticRadioMap over `explored`, serving BS
+    scenario: Any = None  # ecaaf-plus: the Scenario (its settings; never the true city)
     extra: dict[str, Any] = field(default_factory=dict)  # for user-registered strategies
 
     def need(self, strategy: str, *names: str) -> list[Any]:

@@ -105,7 +105,10 @@ class Mission:
         self.strategy: Strategy = make_strategy(
             strategy, strategy_inputs(strategy, scenario, city, self.serving, self.explored, self.offload)
         )
-        self.planner = OnlinePlanner(scenario.planning, scenario.uav, city.size_m, self.goal_m)
+        # A strategy may weigh its objective differently (the planning section it plans with).
+        own_planning = getattr(self.strategy, "planning_config", None)
+        planning = own_planning(scenario.planning) if own_planning is not None else scenario.planning
+        self.planner = OnlinePlanner(planning, scenario.uav, city.size_m, self.goal_m)
         self.trace = TraceRecorder()
         # state
         self.t_s = 0.0
@@ -114,6 +117,10 @@ class Mission:
         self.plan: Plan | None = None
         self._tau_s = 0.0  # how far along the current plan (plan time, s) the UAV has flown
         self._scan_yaw_rad = 0.0  # camera heading while hovering with nowhere to go
+        d0 = self.goal_m - self.start_m
+        #: The mapping camera's heading (the last frame's; the first frame looks at the goal).
+        self.camera_yaw_rad = math.atan2(d0[1], d0[0])
+        self._inferred_los: bool | None = None  # the serving BS's last CSI verdict
         self._next_replan_s = 0.0
         self._frame_credit = 0.0
         self._next_render_s = 0.0
@@ -165,6 +172,9 @@ class Mission:
         self._record(
             p_k, link, decision.mode, decision.update_rate_hz, decision.speed_limit_mps, status, replanned
         )  # 8.
+        observe_link = getattr(self.strategy, "observe_link", None)  # what the step's link allowed
+        if observe_link is not None:
+            observe_link(p_k, decision.speed_limit_mps, self._inferred_los, dt)
         self.t_s += dt
         if not bool(self.city.is_free(self.p)):
             return "collision"
@@ -184,7 +194,16 @@ class Mission:
             return
         self._frame_credit = 0.0
         self._next_render_s = self.t_s + 1.0 / self.scenario.mission.mapping_frame_rate_hz
-        frame = self.camera.render(self.city, self.p, yaw_rad=self._camera_yaw())
+        yaw = self._camera_yaw()
+        choose = getattr(self.strategy, "camera_yaw_rad", None)  # active perception (optional hook)
+        if choose is not None:
+            route = None
+            if self.plan is not None:
+                k0 = min(int(self._tau_s / self.plan.dt_s), self.plan.position_m.shape[0] - 1)
+                route = self.plan.position_m[k0:]
+            yaw = float(choose(self.p, self.v, route, yaw))
+        self.camera_yaw_rad = yaw
+        frame = self.camera.render(self.city, self.p, yaw_rad=yaw)
         processor = self.edge if mode == "edge" else self.onboard
         features = processor.process(frame)
         if mode == "edge":
@@ -242,6 +261,7 @@ class Mission:
         true_los = bool(link.los[self.serving])
         inferred = bool(self.csi.infer(np.array([true_los]), self._csi_rng)[0])
         self.csi_tally.record(true_los, inferred)
+        self._inferred_los = inferred
         self.strategy.observe_csi(self.p, np.array(inferred))
 
     def _fly(self, speed_limit_mps: float, dt: float) -> None:
@@ -343,6 +363,7 @@ class Mission:
             fallback=bool(
                 replanned and status in (SolverStatus.FALLBACK_SHIFTED, SolverStatus.FALLBACK_BRAKE)
             ),
+            camera_yaw_rad=self.camera_yaw_rad,
         )
 
     # -- whole mission ---------------------------------------------------------------------------

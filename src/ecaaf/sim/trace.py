@@ -12,6 +12,9 @@ Code columns (int8):
 * ``solver_status``: :class:`SolverStatus` — 0 ok, 1 fallback-shifted (previous plan shifted
   by one stage), 2 fallback-brake (emergency braking plan), 3 not replanned this step.
 
+``camera_yaw_rad``: the mapping camera's heading over the step (the heading of the last frame
+rendered, atan2 in the area frame: 0 = +x, pi/2 = +y).
+
 Traces are written atomically as CSV (the default, always available) or, when asked for, as
 Parquet (needs ``pyarrow``, the ``parquet`` extra); :func:`read_trace` reads either back into the
 same columns and dtypes. The format is always the caller's choice, never the installation's.
@@ -54,6 +57,7 @@ TRACE_COLUMNS: dict[str, np.dtype[Any]] = {
     "coverage": np.dtype(np.float64),
     "solver_status": np.dtype(np.int8),
     "fallback": np.dtype(np.bool_),
+    "camera_yaw_rad": np.dtype(np.float64),
 }
 _NAMES = tuple(TRACE_COLUMNS)
 
@@ -159,6 +163,7 @@ class TraceRecorder:
         coverage: float,
         solver_status: int,
         fallback: bool,
+        camera_yaw_rad: float,
     ) -> None:
         """Record the state of one step (order of arguments = :data:`TRACE_COLUMNS`)."""
         self._rows.append(
@@ -182,6 +187,7 @@ class TraceRecorder:
                 coverage,
                 solver_status,
                 fallback,
+                camera_yaw_rad,
             )
         )
 

@@ -7,7 +7,11 @@ What each strategy is given — and only that:
 - **ecaaf**: its own explored map and a radio map built from it (serving BS), corrected by the
   serving BS's CSI reports;
 - **globemap**: the true city as a fully known map and a radio map of it for *all* BSs (so it
-  can predict the downlink interference of the non-serving ones).
+  can predict the downlink interference of the non-serving ones);
+- **ecaaf-plus** (and its ablations, :data:`ecaaf.planning.explorer.PLUS_STRATEGIES`): its own
+  explored map, a probabilistic radio map of the serving BS built from it and the city's stated
+  statistics (:meth:`~ecaaf.mapping.plosmap.CityPrior.from_scenario`), on the time-to-go field's
+  horizontal step and the radio map's altitude layers, and the scenario's settings.
 
 Every strategy's speed model is the offloading model's (capacity -> map-update rate -> speed,
 :func:`ecaaf.offload.model.predicted_speed_limit_mps`); strategies that do not know the other
@@ -28,8 +32,10 @@ from ecaaf.config import Scenario
 from ecaaf.errors import InputError
 from ecaaf.geometry.los import LOS, NLOS
 from ecaaf.mapping.explored import ExploredMap
-from ecaaf.mapping.radiomap import CsiCorrection, RadioMap, RadioQuery, comm_link_model
+from ecaaf.mapping.plosmap import CityPrior, ProbabilisticRadioMap
+from ecaaf.mapping.radiomap import CsiCorrection, RadioMap, RadioQuery, comm_link_model, grid_axis
 from ecaaf.offload.model import OffloadModel, predicted_speed_limit_mps
+from ecaaf.planning.explorer import PLUS_STRATEGIES
 from ecaaf.planning.strategies import Strategy, StrategyInputs
 from ecaaf.world.city import City
 
@@ -111,7 +117,7 @@ def strategy_inputs(
     mission), so every BS's table -- the interferers' too -- holds the gain through that pattern."""
     bs_xyz = np.stack([b.position_m for b in city.stations])
     link = comm_link_model(scenario, aim_xyz=bs_xyz[serving_bs])
-    builtin = name in ("baseline", "ecaaf", "globemap")
+    builtin = name in ("baseline", "ecaaf", "globemap", *PLUS_STRATEGIES)
     true_map = (
         ExploredMap.from_truth(city.heights_m, city.cell_m) if name == "globemap" or not builtin else None
     )
@@ -138,6 +144,36 @@ def strategy_inputs(
         if true_map is not None
         else None,
         downlink_sinr_db=lambda g_serving, g_int: downlink_sinr_db(g_serving, g_int, scenario),
+        probabilistic_radio_map=probabilistic_radio_map(scenario, city, serving_bs, explored, offload)
+        if name in PLUS_STRATEGIES or not builtin
+        else None,
+        scenario=scenario,
+    )
+
+
+def probabilistic_radio_map(
+    scenario: Scenario, city: City, serving_bs: int, explored: ExploredMap, offload: OffloadModel
+) -> ProbabilisticRadioMap:
+    """The ``ecaaf-plus`` link belief: P(LoS) of the serving BS over ``explored`` and the city's
+    stated statistics, with the offloading model's speed limits per state.
+
+    Its horizontal step is the time-to-go field's (the field reads it at every cell, so a finer
+    grid would be computed for nothing; the MPC's stage probes interpolate), its altitude layers
+    the radio map's; the channel aims an ``aimed`` UAV antenna at the serving BS.
+    """
+    area, rc = scenario.area, scenario.radiomap
+    step = scenario.planning.field.xy_step_m
+    bs_xyz = np.stack([b.position_m for b in city.stations])
+    return ProbabilisticRadioMap(
+        explored,
+        bs_xyz,
+        grid_axis(0.0, area.size_x_m, step),
+        grid_axis(0.0, area.size_y_m, step),
+        grid_axis(rc.z_min_m, rc.z_max_m, rc.z_step_m),
+        CityPrior.from_scenario(scenario, city.stations),
+        comm_link_model(scenario, aim_xyz=bs_xyz[serving_bs]),
+        speed_model=lambda c: predicted_speed_limit_mps(offload, c),
+        active=[serving_bs],
     )
 
 
