@@ -309,6 +309,13 @@ class PlusConfig(Section):
         "ecaaf-plus objective (MPC and time-to-go field), 1; unset = planning.nlos_weight (the "
         "paper's objective, Sec. IV-C: duration and NLoS time, weighted equally).",
     )
+    predict_interference: bool = Field(
+        True,
+        description="Predict the downlink SINR of each link state against the expected interference "
+        "of the other base stations (their sites are known, their rays' states from the probabilistic "
+        "radio map), so the speed model sees the downlink losses near them; off: no downlink loss is "
+        "predicted, as ECAAF (the paper, Sec. V-B).",
+    )
     speed_altitude_edges_m: list[float] = Field(
         [22.5, 30.0, 40.0],
         min_length=1,

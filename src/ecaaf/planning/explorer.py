@@ -68,6 +68,7 @@ from ecaaf.mapping.plosmap import NO_LOT
 from ecaaf.mapping.radiomap import direction_bins
 from ecaaf.offload.speed_belief import LearnedSpeedBelief
 from ecaaf.planning.belief import FloatArray
+from ecaaf.planning.expected_link import ExpectedLinkSpeeds, trilinear
 from ecaaf.planning.strategies import Strategy, StrategyInputs, cautious_heights_m, register_strategy
 
 __all__ = ["PLUS_STRATEGIES", "CsiOverlay", "ExplorerSettings", "ExplorerStrategy", "PerceptionSettings"]
@@ -82,6 +83,8 @@ PLUS_STRATEGIES: dict[str, tuple[bool, bool]] = {
 #: Queries of at least this many points are memoised until the belief changes (the field's
 #: 50 k cell centres, asked for the speed and then for the NLoS).
 MEMO_MIN_POINTS = 1024
+#: Queries of fewer points trace their rays exactly (~60 us a ray); larger ones read the tables.
+EXACT_MAX_POINTS = 16
 
 
 class CsiOverlay:
@@ -147,6 +150,7 @@ class ExplorerSettings:
     """What an explorer is configured with besides its maps."""
 
     max_speed_mps: float
+    predict_interference: bool
     csi_az_bin_deg: float
     csi_el_bin_deg: float
     nlos_weight: float | None
@@ -163,6 +167,7 @@ class ExplorerSettings:
         reach = uav.max_speed_mps**2 / (2 * uav.max_accel_mps2) + pl.safety_margin_m + 2 * scenario.area.cell_m
         return cls(
             max_speed_mps=uav.max_speed_mps,
+            predict_interference=plus.predict_interference,
             csi_az_bin_deg=scenario.radiomap.nlos_azimuth_bin_deg,
             csi_el_bin_deg=scenario.radiomap.nlos_elevation_bin_deg,
             nlos_weight=plus.nlos_weight,
@@ -193,13 +198,15 @@ def _wrap(a: FloatArray) -> FloatArray:
 @dataclass(eq=False)
 class ExplorerStrategy:
     """The ``ecaaf-plus`` belief and hooks (module docstring); ``plos_map`` is a
-    :class:`~ecaaf.mapping.plosmap.ProbabilisticRadioMap` over ``explored`` with a speed model
-    and tables for ``serving_bs``."""
+    :class:`~ecaaf.mapping.plosmap.ProbabilisticRadioMap` over ``explored`` with tables for
+    ``serving_bs`` (and for the interferers of ``link_speeds`` when it predicts interference);
+    ``link_speeds`` the per-state speed model on the same grid."""
 
     explored: ExploredMap
     plos_map: Any
     serving_bs: int
     settings: ExplorerSettings
+    link_speeds: ExpectedLinkSpeeds
     learn_speed: bool = True
     active_perception: bool = True
     name: str = "ecaaf-plus"
@@ -208,7 +215,9 @@ class ExplorerStrategy:
     #: The last step's position and speed limit (the measured limit rules there).
     current: tuple[FloatArray, float] | None = field(default=None, init=False)
     _version: int = field(default=0, init=False, repr=False)
-    _memo: tuple[int, FloatArray, FloatArray, FloatArray] | None = field(default=None, init=False, repr=False)
+    _memo: tuple[int, FloatArray, FloatArray, FloatArray | None] | None = field(
+        default=None, init=False, repr=False
+    )
 
     def __post_init__(self) -> None:
         pm, b, s = self.plos_map, self.serving_bs, self.settings
@@ -218,8 +227,15 @@ class ExplorerStrategy:
         self._lo = np.array([pm.x_m[0], pm.y_m[0], pm.z_m[0]])
         self._hi = np.array([pm.x_m[-1], pm.y_m[-1], pm.z_m[-1]])
         self.csi = CsiOverlay(bs, s.csi_az_bin_deg, s.csi_el_bin_deg)
+        ls = self.link_speeds
+        self._interferers = ls.others if ls.interference else ()
+        missing = [i for i in self._interferers if i not in pm.active]
+        if missing:
+            raise InputError(f"the probabilistic radio map has no tables for the interferers {missing}")
+        self._others_memo: tuple[FloatArray, FloatArray] | None = None
+        self._pending: list[tuple[FloatArray, float, bool | None, float]] = []
         self.speed_belief = LearnedSpeedBelief(
-            lambda p: pm.state_speeds_mps(b, self._clamp(p)),
+            self._model_speeds,
             bs,
             s.max_speed_mps,
             altitude_edges_m=s.altitude_edges_m,
@@ -257,41 +273,81 @@ class ExplorerStrategy:
             raise InputError("belief query contains NaN or infinity")
         return np.clip(p, self._lo, self._hi)
 
+    def _raw_los(self, bss: tuple[int, ...], flat: FloatArray) -> FloatArray:
+        """P(LoS) of the rays of BSs ``bss`` to points (n, 3) of the grid's volume, (len(bss), n):
+        for a few points (a step's position) the rays traced exactly; for the MPC's stages the
+        tables' interpolation (their pending columns recomputed); for the field's cells every
+        pending column recomputed and the tables read in one pass."""
+        pm = self.plos_map
+        n = flat.shape[0]
+        if n <= EXACT_MAX_POINTS:
+            prob = np.stack([pm.los_probability(b, flat) for b in bss])
+        elif n < MEMO_MIN_POINTS:
+            prob = np.stack([pm.query(b, flat).p_los for b in bss])
+        else:
+            prob = trilinear(pm.x_m, pm.y_m, pm.z_m, pm.p_los[list(bss)], flat)
+        return np.clip(np.asarray(prob, dtype=np.float64), 0.0, 1.0)
+
     def los_probability_at(self, xyz_m: FloatArray) -> FloatArray:
         """P(LoS) to the serving BS at points (..., 3): the probabilistic map with CSI folded in
         (points clamped into the map's grid)."""
         p = self._clamp(xyz_m)
-        flat = p.reshape(-1, 3)
-        prob = np.asarray(self.plos_map.query(self.serving_bs, flat).p_los, dtype=np.float64)
-        return self.csi.fold(flat, np.clip(prob, 0.0, 1.0)).reshape(p.shape[:-1])
+        flat = np.ascontiguousarray(p.reshape(-1, 3))
+        return self.csi.fold(flat, self._raw_los((self.serving_bs,), flat)[0]).reshape(p.shape[:-1])
 
-    def _belief(self, xyz_m: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(P(LoS), expected speed limit) at points (..., 3), memoised for large queries."""
+    def _model_speeds(self, xyz_m: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The per-state speeds of :attr:`link_speeds` at points (..., 3) (the learned belief's
+        model); the interferers' P(LoS) of the query in progress are reused."""
+        p = self._clamp(xyz_m)
+        flat = np.ascontiguousarray(p.reshape(-1, 3))
+        others = None
+        if self._interferers:
+            memo = self._others_memo
+            if memo is not None and memo[0].shape == flat.shape and np.array_equal(memo[0], flat):
+                others = memo[1]
+            else:
+                others = self._raw_los(self._interferers, flat)
+        v_los, v_nlos = self.link_speeds.state_speeds_mps(flat, others)
+        return v_los.reshape(p.shape[:-1]), v_nlos.reshape(p.shape[:-1])
+
+    def _belief(self, xyz_m: FloatArray, with_speed: bool) -> tuple[FloatArray, FloatArray | None]:
+        """(P(LoS), expected speed limit or None) at points (..., 3); a large query's pair is
+        memoised until the belief changes (the field asks for the speed, then the NLoS)."""
         p = np.asarray(xyz_m, dtype=np.float64)
         memo = self._memo
         big = p.size >= 3 * MEMO_MIN_POINTS
         if big and memo is not None and memo[0] == self._version and memo[1].shape == p.shape:
             if np.array_equal(memo[1], p):
                 return memo[2], memo[3]
-        prob = self.los_probability_at(p)
+        flat = np.ascontiguousarray(self._clamp(p).reshape(-1, 3))
+        if not (with_speed or big):
+            return self.csi.fold(flat, self._raw_los((self.serving_bs,), flat)[0]).reshape(p.shape[:-1]), None
+        self._learn()
+        bss = (self.serving_bs, *self._interferers)
+        raw = self._raw_los(bss, flat)
+        prob = self.csi.fold(flat, raw[0]).reshape(p.shape[:-1])
+        if self._interferers:
+            self._others_memo = (flat, raw[1:])
         cur = self.current if self.learn_speed else None
         speed = self.speed_belief.expected_speed_limit_mps(
-            self._clamp(p),
+            flat.reshape(p.shape),
             prob,
             current_m=None if cur is None else cur[0],
             measured_mps=None if cur is None else cur[1],
         )
         if big:
-            for a in (prob, speed):
-                a.flags.writeable = False
+            for arr in (prob, speed):
+                arr.flags.writeable = False
             self._memo = (self._version, p.copy(), prob, speed)
         return prob, speed
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
-        return self._belief(xyz_m)[1]
+        speed = self._belief(xyz_m, True)[1]
+        assert speed is not None
+        return speed
 
     def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
-        return 1.0 - self._belief(xyz_m)[0]
+        return 1.0 - self._belief(xyz_m, False)[0]
 
     # -- hooks ---------------------------------------------------------------------------------
     def planning_config(self, planning: PlanningConfig) -> PlanningConfig:
@@ -307,7 +363,7 @@ class ExplorerStrategy:
     def observe_csi(self, uav_xyz_m: FloatArray, inferred_los: Any) -> None:
         p = np.asarray(uav_xyz_m, dtype=np.float64).reshape(3)
         los = bool(np.asarray(inferred_los).reshape(-1)[0])
-        proven = float(self.plos_map.query(self.serving_bs, self._clamp(p)[None]).p_los[0])
+        proven = float(self._raw_los((self.serving_bs,), self._clamp(p)[None])[0, 0])
         if (los and proven <= 0.0) or (not los and proven >= 1.0):
             return  # the map proves the opposite
         self.csi.add(p, los)
@@ -318,20 +374,30 @@ class ExplorerStrategy:
     ) -> None:
         """Learn from the speed limit the link allowed over one step of ``dt_s`` at the UAV,
         labelled with the state the map proves there, else the last CSI verdict (no label yet:
-        nothing learnt)."""
+        nothing learnt). Steps are learnt in batches, before the belief's next speed query."""
         if not self.learn_speed:
             return
         p = self._clamp(np.asarray(uav_xyz_m, dtype=np.float64).reshape(3))
         self.current = (p.copy(), float(speed_limit_mps))
         self._version += 1
-        proven = float(self.plos_map.query(self.serving_bs, p[None]).p_los[0])
-        if proven <= 0.0 or proven >= 1.0:
-            label = 1.0 if proven >= 1.0 else 0.0
-        elif inferred_los is None:
+        self._pending.append((p, float(speed_limit_mps), inferred_los, float(dt_s)))
+        if len(self._pending) >= EXACT_MAX_POINTS:
+            self._learn()
+
+    def _learn(self) -> None:
+        """Feed the pending steps to the speed belief."""
+        if not self._pending:
             return
-        else:
-            label = 1.0 if inferred_los else 0.0
-        self.speed_belief.observe(p, label, float(speed_limit_mps), float(dt_s))
+        pts = np.stack([q[0] for q in self._pending])
+        proven = self._raw_los((self.serving_bs,), pts)[0]
+        verdict = np.array([np.nan if q[2] is None else float(q[2]) for q in self._pending])
+        label = np.where(proven >= 1.0, 1.0, np.where(proven <= 0.0, 0.0, verdict))
+        keep = np.isfinite(label)
+        limits = np.array([q[1] for q in self._pending])
+        dts = np.array([q[3] for q in self._pending])
+        self._pending.clear()
+        if keep.any():
+            self.speed_belief.observe(pts[keep], label[keep], limits[keep], dts[keep])
 
     def camera_yaw_rad(
         self,
@@ -419,12 +485,44 @@ class ExplorerStrategy:
         return scores
 
 
-def _explorer(name: str, inputs: StrategyInputs) -> Strategy:
-    explored, pm, scenario = inputs.need(name, "explored", "probabilistic_radio_map", "scenario")
-    learn, active = PLUS_STRATEGIES[name]
-    return ExplorerStrategy(
-        explored, pm, inputs.serving_bs, ExplorerSettings.from_scenario(scenario), learn, active, name
+def expected_link_speeds(
+    plos_map: Any,
+    serving_bs: int,
+    speed_model: Any,
+    sinr_model: Any,
+    interference: bool,
+) -> ExpectedLinkSpeeds:
+    """The per-state speed model on ``plos_map``'s grid: its link model's gains for every BS
+    (interferers seen through the UAV antenna as the map's link aims it) and its capacities."""
+    pm = plos_map
+    pts = np.stack(np.meshgrid(pm.x_m, pm.y_m, pm.z_m, indexing="ij"), axis=-1)
+    link = pm.link
+    both = getattr(link, "gain_tables_db", None)
+    gains = [
+        both(bs, pts)
+        if both is not None
+        else (link.gain_db(bs, pts, np.full(pts.shape[:-1], True)), link.gain_db(bs, pts, np.full(pts.shape[:-1], False)))
+        for bs in pm.bs_xyz_m
+    ]
+    return ExpectedLinkSpeeds(
+        (pm.x_m, pm.y_m, pm.z_m),
+        serving_bs,
+        (pm.capacity_los_bps[serving_bs], pm.capacity_nlos_bps[serving_bs]),
+        (np.stack([g[0] for g in gains]), np.stack([g[1] for g in gains])),
+        speed_model,
+        sinr_model,
+        interference,
     )
+
+
+def _explorer(name: str, inputs: StrategyInputs) -> Strategy:
+    explored, pm, scenario, sinr = inputs.need(
+        name, "explored", "probabilistic_radio_map", "scenario", "downlink_sinr_db"
+    )
+    learn, active = PLUS_STRATEGIES[name]
+    settings = ExplorerSettings.from_scenario(scenario)
+    speeds = expected_link_speeds(pm, inputs.serving_bs, inputs.speed_model, sinr, settings.predict_interference)
+    return ExplorerStrategy(explored, pm, inputs.serving_bs, settings, speeds, learn, active, name)
 
 
 for _name in PLUS_STRATEGIES:

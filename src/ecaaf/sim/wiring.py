@@ -173,7 +173,8 @@ def probabilistic_radio_map(
         CityPrior.from_scenario(scenario, city.stations),
         comm_link_model(scenario, aim_xyz=bs_xyz[serving_bs]),
         speed_model=lambda c: predicted_speed_limit_mps(offload, c),
-        active=[serving_bs],
+        # the interferers' rays too when their downlink interference is predicted
+        active=None if scenario.planning.plus.predict_interference else [serving_bs],
     )
 
 
