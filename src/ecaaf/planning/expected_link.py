@@ -41,6 +41,8 @@ SINR_STEP_DB = 0.5
 #: SINR span of the speed table, dB: below it a feature message is never delivered, above it
 #: always at the first attempt (beyond the table the edge values hold).
 SINR_RANGE_DB = (-30.0, 50.0)
+#: Queries of at least this many points keep their static table values for the next query.
+STATIC_MEMO_MIN_POINTS = 1024
 
 
 @numba.njit(cache=True)
@@ -171,6 +173,7 @@ class ExpectedLinkSpeeds:
             for b in (self.serving, *self.others):
                 stack += [g_los[b], g_nlos[b]]
         self._tables = np.ascontiguousarray(np.stack(stack))
+        self._static: tuple[FloatArray, FloatArray] | None = None  # (points, values) of the last large query
         c_max = float(max(np.nanmax(c_los), np.nanmax(c_nlos)))
         self.tables = (
             tuple(
@@ -181,6 +184,17 @@ class ExpectedLinkSpeeds:
             else None
         )
 
+    def _static_values(self, flat: FloatArray) -> FloatArray:
+        """The static tables at points (n, 3); a large query's values are kept (the field asks
+        at the same cell centres every time)."""
+        memo = self._static
+        if memo is not None and memo[0].shape == flat.shape and np.array_equal(memo[0], flat):
+            return memo[1]
+        vals = trilinear(self.x_m, self.y_m, self.z_m, self._tables, flat)
+        if flat.shape[0] >= STATIC_MEMO_MIN_POINTS:
+            self._static = (flat.copy(), vals)
+        return vals
+
     def state_speeds_mps(
         self, xyz_m: FloatArray, p_los_others: FloatArray | None = None
     ) -> tuple[FloatArray, FloatArray]:
@@ -188,7 +202,7 @@ class ExpectedLinkSpeeds:
         interferers' P(LoS) there, in the order of :attr:`others` (needed with interference)."""
         p = np.asarray(xyz_m, dtype=np.float64)
         shape = p.shape[:-1]
-        vals = trilinear(self.x_m, self.y_m, self.z_m, self._tables, p.reshape(-1, 3))
+        vals = self._static_values(p.reshape(-1, 3))
         c_los, c_nlos = vals[0], vals[1]
         if self.tables is None:
             return (

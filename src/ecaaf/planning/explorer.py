@@ -103,14 +103,22 @@ class CsiOverlay:
         self.nlos_from_m = np.full(n, np.inf)
         self.los_to_m = np.full(n, -np.inf)
         self.verdicts = 0  # verdicts taken into account
+        self._memo: tuple[FloatArray, NDArray[np.int32], FloatArray] | None = None
 
     def bins(self, xyz_m: FloatArray) -> tuple[NDArray[np.int32], FloatArray]:
-        """(direction bin, distance from the BS in m) of points (..., 3)."""
+        """(direction bin, distance from the BS in m) of points (..., 3); a large query's are
+        kept (the field's cell centres are the same every time)."""
         p = np.asarray(xyz_m, dtype=np.float64)
-        return (
+        memo = self._memo
+        if memo is not None and memo[0].shape == p.shape and np.array_equal(memo[0], p):
+            return memo[1], memo[2]
+        out = (
             direction_bins(self.bs_xyz_m, p, self.az_bin_deg, self.el_bin_deg),
             np.linalg.norm(p - self.bs_xyz_m, axis=-1),
         )
+        if p.size >= 3 * MEMO_MIN_POINTS:
+            self._memo = (p.copy(), *out)
+        return out
 
     def add(self, uav_xyz_m: FloatArray, los: bool) -> None:
         b, d = self.bins(np.asarray(uav_xyz_m, dtype=np.float64).reshape(1, 3))
