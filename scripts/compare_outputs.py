@@ -2,7 +2,9 @@
 
     .venv/bin/python scripts/compare_outputs.py REF_DIR NEW_DIR
 
-- traces, ``per_test.csv``, ``table1.txt`` and every other result file: byte-identical;
+- traces, ``per_test.csv``, ``table1.txt`` and every other result file: byte-identical, except
+  that a CSV file may gain columns (a new record field, e.g. the trace's ``camera_yaw_rad``):
+  then every column the reference has must keep its text, row by row;
 - JSON files (``metrics.json``, ``summary.json``, test records): equal but for ``config_hash``;
   their ``scenario`` block may gain keys (new settings at their old values), while every key the
   reference has must keep its value;
@@ -14,6 +16,7 @@ Prints each difference and IDENTICAL or the count; exit code 1 on any difference
 
 from __future__ import annotations
 
+import csv
 import filecmp
 import json
 import sys
@@ -37,6 +40,23 @@ def _scenario_differences(ref: Any, new: Any, path: str) -> list[str]:
     return [] if ref == new else [f"DIFF {path}: {ref!r} -> {new!r}"]
 
 
+def _csv_differences(ref: Path, new: Path, rel: Path) -> list[str]:
+    """A CSV that differs in bytes: equal if the new one only gained columns."""
+    with ref.open(newline="") as fa, new.open(newline="") as fb:
+        a, b = list(csv.reader(fa)), list(csv.reader(fb))
+    if not a or not b or len(a) != len(b):
+        return [f"DIFF {rel}"]
+    idx = {name: k for k, name in enumerate(b[0])}
+    gone = [name for name in a[0] if name not in idx]
+    if gone or len(set(a[0])) != len(a[0]):
+        return [f"DIFF {rel} (columns {gone or a[0]})"]
+    cols = [idx[name] for name in a[0]]
+    for row_a, row_b in zip(a[1:], b[1:], strict=True):
+        if len(row_b) != len(b[0]) or row_a != [row_b[k] for k in cols]:
+            return [f"DIFF {rel}"]
+    return []
+
+
 def compare(ref_dir: Path, new_dir: Path) -> list[str]:
     """Every difference between the result files of ``ref_dir`` and ``new_dir``."""
     problems: list[str] = []
@@ -56,7 +76,7 @@ def compare(ref_dir: Path, new_dir: Path) -> list[str]:
                 problems.append(f"DIFF {rel} (outside scenario and config_hash)")
             problems.extend(f"{rel}: {p}" for p in _scenario_differences(scenario_a, scenario_b, "scenario"))
         elif not filecmp.cmp(f, g, shallow=False):
-            problems.append(f"DIFF {rel}")
+            problems.extend(_csv_differences(f, g, rel) if rel.suffix == ".csv" else [f"DIFF {rel}"])
     return problems
 
 

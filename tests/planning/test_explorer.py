@@ -206,8 +206,9 @@ def test_learning_follows_the_measured_limits(world) -> None:
 
 
 def test_camera_turns_towards_the_undecided_rays_and_keeps_the_path_in_view() -> None:
-    """A UAV at 45 m flying east in a street, its serving BS far to the north-east: the rays
-    from its route cross unknown lots (P(LoS) in between), so the camera turns north-east but
+    """A UAV at 45 m flying east in a street, its serving BS 150 m to the north-north-east
+    (bearing 73 deg, outside the view along the velocity): the rays from its route cross unknown
+    lots (P(LoS) 0.14-0.5), so the camera turns towards them but
     keeps the plan's next 27.5 m (braking reach) 10 deg inside its 120 deg view; once the lots
     are known there is nothing to gain and it looks along the velocity."""
     s = scenario_from_dict({"seed": 1, "area": {"size_x_m": 400.0, "size_y_m": 400.0}})
@@ -215,7 +216,7 @@ def test_camera_turns_towards_the_undecided_rays_and_keeps_the_path_in_view() ->
     lay = manhattan_layout(a.size_x_m, a.cell_m, cc.building_width_m, cc.street_width_m)
     street_y = 0.5 * (lay[1][1] + lay[2][0]) * a.cell_m
     h = np.zeros((400, 400))
-    city = City(1.0, h, boxes_from_raster(h, 1.0), (BaseStation(0, 390.0, 390.0, 25.0),))
+    city = City(1.0, h, boxes_from_raster(h, 1.0), (BaseStation(0, 130.0, 260.0, 25.0),))
     st = explorer(s, city)
     p = np.array([100.0, street_y, 45.0])
     v = np.array([10.0, 0.0, 0.0])
@@ -225,8 +226,11 @@ def test_camera_turns_towards_the_undecided_rays_and_keeps_the_path_in_view() ->
     assert 0.0 < yaw <= half + 1e-9, math.degrees(yaw)
     near = route[np.linalg.norm(route - p, axis=1) <= st.settings.perception.reach_m]
     assert np.all(np.abs(np.arctan2(near[:, 1] - p[1], near[:, 0] - p[0]) - yaw) <= half + 1e-9)
-    # a curving plan narrows the candidates: a path ahead at +40 deg allows no turn to -30 deg
-    assert all(-math.radians(30) < y for y in st.candidate_headings(p, route, math.radians(40)))
+    # a plan heading +40 deg keeps every candidate within 50 deg of it: no turn to -30 deg
+    d40 = np.array([math.cos(math.radians(40)), math.sin(math.radians(40)), 0.0])
+    cands = np.degrees(st.candidate_headings(p, p + np.outer(np.arange(1, 21) * 5.0, d40), math.radians(40)))
+    assert cands[0] == pytest.approx(40.0) and cands.size > 1
+    assert np.all((cands >= -10.0 - 1e-6) & (cands <= 90.0 + 1e-6)), cands
     # hovering, no plan, or the inactive ablation: the mission's default heading
     assert st.camera_yaw_rad(p, np.zeros(3), route, 1.0) == 1.0
     assert st.camera_yaw_rad(p, v, None, 1.0) == 1.0
