@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
+import tomllib
 import typing
 
 import numpy as np
@@ -275,3 +277,45 @@ def test_assignment_is_validated() -> None:
     s = Scenario()
     with pytest.raises(ValueError, match="max_iter"):
         s.planning.mpc.max_iter = -3
+
+
+# -- [planning.plus]: the ecaaf-plus explorer's constants ------------------------------------------
+@pytest.mark.parametrize(
+    ("bad", "field", "allowed"),
+    [
+        ({"nlos_weight": -1.0}, "planning.plus.nlos_weight", "[0, 1000]"),
+        ({"speed_state_strength_s": 0.0}, "planning.plus.speed_state_strength_s", "(0, 10000]"),
+        ({"speed_current_radius_m": -5.0}, "planning.plus.speed_current_radius_m", "(0, 1000]"),
+        ({"perception_heading_step_deg": 0.0}, "planning.plus.perception_heading_step_deg", "(0, 90]"),
+        ({"perception_guard_deg": 91.0}, "planning.plus.perception_guard_deg", "[0, 90]"),
+        ({"perception_route_stride_s": 0.0}, "planning.plus.perception_route_stride_s", "(0, 60]"),
+        ({"perception_min_gain": -0.1}, "planning.plus.perception_min_gain", "[0, 100]"),
+    ],
+)
+def test_plus_section_rejects_out_of_range_fields(bad: dict[str, float], field: str, allowed: str) -> None:
+    with pytest.raises(ConfigError, match=re.escape(field)) as err:
+        scenario_from_dict({"planning": {"plus": bad}})
+    assert allowed in str(err.value)
+
+
+@pytest.mark.parametrize("name", ["speed_altitude_edges_m", "speed_distance_edges_m"])
+@pytest.mark.parametrize("edges", [[30.0, 20.0], [10.0, 10.0], [10.0, float("inf")], []])
+def test_plus_band_edges_must_increase(name: str, edges: list[float]) -> None:
+    with pytest.raises(ConfigError, match=name):
+        scenario_from_dict({"planning": {"plus": {name: edges}}})
+
+
+def test_plus_section_defaults_and_round_trip() -> None:
+    """Every field has a stated reason (its description names a source or a reason, not only a
+    unit), the weight is unset (the paper's planning.nlos_weight) and a TOML round trip keeps the
+    section."""
+    plus = PlanningConfig().plus
+    assert plus.nlos_weight is None
+    for name, info in type(plus).model_fields.items():
+        assert info.description and len(info.description) > 60, name
+    s = scenario_from_dict(
+        {"planning": {"plus": {"nlos_weight": 2.0, "speed_distance_edges_m": [40.0, 80.0]}}}
+    )
+    back = scenario_from_dict(tomllib.loads(scenario_to_toml(s)))
+    assert back.planning.plus == s.planning.plus
+    assert back.planning.plus.nlos_weight == 2.0

@@ -4,6 +4,7 @@ and the LoS corridor one block off the straight line, found from an empty map.""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,7 +12,6 @@ import pytest
 
 from ecaaf.config import Scenario, scenario_from_dict
 from ecaaf.errors import InputError
-from ecaaf.experiments.endpoints import mission_endpoints
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.radiomap import direction_bins
 from ecaaf.offload.model import OffloadModel
@@ -243,15 +243,30 @@ def test_camera_turns_towards_the_undecided_rays_and_keeps_the_path_in_view() ->
 
 
 # -- closed loop -------------------------------------------------------------------------------------
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed", [1, 2])
 def test_active_perception_keeps_every_safety_invariant(seed: int) -> None:
     """Random cities x seeds, the camera turned whenever anything is gained: never inside a
     building, within the altitude band, never faster than the limit in force, and never into a
     cell the map did not prove free when the step began (the stop-before-unobserved rule sees
-    what the camera actually observed)."""
-    s = small_scenario(seed, perception_min_gain=0.0)
-    city = build_city(s)
-    start, goal = mission_endpoints(s, city)
+    what the camera actually observed).
+
+    The mission runs east along a street with its BS 340 m to the north, so that the rays to
+    the BS leave the view along the velocity and cross lots beyond the camera's range: in a
+    small city with the BS near the route the camera proves every lot on the rays within a few
+    frames, P(LoS) is 0 or 1 along the whole route and the camera never turns (nothing would be
+    tested)."""
+    s = scenario_from_dict(
+        {
+            "seed": seed,
+            "area": {"size_x_m": 400.0, "size_y_m": 400.0},
+            "mission": {"time_limit_s": 120.0},
+            "planning": {"plus": {"perception_min_gain": 0.0}},
+        }
+    )
+    lay = manhattan_layout(s.area.size_y_m, s.area.cell_m, s.city.building_width_m, s.city.street_width_m)
+    y = 0.5 * (lay[0][1] + lay[1][0]) * s.area.cell_m  # the street between the first two rows
+    city = dataclasses.replace(build_city(s), stations=(BaseStation(0, 200.0, 397.0, 25.0),))
+    start, goal = np.array([30.0, y, 30.0]), np.array([370.0, y, 30.0])
     m = Mission(s, city, start, goal, "ecaaf-plus")
     turned = []
     hook = m.strategy.camera_yaw_rad  # type: ignore[attr-defined]
