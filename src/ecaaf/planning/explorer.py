@@ -41,9 +41,10 @@ information on the route's link states: for route points ``q_k`` every
 ``perception_route_stride_s`` of plan time, ``P_k (1 - P_k)`` (the variance of the link state
 there) times the share of the *undecided* cells of the ray ``q_k -> BS`` (proven bounds that
 straddle the ray's height, streets excepted under the lots prior) that lie in the heading's view
-(range and both angles of view; occlusion ignored). The camera turns from the velocity only when
-the best heading gains more than ``perception_min_gain``; hovering, and without a plan, it does
-what every strategy does (the mission's default). Safety does not depend on the heading: the
+(range, the horizontal angle of view and the vertical one round the camera's pitch; occlusion
+ignored). The camera turns from the velocity only when the best heading gains more than
+``perception_min_gain``; hovering, and without a plan, it does what every strategy does (the
+mission's default). Safety does not depend on the heading: the
 mission's stop-before-unobserved rule and the planner's gate read the explored map, i.e. what
 the camera actually observed.
 
@@ -144,6 +145,7 @@ class PerceptionSettings:
 
     fov_h_rad: float
     fov_v_rad: float
+    pitch_rad: float  # the camera's axis above the horizon (negative: down)
     range_m: float
     reach_m: float  # the stop-before-unobserved rule's braking reach
     heading_step_rad: float
@@ -187,6 +189,7 @@ class ExplorerSettings:
             perception=PerceptionSettings(
                 fov_h_rad=math.radians(vis.fov_h_deg),
                 fov_v_rad=math.radians(vis.fov_v_deg),
+                pitch_rad=math.radians(vis.pitch_deg),
                 range_m=vis.max_range_m,
                 reach_m=reach,
                 heading_step_rad=math.radians(plus.perception_heading_step_deg),
@@ -484,8 +487,9 @@ class ExplorerStrategy:
                 continue
             u = s[undecided] - p
             dxy = np.hypot(u[:, 0], u[:, 1])
+            # rows span the pitched axis +- fov_v / 2 (columns share an azimuth: vision.camera)
             ok = (np.linalg.norm(u, axis=1) <= ps.range_m) & (
-                np.abs(np.arctan2(u[:, 2], dxy)) <= 0.5 * ps.fov_v_rad
+                np.abs(np.arctan2(u[:, 2], dxy) - ps.pitch_rad) <= 0.5 * ps.fov_v_rad
             )
             az = np.arctan2(u[:, 1], u[:, 0])
             seen = ok[None, :] & (np.abs(_wrap(az[None, :] - yaws[:, None])) <= 0.5 * ps.fov_h_rad)
