@@ -14,6 +14,7 @@ from ecaaf.errors import InputError
 from ecaaf.geometry.los import LOS, NLOS, segment_states
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.plosmap import NO_LOT, CityPrior, HeightPrior, ProbabilisticRadioMap
+from ecaaf.mapping.plosmap.map import SERIAL_COLUMNS
 from ecaaf.mapping.plosmap.prior import Layout
 from ecaaf.mapping.radiomap import FreeSpaceLinkModel, RadioMap
 from ecaaf.offload.model import OffloadModel, predicted_speed_limit_mps
@@ -385,3 +386,21 @@ def test_station_on_a_lot_caps_its_height_and_bad_input_is_refused() -> None:
         HeightPrior(0.0, 5.0, 150.0)
     with pytest.raises(InputError, match="layout"):
         CityPrior.from_scenario(sc, layout="grid")  # type: ignore[arg-type]
+
+
+def test_few_points_on_the_calling_thread_equal_the_parallel_kernel() -> None:
+    """Exact rays for a few points (the calling thread) give the bits of the same points in a
+    query large enough for the thread pool; the table columns' two paths are compared by
+    test_incremental_update_equals_rebuild (updates mark few columns, a build all of them)."""
+    sc, city = small(seed=4)
+    rng = np.random.default_rng(5)
+    explored = ExploredMap.empty(city.shape, city.cell_m, sc.city.height_max_m)
+    for _ in explore(rng, city, explored, 3, size=5):
+        pass
+    pm = build(explored, sc, city)
+    n = SERIAL_COLUMNS + 100
+    pts = np.column_stack([rng.uniform(0, 100, n), rng.uniform(0, 100, n), rng.uniform(10, 50, n)])
+    many = pm.los_probability(0, pts)
+    few = np.concatenate([pm.los_probability(0, pts[k : k + 10]) for k in range(0, 200, 10)])
+    np.testing.assert_array_equal(few, many[:200])
+    assert np.any((many > 0.0) & (many < 1.0)) and np.any(many == 0.0)  # a field worth comparing

@@ -503,6 +503,36 @@ def recompute_columns(
                 p_los[i, j, k] = out[k]
 
 
+@numba.njit(cache=True, error_model="numpy")
+def recompute_columns_serial(
+    inp: PlosInputs,
+    bs: NDArray[np.float64],
+    gx: NDArray[np.float64],
+    gy: NDArray[np.float64],
+    gz: NDArray[np.float64],
+    cols: NDArray[np.int64],
+    p_los: NDArray[np.float64],
+) -> None:
+    """:func:`recompute_columns` on the calling thread: the same per-column code, so the same
+    results (columns are independent). For the few columns of an incremental update or a query,
+    waking the thread pool costs more than the work (about a millisecond on a loaded machine)."""
+    nx, ny = inp.lower.shape
+    nz = gz.shape[0]
+    rows = nx + ny + 4
+    thr = np.empty((rows, nz))
+    span = np.empty((rows, 2))
+    vis = np.empty(rows, dtype=np.int64)
+    blocked = np.empty(nz, dtype=np.bool_)
+    hazard = np.empty(nz)
+    out = np.empty(nz)
+    for n in range(cols.shape[0]):
+        i = cols[n] // gy.shape[0]
+        j = cols[n] % gy.shape[0]
+        column_probabilities(inp, bs[0], bs[1], bs[2], gx[i], gy[j], gz, out, thr, span, vis, blocked, hazard)
+        for k in range(nz):
+            p_los[i, j, k] = out[k]
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def point_probabilities(
     inp: PlosInputs, bs: NDArray[np.float64], pts: NDArray[np.float64], out: NDArray[np.float64]
@@ -526,6 +556,29 @@ def point_probabilities(
                 inp, bs[0], bs[1], bs[2], pts[k, 0], pts[k, 1], z, one, thr, span, vis, blocked, hazard
             )
             out[k] = one[0]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def point_probabilities_serial(
+    inp: PlosInputs, bs: NDArray[np.float64], pts: NDArray[np.float64], out: NDArray[np.float64]
+) -> None:
+    """:func:`point_probabilities` on the calling thread (same code per point, same results):
+    for a step's few points, where a thread-pool wake-up costs more than the rays."""
+    nx, ny = inp.lower.shape
+    rows = nx + ny + 4
+    thr = np.empty((rows, 1))
+    span = np.empty((rows, 2))
+    vis = np.empty(rows, dtype=np.int64)
+    blocked = np.empty(1, dtype=np.bool_)
+    hazard = np.empty(1)
+    one = np.empty(1)
+    z = np.empty(1)
+    for k in range(pts.shape[0]):
+        z[0] = pts[k, 2]
+        column_probabilities(
+            inp, bs[0], bs[1], bs[2], pts[k, 0], pts[k, 1], z, one, thr, span, vis, blocked, hazard
+        )
+        out[k] = one[0]
 
 
 @numba.njit(cache=True, inline="always")

@@ -52,7 +52,9 @@ from ecaaf.mapping.plosmap._kernels import (
     PlosInputs,
     interpolate,
     point_probabilities,
+    point_probabilities_serial,
     recompute_columns,
+    recompute_columns_serial,
     refresh_blocks,
     take_dirty_corners,
 )
@@ -62,6 +64,9 @@ from ecaaf.mapping.radiomap.tables import LinkModel, comm_link_model, grid_axis
 from ecaaf.world.stations import BaseStation
 
 FloatArray = NDArray[np.float64]
+#: Column (or point) counts below this are computed on the calling thread: waking the thread
+#: pool costs more than the work (the radio map's threshold, :mod:`ecaaf.mapping.radiomap.map`).
+SERIAL_COLUMNS = 2048
 #: capacity_bps (...) -> speed limit m/s (...): the offloading model's prediction.
 SpeedModel = Callable[[FloatArray], FloatArray]
 
@@ -269,9 +274,8 @@ class ProbabilisticRadioMap:
     def _recompute(self, b: int, cols: NDArray[np.int64]) -> None:
         if cols.size == 0:
             return
-        recompute_columns(
-            self._inputs(), self.bs_xyz_m[b], self.x_m, self.y_m, self.z_m, cols, self._p_los[b]
-        )
+        kernel = recompute_columns_serial if cols.size < SERIAL_COLUMNS else recompute_columns
+        kernel(self._inputs(), self.bs_xyz_m[b], self.x_m, self.y_m, self.z_m, cols, self._p_los[b])
         nz = self.z_m.size
         p = self._p_los[b].reshape(-1, nz)[cols]
         c_l = self.capacity_los_bps[b].reshape(-1, nz)[cols].astype(np.float64)
@@ -375,7 +379,8 @@ class ProbabilisticRadioMap:
             raise InputError("xyz must be finite points (..., 3) at or above the ground")
         flat = np.ascontiguousarray(p.reshape(-1, 3))
         out = np.empty(flat.shape[0])
-        point_probabilities(self._inputs(), bs, flat, out)
+        kernel = point_probabilities_serial if flat.shape[0] < SERIAL_COLUMNS else point_probabilities
+        kernel(self._inputs(), bs, flat, out)
         return out.reshape(p.shape[:-1])
 
     # -- updates --------------------------------------------------------------------------------
