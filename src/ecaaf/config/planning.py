@@ -16,6 +16,7 @@ compiled MPC) are not part of the Scenario: they come from ``$CC`` and ``$ECAAF_
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Literal
 
@@ -393,9 +394,7 @@ class PlusConfig(Section):
     def _check(self) -> PlusConfig:
         for name in ("speed_altitude_edges_m", "speed_distance_edges_m"):
             edges = getattr(self, name)
-            if any(b <= a for a, b in zip(edges, edges[1:], strict=False)) or not all(
-                math.isfinite(e) for e in edges
-            ):
+            if any(b <= a for a, b in itertools.pairwise(edges)) or not all(math.isfinite(e) for e in edges):
                 raise ValueError(f"{name} must be finite and strictly increasing (got {edges})")
         return self
 

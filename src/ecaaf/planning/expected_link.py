@@ -97,6 +97,17 @@ def trilinear(
     return out
 
 
+def _state_speed(
+    speed_model: Callable[..., FloatArray], los: bool
+) -> Callable[[FloatArray, FloatArray], FloatArray]:
+    """``speed(C, SINR)`` of one link state (the fading of its feature messages)."""
+
+    def speed(c: FloatArray, sinr: FloatArray) -> FloatArray:
+        return speed_model(c, sinr, downlink_los=np.full(np.shape(c), los))
+
+    return speed
+
+
 class SpeedTable:
     """``speed(C, SINR)`` of one link state on a regular grid, read bilinearly (clamped)."""
 
@@ -108,7 +119,7 @@ class SpeedTable:
         n_c = int(np.ceil(capacity_max_bps / CAPACITY_STEP_BPS)) + 1
         self.capacity_bps = np.arange(n_c) * CAPACITY_STEP_BPS
         lo, hi = SINR_RANGE_DB
-        self.sinr_db = lo + np.arange(int(round((hi - lo) / SINR_STEP_DB)) + 1) * SINR_STEP_DB
+        self.sinr_db = lo + np.arange(round((hi - lo) / SINR_STEP_DB) + 1) * SINR_STEP_DB
         c, s = np.meshgrid(self.capacity_bps, self.sinr_db, indexing="ij")
         self.speed_mps = np.asarray(speed(c.ravel(), s.ravel()), dtype=np.float64).reshape(c.shape)
         if not np.all(np.isfinite(self.speed_mps)) or np.any(self.speed_mps <= 0):
@@ -123,7 +134,8 @@ class SpeedTable:
         (i, fi), (j, fj) = out
         t = self.speed_mps
         return np.asarray(
-            (1 - fi) * ((1 - fj) * t[i, j] + fj * t[i, j + 1]) + fi * ((1 - fj) * t[i + 1, j] + fj * t[i + 1, j + 1]),
+            (1 - fi) * ((1 - fj) * t[i, j] + fj * t[i, j + 1])
+            + fi * ((1 - fj) * t[i + 1, j] + fj * t[i + 1, j + 1]),
             dtype=np.float64,
         )
 
@@ -176,9 +188,9 @@ class ExpectedLinkSpeeds:
         self._static: tuple[FloatArray, FloatArray] | None = None  # (points, values) of the last large query
         c_max = float(max(np.nanmax(c_los), np.nanmax(c_nlos)))
         self.tables = (
-            tuple(
-                SpeedTable(lambda c, s, los=los: speed_model(c, s, downlink_los=np.full(c.shape, los)), c_max)
-                for los in (True, False)
+            (
+                SpeedTable(_state_speed(speed_model, True), c_max),
+                SpeedTable(_state_speed(speed_model, False), c_max),
             )
             if self.interference
             else None

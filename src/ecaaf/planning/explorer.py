@@ -56,6 +56,7 @@ CSI, the offloading model's speeds), ``ecaaf-plus-speed`` (+ the learned speed b
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -174,7 +175,9 @@ class ExplorerSettings:
     @classmethod
     def from_scenario(cls, scenario: Any) -> ExplorerSettings:
         pl, plus, uav, vis = scenario.planning, scenario.planning.plus, scenario.uav, scenario.vision
-        reach = uav.max_speed_mps**2 / (2 * uav.max_accel_mps2) + pl.safety_margin_m + 2 * scenario.area.cell_m
+        reach = (
+            uav.max_speed_mps**2 / (2 * uav.max_accel_mps2) + pl.safety_margin_m + 2 * scenario.area.cell_m
+        )
         return cls(
             max_speed_mps=uav.max_speed_mps,
             predict_interference=plus.predict_interference,
@@ -256,9 +259,7 @@ class ExplorerStrategy:
             current_radius_m=s.current_radius_m,
         )
         lots = getattr(pm.prior, "lots", None)
-        self._street = (
-            np.asarray(lots) == NO_LOT if lots is not None and pm.prior.layout == "lots" else None
-        )
+        self._street = np.asarray(lots) == NO_LOT if lots is not None and pm.prior.layout == "lots" else None
 
     # -- obstacles (as ECAAF) ------------------------------------------------------------------
     @property
@@ -433,7 +434,9 @@ class ExplorerStrategy:
             return float(yaws[k])
         return default_yaw_rad
 
-    def candidate_headings(self, uav_xyz_m: FloatArray, route_m: FloatArray, default_yaw_rad: float) -> FloatArray:
+    def candidate_headings(
+        self, uav_xyz_m: FloatArray, route_m: FloatArray, default_yaw_rad: float
+    ) -> FloatArray:
         """Headings (the default first) keeping the plan within braking reach in view."""
         ps = self.settings.perception
         p = np.asarray(uav_xyz_m, dtype=np.float64).reshape(3)
@@ -443,7 +446,7 @@ class ExplorerStrategy:
         d = near[:, :2] - p[:2]
         far = np.hypot(d[:, 0], d[:, 1]) > self.cell_m  # the UAV's own cell has no direction
         az = np.arctan2(d[far, 1], d[far, 0])
-        n = max(1, int(round(math.pi / ps.heading_step_rad)))
+        n = max(1, round(math.pi / ps.heading_step_rad))
         offsets = np.arange(-n, n + 1) * ps.heading_step_rad
         offsets = offsets[np.abs(offsets) < math.pi - 1e-9]
         offsets = offsets[np.argsort(np.abs(offsets), kind="stable")]  # 0 first
@@ -461,7 +464,7 @@ class ExplorerStrategy:
         ps = self.settings.perception
         p = np.asarray(uav_xyz_m, dtype=np.float64).reshape(3)
         route = np.asarray(route_m, dtype=np.float64).reshape(-1, 3)
-        stride = max(1, int(round(ps.route_stride_s / ps.plan_dt_s)))
+        stride = max(1, round(ps.route_stride_s / ps.plan_dt_s))
         q = np.vstack([p[None], route[stride::stride]])
         prob = self.los_probability_at(q)
         weight = prob * (1.0 - prob)
@@ -475,7 +478,7 @@ class ExplorerStrategy:
         for qk, wk in zip(q, weight, strict=True):
             if wk <= 1e-6:
                 continue
-            n = max(2, int(math.ceil(math.hypot(*(bs[:2] - qk[:2])) / c)) + 1)
+            n = max(2, math.ceil(math.hypot(*(bs[:2] - qk[:2])) / c) + 1)
             t = np.linspace(0.0, 1.0, n)[:, None]
             s = qk[None, :] + t * (bs - qk)[None, :]
             ix = np.clip((s[:, 0] // c).astype(np.intp), 0, nx - 1)
@@ -513,7 +516,10 @@ def expected_link_speeds(
     gains = [
         both(bs, pts)
         if both is not None
-        else (link.gain_db(bs, pts, np.full(pts.shape[:-1], True)), link.gain_db(bs, pts, np.full(pts.shape[:-1], False)))
+        else (
+            link.gain_db(bs, pts, np.full(pts.shape[:-1], True)),
+            link.gain_db(bs, pts, np.full(pts.shape[:-1], False)),
+        )
         for bs in pm.bs_xyz_m
     ]
     return ExpectedLinkSpeeds(
@@ -533,9 +539,18 @@ def _explorer(name: str, inputs: StrategyInputs) -> Strategy:
     )
     learn, active = PLUS_STRATEGIES[name]
     settings = ExplorerSettings.from_scenario(scenario)
-    speeds = expected_link_speeds(pm, inputs.serving_bs, inputs.speed_model, sinr, settings.predict_interference)
+    speeds = expected_link_speeds(
+        pm, inputs.serving_bs, inputs.speed_model, sinr, settings.predict_interference
+    )
     return ExplorerStrategy(explored, pm, inputs.serving_bs, settings, speeds, learn, active, name)
 
 
+def _factory(name: str) -> Callable[[StrategyInputs], Strategy]:
+    def make(inputs: StrategyInputs) -> Strategy:
+        return _explorer(name, inputs)
+
+    return make
+
+
 for _name in PLUS_STRATEGIES:
-    register_strategy(_name)(lambda inputs, _n=_name: _explorer(_n, inputs))
+    register_strategy(_name)(_factory(_name))
