@@ -19,6 +19,7 @@ from ecaaf.experiments.endpoints import mission_endpoints
 from ecaaf.planning.trajectory import Plan, simulate
 from ecaaf.sim import flight
 from ecaaf.sim.mission import Mission, _norm3
+from ecaaf.sim.trace import TRACE_COLUMNS
 from ecaaf.sim.truth import TrueChannel
 from ecaaf.sim.wiring import PlanningRadioMap, predicted_state
 from ecaaf.world import build_city
@@ -209,7 +210,7 @@ def test_mission_rows_match_the_plain_computations(strategy: str) -> None:
         rows += 1
         assert m._coverage == m.explored.coverage()
         row = m.trace._rows[-1]
-        assert row[-3] == m._coverage  # coverage column
+        assert row[list(TRACE_COLUMNS).index("coverage")] == m._coverage
         if isinstance(rm, PlanningRadioMap):
             q = np.clip(p_before.reshape(1, 3), rm._lo, rm._hi)
             assert row[9] == int(rm.radio_map.query(m.serving, q).state[0])
