@@ -143,7 +143,8 @@ def test_an_unknown_strategy_leaves_no_manifest(
         str(out),
     ]
     rc, _, err = _run([*argv, "--no-progress"], capsys)
-    assert rc == 2 and "unknown strategy 'nope'; known: baseline, ecaaf, globemap" in _error_line(err)
+    known = "baseline, ecaaf, ecaaf-plus, ecaaf-plus-prior, ecaaf-plus-speed, globemap"
+    assert rc == 2 and f"unknown strategy 'nope'; known: {known}" in _error_line(err)
     assert not list(out.rglob("manifest.json")) and not list(out.rglob("*.json"))
 
 
