@@ -55,6 +55,7 @@ def _result(rng: np.random.Generator, with_faults: bool, end: str = "time_limit"
             coverage=0.0,
             solver_status=int(status[k]),
             fallback=False,
+            camera_yaw_rad=0.0,
         )
     trace = rec.freeze()
     if not with_faults:
@@ -156,7 +157,7 @@ def test_a_clean_flight_survives_every_fault_and_collision_end_counts() -> None:
             t_s=0.5 * k, x_m=2.0 + 2.5 * k, y_m=30.0, z_m=30.0, vx_mps=5.0, vy_mps=0.0, vz_mps=0.0,
             serving_bs=0, true_state=0, predicted_state=0, uplink_bps=1e7, downlink_bps=1e7,
             downlink_sinr_db=0.0, mode=0, update_rate_hz=12.0, speed_limit_mps=6.0, coverage=0.0,
-            solver_status=1 if k == 4 else 3, fallback=k == 4,
+            solver_status=1 if k == 4 else 3, fallback=k == 4, camera_yaw_rad=0.0,
         )  # fmt: skip
     trace = rec.freeze().with_column(FAULT_COLUMN, np.full(11, FAULT_BITS["uplink_drop"], dtype=np.int16))
     log = FaultLog({"uplink_drop": (0.0,), "solver_failure": (2.0,)})

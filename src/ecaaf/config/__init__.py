@@ -18,6 +18,7 @@ from ecaaf.config.planning import (
     MpcConfig,
     MpcSolver,
     PlanningConfig,
+    PlusConfig,
     SafetyConfig,
     WarmStart,
 )
@@ -49,6 +50,7 @@ __all__ = [
     "MpcSolver",
     "OffloadConfig",
     "PlanningConfig",
+    "PlusConfig",
     "RadioConfig",
     "RadioMapConfig",
     "SafetyConfig",

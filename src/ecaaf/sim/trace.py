@@ -12,6 +12,9 @@ Code columns (int8):
 * ``solver_status``: :class:`SolverStatus` — 0 ok, 1 fallback-shifted (previous plan shifted
   by one stage), 2 fallback-brake (emergency braking plan), 3 not replanned this step.
 
+``camera_yaw_rad``: the mapping camera's heading over the step (the heading of the last frame
+rendered, atan2 in the area frame: 0 = +x, pi/2 = +y).
+
 Optional columns (:data:`OPTIONAL_TRACE_COLUMNS`), present only in the traces of missions that
 have them, after the others:
 
@@ -65,6 +68,7 @@ TRACE_COLUMNS: dict[str, np.dtype[Any]] = {
     "coverage": np.dtype(np.float64),
     "solver_status": np.dtype(np.int8),
     "fallback": np.dtype(np.bool_),
+    "camera_yaw_rad": np.dtype(np.float64),
 }
 _NAMES = tuple(TRACE_COLUMNS)
 #: Columns a trace may have after the others (module doc), name -> dtype, in file order.
@@ -194,6 +198,7 @@ class TraceRecorder:
         coverage: float,
         solver_status: int,
         fallback: bool,
+        camera_yaw_rad: float,
     ) -> None:
         """Record the state of one step (order of arguments = :data:`TRACE_COLUMNS`)."""
         self._rows.append(
@@ -217,6 +222,7 @@ class TraceRecorder:
                 coverage,
                 solver_status,
                 fallback,
+                camera_yaw_rad,
             )
         )
 
