@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from ecaaf.planning.belief import FunctionBelief
-from ecaaf.planning.field import FieldGrid, compute_time_to_go
+from ecaaf.planning.field import FieldGrid, TimeToGoField, compute_time_to_go
+from ecaaf.planning.field.fill import raise_pits
 from ecaaf.planning.raster import inflated_heights_m
 from ecaaf.planning.trajectory import axes_leaving_area, braking_accels, simulate
 from ecaaf.planning.warmstart import stage_data
@@ -164,3 +165,62 @@ def test_braking_at_the_area_edge_stays_inside_the_area() -> None:
     # The default (vertical first) is the former braking, value for value.
     z_first = braking_accels(v0, planner.N, planner.dt, a_max, first_axes=(2,))
     np.testing.assert_array_equal(z_first, plain)
+
+
+def test_a_wall_rises_from_every_free_cell_next_to_it() -> None:
+    """Campaign seed 1, test 19 (ECAAF): the UAV started at 30 m in a street slot 11 m wide
+    between a 150 m wall (inflated from y = 350) and a block mapped up to 26 m, and hovered at
+    (202.0, 348.2, 31.1) for 60 s after 10.9 m of flight. Its field cell (y 346-350, z 30-40;
+    the x = 202 column below, T constant along x) had one reached corner, (346, 40) at 21.97 s;
+    the blocked corner (350, 30) took the time of its nearest reached cell, two cells south
+    under the block (21.39 s + 8 m at the 7.5 m/s fill speed = 22.46 s), which lay above its
+    highest reached neighbour (21.97 s), so the pit rule left it there, below the blocked
+    corners round it (23.30 s, 22.50 s): ``-grad T`` at the UAV pointed north into the wall,
+    the descent and the MPC's cones zigzagged along its margin. Now every blocked cell rises
+    from each reached neighbour at the fill speed (values hand-computed below, from the
+    mission's field before the fill's raise), and the descent leaves the wall."""
+    v = 7.5  # the fill speed: half the 15 m/s maximum
+    ys, zs = np.array([342.0, 346.0, 350.0]), np.array([30.0, 40.0, 50.0])
+    # (y, z) values of the x = 202 column; reached: T from the march, blocked: the nearest fill.
+    col = np.array(
+        [
+            [21.39, 21.83, 22.37],  # y = 342: reached at every layer
+            [21.39 + 4 / v, 21.97, 22.47],  # y = 346: blocked at z = 30 (the block's margin)
+            [21.39 + 8 / v, 21.97 + 4 / v, 22.47 + 4 / v],  # y = 350: the wall's margin
+        ]
+    )
+    reached = np.array([[1, 1, 1], [0, 1, 1], [0, 0, 0]], dtype=bool)
+    T0 = np.repeat(col[None], 2, axis=0)  # two x columns (198, 202) alike
+    reached3 = np.repeat(reached[None], 2, axis=0)
+    blocked3 = ~reached3
+    T = raise_pits(T0, reached3, blocked3, (4.0, 4.0, 10.0), v, 1000.0)
+
+    def d(dy: float, dz: float) -> float:  # to the other column's neighbour (4 m off in x): the farthest
+        return float(np.sqrt(16.0 + dy * dy + dz * dz))
+
+    want = {
+        (1, 0): max(21.39 + d(4, 0) / v, 21.83 + d(4, 10) / v, 21.97 + d(0, 10) / v),
+        (2, 0): 21.97 + d(4, 10) / v,  # 23.50 s: it was left at 22.46 s
+        (2, 1): max(21.97 + d(4, 0) / v, 22.47 + d(4, 10) / v),
+        (2, 2): max(22.47 + d(4, 0) / v, 21.97 + d(4, 10) / v),
+    }
+    for (j, k), t in want.items():
+        np.testing.assert_allclose(T[:, j, k], t, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(T[reached3], T0[reached3])  # reached cells keep their times
+    grid = FieldGrid(np.array([198.0, 202.0]), ys, zs, 4.0, 10.0)
+    fld = TimeToGoField(grid, np.array([137.5, 117.0, 30.0]), T, blocked3, reached3, 1000.0)
+    _, g = fld.query(np.array([202.0, 348.23, 32.66]))  # where the UAV hovered
+    assert -g[1] < 0.0 and -g[2] > 0.0, g  # away from the wall, up towards the reached corner
+    # On the field before the raise's fix, the same point descended north into the wall.
+    _, g_old = TimeToGoField(grid, fld.goal_m, _old_raise(T0, reached3), blocked3, reached3, 1000.0).query(
+        np.array([202.0, 348.23, 32.66])
+    )
+    assert -g_old[1] > 0.0, g_old
+
+
+def _old_raise(T0: np.ndarray, reached: np.ndarray) -> np.ndarray:
+    """The former rule on the two-column scene above: a blocked cell rose only if it lay below
+    its highest reached neighbour (of the four blocked ones, only (346, 30) did; hand-computed)."""
+    T = T0.copy()
+    T[:, 1, 0] = max(21.39 + np.sqrt(32.0) / 7.5, 21.83 + np.sqrt(132.0) / 7.5, 21.97 + np.sqrt(116.0) / 7.5)
+    return T

@@ -44,9 +44,10 @@ one coarse cell per corner of detour.
 Queries: trilinear interpolation with the point clamped into the grid of cell centres (no
 extrapolation beyond the grid's edge). Blocked cells carry the time of their nearest free cell
 plus the distance to it at half the maximum speed, so the interpolant rises smoothly into walls instead
-of jumping to infinity; where that nearest cell lies on the wall's far side and the wall would
-sit below a free cell next to it, the wall is raised to rise from all its free neighbours
-(:mod:`ecaaf.planning.field.fill`): the interpolant never descends from free space into a wall.
+of jumping to infinity; since that nearest cell may lie on the wall's far side, where T is lower,
+each blocked cell is then raised to rise from every free neighbour at that speed
+(:mod:`ecaaf.planning.field.fill`): in each grid cell the lowest corner is a free one, and the
+interpolant never descends from free space into a wall.
 Cells that fast marching cannot reach get ``unreachable_time_s``.
 """
 
@@ -341,7 +342,7 @@ def compute_time_to_go(
             filled = np.full(tt.shape, unreachable)
         else:
             # A wall whose nearest reached cell lies on its far side, where T is lower, would sit
-            # below the free cells on this side: raise it to rise from each of them (see fill).
+            # below the free cells on this side: make it rise from each of them (see fill).
             filled = raise_pits(filled, reached, mask, spacing, fill_speed, unreachable)
     field = TimeToGoField(grid, goal, filled, blocked, reached, unreachable, speed, nlos, r_goal)
     cache["field_key"], cache["field"] = field_key, field
