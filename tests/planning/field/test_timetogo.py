@@ -215,3 +215,37 @@ def test_nlos_weight_prefers_a_los_detour_only_when_it_pays() -> None:
         mid = path[np.argmin(np.abs(path[:, 0] - 100.0))]
         assert abs(mid[0] - 100.0) < 2.0
         assert (84.0 <= mid[1] < 116.0) == crosses, (w, mid)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_every_wall_cell_rises_from_each_free_neighbour(seed: int) -> None:
+    """Brute force over random blocks (heights 5-60 m, so that layers open and close): each
+    blocked, unreached cell is at least ``T + distance / fill speed`` of every reached cell in
+    its 26-neighbourhood (fill speed: half the 15 m/s maximum), so the lowest corner of every
+    grid cell is a reached one. The former rule lifted only cells below their highest reached
+    neighbour; a cell just above it kept its far-side fill, a pit among the walls round it
+    (campaign seed 1 test 19; ``tests/planning/test_false_stalls.py``)."""
+    rng = np.random.default_rng(seed)
+    heights = np.zeros((120, 120))
+    for _ in range(40):
+        x, y = rng.integers(0, 110, size=2)
+        w, d = rng.integers(4, 20, size=2)
+        heights[x : x + w, y : y + d] = rng.uniform(5.0, 60.0)
+    grid = FieldGrid.for_area(120.0, 120.0, 10.0, 50.0, xy_step_m=4.0, z_step_m=10.0)
+    goal = np.array([62.0, 62.0, 50.0])
+    heights[50:75, 50:75] = 0.0  # the goal's square stays open
+    fld = compute_time_to_go(const_belief(heights, 10.0), goal, grid, MARGIN_M, 15.0)
+    T, reached, blocked = fld.time_s, fld.reached, fld.blocked
+    step = np.array([grid.xy_step_m, grid.xy_step_m, grid.z_step_m])
+    checked = 0
+    for i, j, k in np.argwhere(blocked & ~reached):
+        lo = np.maximum(np.array([i, j, k]) - 1, 0)
+        box = tuple(slice(a, b) for a, b in zip(lo, (i + 2, j + 2, k + 2), strict=True))
+        nb = np.argwhere(reached[box]) + lo
+        if nb.size == 0:
+            continue
+        dist = np.linalg.norm((nb - np.array([i, j, k])) * step, axis=1)
+        need = float((T[nb[:, 0], nb[:, 1], nb[:, 2]] + dist / 7.5).max())
+        assert T[i, j, k] >= min(need, fld.unreachable_time_s) - 1e-9, (i, j, k, T[i, j, k], need)
+        checked += 1
+    assert checked > 100, checked  # the scene has walls next to free cells
