@@ -99,7 +99,9 @@ def test_wall_with_lower_time_to_go_behind_it_is_no_shortcut() -> None:
         p = np.array([104.5, y, 35.0])
         _, g = fld.query(p)
         assert -g[0] > 0.0, (y, g)
-        path = fld.descent_path(p, 120.0, 2.0)
+        # 160 m: the walk from y = 20 (100 m along the face, zigzagging over the street) crossed at
+        # step 60 of 60 with the former fill, and at step 61 with walls rising from every cell.
+        path = fld.descent_path(p, 160.0, 2.0)
         west = np.flatnonzero(path[:, 0] < 101.0)
         assert west.size and path[west[0], 1] > 100.0, path[::6]  # it crosses past the face's end
 
