@@ -41,19 +41,11 @@ def _reference_carrots(fld: TimeToGoField, points_m, lookahead_m, step_m, speed_
 
     done = at_goal(p, length, np.zeros(p.shape[0], dtype=bool))
     best_p, best_len, sighted = p.copy(), length.copy(), np.ones(p.shape[0], dtype=bool)
-    prev = np.zeros_like(p)
     for k in range(max(1, round(lookahead_m / step_m))):
         _, g = fld.query(p)
         gn = np.linalg.norm(g, axis=1)
         move = ~done & (gn > 1e-9)
-        u = -g / np.maximum(gn, 1e-12)[:, None]
-        turn = move & ((u[:, 0] * prev[:, 0] + u[:, 1] * prev[:, 1]) + u[:, 2] * prev[:, 2] < 0.0)
-        b = u + prev
-        bn = np.sqrt((b[:, 0] * b[:, 0] + b[:, 1] * b[:, 1]) + b[:, 2] * b[:, 2])
-        bisect = turn & (bn > 1e-12)
-        prev = np.where(move[:, None], u, prev)
-        u = np.where(bisect[:, None], b / np.where(bn > 1e-12, bn, 1.0)[:, None], u)
-        d = np.where(move[:, None], u * step_m, 0.0)
+        d = np.where(move[:, None], -g / np.maximum(gn, 1e-12)[:, None] * step_m, 0.0)
         p = fld.grid.clamp(p + d)
         length += np.where(move, step_m, 0.0)
         done = at_goal(p, length, done)

@@ -211,12 +211,6 @@ def carrots(
     start (always without ``sight``): the apex is then the goal and the straight rest of the way
     counts in the path length.
 
-    Each step goes along ``-grad T``, or, where it turns by more than 90 degrees from the previous
-    step's ``-grad T``, along the bisector of the two: a fixed-step steepest descent zigzags
-    across the kinks of the trilinear ``T`` (node lines of the grid), gaining little along the
-    valley; the 30 m walk of a UAV in a corridor along a node row ended a few metres from its
-    start, and the cone then pulled nowhere.
-
     With ``sight`` the apex is the last descent point whose segment from the start is clear in
     ``infl`` (the first step always); the sample count per step comes from the longest segment
     of all points, as in one vectorised ``segments_clear`` call.
@@ -239,27 +233,15 @@ def carrots(
     best_p = p.copy()
     best_len = length.copy()
     sighted = np.ones(n, dtype=np.bool_)
-    prev = np.zeros((n, 3))  # each walk's previous steepest-descent direction (0: none yet)
     for k in range(n_steps):
         for q in range(n):
             _, gx, gy, gz = trilinear(T, lo, st, p[q, 0], p[q, 1], p[q, 2])
             gn = math.sqrt((gx * gx + gy * gy) + gz * gz)
             if not done[q] and gn > 1e-9:
                 m = max(gn, 1e-12)
-                dx, dy, dz = -gx / m, -gy / m, -gz / m
-                px, py, pz = prev[q, 0], prev[q, 1], prev[q, 2]
-                prev[q, 0], prev[q, 1], prev[q, 2] = dx, dy, dz
-                if (dx * px + dy * py) + dz * pz < 0.0:
-                    # Across a kink of the trilinear T (a valley along a grid line: a route
-                    # along a node row, the column above the goal) successive directions point
-                    # to either side: their bisector runs along the valley.
-                    bx, by, bz = dx + px, dy + py, dz + pz
-                    bn = math.sqrt((bx * bx + by * by) + bz * bz)
-                    if bn > 1e-12:
-                        dx, dy, dz = bx / bn, by / bn, bz / bn
-                p[q, 0] = _clamp(p[q, 0] + dx * step_m, lo[0], hi[0])
-                p[q, 1] = _clamp(p[q, 1] + dy * step_m, lo[1], hi[1])
-                p[q, 2] = _clamp(p[q, 2] + dz * step_m, lo[2], hi[2])
+                p[q, 0] = _clamp(p[q, 0] + -gx / m * step_m, lo[0], hi[0])
+                p[q, 1] = _clamp(p[q, 1] + -gy / m * step_m, lo[1], hi[1])
+                p[q, 2] = _clamp(p[q, 2] + -gz / m * step_m, lo[2], hi[2])
                 length[q] += step_m
             if not done[q]:
                 done[q] = _at_goal(start, p, q, goals, step_m, goal_radius_m, sight, infl, cell_m, length)
