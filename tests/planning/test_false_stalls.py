@@ -226,3 +226,45 @@ def _old_raise(T0: np.ndarray, reached: np.ndarray) -> np.ndarray:
     T = T0.copy()
     T[:, 1, 0] = max(21.39 + np.sqrt(32.0) / 7.5, 21.83 + np.sqrt(132.0) / 7.5, 21.97 + np.sqrt(116.0) / 7.5)
     return T
+
+
+def test_no_pit_inside_a_wall_behind_its_raised_face() -> None:
+    """Campaign seed 0, test 1 (Baseline): the UAV came north up a 6 m corridor along the area's
+    east edge (x 394..400; the margins leave x 397..400, which the 4 m field cells close) into
+    the 17 m street at y 220..236 where its goal lies, and hovered 1.7 m short of the corner
+    for 60 s. The corridor's cells are blocked: each took its nearest reached cell's time plus
+    the distance at the fill speed. The row next to the street was raised to rise from the
+    street's cells in every layer; the cell behind it, with no reached neighbour, kept street +
+    8 m at the fill speed and lay below the raised row (2.85 s under 6.15 s): a pit where the
+    descent, the cones and the plans ended. Here the same geometry on a 120 m area: the cells
+    with no reached neighbour are now the shortest path from the raised ones through the wall,
+    so no blocked cell lies below all its neighbours, and the descent from where the UAV hovered
+    leaves the corridor into the street."""
+    heights = np.zeros((120, 120))
+    heights[:114, :60] = 54.0  # the block south of the street
+    heights[:114, 77:] = 54.0  # the block north of it; the corridor x 114..120 along the east edge
+
+    def speed(p: np.ndarray) -> np.ndarray:  # fast at the UAV's layer only (the street's others slower)
+        return np.where(np.abs(p[..., 2] - 30.0) < 5.0, 15.0, 5.0)
+
+    belief = FunctionBelief(1.0, heights, speed, lambda p: np.zeros(p.shape[:-1]))
+    goal = np.array([114.9, 70.5, 30.0])  # in the street, 6.5 m from the corner's column
+    fld = compute_time_to_go(belief, goal, FieldGrid.for_area(120.0, 120.0, 10.0, 50.0), 3.0, 15.0)
+    T, reached, blocked = fld.time_s, fld.reached, fld.blocked
+    x, ys, z = fld.grid.x_m, fld.grid.y_m, fld.grid.z_m
+    ix, iz = x.size - 1, int(np.flatnonzero(z == 30.0)[0])
+    assert (
+        x[ix] == 118.0 and blocked[ix, ys < 62.0, iz].all() and reached[ix, (ys > 62) & (ys < 76), iz].all()
+    )
+    pits = [
+        (i, j, k)
+        for i, j, k in np.argwhere(blocked & ~reached)
+        if T[max(i - 1, 0) : i + 2, max(j - 1, 0) : j + 2, max(k - 1, 0) : k + 2].min() >= T[i, j, k]
+    ]
+    assert pits == []  # the former fill left one at (118, 58, 30): 1.43 s under the raised 3.78 s
+    # Up the corridor's column T falls all the way to the street.
+    col = T[ix, (ys >= 10.0) & (ys <= 70.0), iz]
+    assert (np.diff(col) < 0.0).all(), col
+    # From where the UAV hovered (2 m short of the corner's node row) the walk leaves the wall.
+    path = fld.descent_path(np.array([118.1, 57.9, 30.0]), 30.0, 2.0)
+    assert path[:, 1].max() > 66.0, path

@@ -249,3 +249,40 @@ def test_every_wall_cell_rises_from_each_free_neighbour(seed: int) -> None:
         assert T[i, j, k] >= min(need, fld.unreachable_time_s) - 1e-9, (i, j, k, T[i, j, k], need)
         checked += 1
     assert checked > 100, checked  # the scene has walls next to free cells
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_inside_a_wall_every_cell_is_the_shortest_way_out(seed: int) -> None:
+    """Brute force over random blocks: each blocked cell with no reached neighbour (inside a
+    wall) that any wall cell next to free space connects to holds the shortest path through the
+    wall from those raised cells at the fill speed, i.e. ``min over its blocked neighbours of
+    T + distance / fill speed`` (the Bellman equation, checked cell by cell), so it has a lower
+    neighbour and no wall cell is a pit. The former fill kept the nearest-cell value there, which
+    could lie below the raised cells next to free space (campaign seed 0 test 1;
+    ``tests/planning/test_false_stalls.py``)."""
+    rng = np.random.default_rng(seed)
+    heights = np.zeros((120, 120))
+    for _ in range(40):
+        x, y = rng.integers(0, 110, size=2)
+        w, d = rng.integers(4, 20, size=2)
+        heights[x : x + w, y : y + d] = rng.uniform(5.0, 60.0)
+    heights[50:75, 50:75] = 0.0
+    grid = FieldGrid.for_area(120.0, 120.0, 10.0, 50.0, xy_step_m=4.0, z_step_m=10.0)
+    fld = compute_time_to_go(const_belief(heights, 10.0), np.array([62.0, 62.0, 50.0]), grid, MARGIN_M, 15.0)
+    T, reached, blocked = fld.time_s, fld.reached, fld.blocked
+    wall = blocked & ~reached
+    step = np.array([grid.xy_step_m, grid.xy_step_m, grid.z_step_m])
+    inside = 0
+    for i, j, k in np.argwhere(wall):
+        lo = np.maximum(np.array([i, j, k]) - 1, 0)
+        box = tuple(slice(a, b) for a, b in zip(lo, (i + 2, j + 2, k + 2), strict=True))
+        assert T[box].min() < T[i, j, k] or T[i, j, k] >= fld.unreachable_time_s, (i, j, k)  # no pit
+        if reached[box].any():
+            continue
+        nb = np.argwhere(wall[box]) + lo
+        nb = nb[(nb != np.array([i, j, k])).any(axis=1)]
+        dist = np.linalg.norm((nb - np.array([i, j, k])) * step, axis=1)
+        best = float((T[nb[:, 0], nb[:, 1], nb[:, 2]] + dist / 7.5).min())
+        np.testing.assert_allclose(T[i, j, k], min(best, fld.unreachable_time_s), rtol=1e-12, atol=1e-12)
+        inside += 1
+    assert inside > 100, inside  # the scene has walls thicker than one cell

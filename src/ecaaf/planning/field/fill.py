@@ -18,10 +18,24 @@ wall and a block mapped up to 26 m) the UAV's field cell had one reached corner 
 and a blocked one filled from the street two cells west (22.5 s), below the other blocked
 corners (23.7 s, 24.4 s): ``-grad T`` pointed down and into the wall, the descent and the
 MPC's cones zigzagged against its margin, and the UAV hovered there for 60 s.
+
+Raising the cells next to free space is not enough either: the cells behind them, with no
+reached neighbour, kept their nearest-cell values and could lie below the raised row, a pit
+inside the wall. The coarse field blocks a street narrower than its cells with the margins
+(campaign seed 0 test 1, Baseline: a 6 m corridor along the area's east edge, x 394..400,
+leading north into a street at y 220..236 where the goal lies). The UAV flew up the corridor
+inside blocked cells; the row next to the street was raised to rise from the street's cells in
+every layer (6.15 s at (398, 222, 30)), the cell behind it kept street + 8 m at the fill speed
+(2.85 s at (398, 218, 30)): a local minimum of ``T`` 2 m short of the corner, where the descent,
+the cones and the plans ended, and the UAV hovered there until the stall window ran out. The
+cells with no reached neighbour are therefore marched from the raised ones through the wall at
+the fill speed (:func:`raise_pits`' second pass): every blocked cell has a lower neighbour, so
+the descent from inside a wall always leads out of it.
 """
 
 from __future__ import annotations
 
+import heapq
 import math
 
 import numba
@@ -42,11 +56,14 @@ def raise_pits(
 ) -> NDArray[np.float64]:
     """``filled`` with every blocked, unreached cell raised to at least ``max over its reached
     neighbours (26-neighbourhood) of T + distance / fill_speed`` (at most ``cap_s``): a wall
-    rises from each free cell next to it at the fill speed. Cells with no reached neighbour,
-    and cells already that high, are unchanged. Reads the input only, so the result does not
-    depend on the order of the cells."""
+    rises from each free cell next to it at the fill speed; cells already that high keep their
+    value. The blocked cells with no reached neighbour then take the shortest path through the
+    wall from those raised cells at the fill speed (:func:`_march_inside`), so none lies below
+    all its neighbours. Reads the input only, so the result does not depend on the order of
+    the cells."""
     nx, ny, nz = filled.shape
     out = filled.copy()
+    edge = np.zeros(filled.shape, dtype=np.bool_)  # blocked, unreached, with a reached neighbour
     for i in range(nx):
         for j in range(ny):
             for k in range(nz):
@@ -69,6 +86,64 @@ def raise_pits(
                             dx, dy, dz = di * spacing[0], dj * spacing[1], dk * spacing[2]
                             d = math.sqrt((dx * dx + dy * dy) + dz * dz)
                             lifted = max(lifted, t + d / fill_speed_mps)
-                if filled[i, j, k] < lifted:
-                    out[i, j, k] = max(filled[i, j, k], min(lifted, cap_s))
+                if lifted > -math.inf:
+                    edge[i, j, k] = True
+                    if filled[i, j, k] < lifted:
+                        out[i, j, k] = max(filled[i, j, k], min(lifted, cap_s))
+    return _march_inside(out, reached, blocked, edge, spacing, fill_speed_mps, cap_s)
+
+
+@numba.njit(cache=True)
+def _march_inside(
+    out: NDArray[np.float64],
+    reached: NDArray[np.bool_],
+    blocked: NDArray[np.bool_],
+    edge: NDArray[np.bool_],
+    spacing: tuple[float, float, float],
+    fill_speed_mps: float,
+    cap_s: float,
+) -> NDArray[np.float64]:
+    """``out`` with each blocked cell that has no reached neighbour (not ``edge``) set to the
+    shortest 26-neighbour path through blocked cells from an ``edge`` cell (its raised value
+    fixed) at the fill speed, at most ``cap_s`` (Dijkstra; ties popped in cell order, so the
+    result is deterministic). Cells that no edge cell connects to keep their value. Each such
+    cell then has a neighbour lower than itself (the one its path came through), and each edge
+    cell a reached one: no pit inside a wall."""
+    nx, ny, nz = out.shape
+    inner = blocked & ~reached & ~edge
+    best = np.full(out.shape, math.inf)
+    heap = [(0.0, 0, 0, 0)]
+    heap.pop()
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if edge[i, j, k]:
+                    heap.append((out[i, j, k], i, j, k))
+    heapq.heapify(heap)
+    while len(heap) > 0:
+        t, i, j, k = heapq.heappop(heap)
+        if inner[i, j, k] and t > best[i, j, k]:
+            continue  # a stale entry
+        for di in range(-1, 2):
+            a = i + di
+            if a < 0 or a >= nx:
+                continue
+            for dj in range(-1, 2):
+                b = j + dj
+                if b < 0 or b >= ny:
+                    continue
+                for dk in range(-1, 2):
+                    c = k + dk
+                    if c < 0 or c >= nz or not inner[a, b, c]:
+                        continue
+                    dx, dy, dz = di * spacing[0], dj * spacing[1], dk * spacing[2]
+                    nt = t + math.sqrt((dx * dx + dy * dy) + dz * dz) / fill_speed_mps
+                    if nt < best[a, b, c]:
+                        best[a, b, c] = nt
+                        heapq.heappush(heap, (nt, a, b, c))
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if inner[i, j, k] and best[i, j, k] < math.inf:
+                    out[i, j, k] = min(best[i, j, k], cap_s)
     return out
