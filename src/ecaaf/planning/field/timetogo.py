@@ -47,7 +47,10 @@ plus the distance to it at half the maximum speed, so the interpolant rises smoo
 of jumping to infinity; since that nearest cell may lie on the wall's far side, where T is lower,
 each blocked cell is then raised to rise from every free neighbour at that speed
 (:mod:`ecaaf.planning.field.fill`): in each grid cell the lowest corner is a free one, and the
-interpolant never descends from free space into a wall.
+interpolant never descends from free space into a wall. The cells inside a wall (no free
+neighbour) then take the shortest way through it from those raised cells at that speed, so that
+none is a pit: the descent from a UAV inside blocked cells (a corridor the field's cells close)
+always leads out.
 Cells that fast marching cannot reach get ``unreachable_time_s``.
 """
 
