@@ -369,14 +369,39 @@ class ExploredMap:
             )
         if cell_m is not None and abs(c - cell_m) > 1e-9:
             raise InputError(f"{p}: explored map has {c} m cells, the city grid has {cell_m} m")
+        return cls.from_arrays(lower, upper, quality, c, prior, str(p))
+
+    @classmethod
+    def from_arrays(
+        cls,
+        lower_m: NDArray[np.floating],
+        upper_m: NDArray[np.floating],
+        quality: NDArray[np.integer],
+        cell_m: float,
+        prior_max_m: float,
+        source: str = "explored map",
+    ) -> ExploredMap:
+        """A map from its arrays (copies), checked as :meth:`load` checks a file's; errors are
+        an :class:`InputError` "``source``: ..."."""
+        lower, upper, c, prior = lower_m, upper_m, cell_m, prior_max_m
+        if lower.ndim != 2 or lower.shape != upper.shape or lower.shape != quality.shape:
+            raise InputError(f"{source}: arrays lower_m/upper_m/quality must be 2-D and of one shape")
         if (
             not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)))
             or np.any(lower < 0)
             or np.any(lower > upper)
         ):
-            raise InputError(f"{p}: bounds must be finite with 0 <= lower_m <= upper_m")
+            raise InputError(f"{source}: bounds must be finite with 0 <= lower_m <= upper_m")
         if not (math.isfinite(c) and c > 0 and math.isfinite(prior) and prior >= 0):
-            raise InputError(f"{p}: cell_m must be a positive and prior_max_m a non-negative finite number")
+            raise InputError(
+                f"{source}: cell_m must be a positive and prior_max_m a non-negative finite number"
+            )
         if np.any(quality < np.iinfo(np.int8).min) or np.any(quality > np.iinfo(np.int8).max):
-            raise InputError(f"{p}: quality must fit in int8")
-        return cls(c, lower.astype(np.float64), upper.astype(np.float64), quality.astype(np.int8), prior)
+            raise InputError(f"{source}: quality must fit in int8")
+        return cls(
+            float(c),
+            np.array(lower, dtype=np.float64),
+            np.array(upper, dtype=np.float64),
+            np.array(quality, dtype=np.int8),
+            float(prior),
+        )

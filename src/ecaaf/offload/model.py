@@ -35,7 +35,9 @@ UAV stays local (it then does not depend on the link). The crossover uplink capa
 which the edge wins, is :func:`crossover_uplink_bps`.
 
 Speed limit (paper Sec. IV-B): ``v_max = min(v_uav, update_rate / frames_per_m)``; the paper's
-example: 10 Mbit/s / 1 Mbit = 10 frames/s, / 2 frames/m = 5 m/s.
+example: 10 Mbit/s / 1 Mbit = 10 frames/s, / 2 frames/m = 5 m/s. Over space a reused map
+already proves free (paper Sec. VI) the map-update rate no longer bounds the speed:
+:func:`speed_limit_over_known_mps`.
 """
 
 from __future__ import annotations
@@ -230,6 +232,21 @@ def speed_limit_mps(update_rate_hz: float, frames_per_m: float, max_speed_mps: f
     fpm = _positive("vision.frames_per_m", frames_per_m)
     vmax = _positive("uav.max_speed_mps", max_speed_mps)
     return min(vmax, r / fpm)
+
+
+def speed_limit_over_known_mps(update_limit_mps: float, known_stop_mps: float, max_speed_mps: float) -> float:
+    """The speed limit in force with a reused map (paper Sec. VI, "Map reuse"):
+    ``min(max_speed, max(update_limit, known_stop))``.
+
+    ``update_limit_mps``: the map-update limit (:func:`speed_limit_mps`); ``known_stop_mps``: the
+    speed from which the UAV can still stop before its path leaves the space the reused map
+    proves free (inf: none of its path within braking reach does; 0: it is not over known
+    space). Over known space the UAV needs no map updates, so only the speed it can brake from
+    before unknown space bounds it, and never below the map-update limit, which holds anywhere.
+    """
+    u = _nonneg("update_limit_mps", update_limit_mps)
+    k = _nonneg("known_stop_mps", known_stop_mps)
+    return min(_positive("uav.max_speed_mps", max_speed_mps), max(u, k))
 
 
 class OffloadModel:

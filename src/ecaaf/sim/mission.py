@@ -28,6 +28,19 @@ bursts and pose-noise spikes at 3, wrong CSI verdicts at 5, solver failures at 6
 Frames: the speed limit follows the full achievable update rate, but only
 ``mission.mapping_frame_rate_hz`` frames per second are actually rendered and fused (consecutive
 frames at 2 frames/m overlap almost entirely; rendering all of them would only cost time).
+
+Map reuse (paper Sec. VI; ``prior_map``, a :class:`~ecaaf.mapping.mapfile.MapState` of an
+earlier mission in the same city): the mission starts from that explored map (and ECAAF from
+its CSI corrections). The UAV is *over known space* when its planned path from where it is out
+to braking reach at full speed (``v_max^2 / 2 a_max`` + safety margin + 2 cells, as
+stop-before-unobserved) lies in space the prior map proves free, its own cell included. Then
+the map-update rate does not bound its speed and no mapping frame is captured (the paper:
+"the video processing is avoided"); near the edge of known space the limit in force is
+``min(v_max, max(update limit, speed it can stop from before unknown space))``
+(:func:`~ecaaf.offload.model.speed_limit_over_known_mps`), and stop-before-unobserved on the
+current map still applies. The planner plans with ``v_max`` where the prior map proves a point
+free (:class:`~ecaaf.planning.known_space.KnownSpaceBelief`). Without ``prior_map`` none of this
+runs: the mission is the paper's, bit for bit.
 """
 
 from __future__ import annotations
@@ -46,8 +59,11 @@ from ecaaf.config import Scenario
 from ecaaf.errors import InputError
 from ecaaf.geometry.los import LOS, NLOS
 from ecaaf.mapping.explored import ExploredMap
+from ecaaf.mapping.mapfile import MapState
 from ecaaf.offload.edge import default_processors
-from ecaaf.offload.model import ModeDecision, OffloadModel
+from ecaaf.offload.model import ModeDecision, OffloadModel, speed_limit_over_known_mps
+from ecaaf.planning.belief import PlannerBelief
+from ecaaf.planning.known_space import KnownSpaceBelief
 from ecaaf.planning.planner import OnlinePlanner
 from ecaaf.planning.strategies import Strategy, make_strategy
 from ecaaf.planning.trajectory import Plan
@@ -55,7 +71,7 @@ from ecaaf.sim import flight
 from ecaaf.sim.faults import FAULT_COLUMN, FaultInjector
 from ecaaf.sim.trace import MissionResult, ProcessingMode, SolverStats, SolverStatus, TraceRecorder
 from ecaaf.sim.truth import TrueChannel, TrueLink, pick_serving_bs
-from ecaaf.sim.wiring import predicted_state, strategy_inputs
+from ecaaf.sim.wiring import PlanningRadioMap, predicted_state, strategy_inputs
 from ecaaf.vision.camera import DepthCamera
 from ecaaf.vision.slam import SlamFeatures
 from ecaaf.world.city import City
@@ -76,6 +92,30 @@ class Sensed:
     decision: ModeDecision  # the offloading mode, map-update rate and speed limit in force
     replan_due: bool  # a replanning step (the serving BS reported CSI)
     solver_fault: bool = False  # an injected MPC solver failure at this replanning ([faults])
+    known_limit_mps: float | None = None  # with a reused map: the limit in force (module doc)
+
+    @property
+    def speed_limit_mps(self) -> float:
+        """The speed limit in force: the map-update limit, or over a reused map's known space
+        the higher limit it allows."""
+        return self.decision.speed_limit_mps if self.known_limit_mps is None else self.known_limit_mps
+
+
+@dataclass
+class FrameCount:
+    """Mapping frames of a mission: rendered and processed at the edge (offloaded) or onboard,
+    and those not captured because the UAV was over known space (map reuse)."""
+
+    edge: int = 0
+    local: int = 0
+    skipped_known: int = 0
+
+    @property
+    def processed(self) -> int:
+        return self.edge + self.local
+
+    def to_dict(self) -> dict[str, int]:
+        return {"edge": self.edge, "local": self.local, "skipped_known": self.skipped_known}
 
 
 @dataclass(frozen=True)
@@ -105,6 +145,8 @@ class Mission:
         start_m, destination_m: (x, y, z) in m, area frame; both in free space.
         strategy: a registered strategy name (``"baseline"``, ``"ecaaf"``, ``"globemap"`` or
             one of :func:`ecaaf.register_strategy`).
+        prior_map: the map state an earlier mission in this city ended with (map reuse, module
+            doc); None (default): the UAV knows nothing of the city at take-off.
 
     :meth:`run` flies until arrival, the time limit, a collision, a destination the belief
     cannot reach (``unreachable``) or a planner stall (``stalled``) and returns the :class:`~ecaaf.sim.trace.MissionResult` (one trace row per
@@ -112,7 +154,13 @@ class Mission:
     """
 
     def __init__(
-        self, scenario: Scenario, city: City, start_m: FloatArray, destination_m: FloatArray, strategy: str
+        self,
+        scenario: Scenario,
+        city: City,
+        start_m: FloatArray,
+        destination_m: FloatArray,
+        strategy: str,
+        prior_map: MapState | None = None,
     ) -> None:
         self.scenario, self.city = scenario, city
         self.start_m = np.asarray(start_m, dtype=np.float64).reshape(3)
@@ -120,9 +168,23 @@ class Mission:
         for name, p in (("start", self.start_m), ("destination", self.goal_m)):
             if not bool(city.is_free(p)):
                 raise InputError(f"{name} ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) m lies inside a building")
+        rc = scenario.radiomap
+        self.csi_bin_deg = (rc.nlos_azimuth_bin_deg, rc.nlos_elevation_bin_deg)
+        if prior_map is not None:
+            prior_map.check_city(city)
+            if prior_map.csi_bin_deg != self.csi_bin_deg:
+                raise InputError(
+                    f"saved map has CSI bins of {prior_map.csi_bin_deg[0]:g} x {prior_map.csi_bin_deg[1]:g} deg, "
+                    f"radiomap.nlos_azimuth/elevation_bin_deg are {self.csi_bin_deg[0]:g} x {self.csi_bin_deg[1]:g}"
+                )
+        self.prior_map = prior_map
         self.serving = pick_serving_bs(scenario, city, self.start_m, self.goal_m)
         self.truth = TrueChannel(scenario, city, self.serving, scenario.rng("truth", "shadowing", strategy))
-        self.explored = ExploredMap.empty(city.shape, city.cell_m, prior_max_m=scenario.city.height_max_m)
+        self.explored = (
+            ExploredMap.empty(city.shape, city.cell_m, prior_max_m=scenario.city.height_max_m)
+            if prior_map is None
+            else prior_map.explored.copy()
+        )
         self.camera = DepthCamera(scenario.vision)
         self.edge, self.onboard = default_processors(scenario)
         self.offload = OffloadModel(scenario.vision, scenario.offload, scenario.uav, radio=scenario.radio)
@@ -133,6 +195,15 @@ class Mission:
         self.strategy: Strategy = make_strategy(
             strategy, strategy_inputs(strategy, scenario, city, self.serving, self.explored, self.offload)
         )
+        #: What the planner plans with: the strategy, over a reused map's known space at v_max.
+        self.belief: PlannerBelief = self.strategy
+        self._known_upper_m: FloatArray | None = None  # the reused map's proven roof bounds
+        if prior_map is not None:
+            rm = self._radio_map()
+            if rm is not None:
+                rm.radio_map.restore_nlos_bins(self.serving, prior_map.csi_nlos_bins[self.serving])
+            self._known_upper_m = prior_map.explored.upper_m.copy()
+            self.belief = KnownSpaceBelief(self.strategy, self._known_upper_m, scenario.uav.max_speed_mps)
         # A strategy may weigh its objective differently (the planning section it plans with).
         own_planning = getattr(self.strategy, "planning_config", None)
         planning = own_planning(scenario.planning) if own_planning is not None else scenario.planning
@@ -162,6 +233,41 @@ class Mission:
         self._last_stop_cap_mps = math.inf  # the stop-before-unobserved cap of the last step flown
         self._field_wall_s: list[float] = []  # time-to-go field wall time per replanning step
         self.prepare_s = 0.0  # the pre-flight field solve (OnlinePlanner.prepare), set by run
+        self.frames = FrameCount()
+        self._update_limit_mps = 0.0  # the step's map-update limit (reused map only)
+        self._limit_in_force_mps: float | None = None  # the step's limit as flown (set by _fly)
+
+    def _radio_map(self) -> PlanningRadioMap | None:
+        """The strategy's radio map of its explored map (ECAAF's), if it has one."""
+        rm = getattr(self.strategy, "radio_map", None)
+        return (
+            rm
+            if isinstance(rm, PlanningRadioMap) and getattr(self.strategy, "explored", None) is self.explored
+            else None
+        )
+
+    def map_state(self) -> MapState:
+        """What this mission knows of the city now (its explored map and CSI corrections; a
+        reused map's corrections of other stations kept), to save for a later mission."""
+        bins = None if self.prior_map is None else self.prior_map.csi_nlos_bins.copy()
+        rm = self._radio_map()
+        if rm is not None:
+            bins = rm.radio_map.sticky_nlos.copy() if bins is None else bins | rm.radio_map.sticky_nlos
+        return MapState.of(self.strategy.name, self.city, self.explored, self.csi_bin_deg, bins)
+
+    def _known_stop_mps(self, plan: Plan | None) -> float:
+        """The speed from which the UAV can stop before its path leaves the space the reused map
+        proves free (inf: not within braking reach at full speed; 0: its own cell is not)."""
+        assert self._known_upper_m is not None
+        if plan is None:
+            return 0.0
+        nx, ny = self._known_upper_m.shape
+        c = self.city.cell_m
+        ix = min(max(int(self.p[0] / c), 0), nx - 1)
+        iy = min(max(int(self.p[1] / c), 0), ny - 1)
+        if not self.p[2] > self._known_upper_m[ix, iy]:
+            return 0.0
+        return self._stop_before_unobserved_mps(plan, self._known_upper_m)
 
     # -- the step, as in Fig. 4 -------------------------------------------------------------------
     def step(self) -> str | None:
@@ -175,11 +281,11 @@ class Mission:
         status, replanned = SolverStatus.NOT_REPLANNED, False
         if sensed.replan_due:
             self.plan = self.planner.replan(
-                self.strategy,
+                self.belief,
                 self.p,
                 self.v,
                 self.t_s,
-                sensed.decision.speed_limit_mps,
+                sensed.speed_limit_mps,
                 solver_fault=sensed.solver_fault,
             )  # 6.
             self._field_wall_s.append(self.plan.field_wall_s)
@@ -205,7 +311,16 @@ class Mission:
             los=bool(link.los[self.serving]),
         )  # 2.
         decision = self.faults.offload_decision(decision)
-        self._capture(decision.mode, decision.frame_rate_hz, link)  # 3.
+        self._limit_in_force_mps = None
+        known_limit, over_known = None, False
+        if self._known_upper_m is not None:
+            self._update_limit_mps = decision.speed_limit_mps
+            stop = self._known_stop_mps(self.plan)
+            over_known = stop == math.inf
+            known_limit = speed_limit_over_known_mps(
+                decision.speed_limit_mps, stop, self.scenario.uav.max_speed_mps
+            )
+        self._capture(decision.mode, decision.frame_rate_hz, link, over_known)  # 3.
         changed = self._receive_features()  # 4.
         if changed[0].size:
             self.strategy.observe_map(*changed)
@@ -217,7 +332,7 @@ class Mission:
             self.csi_reports += 1
             solver_fault = injected.solver_failure
             self._next_replan_s += self.scenario.planning.replan_period_s
-        return Sensed(p_k, link, decision, due, solver_fault)
+        return Sensed(p_k, link, decision, due, solver_fault, known_limit)
 
     def act(
         self,
@@ -232,9 +347,9 @@ class Mission:
         ``stop_upper_m``: the heights the UAV must stop before (default: the explored map's upper
         bounds, every cell not proven free)."""
         if stop_upper_m is None:
-            self._fly(sensed.decision.speed_limit_mps, self.scenario.mission.dt_s)  # 7.
+            self._fly(sensed.speed_limit_mps, self.scenario.mission.dt_s)  # 7.
         else:
-            self._fly(sensed.decision.speed_limit_mps, self.scenario.mission.dt_s, stop_upper_m)
+            self._fly(sensed.speed_limit_mps, self.scenario.mission.dt_s, stop_upper_m)
         return self._close_step(sensed, status, replanned)
 
     def _close_step(self, sensed: Sensed, status: int, replanned: bool) -> str | None:
@@ -285,7 +400,7 @@ class Mission:
         self._tau_s = 0.0
         if self._unobserved is None or self._unobserved[0] != self.map_version:
             self._unobserved = (self.map_version, self.explored.unobserved_upper_m())
-        self._fly(sensed.decision.speed_limit_mps, dt, self._unobserved[1])  # 7.
+        self._fly(sensed.speed_limit_mps, dt, self._unobserved[1])  # 7.
         # The fence's braking is exact in continuous time; a step's discretisation (and an
         # acceleration shared with a horizontal change) can still carry the UAV a few
         # centimetres past a face: the autopilot's geofence holds it there (counted).
@@ -298,7 +413,7 @@ class Mission:
         report = CommandReport(
             command_mps=cmd,
             fenced_mps=capped,
-            speed_limit_mps=float(sensed.decision.speed_limit_mps),
+            speed_limit_mps=float(sensed.speed_limit_mps),
             unobserved_cap_mps=self._last_stop_cap_mps,
             speed_mps=_norm3(self.v),
             geofence_held=fenced,
@@ -306,15 +421,19 @@ class Mission:
         return reason, report
 
     # -- stages ---------------------------------------------------------------------------------
-    def _capture(self, mode: str, frame_rate_hz: float, link: TrueLink) -> None:
+    def _capture(self, mode: str, frame_rate_hz: float, link: TrueLink, over_known: bool = False) -> None:
         """Render mapping frames at the mode's frame rate, capped by ``mapping_frame_rate_hz``;
-        an edge frame's feature message arrives after its drawn latency, or is lost."""
+        an edge frame's feature message arrives after its drawn latency, or is lost. Over a
+        reused map's known space a frame that is due is not captured (counted)."""
         dt = self.scenario.mission.dt_s
         self._frame_credit = min(self._frame_credit + frame_rate_hz * dt, 1.0)
         if self._frame_credit < 1.0 or self.t_s + 1e-9 < self._next_render_s:
             return
         self._frame_credit = 0.0
         self._next_render_s = self.t_s + 1.0 / self.scenario.mission.mapping_frame_rate_hz
+        if over_known:
+            self.frames.skipped_known += 1
+            return
         yaw = self._camera_yaw()
         choose = getattr(self.strategy, "camera_yaw_rad", None)  # active perception (optional hook)
         if choose is not None:
@@ -326,6 +445,10 @@ class Mission:
         self.camera_yaw_rad = yaw
         frame = self.camera.render(self.city, self.p, yaw_rad=yaw)
         processor = self.edge if mode == "edge" else self.onboard
+        if mode == "edge":
+            self.frames.edge += 1  # offloaded (its reply may be lost, or never come)
+        else:
+            self.frames.local += 1
         if mode == "edge" and not self.faults.edge_answers():  # a down edge: no reply ever comes
             return
         spike_m = self.faults.pose_noise_m(mode)
@@ -402,6 +525,12 @@ class Mission:
         corridor that the planner verified.
         """
         plan = self.plan
+        if self._known_upper_m is not None:  # the flown plan's own known-space limit (module doc)
+            known = speed_limit_over_known_mps(
+                self._update_limit_mps, self._known_stop_mps(plan), self.scenario.uav.max_speed_mps
+            )
+            speed_limit_mps = min(speed_limit_mps, known)
+        self._limit_in_force_mps = speed_limit_mps
         if plan is None:
             self.v = np.zeros(3)
             return
@@ -459,9 +588,8 @@ class Mission:
 
     def _record_sensed(self, sensed: Sensed, status: int, replanned: bool) -> None:
         d = sensed.decision
-        self._record(
-            sensed.position_m, sensed.link, d.mode, d.update_rate_hz, d.speed_limit_mps, status, replanned
-        )
+        limit = sensed.speed_limit_mps if self._limit_in_force_mps is None else self._limit_in_force_mps
+        self._record(sensed.position_m, sensed.link, d.mode, d.update_rate_hz, limit, status, replanned)
 
     def _record(
         self,
@@ -506,7 +634,7 @@ class Mission:
         report = log.isEnabledFor(logging.INFO)
         next_report = t0 + PROGRESS_EVERY_WALL_S
         # Pre-flight (inside the mission's wall time): the field's one-time costs before take-off.
-        self.prepare_s = self.planner.prepare(self.strategy, self.p)
+        self.prepare_s = self.planner.prepare(self.belief, self.p)
         while reason is None:
             reason = self.step()
             if report and (now := time.perf_counter()) >= next_report:
@@ -531,9 +659,11 @@ class Mission:
                 los=bool(link.los[self.serving]),
             )
             d = self.faults.offload_decision(d)
-            self._record(
-                self.p, link, d.mode, d.update_rate_hz, d.speed_limit_mps, SolverStatus.NOT_REPLANNED, False
-            )
+            limit = d.speed_limit_mps
+            if self._known_upper_m is not None:
+                v_max = self.scenario.uav.max_speed_mps
+                limit = speed_limit_over_known_mps(limit, self._known_stop_mps(self.plan), v_max)
+            self._record(self.p, link, d.mode, d.update_rate_hz, limit, SolverStatus.NOT_REPLANNED, False)
         text = {
             "arrived": "reached the destination",
             "time_limit": f"time limit {self.scenario.mission.time_limit_s} s reached",
@@ -579,7 +709,12 @@ def _status_of(plan: Plan) -> SolverStatus:
 
 
 def run_mission(
-    scenario: Scenario, city: City, start_m: FloatArray, destination_m: FloatArray, strategy: str
+    scenario: Scenario,
+    city: City,
+    start_m: FloatArray,
+    destination_m: FloatArray,
+    strategy: str,
+    prior_map: MapState | None = None,
 ) -> MissionResult:
     """Fly one strategy from start to destination in closed loop (:class:`Mission`).
 
@@ -590,9 +725,12 @@ def run_mission(
         destination_m: destination (3,), m.
         strategy: a registered strategy name (``"baseline"``, ``"ecaaf"``, ``"globemap"`` or one
             added with :func:`ecaaf.planning.strategies.register_strategy`).
+        prior_map: start from this saved map state of an earlier mission in ``city`` (map
+            reuse, :class:`Mission`; :meth:`ecaaf.mapping.mapfile.MapState.load` reads one);
+            None = start knowing nothing.
 
     Returns:
         The :class:`~ecaaf.sim.trace.MissionResult`: the trace (one row per ``mission.dt_s``
         step), the end reason and the solver statistics.
     """
-    return Mission(scenario, city, start_m, destination_m, strategy).run()
+    return Mission(scenario, city, start_m, destination_m, strategy, prior_map).run()

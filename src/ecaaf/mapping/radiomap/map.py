@@ -555,6 +555,21 @@ class RadioMap:
         self._capacity_bps[b].reshape(-1, nz)[at] = self.capacity_nlos_bps[b].reshape(-1, nz)[at]
         return CsiCorrection(int(new.size), int(rows.size), ignored)
 
+    def restore_nlos_bins(self, b: int, marked: NDArray[np.bool_]) -> int:
+        """Mark BS ``b``'s CSI bins ``marked`` (bool, one per bin) NLoS for good, as earlier
+        :meth:`apply_csi` verdicts did (a saved map's corrections, :mod:`ecaaf.mapping.mapfile`).
+        Every column of ``b`` is recomputed when next read, so the tables equal those of a map
+        that received the verdicts. Returns the number of bins newly marked."""
+        self._tables(b)
+        m = np.asarray(marked)
+        if m.dtype != np.bool_ or m.shape != self.sticky_nlos[b].shape:
+            raise InputError(f"marked must be a bool array of shape {self.sticky_nlos[b].shape}")
+        new = m & ~self.sticky_nlos[b]
+        if new.any():
+            self.sticky_nlos[b] |= new
+            self._dirty[b][:] = 1
+        return int(np.count_nonzero(new))
+
     # -- files ----------------------------------------------------------------------------------
     def save(self, path: str | Path) -> None:
         """Write the map as a compressed ``.npz`` (numpy, no pickles; pending columns are
