@@ -7,6 +7,12 @@ the resolved config, seed and package version), ``trajectories.png`` (Fig. 3),
 ``timing.json`` (wall-clock statistics) and one trace per strategy (``trace_<name>.csv``, or
 ``.parquet`` when asked for). Every file is written atomically; ``metrics.json`` last, so its
 presence means the case study finished.
+
+Map reuse (paper Sec. VI, ``docs/map-reuse.md``): with ``save_maps`` each strategy's map state at
+its mission's end is written as ``map_<name>.npz`` (:mod:`ecaaf.mapping.mapfile`); with
+``prior_maps`` each strategy starts from its given map. With either, ``metrics.json`` gains a
+``map_reuse`` entry (per strategy: the mapping frames offloaded, processed onboard and not
+captured over known space, and the map it started from); with neither it is what it always was.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +35,7 @@ from ecaaf.errors import InputError
 from ecaaf.experiments.endpoints import mission_endpoints
 from ecaaf.io import atomic_write_text
 from ecaaf.logs import announce_compilation
+from ecaaf.mapping.mapfile import MapState
 from ecaaf.sim.metrics import MissionMetrics, compute_metrics
 from ecaaf.sim.mission import Mission
 from ecaaf.sim.trace import MissionResult, TraceFormat, check_trace_format, write_trace
@@ -59,6 +67,23 @@ class CaseStudy:
     wall_s: dict[str, float]
     _csi: dict[str, Any] | None = None
     written: list[Path] = field(default_factory=list)
+    prior_maps: dict[str, MapState] | None = None  # the map each strategy started from (map reuse)
+    save_maps: bool = False  # write map_<name>.npz (map reuse)
+
+    @property
+    def reuse(self) -> bool:
+        """Map reuse was asked for (a prior map or saved maps)."""
+        return self.prior_maps is not None or self.save_maps
+
+    def map_reuse(self) -> dict[str, Any]:
+        """Per strategy: its mapping frames and the map it started from (``metrics.json``)."""
+        return {
+            name: {
+                "frames": m.frames.to_dict(),
+                "prior_map": None if m.prior_map is None else m.prior_map.strategy,
+            }
+            for name, m in self.missions.items()
+        }
 
     @property
     def serving_bs(self) -> int:
@@ -81,6 +106,15 @@ class CaseStudy:
             f"expected P(NLoS | LoS) {100 * e['miss_los_rate']:.2f} %, P(LoS | NLoS) {100 * e['false_los_rate']:.2f} %;"
             f" in the missions {said} of {total} verdicts wrong"
         )
+        if self.reuse:
+            lines.append(
+                "mapping frames (offloaded / onboard / not captured over known space): "
+                + "; ".join(
+                    f"{n} {m.frames.edge} / {m.frames.local} / {m.frames.skipped_known}"
+                    + ("" if m.prior_map is None else f" (from the {m.prior_map.strategy} map)")
+                    for n, m in self.missions.items()
+                )
+            )
         lines.append(
             "paper (Sec. V-B example): "
             + "; ".join(
@@ -156,6 +190,8 @@ class CaseStudy:
                 for name, r in self.results.items()
             },
         }
+        if self.reuse:
+            doc["map_reuse"] = self.map_reuse()
         return json.dumps(doc, indent=2, sort_keys=True, allow_nan=False)
 
 
@@ -165,6 +201,8 @@ def run_case_study(
     *,
     city: City | None = None,
     trace_format: TraceFormat | str = "csv",
+    prior_maps: dict[str, MapState] | None = None,
+    save_maps: bool = False,
 ) -> CaseStudy:
     """Fly the configured strategies (default Baseline, ECAAF, GlobeMap) through one city between
     one start/destination pair (paper Sec. V-A), and optionally write the outputs.
@@ -177,6 +215,10 @@ def run_case_study(
             any mission flies.
         city: the true city; None = :func:`ecaaf.world.build_city` of the scenario.
         trace_format: ``"csv"`` (default) or ``"parquet"`` (needs pyarrow; checked first).
+        prior_maps: per strategy the map state it starts from (map reuse; every strategy of
+            ``mission.strategies`` must have one); checked against the city before any flies.
+        save_maps: write each strategy's final map state as ``map_<name>.npz`` (needs
+            ``out_dir``).
 
     Returns:
         The :class:`CaseStudy`: per strategy the mission result (trace), its
@@ -186,16 +228,25 @@ def run_case_study(
     fmt = check_trace_format(trace_format)
     if out_dir is not None:
         check_out_dir(Path(out_dir))
+    elif save_maps:
+        raise InputError("save_maps needs an output directory")
     scenario = load_scenario() if scenario is None else scenario
+    if prior_maps is not None:
+        missing = [n for n in scenario.mission.strategies if n not in prior_maps]
+        if missing:
+            raise InputError(f"no saved map for strategy {missing[0]!r}")
     announce_compilation()
     log.info("case study, seed %d: building the city", scenario.seed)
-    cs = _fly_case_study(scenario, build_city(scenario) if city is None else city)
+    cs = _fly_case_study(scenario, build_city(scenario) if city is None else city, prior_maps)
+    cs.prior_maps, cs.save_maps = prior_maps, save_maps
     if out_dir is not None:
         cs.written = write_case_study(cs, Path(out_dir), trace_format=fmt)
     return cs
 
 
-def _fly_case_study(scenario: Scenario, city: City) -> CaseStudy:
+def _fly_case_study(
+    scenario: Scenario, city: City, prior_maps: dict[str, MapState] | None = None
+) -> CaseStudy:
     start, goal = mission_endpoints(scenario, city)
     log.info(
         "start (%.0f, %.0f, %.0f) m, destination (%.0f, %.0f, %.0f) m, %.0f m apart; preparing %s",
@@ -204,7 +255,12 @@ def _fly_case_study(scenario: Scenario, city: City) -> CaseStudy:
         float(np.linalg.norm(goal[:2] - start[:2])),
         ", ".join(scenario.mission.strategies),
     )
-    missions = {name: Mission(scenario, city, start, goal, name) for name in scenario.mission.strategies}
+    missions = {
+        name: Mission(scenario, city, start, goal, name)
+        if prior_maps is None
+        else Mission(scenario, city, start, goal, name, prior_maps[name])
+        for name in scenario.mission.strategies
+    }
     results: dict[str, MissionResult] = {}
     wall: dict[str, float] = {}
     for name, m in missions.items():
@@ -227,6 +283,20 @@ def _fly_case_study(scenario: Scenario, city: City) -> CaseStudy:
     return CaseStudy(scenario, city, start, goal, missions, results, metrics, wall)
 
 
+def map_file_name(strategy: str) -> str:
+    """The file a case study saves a strategy's map state in (``--save-maps``)."""
+    return f"map_{strategy}.npz"
+
+
+def load_prior_maps(path: Path, strategies: Sequence[str]) -> dict[str, MapState]:
+    """The maps ``--map PATH`` names, per strategy: a map file (every strategy starts from it)
+    or a directory of ``map_<strategy>.npz`` files (a ``--save-maps`` case study's)."""
+    if path.is_dir():
+        return {n: MapState.load(path / map_file_name(n)) for n in strategies}
+    state = MapState.load(path)
+    return dict.fromkeys(strategies, state)
+
+
 def check_out_dir(out_dir: Path) -> None:
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"output directory {out_dir} is a file")
@@ -240,6 +310,11 @@ def write_case_study(cs: CaseStudy, out_dir: Path, trace_format: TraceFormat | s
     check_out_dir(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [write_trace(r.trace, out_dir / f"trace_{name}.{fmt}", fmt) for name, r in cs.results.items()]
+    if cs.save_maps:
+        for name, m in cs.missions.items():
+            path = out_dir / map_file_name(name)
+            m.map_state().save(path)
+            written.append(path)
     png = out_dir / "trajectories.png"
     save_trajectories_png(
         cs.city,

@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ecaaf.planning.belief import FloatArray, PlannerBelief
 
@@ -42,7 +43,7 @@ class KnownSpaceBelief:
     def obstacle_heights_m(self) -> FloatArray:
         return self.base.obstacle_heights_m
 
-    def known_free(self, xyz_m: FloatArray) -> FloatArray:
+    def known_free(self, xyz_m: FloatArray) -> NDArray[np.bool_]:
         """Whether points (..., 3) lie above the reused map's proven roof bound of their cell
         (points outside the area count in the nearest edge cell)."""
         p = np.asarray(xyz_m, dtype=np.float64)
@@ -50,7 +51,7 @@ class KnownSpaceBelief:
         c = self.base.cell_m
         ix = np.clip(np.floor(np.nan_to_num(p[..., 0] / c)), 0, nx - 1).astype(np.intp)
         iy = np.clip(np.floor(np.nan_to_num(p[..., 1] / c)), 0, ny - 1).astype(np.intp)
-        known: FloatArray = p[..., 2] > self.known_upper_m[ix, iy]
+        known: NDArray[np.bool_] = p[..., 2] > self.known_upper_m[ix, iy]
         return known
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
