@@ -60,6 +60,14 @@ class CampaignConfig(Section):
     distance_max_m: float = Field(
         400.0, gt=0, le=10_000, description="Longest start-destination distance, m (paper: 400 m)."
     )
+    missions_per_city: int = Field(
+        1,
+        ge=1,
+        le=20,
+        description="Missions flown in sequence in each city, each strategy's starting from its previous "
+        "mission's map (map reuse, docs/map-reuse.md): test i is mission i % N of city i // N. "
+        "1 = the paper's campaign: one mission per city, from nothing.",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> CampaignConfig:

@@ -170,28 +170,46 @@ def config_hash(scenario: Scenario, runner_ref: str) -> str:
 
     data = scenario.model_dump(mode="json")
     data["campaign"].pop("tests")
+    if data["campaign"]["missions_per_city"] == 1:  # the campaigns from before the setting: same hash
+        data["campaign"].pop("missions_per_city")
     doc = {"format": FORMAT_VERSION, "runner": runner_ref, "scenario": data, "version": __version__}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
 def derive_test_scenario(scenario: Scenario, index: int) -> Scenario:
-    """Test ``index``'s scenario: derived seed, its city's free-space endpoints filled in."""
+    """Test ``index``'s scenario: derived seed, its city's free-space endpoints filled in.
+
+    With ``campaign.missions_per_city = N``, test ``index`` is mission ``index % N`` of city
+    ``index // N``: the city's seed is drawn for ``index // N`` and the mission's endpoints by
+    :func:`city_mission_scenario` (N = 1: test i is city i, as always)."""
     from ecaaf.world import build_city
 
-    seed = int(scenario.rng("campaign", "test", index).integers(0, 2**63 - 1))
+    city_index = index // scenario.campaign.missions_per_city
+    seed = int(scenario.rng("campaign", "test", city_index).integers(0, 2**63 - 1))
     data = scenario.model_dump(mode="json")
     data["seed"] = seed
     data["mission"]["start_m"] = data["mission"]["destination_m"] = None
     derived = scenario_from_dict(data)
-    city = build_city(derived)
-    cc = scenario.campaign
+    return city_mission_scenario(derived, build_city(derived), index % scenario.campaign.missions_per_city)
+
+
+def city_mission_scenario(city_scenario: Scenario, city: City, mission: int) -> Scenario:
+    """The scenario of mission ``mission`` (0, 1, ...) in a campaign test's city: its endpoints
+    drawn in free street space with ``rng("campaign", "endpoints")`` for mission 0 (the paper's
+    campaign) and ``rng("campaign", "endpoints", "mission", k)`` for mission k > 0, written into
+    ``mission.start_m/destination_m``. ``city_scenario``: the city's (its derived seed)."""
+    cc = city_scenario.campaign
+    keys: tuple[str | int, ...] = (
+        ("campaign", "endpoints") if mission == 0 else ("campaign", "endpoints", "mission", mission)
+    )
     start, dest = draw_endpoints(
         city,
-        derived.rng("campaign", "endpoints"),
+        city_scenario.rng(*keys),
         cc.distance_min_m,
         cc.distance_max_m,
-        clearance_m=scenario.planning.safety_margin_m,
+        clearance_m=city_scenario.planning.safety_margin_m,
     )
+    data = city_scenario.model_dump(mode="json")
     data["mission"]["start_m"] = [float(v) for v in start]
     data["mission"]["destination_m"] = [float(v) for v in dest]
     return scenario_from_dict(data)
@@ -262,7 +280,7 @@ def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, A
         if m.wall_s is not None:  # the runner timed its missions: per-strategy real-time factors
             timing.setdefault("missions", {})[s] = {"wall_s": float(m.wall_s), "sim_s": float(m.duration_s)}
     assert ts.mission.start_m is not None and ts.mission.destination_m is not None
-    return {
+    record = {
         "test": index,
         "seed": ts.seed,
         "start_m": list(ts.mission.start_m),
@@ -271,6 +289,10 @@ def run_one_test(scenario_json: str, index: int, runner_ref: str) -> dict[str, A
         "safety": safety,
         TIMING_KEY: timing,  # taken out by the parent into timing/, never written into the record
     }
+    n = scenario.campaign.missions_per_city
+    if n > 1:  # map reuse: which city, and which of its missions (records of N = 1 as always)
+        record["city"], record["mission"] = divmod(index, n)
+    return record
 
 
 def run_test_tasks(tasks: list[Task], workers: int = 1, client: Any = None) -> Iterable[tuple[int, Any]]:
