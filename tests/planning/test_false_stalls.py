@@ -268,3 +268,35 @@ def test_no_pit_inside_a_wall_behind_its_raised_face() -> None:
     # From where the UAV hovered (2 m short of the corner's node row) the walk leaves the wall.
     path = fld.descent_path(np.array([118.1, 57.9, 30.0]), 30.0, 2.0)
     assert path[:, 1].max() > 66.0, path
+
+
+def test_cells_over_a_roof_lead_out_over_it_not_through_the_block() -> None:
+    """Campaign seed 0, test 12 (ECAAF): the UAV flew at the 50 m ceiling over a 46 m roof
+    (inflated 49 m: the gate lets it fly there) whose field cells the extra clearance over roofs
+    closes (46 + 3 + 2.5 m), and hovered there for 60 s, 91.7 m from its goal. Those cells have
+    no reached neighbour: the march inside walls gave them the shortest way out through the
+    block below them, to its far face at a low, fast layer (21.0 s), under the street beside
+    the roof at the ceiling (23.5 s), where the link was slow: -grad T pointed down into the
+    roof, the cones and the plans with it. Here the same on a 160 m area, slow above 35 m: the
+    cells the UAV may fly in now take their way out through such cells, the matter under them
+    rises from them, and the descent from over the roof stays above it until it is past it."""
+    heights = np.zeros((160, 120))
+    heights[40:120, 30:90] = 46.0
+
+    def speed(p: np.ndarray) -> np.ndarray:  # slow at the ceiling (ECAAF's link-limited speed there)
+        return np.where(p[..., 2] < 35.0, 10.0, 2.0)
+
+    belief = FunctionBelief(1.0, heights, speed, lambda p: np.zeros(p.shape[:-1]))
+    goal = np.array([140.0, 60.0, 20.0])  # 17 m east of the block's inflated face, at 20 m
+    grid = FieldGrid.for_area(160.0, 120.0, 10.0, 50.0)
+    fld = compute_time_to_go(belief, goal, grid, 3.0, 15.0, vertical_extra_m=2.5)
+    x, y = grid.x_m, grid.y_m
+    over_roof = (x[:, None] > 44.0) & (x[:, None] < 116.0) & (y[None, :] > 34.0) & (y[None, :] < 86.0)
+    assert fld.blocked[over_roof, -1].all() and not fld.reached[over_roof].any()
+    # Over the roof, the matter under each ceiling cell lies above it (the former fill: 0.9 s below).
+    assert (fld.time_s[over_roof, -2] > fld.time_s[over_roof, -1]).all()
+    for start in ([80.0, 60.0, 49.96], [100.0, 40.0, 49.96], [60.0, 80.0, 49.96]):
+        path = fld.descent_path(np.array(start), 150.0, 2.0)
+        on_roof = (path[:, 0] > 37.0) & (path[:, 0] < 123.0) & (path[:, 1] > 27.0) & (path[:, 1] < 93.0)
+        assert not on_roof[-1], path[::5]  # it leaves the roof ...
+        assert (path[on_roof, 2] >= 49.0).all(), path[::5]  # ... above its inflated top (the former: 44.4 m)

@@ -5,7 +5,7 @@ overrides named (the campaign's derived scenario, city and endpoints:
 :func:`ecaaf.experiments.campaign.campaign_test_case`); ``scripts/replay_campaign_test.py TEST
 STRATEGY --seed SEED --set KEY=VALUE`` flies the same. The mechanisms are rebuilt by hand in
 ``tests/planning/test_false_stalls.py``. One case per mechanism is replayed by default, on the
-defaults and on the new defaults (12 missions, 3-20 s each with the suite's interpreted MPC);
+defaults and on the new defaults (14 missions, 3-20 s each with the suite's interpreted MPC);
 ``ECAAF_ALL_STALL_CASES=1`` adds the other missions found (12 more, ECAAF's 10-20 s each).
 
 The cases are checked on the defaults of the time of writing and on those the project is moving
@@ -39,6 +39,13 @@ CASES: tuple[tuple[int, int, str, dict[str, dict[str, Any]], str], ...] = (
     (0, 9, "baseline", {"planning": {"nlos_weight": 0.0}}, "braked out of the area: InputError"),
     (1, 19, "ecaaf", {}, "hovered in a street slot after 11 m: a wall corner filled below the others"),
     (0, 1, "baseline", {}, "hovered 1.7 m short of a corridor's end: a pit behind the wall's raised face"),
+    (
+        0,
+        12,
+        "ecaaf",
+        {},
+        "hovered at the ceiling over a roof: its field cells' way out ran through the block",
+    ),
 )
 
 #: The other missions found stalling, by the same mechanisms (10-20 s each for ECAAF): replayed

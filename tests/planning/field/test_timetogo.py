@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from ecaaf.planning.field import FieldGrid, compute_time_to_go
+from ecaaf.planning.field.inputs import solid_layers
 
 from .._scenes import const_belief
 
@@ -251,14 +253,28 @@ def test_every_wall_cell_rises_from_each_free_neighbour(seed: int) -> None:
     assert checked > 100, checked  # the scene has walls next to free cells
 
 
+def _via(T: np.ndarray, mask: np.ndarray, cell: tuple[int, int, int], step: np.ndarray) -> np.ndarray:
+    """``T + distance / 7.5 m/s`` (the fill speed) from each ``mask`` cell of ``cell``'s 26-neighbourhood."""
+    c = np.array(cell)
+    lo = np.maximum(c - 1, 0)
+    nb = np.argwhere(mask[tuple(slice(a, b + 2) for a, b in zip(lo, c, strict=True))]) + lo
+    nb = nb[(nb != c).any(axis=1)]
+    return T[nb[:, 0], nb[:, 1], nb[:, 2]] + np.linalg.norm((nb - c) * step, axis=1) / 7.5
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_inside_a_wall_every_cell_is_the_shortest_way_out(seed: int) -> None:
-    """Brute force over random blocks: each blocked cell with no reached neighbour (inside a
-    wall) that any wall cell next to free space connects to holds the shortest path through the
-    wall from those raised cells at the fill speed, i.e. ``min over its blocked neighbours of
-    T + distance / fill speed`` (the Bellman equation, checked cell by cell), so it has a lower
-    neighbour and no wall cell is a pit. The former fill kept the nearest-cell value there, which
-    could lie below the raised cells next to free space (campaign seed 0 test 1;
+    """Brute force over random blocks, roofs closed by the field's extra clearance: no wall cell
+    is a pit; each with no reached neighbour (inside a wall) that any wall cell next to free
+    space connects to holds the shortest path through the wall from those at the fill speed,
+    i.e. ``min over its wall neighbours of T + distance / fill speed`` (the Bellman equation,
+    checked cell by cell), except where matter meets a flyable cell (blocked, but some fine
+    cell of it free at its altitude) that has no reached neighbour and a flyable path to one
+    (26-connected components, scipy's ``label``): the solid cell there is ``max over such
+    neighbours of T + distance / fill speed`` (a solid cell next to free space at least
+    that). The former fill kept the nearest-cell value inside walls, which could lie below the
+    raised cells next to free space (campaign seed 0 test 1); its march through matter made
+    the cells over a roof lower than the free cells beside them (seed 0 test 12;
     ``tests/planning/test_false_stalls.py``)."""
     rng = np.random.default_rng(seed)
     heights = np.zeros((120, 120))
@@ -268,21 +284,34 @@ def test_inside_a_wall_every_cell_is_the_shortest_way_out(seed: int) -> None:
         heights[x : x + w, y : y + d] = rng.uniform(5.0, 60.0)
     heights[50:75, 50:75] = 0.0
     grid = FieldGrid.for_area(120.0, 120.0, 10.0, 50.0, xy_step_m=4.0, z_step_m=10.0)
-    fld = compute_time_to_go(const_belief(heights, 10.0), np.array([62.0, 62.0, 50.0]), grid, MARGIN_M, 15.0)
-    T, reached, blocked = fld.time_s, fld.reached, fld.blocked
+    fld = compute_time_to_go(
+        const_belief(heights, 10.0), np.array([62.0, 62.0, 50.0]), grid, MARGIN_M, 15.0, vertical_extra_m=2.5
+    )
+    T, reached, blocked, cap = fld.time_s, fld.reached, fld.blocked, fld.unreachable_time_s
     wall = blocked & ~reached
+    cube = np.ones((3, 3, 3), dtype=bool)
+    edge = wall & ndimage.binary_dilation(reached, cube)
+    flyable = wall & ~solid_layers(heights, 1.0, MARGIN_M, grid)
+    labels, _ = ndimage.label(flyable, cube)
+    way_out = flyable & np.isin(labels, np.unique(labels[flyable & edge]))
+    lifts = way_out & ~edge  # flyable cells with a flyable way out and no reached neighbour
     step = np.array([grid.xy_step_m, grid.xy_step_m, grid.z_step_m])
-    inside = 0
+    inside = faces = 0
     for i, j, k in np.argwhere(wall):
         lo = np.maximum(np.array([i, j, k]) - 1, 0)
         box = tuple(slice(a, b) for a, b in zip(lo, (i + 2, j + 2, k + 2), strict=True))
-        assert T[box].min() < T[i, j, k] or T[i, j, k] >= fld.unreachable_time_s, (i, j, k)  # no pit
-        if reached[box].any():
+        assert T[box].min() < T[i, j, k] or T[i, j, k] >= cap, (i, j, k)  # no pit
+        rise = _via(T, lifts, (i, j, k), step) if not flyable[i, j, k] else np.empty(0)
+        if edge[i, j, k]:
+            if rise.size:
+                assert T[i, j, k] >= min(float(rise.max()), cap) - 1e-12, (i, j, k)
             continue
-        nb = np.argwhere(wall[box]) + lo
-        nb = nb[(nb != np.array([i, j, k])).any(axis=1)]
-        dist = np.linalg.norm((nb - np.array([i, j, k])) * step, axis=1)
-        best = float((T[nb[:, 0], nb[:, 1], nb[:, 2]] + dist / 7.5).min())
-        np.testing.assert_allclose(T[i, j, k], min(best, fld.unreachable_time_s), rtol=1e-12, atol=1e-12)
-        inside += 1
+        if rise.size:
+            np.testing.assert_allclose(T[i, j, k], min(float(rise.max()), cap), rtol=1e-12, atol=1e-12)
+            faces += 1
+        else:
+            best = float(_via(T, wall, (i, j, k), step).min())
+            np.testing.assert_allclose(T[i, j, k], min(best, cap), rtol=1e-12, atol=1e-12)
+            inside += 1
     assert inside > 100, inside  # the scene has walls thicker than one cell
+    assert faces > 10, faces  # ... and roofs the extra clearance closes, with matter under them

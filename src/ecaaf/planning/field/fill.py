@@ -31,6 +31,17 @@ the cones and the plans ended, and the UAV hovered there until the stall window 
 cells with no reached neighbour are therefore marched from the raised ones through the wall at
 the fill speed (:func:`raise_pits`' second pass): every blocked cell has a lower neighbour, so
 the descent from inside a wall always leads out of it.
+
+The shortest way through the wall may run through matter, though, and not every blocked cell
+is matter: the field closes a cell where any fine cell under it is inflated above the layer,
+and over a roof by an extra clearance besides, where the gate lets the UAV fly. Campaign seed 0
+test 12 (ECAAF) flew at the 50 m ceiling over a 46 m roof (inflated 49 m, closed by the 2.5 m
+extra) and hovered there for 60 s, 91.7 m from its goal: the cells over the roof, with no
+reached neighbour, took the way down through the block to its far face at a low layer (21.0 s),
+under the street beside the roof at the ceiling (23.5 s), where the link was slow; ``-grad T``
+pointed down into the roof. The cells the UAV may fly in (*flyable*: not solid, some fine cell
+free at the layer's altitude) are therefore marched through flyable cells first, and the matter
+next to those with no reached neighbour rises from them, before the rest is marched.
 """
 
 from __future__ import annotations
@@ -45,7 +56,6 @@ from numpy.typing import NDArray
 __all__ = ["raise_pits"]
 
 
-@numba.njit(cache=True)
 def raise_pits(
     filled: NDArray[np.float64],
     reached: NDArray[np.bool_],
@@ -53,6 +63,7 @@ def raise_pits(
     spacing: tuple[float, float, float],
     fill_speed_mps: float,
     cap_s: float,
+    solid: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.float64]:
     """``filled`` with every blocked, unreached cell raised to at least ``max over its reached
     neighbours (26-neighbourhood) of T + distance / fill_speed`` (at most ``cap_s``): a wall
@@ -60,7 +71,30 @@ def raise_pits(
     value. The blocked cells with no reached neighbour then take the shortest path through the
     wall from those raised cells at the fill speed (:func:`_march_inside`), so none lies below
     all its neighbours. Reads the input only, so the result does not depend on the order of
-    the cells."""
+    the cells.
+
+    ``solid``: the cells that are matter throughout at their layer's altitude (every fine cell
+    of the coarse cell inflated above it: :func:`ecaaf.planning.field.inputs.solid_layers`;
+    None: none is). The other blocked cells are *flyable*: closed only by the coarse cells or
+    by the field's extra clearance over roofs, where the safety gate lets the UAV fly, and the
+    UAV does fly there. Their way out is marched through flyable cells first, and the matter
+    next to those with no reached neighbour rises from them (:func:`_march_inside`).
+    """
+    no_solid = np.zeros(blocked.shape, dtype=np.bool_)
+    matter = no_solid if solid is None else solid & blocked
+    return _raise_pits(filled, reached, blocked, matter, spacing, fill_speed_mps, cap_s)
+
+
+@numba.njit(cache=True)
+def _raise_pits(
+    filled: NDArray[np.float64],
+    reached: NDArray[np.bool_],
+    blocked: NDArray[np.bool_],
+    solid: NDArray[np.bool_],
+    spacing: tuple[float, float, float],
+    fill_speed_mps: float,
+    cap_s: float,
+) -> NDArray[np.float64]:
     nx, ny, nz = filled.shape
     out = filled.copy()
     edge = np.zeros(filled.shape, dtype=np.bool_)  # blocked, unreached, with a reached neighbour
@@ -90,7 +124,7 @@ def raise_pits(
                     edge[i, j, k] = True
                     if filled[i, j, k] < lifted:
                         out[i, j, k] = max(filled[i, j, k], min(lifted, cap_s))
-    return _march_inside(out, reached, blocked, edge, spacing, fill_speed_mps, cap_s)
+    return _march_inside(out, reached, blocked, solid, edge, spacing, fill_speed_mps, cap_s)
 
 
 @numba.njit(cache=True)
@@ -98,6 +132,7 @@ def _march_inside(
     out: NDArray[np.float64],
     reached: NDArray[np.bool_],
     blocked: NDArray[np.bool_],
+    solid: NDArray[np.bool_],
     edge: NDArray[np.bool_],
     spacing: tuple[float, float, float],
     fill_speed_mps: float,
@@ -106,23 +141,94 @@ def _march_inside(
     """``out`` with each blocked cell that has no reached neighbour (not ``edge``) set to the
     shortest 26-neighbour path through blocked cells from an ``edge`` cell (its raised value
     fixed) at the fill speed, at most ``cap_s`` (Dijkstra; ties popped in cell order, so the
-    result is deterministic). Cells that no edge cell connects to keep their value. Each such
-    cell then has a neighbour lower than itself (the one its path came through), and each edge
-    cell a reached one: no pit inside a wall."""
-    nx, ny, nz = out.shape
+    result is deterministic). Cells that no edge cell connects to keep their value.
+
+    The flyable cells (blocked, not ``solid``) are marched first, through flyable cells only,
+    from the flyable edge cells: their way out is one the UAV can fly. The solid cells next to
+    the cells so marched then rise from them (:func:`_rise_from`): where no reached cell is near
+    to lead the descent, the interpolant never descends from flyable space into matter (next to
+    an edge cell a reached one does; rising from its max-over-neighbours value as well lifted
+    matter above the free cells beside it). The rest (matter, and flyable cells that no flyable path joins to an
+    edge) are marched last from all of these. Every cell so valued has a lower neighbour (the
+    one its path came through, or the one it rose from), and each edge cell a reached one: no
+    pit inside a wall. Without ``solid`` the first march is the whole one."""
     inner = blocked & ~reached & ~edge
+    fly = ~solid
+    out_fly = _dijkstra(out, edge & fly, inner & fly, spacing, fill_speed_mps, cap_s) | (edge & fly)
+    face = _rise_from(out, out_fly & inner, solid, edge, spacing, fill_speed_mps, cap_s)
+    _dijkstra(out, edge | out_fly | face, inner & ~out_fly & ~face, spacing, fill_speed_mps, cap_s)
+    return out
+
+
+@numba.njit(cache=True)
+def _rise_from(
+    out: NDArray[np.float64],
+    low: NDArray[np.bool_],
+    solid: NDArray[np.bool_],
+    edge: NDArray[np.bool_],
+    spacing: tuple[float, float, float],
+    fill_speed_mps: float,
+    cap_s: float,
+) -> NDArray[np.bool_]:
+    """Set each ``solid`` cell next to a ``low`` cell (26-neighbourhood) to ``max over those of
+    T + distance / fill_speed`` (at most ``cap_s``; an ``edge`` cell keeps its value where that
+    is higher), in place; the mask of the cells set. Reads the ``low`` cells only, which are
+    not solid: the result does not depend on the order of the cells."""
+    nx, ny, nz = out.shape
+    done = np.zeros(out.shape, dtype=np.bool_)
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if not solid[i, j, k]:
+                    continue
+                lifted = -math.inf
+                for di in range(-1, 2):
+                    a = i + di
+                    if a < 0 or a >= nx:
+                        continue
+                    for dj in range(-1, 2):
+                        b = j + dj
+                        if b < 0 or b >= ny:
+                            continue
+                        for dk in range(-1, 2):
+                            c = k + dk
+                            if c < 0 or c >= nz or not low[a, b, c]:
+                                continue
+                            dx, dy, dz = di * spacing[0], dj * spacing[1], dk * spacing[2]
+                            t = out[a, b, c] + math.sqrt((dx * dx + dy * dy) + dz * dz) / fill_speed_mps
+                            lifted = max(lifted, t)
+                if lifted > -math.inf:
+                    done[i, j, k] = True
+                    lifted = min(lifted, cap_s)
+                    out[i, j, k] = max(out[i, j, k], lifted) if edge[i, j, k] else lifted
+    return done
+
+
+@numba.njit(cache=True)
+def _dijkstra(
+    out: NDArray[np.float64],
+    sources: NDArray[np.bool_],
+    through: NDArray[np.bool_],
+    spacing: tuple[float, float, float],
+    fill_speed_mps: float,
+    cap_s: float,
+) -> NDArray[np.bool_]:
+    """Set each ``through`` cell that a 26-neighbour path through ``through`` cells connects to a
+    ``sources`` cell (its value fixed) to the shortest such path at the fill speed (at most
+    ``cap_s``), in place; the mask of the cells set."""
+    nx, ny, nz = out.shape
     best = np.full(out.shape, math.inf)
     heap = [(0.0, 0, 0, 0)]
     heap.pop()
     for i in range(nx):
         for j in range(ny):
             for k in range(nz):
-                if edge[i, j, k]:
+                if sources[i, j, k]:
                     heap.append((out[i, j, k], i, j, k))
     heapq.heapify(heap)
     while len(heap) > 0:
         t, i, j, k = heapq.heappop(heap)
-        if inner[i, j, k] and t > best[i, j, k]:
+        if through[i, j, k] and t > best[i, j, k]:
             continue  # a stale entry
         for di in range(-1, 2):
             a = i + di
@@ -134,16 +240,18 @@ def _march_inside(
                     continue
                 for dk in range(-1, 2):
                     c = k + dk
-                    if c < 0 or c >= nz or not inner[a, b, c]:
+                    if c < 0 or c >= nz or not through[a, b, c]:
                         continue
                     dx, dy, dz = di * spacing[0], dj * spacing[1], dk * spacing[2]
                     nt = t + math.sqrt((dx * dx + dy * dy) + dz * dz) / fill_speed_mps
                     if nt < best[a, b, c]:
                         best[a, b, c] = nt
                         heapq.heappush(heap, (nt, a, b, c))
+    done = np.zeros(out.shape, dtype=np.bool_)
     for i in range(nx):
         for j in range(ny):
             for k in range(nz):
-                if inner[i, j, k] and best[i, j, k] < math.inf:
+                if through[i, j, k] and best[i, j, k] < math.inf:
                     out[i, j, k] = min(best[i, j, k], cap_s)
-    return out
+                    done[i, j, k] = True
+    return done

@@ -1,7 +1,10 @@
 """The time-to-go field's obstacle inputs: blocked layers (cached) and the goal's line-of-sight sources.
 
 A coarse field cell is blocked in a layer when the highest inflated fine cell under it
-(:func:`block_max`, compiled) reaches above the layer's altitude.
+(:func:`block_max`, compiled) reaches above the layer's altitude, and solid there when the
+lowest one does (:func:`block_min`): a blocked cell that is not solid is one the safety gate
+lets the UAV fly in (part of it is free at that altitude, or only the field's extra clearance
+over a roof closes it), which the fill treats differently (:mod:`ecaaf.planning.field.fill`).
 """
 
 from __future__ import annotations
@@ -18,7 +21,15 @@ from ecaaf.planning.belief import PlannerBelief
 from ecaaf.planning.field.grid import FieldGrid, nearest_cell
 from ecaaf.planning.raster import FloatArray, inflated_heights_m
 
-__all__ = ["block_max", "blocked_layers", "cached_blocked_layers", "seen_from_goal"]
+__all__ = [
+    "block_max",
+    "block_min",
+    "blocked_layers",
+    "cached_blocked_layers",
+    "cached_solid_layers",
+    "seen_from_goal",
+    "solid_layers",
+]
 
 
 @numba.njit(cache=True)
@@ -46,6 +57,28 @@ def block_max(h: NDArray[np.float64], nx: int, ny: int, q: int) -> NDArray[np.fl
     return top
 
 
+@numba.njit(cache=True)
+def block_min(h: NDArray[np.float64], nx: int, ny: int, q: int) -> NDArray[np.float64]:
+    """(nx, ny) minima of the q x q blocks of ``h``, cells beyond ``h`` counting 0 (NaN propagates):
+    ``pad.reshape(nx, q, ny, q).min(axis=(1, 3))`` of the zero-padded raster (as :func:`block_max`)."""
+    low = np.empty((nx, ny))
+    rows, cols = h.shape
+    for bi in range(nx):
+        for bj in range(ny):
+            m = np.inf
+            for i in range(bi * q, bi * q + q):
+                for j in range(bj * q, bj * q + q):
+                    v = h[i, j] if i < rows and j < cols else 0.0
+                    if v < m or v != v:
+                        m = v
+                        if v != v:
+                            break
+                if m != m:
+                    break
+            low[bi, bj] = m
+    return low
+
+
 def blocked_layers(
     lower_m: FloatArray,
     cell_m: float,
@@ -61,17 +94,35 @@ def blocked_layers(
     by the distance flown between checked samples; a roof the field overflies with less is a
     wall to the MPC, which then parked in front of it).
     """
-    ratio = grid.xy_step_m / cell_m
-    if abs(ratio - round(ratio)) > 1e-9:
-        raise InputError(
-            f"time-to-go xy_step_m ({grid.xy_step_m}) must be a whole number of raster cells ({cell_m} m)"
-        )
-    q = round(ratio)
+    q = _fine_cells_per_step(grid, cell_m)
     h = inflated_heights_m(lower_m, cell_m, margin_m) if inflated_m is None else inflated_m
     nx, ny = grid.x_m.size, grid.y_m.size
     # The highest inflated fine cell of each coarse cell (cells beyond the raster count 0 m).
     top = block_max(np.ascontiguousarray(h, dtype=np.float64), nx, ny, q)
     return top[:, :, None] + np.where(top > 0, vertical_extra_m, 0.0)[:, :, None] > grid.z_m[None, None, :]
+
+
+def solid_layers(
+    lower_m: FloatArray, cell_m: float, margin_m: float, grid: FieldGrid, inflated_m: FloatArray | None = None
+) -> NDArray[np.bool_]:
+    """(nx, ny, nz) coarse cells solid in each layer: every fine cell inflated above the layer's
+    altitude, so that the safety gate lets the UAV into none of it there (arguments as
+    :func:`blocked_layers`; the field's extra clearance over roofs does not count)."""
+    q = _fine_cells_per_step(grid, cell_m)
+    h = inflated_heights_m(lower_m, cell_m, margin_m) if inflated_m is None else inflated_m
+    low = block_min(np.ascontiguousarray(h, dtype=np.float64), grid.x_m.size, grid.y_m.size, q)
+    solid: NDArray[np.bool_] = low[:, :, None] > grid.z_m[None, None, :]
+    return solid
+
+
+def _fine_cells_per_step(grid: FieldGrid, cell_m: float) -> int:
+    """Raster cells per field step along x and y (a whole number, else InputError)."""
+    ratio = grid.xy_step_m / cell_m
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise InputError(
+            f"time-to-go xy_step_m ({grid.xy_step_m}) must be a whole number of raster cells ({cell_m} m)"
+        )
+    return round(ratio)
 
 
 def cached_blocked_layers(
@@ -98,6 +149,22 @@ def cached_blocked_layers(
         cache.pop("edt_key", None)
     blocked: NDArray[np.bool_] = cache["blocked"]
     return blocked
+
+
+def cached_solid_layers(
+    cache: dict[str, Any],
+    belief: PlannerBelief,
+    margin_m: float,
+    grid: FieldGrid,
+    inflated_m: FloatArray | None = None,
+) -> NDArray[np.bool_]:
+    """:func:`solid_layers` of the raster :func:`cached_blocked_layers` last saw with this
+    ``cache`` (call that first), kept while it is unchanged."""
+    if cache.get("solid_key") != cache["blocked_key"]:
+        cache["solid_key"] = cache["blocked_key"]
+        cache["solid"] = solid_layers(belief.obstacle_heights_m, belief.cell_m, margin_m, grid, inflated_m)
+    solid: NDArray[np.bool_] = cache["solid"]
+    return solid
 
 
 def seen_from_goal(

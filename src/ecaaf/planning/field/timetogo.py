@@ -50,7 +50,9 @@ each blocked cell is then raised to rise from every free neighbour at that speed
 interpolant never descends from free space into a wall. The cells inside a wall (no free
 neighbour) then take the shortest way through it from those raised cells at that speed, so that
 none is a pit: the descent from a UAV inside blocked cells (a corridor the field's cells close)
-always leads out.
+always leads out. Blocked cells the UAV may fly in (part of the cell free at the layer's
+altitude, or a roof closed only by the extra clearance) take their way out through such cells,
+not through the matter below them, and that matter rises from them.
 Cells that fast marching cannot reach get ``unreachable_time_s``.
 """
 
@@ -69,7 +71,7 @@ from ecaaf.planning.field import fastmarch, queries
 from ecaaf.planning.field.edt import feature_transform_edt
 from ecaaf.planning.field.fill import raise_pits
 from ecaaf.planning.field.grid import FieldGrid, nearest_cell
-from ecaaf.planning.field.inputs import cached_blocked_layers, seen_from_goal
+from ecaaf.planning.field.inputs import cached_blocked_layers, cached_solid_layers, seen_from_goal
 
 FIELD_SOLVERS = ("fmm", "skfmm")
 SOURCE_CELLS = 3  # the "fmm" solver's exact-time sources reach this many xy cells from the goal
@@ -345,8 +347,10 @@ def compute_time_to_go(
             filled = np.full(tt.shape, unreachable)
         else:
             # A wall whose nearest reached cell lies on its far side, where T is lower, would sit
-            # below the free cells on this side: make it rise from each of them (see fill).
-            filled = raise_pits(filled, reached, mask, spacing, fill_speed, unreachable)
+            # below the free cells on this side: make it rise from each of them, and the blocked
+            # cells the UAV may fly in lead out through such cells, not through matter (see fill).
+            solid = cached_solid_layers(cache, belief, margin_m, grid, inflated_m)
+            filled = raise_pits(filled, reached, mask, spacing, fill_speed, unreachable, solid)
     field = TimeToGoField(grid, goal, filled, blocked, reached, unreachable, speed, nlos, r_goal)
     cache["field_key"], cache["field"] = field_key, field
     return field
