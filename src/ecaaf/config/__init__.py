@@ -11,6 +11,7 @@ turned into one readable line by :func:`describe_validation_error`.
 
 from ecaaf.config._base import ITU_P1410_STATISTICS, Environment
 from ecaaf.config.faults import FAULT_KINDS, FaultsConfig
+from ecaaf.config.handover import HandoverConfig
 from ecaaf.config.pipeline import OffloadConfig, VisionConfig
 from ecaaf.config.planning import (
     CollisionModel,
@@ -45,6 +46,7 @@ __all__ = [
     "Environment",
     "FaultsConfig",
     "FieldConfig",
+    "HandoverConfig",
     "MissionConfig",
     "MpcConfig",
     "MpcSolver",

@@ -11,6 +11,7 @@ from pydantic import BaseModel, Field, ValidationError, model_validator
 
 from ecaaf.config._base import Section
 from ecaaf.config.faults import FaultsConfig
+from ecaaf.config.handover import HandoverConfig
 from ecaaf.config.pipeline import OffloadConfig, VisionConfig
 from ecaaf.config.planning import PlanningConfig
 from ecaaf.config.radio import CsiConfig, RadioConfig, RadioMapConfig
@@ -41,6 +42,7 @@ class Scenario(Section):
     mission: MissionConfig = Field(default_factory=MissionConfig)
     campaign: CampaignConfig = Field(default_factory=CampaignConfig)
     faults: FaultsConfig = Field(default_factory=FaultsConfig)
+    handover: HandoverConfig = Field(default_factory=HandoverConfig)
 
     @model_validator(mode="after")
     def _cross_checks(self) -> Scenario:

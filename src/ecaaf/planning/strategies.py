@@ -18,6 +18,16 @@ as objects/callables, so this module imports none of them.
   serving BS against every other BS (the paper: flying towards a non-serving BS degrades the
   downlink, delays SLAM feedback and lowers the speed).
 
+**Handover** (``[handover] mode = "a3"``): the mission hands the UAV over between BSs and calls
+each strategy's ``switch_serving_bs(b)``; the link belief then moves to the new serving BS
+(Baseline: its P_LoS model of the new BS; ECAAF: its radio map of the new BS; GlobeMap: the
+true map's), and the planner's link term takes the **best BS per location** from the
+strategy's own knowledge (``predicted_best_bs``): the speed limit of the BS that would allow
+the highest speed there, and that BS's NLoS. Baseline predicts it for every BS with its P_LoS
+model, ECAAF over the BSs it has heard (``observe_stations``) with its radio maps of them,
+GlobeMap over all BSs with the true map. Built with none of these (``mode = "fixed"``), every
+strategy plans on its one serving BS exactly as before.
+
 The speed model ``speed_model(uplink_capacity_bps, downlink_sinr_db | None, downlink_los=None)
 -> m/s`` is the offloading model (capacity -> update rate -> speed, ``ecaaf.offload.model``); the
 baseline and ECAAF pass ``None`` for the SINR they cannot predict; GlobeMap also passes the serving
@@ -31,6 +41,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ecaaf.config import MissionConfig
 from ecaaf.errors import InputError
@@ -62,6 +73,9 @@ class Strategy(Protocol):
     last CSI verdict, None before the first) and ``camera_yaw_rad(uav_xyz_m, velocity_mps,
     route_m, default_yaw_rad) -> rad`` (each frame: the camera's heading; ``route_m`` the plan's
     positions from the stage reached, None without a plan; the default looks along the velocity).
+    With handover (``[handover] mode = "a3"``): ``switch_serving_bs(b)`` (the UAV is now served
+    by BS ``b``), ``observe_stations(heard)`` (each step: a bool per BS, measured above the
+    detection floor) and ``predicted_best_bs(xyz_m)`` (the BS it expects to be best per point).
     """
 
     name: str
@@ -140,29 +154,60 @@ class BaselineStrategy(_ExploringBelief):
     uplink_capacity_bps: CapacityModel
     speed_model: SpeedModel
     name: str = "baseline"
+    #: Every BS (n_bs, 3) when the UAV is handed over (a3): the link term takes the best BS.
+    stations_m: FloatArray | None = None
+    serving_bs: int = 0  # the index of serving_bs_m in stations_m (used with stations_m)
     _memo: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict, init=False, repr=False)
 
     def los_probability_at(self, xyz_m: FloatArray) -> FloatArray:
         """Al-Hourani P_LoS by the elevation angle to the serving BS."""
         return self._los_probability(xyz_m)
 
-    def _los_probability(self, xyz_m: FloatArray) -> FloatArray:
+    def switch_serving_bs(self, b: int) -> None:
+        """Handed over to BS ``b`` (index into ``stations_m``)."""
+        if self.stations_m is None or not 0 <= b < len(self.stations_m):
+            raise InputError(f"baseline: BS {b} is not one of the stations it was given")
+        self.serving_bs, self.serving_bs_m = b, np.asarray(self.stations_m[b], dtype=float)
+
+    def serving_nlos(self, xyz_m: FloatArray) -> FloatArray:
+        """Predicted NLoS probability of the link to the serving BS (the trace's prediction)."""
+        return 1.0 - self._los_probability(xyz_m)
+
+    def _los_probability(self, xyz_m: FloatArray, bs_m: FloatArray | None = None) -> FloatArray:
         p, shape = _flat(xyz_m)
-        bs = np.asarray(self.serving_bs_m, dtype=float).reshape(3)
+        bs = np.asarray(self.serving_bs_m if bs_m is None else bs_m, dtype=float).reshape(3)
         d2d = np.hypot(p[:, 0] - bs[0], p[:, 1] - bs[1])
         elev_deg = np.degrees(np.arctan2(np.abs(p[:, 2] - bs[2]), d2d))
         return np.clip(np.asarray(self.los_probability(elev_deg), dtype=float), 0.0, 1.0).reshape(shape)
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
+        if self.stations_m is not None:
+            return _memoised(self._memo, "speed", xyz_m, lambda p: self._best(p)[0])
         return _memoised(self._memo, "speed", xyz_m, self._speed_limit)
 
-    def _speed_limit(self, xyz_m: FloatArray) -> FloatArray:
+    def predicted_best_bs(self, xyz_m: FloatArray) -> NDArray[np.intp]:
+        """The BS whose predicted speed limit is the highest at each point (a3 only)."""
+        return self._best(xyz_m)[1]
+
+    def _best(self, xyz_m: FloatArray) -> tuple[FloatArray, NDArray[np.intp], FloatArray]:
+        """(speed limit, BS, NLoS probability) of the best BS per point over ``stations_m``."""
+        if self.stations_m is None:
+            raise InputError("baseline: the best BS per location needs stations_m (handover mode a3)")
         p, shape = _flat(xyz_m)
-        prob = self._los_probability(p)
+        bss = np.asarray(self.stations_m, dtype=float).reshape(-1, 3)
+        speeds = np.stack([self._speed_limit(p, bs) for bs in bss])
+        best = np.argmax(speeds, axis=0)
+        cols = np.arange(len(p))
+        nlos = np.stack([1.0 - self._los_probability(p, bs) for bs in bss])[best, cols]
+        return speeds[best, cols].reshape(shape), best.reshape(shape), nlos.reshape(shape)
+
+    def _speed_limit(self, xyz_m: FloatArray, bs_m: FloatArray | None = None) -> FloatArray:
+        p, shape = _flat(xyz_m)
+        prob = self._los_probability(p, bs_m)
         n = len(p)
         # One call for both states (the capacity model is elementwise): half the per-call work.
         both = np.concatenate([p, p])
-        bs = np.broadcast_to(np.asarray(self.serving_bs_m, dtype=float), both.shape)
+        bs = np.broadcast_to(np.asarray(self.serving_bs_m if bs_m is None else bs_m, dtype=float), both.shape)
         los = np.zeros(2 * n, dtype=bool)
         los[:n] = True
         c = np.asarray(self.uplink_capacity_bps(bs, both, los), dtype=np.float64)
@@ -171,6 +216,8 @@ class BaselineStrategy(_ExploringBelief):
         return np.asarray(self.speed_model(expected, None), dtype=float).reshape(shape)
 
     def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
+        if self.stations_m is not None:
+            return _memoised(self._memo, "nlos", xyz_m, lambda p: self._best(p)[2])
         return _memoised(self._memo, "nlos", xyz_m, lambda p: 1.0 - self._los_probability(p))
 
     def observe_map(self, changed_ix: Any, changed_iy: Any) -> None:
@@ -186,8 +233,25 @@ class EcaafStrategy(_ExploringBelief):
     serving_bs: int
     speed_model: SpeedModel
     name: str = "ecaaf"
+    #: The BSs heard so far when the UAV is handed over (a3; the radio map has tables of every
+    #: BS, each through a beam aimed at it): the link term takes the best of them. None: fixed.
+    heard: set[int] | None = None
+
+    def switch_serving_bs(self, b: int) -> None:
+        """Handed over to BS ``b``: the link belief is its radio map of ``b`` from now on."""
+        if self.heard is None:
+            raise InputError("ecaaf: built for one fixed serving BS (handover mode 'fixed')")
+        self.serving_bs = b
+        self.heard.add(b)
+
+    def observe_stations(self, heard: Any) -> None:
+        """The BSs whose reference signals the UAV measured at this step (a3)."""
+        if self.heard is not None:
+            self.heard.update(int(b) for b in np.flatnonzero(np.asarray(heard, dtype=bool)))
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
+        if self.heard is not None:
+            return self._best(xyz_m)[0]
         p, shape = _flat(xyz_m)
         q = self.radio_map.query(self.serving_bs, p)
         return np.asarray(
@@ -195,9 +259,34 @@ class EcaafStrategy(_ExploringBelief):
         ).reshape(shape)
 
     def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
+        if self.heard is not None:
+            return self._best(xyz_m)[2]
         p, shape = _flat(xyz_m)
         q = self.radio_map.query(self.serving_bs, p)
         return (np.asarray(q.state) == NLOS_CODE).astype(float).reshape(shape)
+
+    def predicted_best_bs(self, xyz_m: FloatArray) -> NDArray[np.intp]:
+        """The heard BS whose radio map predicts the highest speed limit at each point (a3)."""
+        return self._best(xyz_m)[1]
+
+    def _best(self, xyz_m: FloatArray) -> tuple[FloatArray, NDArray[np.intp], FloatArray]:
+        if self.heard is None:
+            raise InputError("ecaaf: the best BS per location needs handover mode 'a3'")
+        p, shape = _flat(xyz_m)
+        bss = sorted(self.heard | {self.serving_bs})
+        speeds, nlos = [], []
+        for b in bss:
+            q = self.radio_map.query(b, p)
+            speeds.append(np.asarray(self.speed_model(np.asarray(q.capacity_bps, dtype=float), None), dtype=float))
+            nlos.append((np.asarray(q.state) == NLOS_CODE).astype(float))
+        k = np.argmax(np.stack(speeds), axis=0)
+        cols = np.arange(len(p))
+        best = np.asarray(bss, dtype=np.intp)[k]
+        return (
+            np.stack(speeds)[k, cols].reshape(shape),
+            best.reshape(shape),
+            np.stack(nlos)[k, cols].reshape(shape),
+        )
 
     def observe_map(self, changed_ix: Any, changed_iy: Any) -> None:
         self.radio_map.update(self.explored, changed_ix, changed_iy)
@@ -218,7 +307,30 @@ class GlobeMapStrategy:
     speed_model: SpeedModel
     downlink_sinr_db: SinrModel
     name: str = "globemap"
+    #: One true-map radio map per BS, each with the UAV's beam aimed at that BS (all BSs' tables)
+    #: when the UAV is handed over (a3): the link term takes the best BS. None: fixed.
+    radio_maps: tuple[RadioMapLike, ...] | None = None
     _memo: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict, init=False, repr=False)
+
+    def switch_serving_bs(self, b: int) -> None:
+        """Handed over to BS ``b``: its radio map (beam aimed at ``b``) from now on."""
+        if self.radio_maps is None or not 0 <= b < len(self.radio_maps):
+            raise InputError(f"globemap: no radio map aimed at BS {b} (handover mode 'a3' builds them)")
+        self.serving_bs, self.radio_map = b, self.radio_maps[b]
+
+    def predicted_best_bs(self, xyz_m: FloatArray) -> NDArray[np.intp]:
+        """The BS whose true-map speed limit is the highest at each point (a3)."""
+        return self._best(xyz_m)[1]
+
+    def _best(self, xyz_m: FloatArray) -> tuple[FloatArray, NDArray[np.intp], FloatArray]:
+        if self.radio_maps is None:
+            raise InputError("globemap: the best BS per location needs handover mode 'a3'")
+        p, shape = _flat(xyz_m)
+        speeds = np.stack([self._speed_limit(p, b) for b in range(self.n_stations)])
+        k = np.argmax(speeds, axis=0)
+        cols = np.arange(len(p))
+        nlos = np.stack([self._nlos(p, b) for b in range(self.n_stations)])[k, cols]
+        return speeds[k, cols].reshape(shape), k.reshape(shape), nlos.reshape(shape)
 
     @property
     def cell_m(self) -> float:
@@ -228,36 +340,41 @@ class GlobeMapStrategy:
     def obstacle_heights_m(self) -> FloatArray:
         return self.true_map.lower_m
 
-    def downlink_sinr_at(self, xyz_m: FloatArray) -> FloatArray:
+    def _map_of(self, serving: int | None) -> RadioMapLike:
+        """The radio map with the beam aimed at ``serving`` (None: the serving BS)."""
+        return self.radio_map if serving is None or self.radio_maps is None else self.radio_maps[serving]
+
+    def downlink_sinr_at(self, xyz_m: FloatArray, serving: int | None = None) -> FloatArray:
         p, shape = _flat(xyz_m)
-        gains = [np.asarray(self.radio_map.query(b, p).gain_db, dtype=float) for b in range(self.n_stations)]
-        others = [g for b, g in enumerate(gains) if b != self.serving_bs]
+        s = self.serving_bs if serving is None else serving
+        rm = self._map_of(serving)
+        gains = [np.asarray(rm.query(b, p).gain_db, dtype=float) for b in range(self.n_stations)]
+        others = [g for b, g in enumerate(gains) if b != s]
         interferers = np.stack(others) if others else np.full((1, len(p)), -np.inf)
-        return np.asarray(self.downlink_sinr_db(gains[self.serving_bs], interferers), dtype=float).reshape(
-            shape
-        )
+        return np.asarray(self.downlink_sinr_db(gains[s], interferers), dtype=float).reshape(shape)
 
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
+        if self.radio_maps is not None:
+            return _memoised(self._memo, "speed", xyz_m, lambda p: self._best(p)[0])
         return _memoised(self._memo, "speed", xyz_m, self._speed_limit)
 
-    def _speed_limit(self, xyz_m: FloatArray) -> FloatArray:
+    def _speed_limit(self, xyz_m: FloatArray, serving: int | None = None) -> FloatArray:
         p, shape = _flat(xyz_m)
-        q = self.radio_map.query(self.serving_bs, p)
+        q = self._map_of(serving).query(self.serving_bs if serving is None else serving, p)
         cap = np.asarray(q.capacity_bps, dtype=float)
-        sinr = self.downlink_sinr_at(p)
+        sinr = self.downlink_sinr_at(p, serving)
         los = np.asarray(q.state) != NLOS_CODE
         return np.asarray(self.speed_model(cap, sinr, downlink_los=los), dtype=float).reshape(shape)
 
     def predicted_nlos(self, xyz_m: FloatArray) -> FloatArray:
+        if self.radio_maps is not None:
+            return _memoised(self._memo, "nlos", xyz_m, lambda p: self._best(p)[2])
         return _memoised(self._memo, "nlos", xyz_m, self._nlos)
 
-    def _nlos(self, xyz_m: FloatArray) -> FloatArray:
+    def _nlos(self, xyz_m: FloatArray, serving: int | None = None) -> FloatArray:
         p, shape = _flat(xyz_m)
-        return (
-            (np.asarray(self.radio_map.query(self.serving_bs, p).state) == NLOS_CODE)
-            .astype(float)
-            .reshape(shape)
-        )
+        b = self.serving_bs if serving is None else serving
+        return (np.asarray(self._map_of(serving).query(b, p).state) == NLOS_CODE).astype(float).reshape(shape)
 
     def observe_map(self, changed_ix: Any, changed_iy: Any) -> None:
         """GlobeMap already knows the whole city."""
@@ -308,6 +425,9 @@ class StrategyInputs:
     downlink_sinr_db: SinrModel | None = None  # globemap: SINR(serving gain, interferer gains)
     probabilistic_radio_map: Any = None  # ecaaf-plus: ProbabilisticRadioMap over `explored`, serving BS
     scenario: Any = None  # ecaaf-plus: the Scenario (its settings; never the true city)
+    #: Handover mode a3: the strategy follows the serving BS and plans on the best BS per location.
+    handover: bool = False
+    true_radio_maps: tuple[Any, ...] | None = None  # globemap (a3): one per BS, beam aimed at it
     extra: dict[str, Any] = field(default_factory=dict)  # for user-registered strategies
 
     def need(self, strategy: str, *names: str) -> list[Any]:
@@ -376,6 +496,11 @@ def _serving_xyz(inputs: StrategyInputs) -> FloatArray:
 @register_strategy("baseline")
 def _baseline(inputs: StrategyInputs) -> Strategy:
     explored, los, cap = inputs.need("baseline", "explored", "los_probability", "uplink_capacity_bps")
+    if inputs.handover:
+        bs = np.asarray(inputs.bs_positions_m, dtype=float).reshape(-1, 3)
+        return BaselineStrategy(
+            explored, _serving_xyz(inputs), los, cap, inputs.speed_model, stations_m=bs, serving_bs=inputs.serving_bs
+        )
     return BaselineStrategy(explored, _serving_xyz(inputs), los, cap, inputs.speed_model)
 
 
@@ -383,7 +508,8 @@ def _baseline(inputs: StrategyInputs) -> Strategy:
 def _ecaaf(inputs: StrategyInputs) -> Strategy:
     explored, rm = inputs.need("ecaaf", "explored", "explored_radio_map")
     _serving_xyz(inputs)
-    return EcaafStrategy(explored, rm, inputs.serving_bs, inputs.speed_model)
+    heard = {inputs.serving_bs} if inputs.handover else None
+    return EcaafStrategy(explored, rm, inputs.serving_bs, inputs.speed_model, heard=heard)
 
 
 @register_strategy("globemap")
@@ -391,4 +517,9 @@ def _globemap(inputs: StrategyInputs) -> Strategy:
     true_map, rm, sinr = inputs.need("globemap", "true_map", "true_radio_map", "downlink_sinr_db")
     n_bs = len(np.asarray(inputs.bs_positions_m).reshape(-1, 3))
     _serving_xyz(inputs)
+    if inputs.handover:
+        (maps,) = inputs.need("globemap", "true_radio_maps")
+        return GlobeMapStrategy(
+            true_map, maps[inputs.serving_bs], inputs.serving_bs, n_bs, inputs.speed_model, sinr, radio_maps=maps
+        )
     return GlobeMapStrategy(true_map, rm, inputs.serving_bs, n_bs, inputs.speed_model, sinr)

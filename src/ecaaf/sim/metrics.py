@@ -8,6 +8,10 @@ those of row k. The last row closes the mission and starts no step.
   link to the serving BS is NLoS, over the total path length, in %. 0 when no path was flown.
 * ``mean_uplink_mbps`` — time average of the uplink capacity; the row's value when the trace has
   a single row (no step).
+* with handover (the trace has the ``handover_interrupted`` column, ``[handover] mode = "a3"``):
+  ``handovers`` (changes of ``serving_bs`` from row to row), ``interruption_s`` (time of the
+  steps in an interruption) and ``serving_time_s`` (time per serving BS, keyed by its index);
+  absent otherwise, so the records of fixed-BS missions are unchanged.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import numpy as np
 
 from ecaaf.errors import InputError
 from ecaaf.sim.energy import DEFAULT_ROTARY_WING, RotaryWingParams, mission_energy_j
-from ecaaf.sim.trace import END_REASONS, MissionResult
+from ecaaf.sim.trace import END_REASONS, INTERRUPTED_COLUMN, MissionResult
 
 if TYPE_CHECKING:
     from ecaaf.sim.safety import MissionSafety
@@ -71,6 +75,10 @@ class MissionMetrics:
     #: (:meth:`ecaaf.planning.planner.PlannerState.to_dict`), so that a stall can be read from
     #: the record; in the record only when set (the records of arrived missions are unchanged).
     planner_state: dict[str, Any] | None = field(default=None, metadata={"record": "when set"})
+    #: Handover figures (module docstring), set only for missions flown with handover.
+    handovers: int | None = field(default=None, metadata={"record": "when set"})
+    interruption_s: float | None = field(default=None, metadata={"record": "when set"})
+    serving_time_s: dict[str, float] | None = field(default=None, metadata={"record": "when set"})
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values (floats stay exact: ``json`` writes their round-trip repr)."""
@@ -82,6 +90,9 @@ class MissionMetrics:
                 continue
             if f.name == "planner_state":
                 out[f.name] = dict(v)
+                continue
+            if f.name == "serving_time_s":
+                out[f.name] = {str(k): float(t) for k, t in v.items()}
                 continue
             # Coerce numpy scalars a runner may have passed in: json cannot write np.int64.
             out[f.name] = v if isinstance(v, str) else _PY_TYPES[f.name](v)
@@ -103,6 +114,8 @@ _PY_TYPES: dict[str, type] = {
     "arrived": bool,
     "fallbacks": int,
     "collisions": int,
+    "handovers": int,
+    "interruption_s": float,
     **{
         name: float
         for name in (
@@ -166,6 +179,14 @@ def compute_metrics(
     if city is not None:
         inside = int(np.count_nonzero(~city.is_free(pos)))
     collisions = max(inside, int(result.end_reason == "collision"))
+    handover: dict[str, Any] = {}
+    if INTERRUPTED_COLUMN in tr.names:
+        serving = tr["serving_bs"]
+        handover = {
+            "handovers": int(np.count_nonzero(np.diff(serving))),
+            "interruption_s": float(np.sum(dt[tr[INTERRUPTED_COLUMN][:-1]])),
+            "serving_time_s": {str(int(b)): float(np.sum(dt[serving[:-1] == b])) for b in np.unique(serving)},
+        }
     return MissionMetrics(
         strategy=result.strategy,
         end_reason=result.end_reason,
@@ -180,4 +201,5 @@ def compute_metrics(
         collisions=collisions,
         energy_j=mission_energy_j(tr, energy_params),
         planner_state=None if result.planner_state is None else result.planner_state.to_dict(),
+        **handover,
     )

@@ -21,6 +21,12 @@ Per step of ``mission.dt_s`` (default 0.1 s):
 7. **flight** — the UAV follows the plan, never faster than the limit in force;
 8. **record** — one trace row.
 
+Handover (the scenario's ``[handover] mode = "a3"``, off by default: one serving BS for the whole
+mission): at stage 1 the UAV also measures every BS and the A3 event may hand it over
+(:mod:`ecaaf.sim.handover`); a handover executes at the next step's start (true link, edge server
+and the strategy's link belief move to the new BS) and its interruption forces onboard SLAM at
+stage 2 for its duration.
+
 Faults (the scenario's ``[faults]``, off by default) enter at the stage where each lives, through
 :class:`~ecaaf.sim.faults.FaultInjector`: uplink drops at 1, edge outages at 2-3, downlink loss
 bursts and pose-noise spikes at 3, wrong CSI verdicts at 5, solver failures at 6.
@@ -47,13 +53,21 @@ from ecaaf.errors import InputError
 from ecaaf.geometry.los import LOS, NLOS
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.offload.edge import default_processors
-from ecaaf.offload.model import ModeDecision, OffloadModel
+from ecaaf.offload.model import ModeDecision, OffloadModel, speed_limit_mps
 from ecaaf.planning.planner import OnlinePlanner
 from ecaaf.planning.strategies import Strategy, make_strategy
 from ecaaf.planning.trajectory import Plan
 from ecaaf.sim import flight
 from ecaaf.sim.faults import FAULT_COLUMN, FaultInjector
-from ecaaf.sim.trace import MissionResult, ProcessingMode, SolverStats, SolverStatus, TraceRecorder
+from ecaaf.sim.handover import HandoverControl
+from ecaaf.sim.trace import (
+    INTERRUPTED_COLUMN,
+    MissionResult,
+    ProcessingMode,
+    SolverStats,
+    SolverStatus,
+    TraceRecorder,
+)
 from ecaaf.sim.truth import TrueChannel, TrueLink, pick_serving_bs
 from ecaaf.sim.wiring import predicted_state, strategy_inputs
 from ecaaf.vision.camera import DepthCamera
@@ -94,6 +108,7 @@ class CommandReport:
 class _InFlight:
     arrival_s: float
     features: SlamFeatures
+    edge: bool = False  # processed by the serving BS's edge server (lost at a handover)
 
 
 class Mission:
@@ -139,6 +154,15 @@ class Mission:
         self.planner = OnlinePlanner(planning, scenario.uav, city.size_m, self.goal_m)
         self.trace = TraceRecorder()
         self.faults = FaultInjector(scenario)  # hands everything back unchanged with no fault enabled
+        #: The A3 handover ([handover] mode = "a3"); None: one serving BS for the whole mission.
+        self.handover: HandoverControl | None = None
+        self._interrupted_rows: list[bool] = []
+        self.handover_lost_messages = 0  # edge replies in flight at a handover, lost
+        if scenario.handover.mode == "a3":
+            if getattr(self.strategy, "switch_serving_bs", None) is None:
+                raise InputError(f"strategy {strategy!r} cannot follow a handover (no switch_serving_bs)")
+            bs_xyz = np.stack([b.position_m for b in city.stations])
+            self.handover = HandoverControl(scenario, bs_xyz, self.serving, strategy)
         # state
         self.t_s = 0.0
         self.p = self.start_m.copy()
@@ -196,7 +220,15 @@ class Mission:
         replanning is due (every ``planning.replan_period_s``), the serving BS's CSI verdict."""
         p_k = self.p.copy()  # the row records the state at t_k and the velocity flown over the step
         self.faults.begin_step(self.t_s)
+        ho = self.handover
+        if ho is not None and (target := ho.begin_step()) is not None:
+            self._hand_over(target)
         link = self.faults.truth_link(self.truth.link(self.p))  # 1. truth
+        if ho is not None:  # the UAV measures every BS (the A3 event), and hears them
+            ho.observe(self.p, link, self.truth.last_shadow_db)
+            observe_stations = getattr(self.strategy, "observe_stations", None)
+            if observe_stations is not None:
+                observe_stations(ho.detected)
         decision = self.offload.decide(
             link.uplink_bps,
             link.downlink_bps,
@@ -205,6 +237,8 @@ class Mission:
             los=bool(link.los[self.serving]),
         )  # 2.
         decision = self.faults.offload_decision(decision)
+        if ho is not None and ho.interrupted:
+            decision = self._onboard(decision)
         self._capture(decision.mode, decision.frame_rate_hz, link)  # 3.
         changed = self._receive_features()  # 4.
         if changed[0].size:
@@ -218,6 +252,25 @@ class Mission:
             solver_fault = injected.solver_failure
             self._next_replan_s += self.scenario.planning.replan_period_s
         return Sensed(p_k, link, decision, due, solver_fault)
+
+    def _onboard(self, decision: ModeDecision) -> ModeDecision:
+        """The decision while no data link exists (a handover interruption): onboard SLAM."""
+        if decision.mode != "edge":
+            return decision
+        local = decision.local
+        v = speed_limit_mps(local.update_rate_hz, self.scenario.vision.frames_per_m, self.scenario.uav.max_speed_mps)
+        return ModeDecision("local", local.update_rate_hz, v, decision.edge, local)
+
+    def _hand_over(self, target: int) -> None:
+        """Serve the UAV from BS ``target``: the true link, the edge server (the old one's
+        replies in flight are lost) and the strategy's link belief; the map stays onboard."""
+        log.debug("%s: t = %.1f s handover BS%d -> BS%d", self.strategy.name, self.t_s, self.serving, target)
+        self.serving = target
+        self.truth.set_serving(target)
+        kept = deque(m for m in self._in_flight if not m.edge)
+        self.handover_lost_messages += len(self._in_flight) - len(kept)
+        self._in_flight = kept
+        self.strategy.switch_serving_bs(target)  # type: ignore[attr-defined]
 
     def act(
         self,
@@ -240,6 +293,8 @@ class Mission:
     def _close_step(self, sensed: Sensed, status: int, replanned: bool) -> str | None:
         """Stage 8 (the row) and the end checks after the flight of a step."""
         self._record_sensed(sensed, status, replanned)  # 8.
+        if self.handover is not None:
+            self.handover.end_step()
         observe_link = getattr(self.strategy, "observe_link", None)  # what the step's link allowed
         if observe_link is not None:
             observe_link(
@@ -345,7 +400,7 @@ class Mission:
             latency = delivered_after
         else:
             latency = self.offload.local.latency_s
-        self._in_flight.append(_InFlight(self.t_s + latency, features))
+        self._in_flight.append(_InFlight(self.t_s + latency, features, mode == "edge"))
 
     def _camera_yaw(self) -> float:
         """Look along the velocity; when hovering, along the plan's intended direction, and
@@ -497,6 +552,8 @@ class Mission:
             ),
             camera_yaw_rad=self.camera_yaw_rad,
         )
+        if self.handover is not None:
+            self._interrupted_rows.append(self.handover.interrupted)
         self.faults.end_step()
 
     # -- whole mission ---------------------------------------------------------------------------
@@ -548,6 +605,8 @@ class Mission:
         flags = self.faults.flags()
         if flags is not None:
             trace = trace.with_column(FAULT_COLUMN, flags)
+        if self.handover is not None:
+            trace = trace.with_column(INTERRUPTED_COLUMN, np.array(self._interrupted_rows, dtype=np.bool_))
         return MissionResult(
             self.strategy.name,
             trace,

@@ -21,6 +21,9 @@ have them, after the others:
 * ``faults`` (int16): the faults active at the step, bit ``1 << k`` for
   ``ecaaf.config.FAULT_KINDS[k]`` (:mod:`ecaaf.sim.faults`); only with a fault enabled, so that
   a mission without faults writes the trace it always wrote.
+* ``handover_interrupted`` (bool): the step lies in a handover interruption (no offloading,
+  :mod:`ecaaf.sim.handover`); only with ``[handover] mode = "a3"``. The serving BS of every
+  row is the ``serving_bs`` column (constant in mode ``"fixed"``).
 
 Traces are written atomically as CSV (the default, always available) or, when asked for, as
 Parquet (needs ``pyarrow``, the ``parquet`` extra); :func:`read_trace` reads either back into the
@@ -72,7 +75,12 @@ TRACE_COLUMNS: dict[str, np.dtype[Any]] = {
 }
 _NAMES = tuple(TRACE_COLUMNS)
 #: Columns a trace may have after the others (module doc), name -> dtype, in file order.
-OPTIONAL_TRACE_COLUMNS: dict[str, np.dtype[Any]] = {"faults": np.dtype(np.int16)}
+OPTIONAL_TRACE_COLUMNS: dict[str, np.dtype[Any]] = {
+    "faults": np.dtype(np.int16),
+    "handover_interrupted": np.dtype(np.bool_),
+}
+#: The optional column of a mission with handover (``[handover] mode = "a3"``).
+INTERRUPTED_COLUMN = "handover_interrupted"
 _ALL_COLUMNS = {**TRACE_COLUMNS, **OPTIONAL_TRACE_COLUMNS}
 
 

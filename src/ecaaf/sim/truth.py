@@ -56,8 +56,10 @@ class TrueChannel:
             raise InputError("the city has no base station")
         if not 0 <= serving_bs < len(city.stations):
             raise InputError(f"serving BS index {serving_bs} outside 0..{len(city.stations) - 1}")
-        self.scenario, self.city, self.serving = scenario, city, serving_bs
+        self.scenario, self.city = scenario, city
         self.bs_xyz = np.stack([b.position_m for b in city.stations])
+        #: The shadow fading (dB, per BS) of the last :meth:`link`; None without shadow fading.
+        self.last_shadow_db: NDArray[np.float64] | None = None
         self._rng = rng if rng is not None else scenario.rng("truth", "shadowing")
         h = np.ascontiguousarray(city.heights_m, dtype=np.float64)
         self._heights = h
@@ -69,8 +71,15 @@ class TrueChannel:
         self._dl_noise_mw = downlink_noise_mw(scenario)
         self._ul_bandwidth_hz = np.asarray(r.uplink_bandwidth_hz, dtype=np.float64)
         self._dl_bandwidth_hz = np.asarray(r.downlink_bandwidth_hz, dtype=np.float64)
+        self.set_serving(serving_bs)
+
+    def set_serving(self, serving_bs: int) -> None:
+        """Serve the UAV from BS ``serving_bs`` from the next :meth:`link` on (a handover)."""
+        if not 0 <= serving_bs < len(self.bs_xyz):
+            raise InputError(f"serving BS index {serving_bs} outside 0..{len(self.bs_xyz) - 1}")
+        self.serving = serving_bs
         self._aim = self.bs_xyz[serving_bs]  # where an aimed UAV antenna points: the serving BS
-        self._link_par = link_parameters(scenario, self._aim)
+        self._link_par = link_parameters(self.scenario, self._aim)
         self._interferers = np.array([b for b in range(len(self.bs_xyz)) if b != serving_bs], dtype=np.intp)
 
     def link(self, uav_xyz: NDArray[np.float64]) -> TrueLink:
@@ -93,7 +102,8 @@ class TrueChannel:
         if gain is None:  # outside what the kernel takes: the validating path names the problem
             gain = channel_gain_db(self.bs_xyz, np.broadcast_to(p, (n, 3)), los, self.scenario, self._aim)
         if self.scenario.radio.shadow_fading:
-            gain = gain - draw_shadow_fading_db(np.full(n, p[2]), los, self._rng)
+            self.last_shadow_db = draw_shadow_fading_db(np.full(n, p[2]), los, self._rng)
+            gain = gain - self.last_shadow_db
         # The gains come from validated positions (channel_gain_db checks them and the path-loss
         # validity ranges), so the capacities use the unchecked forms of uplink_capacity_bps,
         # downlink_sinr_db and downlink_capacity_bps: same operations on the same (0-d array)

@@ -118,6 +118,9 @@ def strategy_inputs(
     bs_xyz = np.stack([b.position_m for b in city.stations])
     link = comm_link_model(scenario, aim_xyz=bs_xyz[serving_bs])
     builtin = name in ("baseline", "ecaaf", "globemap", *PLUS_STRATEGIES)
+    handover = scenario.handover.mode == "a3"
+    if handover and name in PLUS_STRATEGIES:
+        raise InputError(f"strategy {name!r} does not follow a handover yet: use [handover] mode = 'fixed'")
     true_map = (
         ExploredMap.from_truth(city.heights_m, city.cell_m) if name == "globemap" or not builtin else None
     )
@@ -133,15 +136,32 @@ def strategy_inputs(
         uplink_capacity_bps=_al_hourani_capacity(scenario),
         # ECAAF asks about its serving BS only (speed, NLoS, CSI, the trace's predicted state):
         # the other BSs' tables would be built and updated for nothing (~2/3 of its map work).
-        explored_radio_map=PlanningRadioMap(
-            RadioMap.build(
-                explored, city.stations, scenario, link=link, active=[serving_bs] if builtin else None
+        # With handover, every BS's table, each through a beam aimed at its own BS (what the UAV
+        # gets once served by it): the radio maps of all the BSs it may hear.
+        explored_radio_map=(
+            PlanningRadioMap(RadioMap.build(explored, city.stations, scenario, link=comm_link_model(scenario)))
+            if handover
+            else PlanningRadioMap(
+                RadioMap.build(
+                    explored, city.stations, scenario, link=link, active=[serving_bs] if builtin else None
+                )
             )
         )
         if name == "ecaaf" or not builtin
         else None,
         true_radio_map=PlanningRadioMap(RadioMap.build(true_map, city.stations, scenario, link=link))
-        if true_map is not None
+        if true_map is not None and not handover
+        else None,
+        handover=handover,
+        # GlobeMap with handover: one true-map radio map per serving BS, the beam aimed at it
+        # (the interferers seen off that beam, as the true channel sees them).
+        true_radio_maps=tuple(
+            PlanningRadioMap(
+                RadioMap.build(true_map, city.stations, scenario, link=comm_link_model(scenario, aim_xyz=xyz))
+            )
+            for xyz in bs_xyz
+        )
+        if true_map is not None and handover
         else None,
         downlink_sinr_db=lambda g_serving, g_int: downlink_sinr_db(g_serving, g_int, scenario),
         probabilistic_radio_map=probabilistic_radio_map(scenario, city, serving_bs, explored, offload)
@@ -179,12 +199,15 @@ def probabilistic_radio_map(
 
 
 def predicted_state(strategy: Strategy, serving_bs: int, xyz_m: FloatArray) -> int:
-    """The strategy's predicted link state at the UAV (radio-map state where it has one)."""
+    """The strategy's predicted state of the link to the serving BS at the UAV (radio-map state
+    where it has one)."""
     radio_map = getattr(strategy, "radio_map", None)
     if isinstance(radio_map, PlanningRadioMap):
         p = np.clip(np.asarray(xyz_m, dtype=float).reshape(1, 3), radio_map._lo, radio_map._hi)
         # the state of RadioMap.query (its exact per-point state) without the gain and
         # capacity interpolations that query adds and the trace does not record
         return int(radio_map.radio_map.exact_state(serving_bs, p)[0])
-    nlos = float(np.asarray(strategy.predicted_nlos(np.asarray(xyz_m, dtype=float).reshape(1, 3))).ravel()[0])
+    # with handover the planner's NLoS is the best BS's; the trace's is the serving BS's
+    serving_nlos = getattr(strategy, "serving_nlos", strategy.predicted_nlos)
+    nlos = float(np.asarray(serving_nlos(np.asarray(xyz_m, dtype=float).reshape(1, 3))).ravel()[0])
     return NLOS if nlos >= 0.5 else LOS
