@@ -40,7 +40,9 @@ def rsrp_dbm(gain_db: FloatArray, tx_power_dbm: float, bandwidth_hz: float) -> F
     channel gain (module docstring)."""
     n_sc = bandwidth_hz / SUBCARRIER_SPACING_HZ
     if not n_sc >= 1:
-        raise InputError(f"downlink bandwidth {bandwidth_hz} Hz holds no {SUBCARRIER_SPACING_HZ:g} Hz subcarrier")
+        raise InputError(
+            f"downlink bandwidth {bandwidth_hz} Hz holds no {SUBCARRIER_SPACING_HZ:g} Hz subcarrier"
+        )
     return np.asarray(tx_power_dbm - 10.0 * math.log10(n_sc) + np.asarray(gain_db, dtype=np.float64))
 
 

@@ -277,7 +277,9 @@ class EcaafStrategy(_ExploringBelief):
         speeds, nlos = [], []
         for b in bss:
             q = self.radio_map.query(b, p)
-            speeds.append(np.asarray(self.speed_model(np.asarray(q.capacity_bps, dtype=float), None), dtype=float))
+            speeds.append(
+                np.asarray(self.speed_model(np.asarray(q.capacity_bps, dtype=float), None), dtype=float)
+            )
             nlos.append((np.asarray(q.state) == NLOS_CODE).astype(float))
         k = np.argmax(np.stack(speeds), axis=0)
         cols = np.arange(len(p))
@@ -499,7 +501,13 @@ def _baseline(inputs: StrategyInputs) -> Strategy:
     if inputs.handover:
         bs = np.asarray(inputs.bs_positions_m, dtype=float).reshape(-1, 3)
         return BaselineStrategy(
-            explored, _serving_xyz(inputs), los, cap, inputs.speed_model, stations_m=bs, serving_bs=inputs.serving_bs
+            explored,
+            _serving_xyz(inputs),
+            los,
+            cap,
+            inputs.speed_model,
+            stations_m=bs,
+            serving_bs=inputs.serving_bs,
         )
     return BaselineStrategy(explored, _serving_xyz(inputs), los, cap, inputs.speed_model)
 
@@ -514,12 +522,18 @@ def _ecaaf(inputs: StrategyInputs) -> Strategy:
 
 @register_strategy("globemap")
 def _globemap(inputs: StrategyInputs) -> Strategy:
-    true_map, rm, sinr = inputs.need("globemap", "true_map", "true_radio_map", "downlink_sinr_db")
     n_bs = len(np.asarray(inputs.bs_positions_m).reshape(-1, 3))
     _serving_xyz(inputs)
     if inputs.handover:
-        (maps,) = inputs.need("globemap", "true_radio_maps")
+        true_map, maps, sinr = inputs.need("globemap", "true_map", "true_radio_maps", "downlink_sinr_db")
         return GlobeMapStrategy(
-            true_map, maps[inputs.serving_bs], inputs.serving_bs, n_bs, inputs.speed_model, sinr, radio_maps=maps
+            true_map,
+            maps[inputs.serving_bs],
+            inputs.serving_bs,
+            n_bs,
+            inputs.speed_model,
+            sinr,
+            radio_maps=maps,
         )
+    true_map, rm, sinr = inputs.need("globemap", "true_map", "true_radio_map", "downlink_sinr_db")
     return GlobeMapStrategy(true_map, rm, inputs.serving_bs, n_bs, inputs.speed_model, sinr)

@@ -72,7 +72,9 @@ class HandoverControl:
         p = np.asarray(uav_xyz_m, dtype=np.float64).reshape(3)
         gain = gains_or_none(self.bs_xyz_m, p, link.los, self._own_beam)
         if gain is None:  # outside what the kernel takes: the validating path names the problem
-            gain = channel_gain_db(self.bs_xyz_m, np.broadcast_to(p, self.bs_xyz_m.shape), link.los, self.scenario)
+            gain = channel_gain_db(
+                self.bs_xyz_m, np.broadcast_to(p, self.bs_xyz_m.shape), link.los, self.scenario
+            )
         if shadow_db is not None:
             gain = gain - shadow_db
         z = self._rng.standard_normal((len(gain), 2))  # drawn every step, whatever the states

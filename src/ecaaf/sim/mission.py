@@ -258,7 +258,9 @@ class Mission:
         if decision.mode != "edge":
             return decision
         local = decision.local
-        v = speed_limit_mps(local.update_rate_hz, self.scenario.vision.frames_per_m, self.scenario.uav.max_speed_mps)
+        v = speed_limit_mps(
+            local.update_rate_hz, self.scenario.vision.frames_per_m, self.scenario.uav.max_speed_mps
+        )
         return ModeDecision("local", local.update_rate_hz, v, decision.edge, local)
 
     def _hand_over(self, target: int) -> None:

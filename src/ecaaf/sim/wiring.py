@@ -139,7 +139,9 @@ def strategy_inputs(
         # With handover, every BS's table, each through a beam aimed at its own BS (what the UAV
         # gets once served by it): the radio maps of all the BSs it may hear.
         explored_radio_map=(
-            PlanningRadioMap(RadioMap.build(explored, city.stations, scenario, link=comm_link_model(scenario)))
+            PlanningRadioMap(
+                RadioMap.build(explored, city.stations, scenario, link=comm_link_model(scenario))
+            )
             if handover
             else PlanningRadioMap(
                 RadioMap.build(
