@@ -2,7 +2,7 @@
 
     PYTHONPATH=src python scripts/handover_example.py examples/scenarios/handover.toml
 
-One row per (strategy, mode): the end reason, handovers, interruption time (s), duration (s),
+One row per (strategy, mode): the end reason, handovers (of which ping-pongs), interruption time (s), duration (s),
 mean uplink (Mbit/s), time per serving BS (s) and the mission's wall time (s). The scenario's
 own [handover] section is overridden by each mode (its other keys kept).
 """
@@ -24,7 +24,7 @@ def main(argv: list[str]) -> int:
         print("usage: handover_example.py SCENARIO.toml", file=sys.stderr)
         return 2
     try:
-        rows = ["| strategy | mode | end | handovers | interruption s | duration s | mean uplink Mbit/s | time per BS s | wall s |",
+        rows = ["| strategy | mode | end | handovers (ping-pong) | interruption s | duration s | mean uplink Mbit/s | time per BS s | wall s |",
                 "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
         for mode in ("fixed", "a3"):
             s = load_scenario(argv[0], handover={"mode": mode})
@@ -38,7 +38,8 @@ def main(argv: list[str]) -> int:
                 met = compute_metrics(r, city)
                 per_bs = met.serving_time_s or {str(m.serving): met.duration_s}
                 rows.append(
-                    f"| {name} | {mode} | {met.end_reason} | {met.handovers or 0} | {met.interruption_s or 0.0:.1f}"
+                    f"| {name} | {mode} | {met.end_reason} | {met.handovers or 0} ({met.ping_pongs or 0})"
+                    f" | {met.interruption_s or 0.0:.1f}"
                     f" | {met.duration_s:.1f} | {met.mean_uplink_mbps:.2f}"
                     f" | {', '.join(f'BS{b} {t:.1f}' for b, t in sorted(per_bs.items()))} | {wall:.0f} |"
                 )

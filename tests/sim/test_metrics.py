@@ -22,6 +22,7 @@ def _straight(
     local_rows: set[int] = frozenset(),
     z: float = 30.0,
     fallback_rows: set[int] = frozenset(),
+    serving: list[int] | None = None,
 ) -> Trace:
     rec = TraceRecorder()
     for k, (t, x) in enumerate(zip(times, xs, strict=True)):
@@ -34,7 +35,7 @@ def _straight(
             vx_mps=10.0,
             vy_mps=0.0,
             vz_mps=0.0,
-            serving_bs=0,
+            serving_bs=0 if serving is None else serving[k],
             true_state=2 if nlos else 0,
             predicted_state=0,
             uplink_bps=10e6 if nlos else 20e6,
@@ -144,3 +145,24 @@ def test_to_dict_coerces_numpy_scalars() -> None:
     d = m.to_dict()
     assert type(d["fallbacks"]) is int and type(d["arrived"]) is bool and type(d["distance_m"]) is float
     json.dumps(d)
+
+
+def test_handover_figures_by_hand() -> None:
+    from ecaaf.sim.trace import INTERRUPTED_COLUMN
+
+    # 12 rows of 0.5 s: BS 0 -> 1 at row 2, back to 0 at row 3 (a 0.5 s stay: ping-pong), to 1 at
+    # row 6 (a 1.5 s stay on BS 0: none), to 2 at row 9; each interrupts its own row
+    serving = [0, 0, 1, 0, 0, 0, 1, 1, 1, 2, 2, 2]
+    times = [0.5 * k for k in range(12)]
+    tr = _straight(times, [float(k) for k in range(12)], set(), serving=serving)
+    cut = np.zeros(12, dtype=bool)
+    cut[[2, 3, 6, 9]] = True
+    m = compute_metrics(MissionResult("ecaaf", tr.with_column(INTERRUPTED_COLUMN, cut), "arrived"))
+    assert (m.handovers, m.ping_pongs) == (4, 1)
+    assert m.interruption_s == 2.0
+    # rows 0, 1, 3, 4, 5 on BS 0; 2, 6, 7, 8 on BS 1; 9, 10 on BS 2 (the last row starts no step)
+    assert m.serving_time_s == {"0": 2.5, "1": 2.0, "2": 1.0}
+    assert MissionMetrics.from_dict(json.loads(json.dumps(m.to_dict()))) == m
+    # without the column (mode fixed): no handover figures, in the record neither
+    plain = compute_metrics(MissionResult("ecaaf", tr, "arrived"))
+    assert plain.handovers is None and "handovers" not in plain.to_dict()

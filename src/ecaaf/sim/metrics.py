@@ -9,9 +9,10 @@ those of row k. The last row closes the mission and starts no step.
 * ``mean_uplink_mbps`` — time average of the uplink capacity; the row's value when the trace has
   a single row (no step).
 * with handover (the trace has the ``handover_interrupted`` column, ``[handover] mode = "a3"``):
-  ``handovers`` (changes of ``serving_bs`` from row to row), ``interruption_s`` (time of the
-  steps in an interruption) and ``serving_time_s`` (time per serving BS, keyed by its index);
-  absent otherwise, so the records of fixed-BS missions are unchanged.
+  ``handovers`` (changes of ``serving_bs`` from row to row), ``ping_pongs`` (handovers back to
+  the previous BS after a stay shorter than :data:`PING_PONG_STAY_S`), ``interruption_s`` (time
+  of the steps in an interruption) and ``serving_time_s`` (time per serving BS, keyed by its
+  index); absent otherwise, so the records of fixed-BS missions are unchanged.
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ if TYPE_CHECKING:
 
 NLOS_CODE = 2  # ecaaf.geometry.los.NLOS
 LOCAL_MODE_CODE = 1  # ecaaf.sim.trace.ProcessingMode.LOCAL
+
+#: A handover back to the previous cell after less than this stay is a ping-pong, s (the
+#: minimum time of stay of 3GPP TR 36.839's mobility study; not checked in the primary document).
+PING_PONG_STAY_S = 1.0
 
 #: Metric fields that are numbers (the tidy campaign table's columns, in order).
 NUMERIC_METRICS: tuple[str, ...] = (
@@ -77,6 +82,7 @@ class MissionMetrics:
     planner_state: dict[str, Any] | None = field(default=None, metadata={"record": "when set"})
     #: Handover figures (module docstring), set only for missions flown with handover.
     handovers: int | None = field(default=None, metadata={"record": "when set"})
+    ping_pongs: int | None = field(default=None, metadata={"record": "when set"})
     interruption_s: float | None = field(default=None, metadata={"record": "when set"})
     serving_time_s: dict[str, float] | None = field(default=None, metadata={"record": "when set"})
 
@@ -115,6 +121,7 @@ _PY_TYPES: dict[str, type] = {
     "fallbacks": int,
     "collisions": int,
     "handovers": int,
+    "ping_pongs": int,
     "interruption_s": float,
     **{
         name: float
@@ -182,8 +189,11 @@ def compute_metrics(
     handover: dict[str, Any] = {}
     if INTERRUPTED_COLUMN in tr.names:
         serving = tr["serving_bs"]
+        at = np.flatnonzero(np.diff(serving)) + 1  # the rows where a new BS serves
+        back = (serving[at[1:]] == serving[at[:-1] - 1]) & (t[at[1:]] - t[at[:-1]] < PING_PONG_STAY_S - 1e-9)
         handover = {
-            "handovers": int(np.count_nonzero(np.diff(serving))),
+            "handovers": int(at.size),
+            "ping_pongs": int(np.count_nonzero(back)),
             "interruption_s": float(np.sum(dt[tr[INTERRUPTED_COLUMN][:-1]])),
             "serving_time_s": {str(int(b)): float(np.sum(dt[serving[:-1] == b])) for b in np.unique(serving)},
         }
