@@ -62,7 +62,8 @@ class CaseStudy:
 
     @property
     def serving_bs(self) -> int:
-        return next(iter(self.missions.values())).serving
+        """The serving BS at take-off (with handover the trace's ``serving_bs`` gives each row's)."""
+        return next(iter(self.missions.values())).initial_serving
 
     def table(self) -> str:
         head = f"{'strategy':10s} {'distance':>10s} {'duration':>10s} {'uplink':>12s} {'NLoS dist':>10s} {'local':>7s}  end"

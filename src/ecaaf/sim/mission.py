@@ -136,6 +136,7 @@ class Mission:
             if not bool(city.is_free(p)):
                 raise InputError(f"{name} ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) m lies inside a building")
         self.serving = pick_serving_bs(scenario, city, self.start_m, self.goal_m)
+        self.initial_serving = self.serving  # at take-off (``serving`` follows any handover)
         self.truth = TrueChannel(scenario, city, self.serving, scenario.rng("truth", "shadowing", strategy))
         self.explored = ExploredMap.empty(city.shape, city.cell_m, prior_max_m=scenario.city.height_max_m)
         self.camera = DepthCamera(scenario.vision)
