@@ -191,3 +191,15 @@ def test_ecaaf_plus_refuses_handover() -> None:
     city = build_city(s)
     with pytest.raises(InputError, match="handover"):
         _strategy(s, city, "ecaaf-plus", 0)
+
+
+def test_the_shipped_example_scenario_flies_a3_over_three_bss() -> None:
+    from pathlib import Path
+
+    from ecaaf.config import load_scenario
+
+    s = load_scenario(Path(__file__).resolve().parents[2] / "examples" / "scenarios" / "handover.toml")
+    assert s.handover.mode == "a3" and s.stations.count == 3
+    city = build_city(s)
+    start, goal = mission_endpoints(s, city)
+    assert float(np.linalg.norm(goal - start)) == pytest.approx(540.0)
