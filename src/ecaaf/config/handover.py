@@ -39,9 +39,7 @@ class HandoverConfig(Section):
         description=(
             "A3 offset Off (a3-Offset), dB: a neighbour must be Off + hysteresis_db better than the"
             " serving BS. Range of TS 38.331 MeasTriggerQuantityOffset (-30..30 in 0.5 dB steps);"
-            " default 3 dB, a typical handover margin of cellular-connected UAV studies (e.g."
-            " Euler et al., 'Mobility support for cellular connected UAVs', IEEE Netw. 2019)"
-            " (assumed)."
+            " default 3 dB, a typical handover margin (assumed; no source checked)."
         ),
     )
     hysteresis_db: float = Field(
