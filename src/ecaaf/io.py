@@ -88,6 +88,20 @@ def check_output_dir(path: str | Path, what: str = "output directory") -> Path:
     return p
 
 
+#: What reading a damaged or foreign ``.npz`` archive can raise (numpy, zipfile, zlib; EOFError
+#: for a truncated member), for loaders that turn them into one :class:`InputError` line.
+NPZ_READ_ERRORS: tuple[type[BaseException], ...] = (
+    OSError,
+    KeyError,
+    ValueError,
+    TypeError,
+    EOFError,
+    zipfile.BadZipFile,
+    zlib.error,
+    RuntimeError,
+)
+
+
 def npz_declared_arrays(
     path: str | Path, what: str = "a readable .npz archive"
 ) -> dict[str, tuple[tuple[int, ...], str, int]]:

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import math
 import zipfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -42,7 +41,7 @@ from numpy.typing import NDArray
 
 from ecaaf.config.resources import check_memory
 from ecaaf.errors import InputError
-from ecaaf.io import atomic_write, npz_declared_arrays
+from ecaaf.io import NPZ_READ_ERRORS, atomic_write, npz_declared_arrays
 
 #: The arrays of a saved explored map (:meth:`ExploredMap.save`).
 _SAVED = ("lower_m", "upper_m", "quality", "cell_m", "prior_max_m")
@@ -349,16 +348,7 @@ class ExploredMap:
             with np.load(p, allow_pickle=False) as z:
                 lower, upper, quality = z["lower_m"], z["upper_m"], z["quality"]
                 c, prior = float(z["cell_m"]), float(z["prior_max_m"])
-        except (
-            OSError,
-            KeyError,
-            ValueError,
-            TypeError,
-            EOFError,
-            zipfile.BadZipFile,
-            zlib.error,
-            RuntimeError,
-        ) as err:
+        except NPZ_READ_ERRORS as err:
             # EOFError too: click would turn it into an "aborted" exit instead of this message
             raise InputError(f"{p}: not an ecaaf explored-map file ({type(err).__name__}: {err})") from None
         if lower.ndim != 2 or lower.shape != upper.shape or lower.shape != quality.shape:

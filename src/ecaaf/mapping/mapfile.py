@@ -43,7 +43,6 @@ from __future__ import annotations
 import hashlib
 import math
 import zipfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -53,7 +52,7 @@ from numpy.typing import NDArray
 
 from ecaaf.config.resources import check_memory
 from ecaaf.errors import InputError
-from ecaaf.io import atomic_write, npz_declared_arrays
+from ecaaf.io import NPZ_READ_ERRORS, atomic_write, npz_declared_arrays
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.world.city import City
 
@@ -287,14 +286,5 @@ def _read(p: Path, names: tuple[str, ...], declared: dict[str, Any]) -> dict[str
     try:
         with np.load(p, allow_pickle=False) as z:
             return {k: z[k] for k in names if k in declared}
-    except (
-        OSError,
-        KeyError,
-        ValueError,
-        TypeError,
-        EOFError,
-        zipfile.BadZipFile,
-        zlib.error,
-        RuntimeError,
-    ) as err:
+    except NPZ_READ_ERRORS as err:
         raise InputError(f"{p}: not {_WHAT} ({type(err).__name__}: {err})") from None
