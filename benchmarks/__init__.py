@@ -17,4 +17,5 @@ BENCH_MODULES = [
     "benchmarks.mission",
     "benchmarks.links",
     "benchmarks.gym_env",
+    "benchmarks.city_scale",
 ]
