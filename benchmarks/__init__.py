@@ -14,6 +14,7 @@ BENCH_MODULES = [
     "benchmarks.vision",
     "benchmarks.radiomap",
     "benchmarks.planning",
+    "benchmarks.field_window",
     "benchmarks.mission",
     "benchmarks.links",
     "benchmarks.gym_env",

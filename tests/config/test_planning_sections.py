@@ -80,7 +80,7 @@ def test_the_planner_takes_no_constant_outside_the_scenario() -> None:
     assert mpc == set(MpcConfig.model_fields) - MPC_SECTION_PLANNER_FIELDS
     names = [n for _, n in MAPPING]
     assert len(names) == len(set(names))  # no constant in two sections
-    assert len(names) == 36  # 18 planner + 18 MPC constants
+    assert len(names) == 39  # 21 planner + 18 MPC constants
     assert not (set(names) & PLANNER_HISTORY_SWITCHES)
 
 
@@ -113,6 +113,7 @@ PLANNER_READS = {
     "soft_retry_weight": lambda pl: pl.soft_problem.settings.soft_collision_weight,
     "lse_retry": lambda pl: pl.retry_problem is not None,
     "fine_reach_radius_m": lambda pl: pl.planning.field.fine_reach_radius_m,
+    "coarse_factor": lambda pl: round(pl.fields.coarse_grid.xy_step_m / pl.grid.xy_step_m),
 }
 PERTURBED = {
     "xy_step_m": 5.0,
@@ -123,6 +124,9 @@ PERTURBED = {
     "field_vertical_extra_m": 1.5,
     "field_nlos_weight": 0.25,
     "fine_reach_radius_m": 20.0,
+    "window_m": 320.0,
+    "coarse_factor": 3,
+    "coarse_refresh_every": 7,
     "soft_retry_weight": 4.0,
     "lse_retry": False,
     "current_limit_horizon_s": 1.0,

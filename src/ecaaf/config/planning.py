@@ -95,6 +95,32 @@ class FieldConfig(Section):
         "radius (4-connected, at its altitude) that reach a field cell connected to the goal keep "
         "the mission going (design choice).",
     )
+    window_m: float = Field(
+        400.0,
+        gt=0,
+        le=100_000,
+        description="Side of the square window round the UAV on which the field is solved at "
+        "xy_step_m, m; beyond it a coarse field of the whole area prices the window's edge; a "
+        "window at least the area's size is the whole-area field. At least 2 x uav.max_speed_mps "
+        "x planning.horizon_s where it is smaller than the area (design choice: 400 m, the default "
+        "area; docs/planning.md).",
+    )
+    coarse_factor: int = Field(
+        4,
+        ge=2,
+        le=64,
+        description="Side of the cells of the coarse whole-area field that prices the window's "
+        "edge, in xy_step_m cells (design choice: 4, 16 m cells, under half the default city's "
+        "41 m blocks, so that every block keeps a blocked coarse cell; docs/planning.md).",
+    )
+    coarse_refresh_every: int = Field(
+        20,
+        ge=1,
+        le=100_000,
+        description="Replanning steps one coarse field serves at most, steps; recomputed earlier "
+        "when the obstacle raster changed outside the window (design choice: 20 steps, 10 s at the "
+        "default period; docs/planning.md).",
+    )
 
 
 class MpcConfig(Section):

@@ -14,7 +14,8 @@ campaign worker flies its test's strategies one after the other):
   coordinates (3 x float64) and one BS's two gain tables in float64 while they are built,
   :data:`RADIO_BUILD_BYTES_PER_POINT`; per BS and column the four clear-altitude rasters
   (float64) and the dirty flag, :data:`RADIO_BYTES_PER_COLUMN`;
-* the planner's time-to-go field, ``nx x ny x nz`` cells of the ``planning.field`` grid: the
+* the planner's time-to-go field, ``nx x ny x nz`` cells of the ``planning.field`` grid (on an
+  area wider than ``window_m``: the window's cells and the coarse field's): the
   fast-marching arrays (times, state, inverse speed, heap, positions, sources) and the distance
   transform's feature indices, :data:`FIELD_BYTES_PER_CELL`.
 
@@ -146,7 +147,12 @@ def estimate_mission_memory(scenario: Scenario, missions: int = 1) -> MemoryEsti
     points = nxr * nyr * axis_points(rc.z_min_m, rc.z_max_m, rc.z_step_m)
     n_bs = scenario.stations.count
     fc, uav = scenario.planning.field, scenario.uav
-    fxy = math.ceil(a.size_x_m / fc.xy_step_m - 1e-9) * math.ceil(a.size_y_m / fc.xy_step_m - 1e-9)
+    fx, fy = math.ceil(a.size_x_m / fc.xy_step_m - 1e-9), math.ceil(a.size_y_m / fc.xy_step_m - 1e-9)
+    fxy = fx * fy
+    nw = max(1, round(fc.window_m / fc.xy_step_m))
+    if nw < fx or nw < fy:  # the window's cells and the coarse field's (ecaaf.planning.field.window)
+        k = fc.coarse_factor
+        fxy = min(fx, nw) * min(fy, nw) + -(-fx // k) * -(-fy // k)
     fz = max(2, math.ceil((uav.max_altitude_m - uav.min_altitude_m) / fc.z_step_m - 1e-9) + 1)
     parts = {
         "height rasters": cells * RASTER_BYTES_PER_CELL,

@@ -58,6 +58,20 @@ class Scenario(Section):
             raise ValueError(
                 f"radiomap.z_max_m ({self.radiomap.z_max_m}) exceeds uav.max_altitude_m ({self.uav.max_altitude_m})"
             )
+        fc = self.planning.field
+        if fc.window_m < max(sx, sy):
+            reach = self.uav.max_speed_mps * self.planning.horizon_s
+            if fc.window_m < 2.0 * reach - 1e-9:
+                raise ValueError(
+                    f"planning.field.window_m ({fc.window_m}) must be at least 2 x uav.max_speed_mps x "
+                    f"planning.horizon_s = {2.0 * reach:g} m where it is smaller than the area: the MPC's "
+                    f"stages reach {reach:g} m from the UAV on every side"
+                )
+            if self.planning.field_solver != "fmm":
+                raise ValueError(
+                    f"planning.field.window_m ({fc.window_m}) smaller than the area needs "
+                    f"planning.field_solver = 'fmm' (the window's edge sources), not '{self.planning.field_solver}'"
+                )
         return self
 
     def rng(self, *path: int | str) -> Any:

@@ -8,13 +8,16 @@
 - the inflated raster and the building boxes near the UAV, cached while the raster is unchanged
   (:meth:`FieldCache.obstacles`);
 - the time-to-go field, reused between replans unless it is stale (:meth:`FieldCache.update`),
-  and the field on the proven lower bounds alone (:meth:`FieldCache.optimistic_field`);
+  and the field on the proven lower bounds alone (:meth:`FieldCache.optimistic_field`); on an
+  area larger than ``planning.field.window_m`` the field of the window round the UAV and the
+  coarse field of the area that prices its edge (:mod:`ecaaf.planning.field.window`);
 - unknown cells the UAV keeps waiting at, presumed matter (:meth:`FieldCache.presume_unobservable`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 
@@ -24,6 +27,14 @@ from numpy.typing import NDArray
 from ecaaf.config import PlanningConfig, UavConfig
 from ecaaf.planning.belief import PlannerBelief
 from ecaaf.planning.field import FieldGrid, TimeToGoField, cached_blocked_layers, compute_time_to_go
+from ecaaf.planning.field.window import (
+    FieldWindow,
+    coarse_grid,
+    compute_coarse_time_to_go,
+    compute_windowed_time_to_go,
+    place_window,
+    window_blocked_layers,
+)
 from ecaaf.planning.raster import (
     FloatArray,
     changed_box,
@@ -94,7 +105,10 @@ class FieldCache:
 
     ``planning``, ``uav``, ``goal_m``, ``grid``: the mission's (the field is solved on ``grid``
     towards ``goal_m``). The keywords are the :class:`ecaaf.planning.planner.OnlinePlanner`
-    attributes of the same names.
+    attributes of the same names; ``window_m``, ``coarse_factor``, ``coarse_refresh_every``
+    are ``planning.field``'s (the default, an infinite window, is the whole-area field) and
+    ``reach_m`` how far the MPC's stages reach from the UAV (a field whose window no longer
+    holds that square round the UAV is stale).
     """
 
     def __init__(
@@ -114,6 +128,10 @@ class FieldCache:
         presume_after_s: float,
         presume_radius_m: float,
         field_nlos_weight: float | None,
+        window_m: float = math.inf,
+        coarse_factor: int = 4,
+        coarse_refresh_every: int = 1,
+        reach_m: float = 0.0,
     ) -> None:
         self.planning, self.uav, self.goal_m, self.grid = planning, uav, goal_m, grid
         self.speed_floor_mps = speed_floor_mps
@@ -126,6 +144,19 @@ class FieldCache:
         self.presume_after_s = presume_after_s
         self.presume_radius_m = presume_radius_m
         self.field_nlos_weight = field_nlos_weight
+        self.window_m, self.reach_m = window_m, reach_m
+        self.coarse_refresh_every = coarse_refresh_every
+        self.coarse_grid = coarse_grid(grid, coarse_factor)
+        #: The coarse field of the area pricing the window's edge (None: none solved yet) and how
+        #: many were solved.
+        self.coarse_field: TimeToGoField | None = None
+        self.coarse_recomputes = 0
+        self.coarse_cache: dict[str, object] = {}
+        self.optimistic_coarse_cache: dict[str, object] = {}
+        self._coarse_age = 0  # replanning steps since the coarse field was solved
+        # Raster box (i0, i1, j0, j1) that changed since the coarse field was solved (None: none).
+        self._dirty: tuple[int, int, int, int] | None = None
+        self._window: FieldWindow | None = None  # the last field's window
         #: The last field solved (or reused) and how many were solved.
         self.field: TimeToGoField | None = None
         self.field_recomputes = 0
@@ -170,10 +201,12 @@ class FieldCache:
         cache = self._obstacles
         r_cells = margin_cells(margin, c)
         if cache is None or cache.lower_m.shape != lower.shape:
+            self._changed((0, lower.shape[0], 0, lower.shape[1]), 0)
             infl = inflated_heights_m(lower, c, margin)
             closed = closed_heights_m(lower, r_cells) if self._keeps_closing(lower) else None
             self._obstacles = cache = _Obstacles(lower.copy(), infl, closed)
         elif (box := changed_box(cache.lower_m, lower)) is not None:
+            self._changed(box, r_cells)
             infl = reinflated_heights_m(cache.inflated_m, cache.lower_m, lower, c, margin, box)
             closed = None
             if self._keeps_closing(lower):
@@ -206,6 +239,13 @@ class FieldCache:
             cache.window, cache.boxes = win, boxes
         assert cache.boxes is not None
         return cache.inflated_m, cache.boxes
+
+    def _changed(self, box: tuple[int, int, int, int], grow: int) -> None:
+        """Add a changed raster box, grown by ``grow`` cells (inflation), to the box the coarse
+        field has not seen."""
+        i0, i1, j0, j1 = box[0] - grow, box[1] + grow, box[2] - grow, box[3] + grow
+        d = self._dirty
+        self._dirty = (i0, i1, j0, j1) if d is None else (min(d[0], i0), max(d[1], i1), min(d[2], j0), max(d[3], j1))
 
     def _keeps_closing(self, lower: FloatArray) -> bool:
         """Whether a closed raster is kept: it is kept for the whole map and refreshed where the
@@ -314,12 +354,13 @@ class FieldCache:
         inside that margin; ``fell_back``: the previous step flew no MPC plan (or there was none).
         """
         t_field = time.perf_counter()
+        self._coarse_age += 1
         if self._stale(belief, infl_full, p0, escaping, fell_back):
             # Only the periodic refresh re-reads the belief's speed field (radio map, CSI); a
             # recompute triggered by new obstacles or a fallback reuses the last one.
             periodic = self.field is None or self._age + 1 >= self.field_refresh_every
             reuse = None if periodic else self.field
-            fld = self._solve(belief, self.time_to_go_cache, infl_full, reuse)
+            fld = self._solve(belief, self.time_to_go_cache, infl_full, reuse, p0)
             self.field, self._age = fld, 0
             self.field_recomputes += 1
         else:
@@ -345,16 +386,30 @@ class FieldCache:
             return True
         if fell_back:
             return True
+        win = self._window
+        if win is not None and not win.contains(self.grid, p0, self.reach_m):
+            return True  # the MPC's stages would leave the window: move it
         computed = bool(self.time_to_go_cache.get("computed"))  # a field was ever solved with this cache
         # Shared with the recompute that may follow (same raster, same cache entry).
-        blocked = cached_blocked_layers(
-            self.time_to_go_cache,
-            belief,
-            self.planning.safety_margin_m,
-            self.grid,
-            infl,
-            self.field_vertical_extra_m,
-        )
+        if win is None or win.covers(self.grid):
+            blocked = cached_blocked_layers(
+                self.time_to_go_cache,
+                belief,
+                self.planning.safety_margin_m,
+                self.grid,
+                infl,
+                self.field_vertical_extra_m,
+            )
+        else:
+            blocked = window_blocked_layers(
+                self.time_to_go_cache,
+                belief,
+                self.grid,
+                win,
+                infl,
+                self.planning.safety_margin_m,
+                self.field_vertical_extra_m,
+            )
         new = blocked & ~fld.blocked
         if computed and not new.any():
             return False
@@ -367,9 +422,35 @@ class FieldCache:
         cache: dict[str, object],
         inflated_m: FloatArray,
         reuse: TimeToGoField | None,
+        p0: FloatArray,
     ) -> TimeToGoField:
         """:func:`compute_time_to_go` with this mission's grid, bounds and solver; ``reuse``: a
-        field whose speed and NLoS fields are taken instead of querying the belief again."""
+        field whose speed and NLoS fields are taken instead of querying the belief again.
+
+        With a window smaller than the area: the field of the window round ``p0``, its edge
+        priced by the coarse field (:meth:`_coarse`); ``reuse`` counts only when it was solved
+        on the same window (its arrays are the window's cells)."""
+        window = place_window(self.grid, p0, self.window_m, self._snap_cells())
+        self._window = window
+        if not window.covers(self.grid):
+            coarse = self._coarse(belief, inflated_m, window, cache is self.time_to_go_cache)
+            wgrid = window.grid(self.grid)
+            if reuse is not None and not (
+                np.array_equal(reuse.grid.x_m, wgrid.x_m) and np.array_equal(reuse.grid.y_m, wgrid.y_m)
+            ):
+                reuse = None
+            return compute_windowed_time_to_go(
+                belief,
+                self.goal_m,
+                self.grid,
+                window,
+                inflated_m,
+                coarse,
+                cache,
+                speed_mps=None if reuse is None else reuse.speed_mps,
+                nlos_prob=None if reuse is None else reuse.nlos_prob,
+                **self._solve_keywords(),
+            )
         return compute_time_to_go(
             belief,
             self.goal_m,
@@ -386,7 +467,52 @@ class FieldCache:
             self.planning.field_solver,
         )
 
-    def optimistic_field(self, base: PlannerBelief, proven_m: FloatArray) -> tuple[TimeToGoField, float]:
+    def _solve_keywords(self) -> dict[str, object]:
+        """:func:`compute_time_to_go`'s bounds and solver for this mission, as keywords."""
+        return {
+            "margin_m": self.planning.safety_margin_m,
+            "max_speed_mps": self.uav.max_speed_mps,
+            "speed_floor_mps": self.speed_floor_mps,
+            "vertical_extra_m": self.field_vertical_extra_m,
+            "nlos_weight": self.nlos_weight,
+            "solver": self.planning.field_solver,
+        }
+
+    def _snap_cells(self) -> int:
+        """The window moves in whole coarse cells (so it stays put, and its edge on coarse cells)."""
+        return round(self.coarse_grid.xy_step_m / self.grid.xy_step_m)
+
+    def _coarse(
+        self, belief: PlannerBelief, inflated_m: FloatArray, window: FieldWindow, main: bool
+    ) -> TimeToGoField:
+        """The coarse field of the area for the window's edge, re-solved when
+        ``coarse_refresh_every`` steps have passed or the raster changed outside ``window``
+        since it was solved (inside, the window's own field sees the change); ``main``: the step
+        belief's (else the proven bounds' for :meth:`optimistic_field`, solved each time)."""
+        if main and self.coarse_field is not None and self._coarse_age < self.coarse_refresh_every:
+            rows, cols = window.raster_window(self.grid, belief.cell_m)
+            d = self._dirty
+            if d is None or (
+                d[0] >= (rows.start or 0) and d[1] <= rows.stop and d[2] >= (cols.start or 0) and d[3] <= cols.stop
+            ):
+                return self.coarse_field
+        fld = compute_coarse_time_to_go(
+            belief,
+            self.goal_m,
+            self.grid,
+            self.coarse_grid,
+            inflated_m,
+            self.coarse_cache if main else self.optimistic_coarse_cache,
+            **self._solve_keywords(),
+        )
+        if main:
+            self.coarse_field, self._coarse_age, self._dirty = fld, 0, None
+        self.coarse_recomputes += 1
+        return fld
+
+    def optimistic_field(
+        self, base: PlannerBelief, proven_m: FloatArray, p0: FloatArray
+    ) -> tuple[TimeToGoField, float]:
         """The field on the belief's proven lower bounds alone (no cautious raster, no presumed
         cells), used when the step belief's field cannot reach the UAV; and its wall time (s).
 
@@ -399,7 +525,7 @@ class FieldCache:
         """
         t0 = time.perf_counter()
         infl = inflated_heights_m(proven_m, base.cell_m, self.planning.safety_margin_m)
-        fld = self._solve(base, self.optimistic_cache, infl, self.field)
+        fld = self._solve(base, self.optimistic_cache, infl, self.field, p0)
         self.field, self._age = fld, 0
         self.field_recomputes += 1
         return fld, time.perf_counter() - t0
@@ -420,5 +546,5 @@ class FieldCache:
         p0 = np.asarray(position_m, dtype=float).reshape(3)
         step = self.step_belief(belief, p0)
         infl, _ = self.obstacles(step, p0)
-        self._solve(step, self.time_to_go_cache, infl, None)
+        self._solve(step, self.time_to_go_cache, infl, None, p0)
         return time.perf_counter() - t0

@@ -138,6 +138,10 @@ class OnlinePlanner:
             presume_after_s=sc.presume_after_s,
             presume_radius_m=sc.presume_radius_m,
             field_nlos_weight=fc.field_nlos_weight,
+            window_m=fc.window_m,
+            coarse_factor=fc.coarse_factor,
+            coarse_refresh_every=fc.coarse_refresh_every,
+            reach_m=self.uav.max_speed_mps * p.horizon_s,
         )
         self.horizon = Horizon(
             self.N,
@@ -241,7 +245,7 @@ class OnlinePlanner:
         # Escaping UAVs sit in blocked field cells: look for reached cells beyond the margin.
         search = 3 + (int(np.ceil(self.planning.safety_margin_m / self.grid.xy_step_m)) if note else 0)
         if isinstance(belief, StepBelief) and not fld.is_reachable(p0, search):
-            fld, extra_s = self.fields.optimistic_field(belief.base, proven_m)
+            fld, extra_s = self.fields.optimistic_field(belief.base, proven_m, p0)
             field_wall += extra_s
         ctx = ReplanContext(
             p0=p0,

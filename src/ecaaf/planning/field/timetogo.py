@@ -226,6 +226,7 @@ def compute_time_to_go(
     nlos_weight: float = 0.0,
     nlos_prob: FloatArray | None = None,
     solver: str = "fmm",
+    edge_source_s: FloatArray | None = None,
 ) -> TimeToGoField:
     """Solve the eikonal equation above on ``grid`` for the belief and the goal.
 
@@ -244,6 +245,11 @@ def compute_time_to_go(
     and the whole field while its inputs (blocked layers, clipped speeds, goal) are unchanged:
     fast marching is deterministic, so that is the field it would compute again (GlobeMap's
     periodic refresh found the same inputs 29 times out of 30 in the case study).
+
+    ``edge_source_s`` (``"fmm"`` only): further sources on ``grid``, their times (inf
+    elsewhere): a window's edge cells with the coarse field's time-to-go
+    (:mod:`ecaaf.planning.field.window`); ``T`` is then the least over them and the goal of the
+    time to the source plus its time. A goal outside the grid's cells is then no source.
     """
     goal = np.asarray(goal_m, dtype=float).reshape(3)
     cache = {} if cache is None else cache
@@ -281,6 +287,9 @@ def compute_time_to_go(
         float(max_speed_mps),
         float(speed_floor_mps),
         grid.shape,
+        float(grid.x_m[0]),
+        float(grid.y_m[0]),
+        None if edge_source_s is None else np.asarray(edge_source_s, dtype=np.float64).tobytes(),
     )
     if cache.get("field_key") == field_key and _same_inputs(cache["field"], speed, nlos):
         field: TimeToGoField = cache["field"]
@@ -289,7 +298,10 @@ def compute_time_to_go(
     r_goal = 0.75 * max(grid.xy_step_m, grid.z_step_m)
     phi = dist - r_goal
     inside = phi <= 0
-    if not inside.any():
+    goal_source = edge_source_s is None or _in_cells(grid, goal)
+    if not goal_source:
+        inside[...] = False
+    elif not inside.any():
         nearest = np.unravel_index(np.argmin(dist), dist.shape)
         inside[nearest] = True
         r_goal = float(dist[nearest]) + 1e-6
@@ -309,9 +321,14 @@ def compute_time_to_go(
         radius = SOURCE_CELLS * grid.xy_step_m
         near = (dist <= radius) & ~mask
         source = inside
-        if float(np.ptp(march[near])) <= SOURCE_SPEED_TOLERANCE * v_goal:
+        if goal_source and float(np.ptp(march[near])) <= SOURCE_SPEED_TOLERANCE * v_goal:
             source = inside | seen_from_goal(grid, goal, mask, dist, radius)
-        tt = fastmarch.travel_time(np.where(source, dist / v_goal, np.inf), march, mask, spacing, order=2)
+        start = np.where(source, dist / v_goal, np.inf)
+        if edge_source_s is not None:
+            start = np.minimum(start, edge_source_s)
+        tt = fastmarch.travel_time(start, march, mask, spacing, order=2)
+    elif edge_source_s is not None:
+        raise InputError(f"edge sources need the 'fmm' time-to-go solver, not {solver!r}")
     elif solver == "skfmm":
         try:
             t = skfmm.travel_time(np.ma.MaskedArray(phi, mask), march, dx=list(spacing), order=2)
@@ -350,6 +367,18 @@ def compute_time_to_go(
     field = TimeToGoField(grid, goal, filled, blocked, reached, unreachable, speed, nlos, r_goal)
     cache["field_key"], cache["field"] = field_key, field
     return field
+
+
+def _in_cells(grid: FieldGrid, p_m: FloatArray) -> bool:
+    """Whether a point lies in the footprint of the grid's cells (half a step round the centres)."""
+    return all(
+        ax[0] - 0.5 * step <= v <= ax[-1] + 0.5 * step
+        for ax, step, v in (
+            (grid.x_m, grid.xy_step_m, p_m[0]),
+            (grid.y_m, grid.xy_step_m, p_m[1]),
+            (grid.z_m, grid.z_step_m, p_m[2]),
+        )
+    )
 
 
 def _same_inputs(field: TimeToGoField, speed: FloatArray, nlos: FloatArray | None) -> bool:
