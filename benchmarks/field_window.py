@@ -26,7 +26,7 @@ from benchmarks.harness import BenchResult, compare, register
 #: Simulated seconds per case: 120 replanning steps at the default 0.5 s period.
 SIM_S = 60.0
 #: The 2 x 2 km district of issue 21.
-DISTRICT = {
+DISTRICT: dict[str, dict[str, float]] = {
     "area": {"size_x_m": 2000.0, "size_y_m": 2000.0},
     "stations": {"count": 7},
     "mission": {"start_dest_distance_m": 1500.0, "time_limit_s": 1800.0},
@@ -84,7 +84,10 @@ def _fly(district: bool, window_m: float | None, sim_s: float, out: dict[str, An
     return run
 
 
-@register("field-window", f"time-to-go field per replanning step, 400 m vs 2 x 2 km, whole area vs window ({SIM_S:g} s)")
+@register(
+    "field-window",
+    f"time-to-go field per replanning step, 400 m vs 2 x 2 km, whole area vs window ({SIM_S:g} s)",
+)
 def bench_field_window(repeats: int) -> BenchResult:
     stats: dict[str, dict[str, Any]] = {}
     cases_in = {}
@@ -107,12 +110,12 @@ def bench_field_window(repeats: int) -> BenchResult:
             fine_solves=s["fine_solves"],
             coarse_solves=s["coarse_solves"],
         )
-    district = [c for c in cases if c.name.startswith("2 km, window")]
+    windowed = [c for c in cases if c.name.startswith("2 km, window")]
     notes = {
         "sim_s_per_case": SIM_S,
         "strategy": "baseline",
         "field_p95_target_ms": FIELD_P95_TARGET_MS,
-        "field_p95_target_met_2km_window": bool(district)
-        and district[0].extra["field_p95_ms"] <= FIELD_P95_TARGET_MS,
+        "field_p95_target_met_2km_window": bool(windowed)
+        and windowed[0].extra["field_p95_ms"] <= FIELD_P95_TARGET_MS,
     }
     return BenchResult("field-window", "time-to-go field per replanning step against the area", cases, notes)

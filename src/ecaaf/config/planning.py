@@ -119,7 +119,8 @@ class FieldConfig(Section):
         le=100_000,
         description="Replanning steps one coarse field serves at most, steps; recomputed earlier "
         "when the obstacle raster changed outside the window (design choice: 20 steps, 10 s at the "
-        "default period; docs/planning.md).",
+        "default period, one MPC horizon: the edge's speed and NLoS prices are never older; "
+        "docs/planning.md).",
     )
 
 

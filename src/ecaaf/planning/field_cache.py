@@ -245,7 +245,9 @@ class FieldCache:
         field has not seen."""
         i0, i1, j0, j1 = box[0] - grow, box[1] + grow, box[2] - grow, box[3] + grow
         d = self._dirty
-        self._dirty = (i0, i1, j0, j1) if d is None else (min(d[0], i0), max(d[1], i1), min(d[2], j0), max(d[3], j1))
+        self._dirty = (
+            (i0, i1, j0, j1) if d is None else (min(d[0], i0), max(d[1], i1), min(d[2], j0), max(d[3], j1))
+        )
 
     def _keeps_closing(self, lower: FloatArray) -> bool:
         """Whether a closed raster is kept: it is kept for the whole map and refreshed where the
@@ -493,7 +495,10 @@ class FieldCache:
             rows, cols = window.raster_window(self.grid, belief.cell_m)
             d = self._dirty
             if d is None or (
-                d[0] >= (rows.start or 0) and d[1] <= rows.stop and d[2] >= (cols.start or 0) and d[3] <= cols.stop
+                d[0] >= (rows.start or 0)
+                and d[1] <= rows.stop
+                and d[2] >= (cols.start or 0)
+                and d[3] <= cols.stop
             ):
                 return self.coarse_field
         fld = compute_coarse_time_to_go(

@@ -80,7 +80,9 @@ def _city(size_m: float, seed: int) -> tuple[np.ndarray, float, np.ndarray, np.n
     return city.heights_m, period, start, goal
 
 
-@pytest.mark.parametrize(("size_m", "seed"), [(300.0, 0), (300.0, 1), (300.0, 18), (400.0, 2), (480.0, 3), (600.0, 4), (600.0, 5)])
+@pytest.mark.parametrize(
+    ("size_m", "seed"), [(300.0, 0), (300.0, 1), (300.0, 18), (400.0, 2), (480.0, 3), (600.0, 4), (600.0, 5)]
+)
 def test_windowed_route_is_within_the_stated_factor_of_the_whole_area_route(size_m: float, seed: int) -> None:
     """On random cities (the case study's generator, 300-600 m, random endpoints in the streets):
     the route the windowed field yields (160 m window, 16 m coarse cells, re-solved every 40 m)
@@ -188,10 +190,69 @@ def test_the_coarse_field_blocks_a_cell_only_when_every_fine_cell_under_it_is_bl
     nx = grid.x_m.size
     for a in range(cg.x_m.size):
         for b in range(cg.y_m.size):
-            fine = whole.blocked[a * FACTOR : min((a + 1) * FACTOR, nx), b * FACTOR : min((b + 1) * FACTOR, nx)]
+            fine = whole.blocked[
+                a * FACTOR : min((a + 1) * FACTOR, nx), b * FACTOR : min((b + 1) * FACTOR, nx)
+            ]
             assert np.array_equal(coarse.blocked[a, b], fine.all(axis=(0, 1))), (a, b)
     # (Cells in the fine goal ball are open whatever the obstacles: not a question of them.)
     outside_ball = np.linalg.norm(grid.centres_m() - goal, axis=-1) > whole.goal_radius_m
     i, j, l = np.nonzero(whole.reached & outside_ball)
     assert coarse.reached[i // FACTOR, j // FACTOR, l].all()
 
+
+def test_window_config_is_validated_with_one_line_naming_the_field() -> None:
+    from ecaaf.config import scenario_from_dict
+    from ecaaf.errors import ConfigError
+
+    big = {"area": {"size_x_m": 1000.0, "size_y_m": 1000.0}}
+    with pytest.raises(
+        ConfigError,
+        match=r"planning\.field\.window_m \(280\.0\) must be at least 2 x uav\.max_speed_mps x planning\.horizon_s = 300 m",
+    ):
+        scenario_from_dict({**big, "planning": {"field": {"window_m": 280.0}}})
+    with pytest.raises(ConfigError, match=r"planning\.field_solver = 'fmm'"):
+        scenario_from_dict({**big, "planning": {"field_solver": "skfmm"}})
+    with pytest.raises(ConfigError, match=r"planning\.field\.window_m"):
+        scenario_from_dict({"planning": {"field": {"window_m": 0.0}}})
+    # Slower UAV, shorter reach; and a window as large as the area is the whole-area field,
+    # whatever the reach.
+    scenario_from_dict({**big, "uav": {"max_speed_mps": 10.0}, "planning": {"field": {"window_m": 200.0}}})
+    scenario_from_dict({"planning": {"horizon_s": 20.0, "field_solver": "skfmm"}})
+
+
+def test_the_planner_flies_a_windowed_field_safely() -> None:
+    """Closed loop on a 600 m city with a 320 m window: every plan safe, the fields window-sized
+    with the coarse field pricing their edge, progress towards a goal beyond the window."""
+    from ecaaf.config import scenario_from_dict
+    from ecaaf.planning.planner import OnlinePlanner
+    from ecaaf.world.stations import street_intersections
+
+    from .._scenes import assert_plan_safe, fly
+
+    sc = scenario_from_dict(
+        {
+            "seed": 3,
+            "area": {"size_x_m": 600.0, "size_y_m": 600.0},
+            "planning": {"field": {"window_m": 320.0}},
+        }
+    )
+    city = generate_manhattan(sc)
+    crossings = street_intersections(city)
+    a = crossings[np.argmin(np.linalg.norm(crossings - 100.0, axis=1))]
+    b = crossings[np.argmin(np.linalg.norm(crossings - 500.0, axis=1))]
+    start, goal = np.array([a[0], a[1], 30.0]), np.array([b[0], b[1], 30.0])
+    planner = OnlinePlanner(sc.planning, sc.uav, city.size_m, goal)
+    bel = const_belief(city.heights_m, SPEED_MPS)
+    shapes = []
+
+    def check(plan) -> None:
+        assert plan.safe, plan.reason
+        assert_plan_safe(plan, city.boxes, sc.planning.safety_margin_m, sc.uav, city.size_m)
+        shapes.append(planner.field.grid.shape)
+
+    path, plans = fly(planner, bel, start, steps=14, on_plan=check)
+    assert set(shapes) == {(80, 80, 5)}
+    assert planner.fields.coarse_recomputes >= 1
+    assert sum(p.source == "mpc" for p in plans) >= 0.8 * len(plans)
+    assert plans[-1].time_to_go_s < plans[0].time_to_go_s
+    assert np.linalg.norm(path[-1] - goal) < np.linalg.norm(start - goal) - 30.0

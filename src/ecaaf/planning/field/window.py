@@ -186,7 +186,7 @@ def compute_coarse_time_to_go(
     ``solve["margin_m"]``); ``solve``: compute_time_to_go's keywords."""
     tops = coarse_heights_m(inflated_m, belief.cell_m, grid, coarse)
     rastered = _Raster(belief, tops, coarse.xy_step_m)
-    return compute_time_to_go(rastered, goal_m, coarse, cache=cache, inflated_m=tops, **solve)  # type: ignore[arg-type]
+    return compute_time_to_go(rastered, goal_m, coarse, cache=cache, inflated_m=tops, **solve)
 
 
 def edge_sources_s(window: FieldWindow, grid: FieldGrid, coarse_field: TimeToGoField) -> FloatArray:
@@ -242,7 +242,7 @@ def compute_windowed_time_to_go(
     rastered = _Raster(belief, part, belief.cell_m)
     edges = edge_sources_s(window, grid, coarse_field)
     return compute_time_to_go(
-        rastered,  # type: ignore[arg-type]
+        rastered,
         goal_m,
         window.grid(grid),
         cache=cache,
@@ -266,4 +266,4 @@ def window_blocked_layers(
     rows, cols = window.raster_window(grid, belief.cell_m)
     part = np.ascontiguousarray(np.asarray(inflated_m)[rows, cols])
     rastered = _Raster(belief, part, belief.cell_m)
-    return cached_blocked_layers(cache, rastered, margin_m, window.grid(grid), part, vertical_extra_m)  # type: ignore[arg-type]
+    return cached_blocked_layers(cache, rastered, margin_m, window.grid(grid), part, vertical_extra_m)
