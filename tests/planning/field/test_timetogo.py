@@ -272,10 +272,13 @@ def test_inside_a_wall_every_cell_is_the_shortest_way_out(seed: int) -> None:
     cell of it free at its altitude) that has no reached neighbour and a flyable path to one
     (26-connected components, scipy's ``label``): the solid cell there is ``max over such
     neighbours of T + distance / fill speed`` (a solid cell next to free space at least
-    that). The former fill kept the nearest-cell value inside walls, which could lie below the
-    raised cells next to free space (campaign seed 0 test 1); its march through matter made
-    the cells over a roof lower than the free cells beside them (seed 0 test 12;
-    ``tests/planning/test_false_stalls.py``)."""
+    that); a solid cell with no reached neighbour rises so from its flyable neighbours next to
+    free space as well. The former fill kept the nearest-cell value inside walls, which could
+    lie below the raised cells next to free space (campaign seed 0 test 1); its march through
+    matter made the cells over a roof lower than the free cells beside them (seed 0 test 12;
+    ``tests/planning/test_false_stalls.py``), and the matter behind a flyable face cell lower
+    than that cell, through the block from its far face (a UAV escaping the margin of a block
+    presumed matter hovered against it: ``tests/planning/test_stalls.py``)."""
     rng = np.random.default_rng(seed)
     heights = np.zeros((120, 120))
     for _ in range(40):
@@ -301,7 +304,9 @@ def test_inside_a_wall_every_cell_is_the_shortest_way_out(seed: int) -> None:
         lo = np.maximum(np.array([i, j, k]) - 1, 0)
         box = tuple(slice(a, b) for a, b in zip(lo, (i + 2, j + 2, k + 2), strict=True))
         assert T[box].min() < T[i, j, k] or T[i, j, k] >= cap, (i, j, k)  # no pit
-        rise = _via(T, lifts, (i, j, k), step) if not flyable[i, j, k] else np.empty(0)
+        rise = np.empty(0)
+        if not flyable[i, j, k]:
+            rise = _via(T, lifts if edge[i, j, k] else way_out, (i, j, k), step)
         if edge[i, j, k]:
             if rise.size:
                 assert T[i, j, k] >= min(float(rise.max()), cap) - 1e-12, (i, j, k)

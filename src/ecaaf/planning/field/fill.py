@@ -42,6 +42,17 @@ under the street beside the roof at the ceiling (23.5 s), where the link was slo
 pointed down into the roof. The cells the UAV may fly in (*flyable*: not solid, some fine cell
 free at the layer's altitude) are therefore marched through flyable cells first, and the matter
 next to those with no reached neighbour rises from them, before the rest is marched.
+
+The matter behind a flyable cell next to free space must rise from it too. A block presumed
+matter (unobservable cells behind a face that noisy SLAM mapped as ground; the rest of the
+block unknown, hence free) whose margins the UAV was already inside: the UAV's coarse cell,
+partly free at its altitude, was flyable and next to the street (27.4 s), the solid cell
+behind it, with no reached neighbour, took the way through the block from its far face, where
+the unknown space led straight to the goal (17.4 s). ``-grad T`` pointed into the block, and
+the UAV, escaping with a 2 m margin, slid down the face to 10 m and hovered there, 58 m from
+its goal. A solid cell with no reached neighbour therefore rises from every flyable neighbour
+the first march valued, the ones next to free space included (a solid cell *with* a reached
+neighbour does not rise from those: see :func:`_march_inside`).
 """
 
 from __future__ import annotations
@@ -146,16 +157,18 @@ def _march_inside(
     The flyable cells (blocked, not ``solid``) are marched first, through flyable cells only,
     from the flyable edge cells: their way out is one the UAV can fly. The solid cells next to
     the cells so marched then rise from them (:func:`_rise_from`): where no reached cell is near
-    to lead the descent, the interpolant never descends from flyable space into matter (next to
-    an edge cell a reached one does; rising from its max-over-neighbours value as well lifted
-    matter above the free cells beside it). The rest (matter, and flyable cells that no flyable path joins to an
+    to lead the descent, the interpolant never descends from flyable space into matter. A solid
+    cell with no reached neighbour rises from the flyable edge cells next to it as well (no
+    grid cell holds both it and a reached cell); a solid edge cell does not (a reached cell
+    next to it leads the descent, and rising from the edge cell's max-over-neighbours value
+    lifted matter above the free cells beside it). The rest (matter, and flyable cells that no flyable path joins to an
     edge) are marched last from all of these. Every cell so valued has a lower neighbour (the
     one its path came through, or the one it rose from), and each edge cell a reached one: no
     pit inside a wall. Without ``solid`` the first march is the whole one."""
     inner = blocked & ~reached & ~edge
     fly = ~solid
     out_fly = _dijkstra(out, edge & fly, inner & fly, spacing, fill_speed_mps, cap_s) | (edge & fly)
-    face = _rise_from(out, out_fly & inner, solid, edge, spacing, fill_speed_mps, cap_s)
+    face = _rise_from(out, out_fly & inner, edge & fly, solid, edge, spacing, fill_speed_mps, cap_s)
     _dijkstra(out, edge | out_fly | face, inner & ~out_fly & ~face, spacing, fill_speed_mps, cap_s)
     return out
 
@@ -164,6 +177,7 @@ def _march_inside(
 def _rise_from(
     out: NDArray[np.float64],
     low: NDArray[np.bool_],
+    low_inner: NDArray[np.bool_],
     solid: NDArray[np.bool_],
     edge: NDArray[np.bool_],
     spacing: tuple[float, float, float],
@@ -172,8 +186,9 @@ def _rise_from(
 ) -> NDArray[np.bool_]:
     """Set each ``solid`` cell next to a ``low`` cell (26-neighbourhood) to ``max over those of
     T + distance / fill_speed`` (at most ``cap_s``; an ``edge`` cell keeps its value where that
-    is higher), in place; the mask of the cells set. Reads the ``low`` cells only, which are
-    not solid: the result does not depend on the order of the cells."""
+    is higher), in place; the mask of the cells set. A solid cell that is not ``edge`` rises
+    from its ``low_inner`` neighbours as well. Reads the ``low`` and ``low_inner`` cells only,
+    which are not solid: the result does not depend on the order of the cells."""
     nx, ny, nz = out.shape
     done = np.zeros(out.shape, dtype=np.bool_)
     for i in range(nx):
@@ -181,6 +196,7 @@ def _rise_from(
             for k in range(nz):
                 if not solid[i, j, k]:
                     continue
+                inner = not edge[i, j, k]
                 lifted = -math.inf
                 for di in range(-1, 2):
                     a = i + di
@@ -192,7 +208,7 @@ def _rise_from(
                             continue
                         for dk in range(-1, 2):
                             c = k + dk
-                            if c < 0 or c >= nz or not low[a, b, c]:
+                            if c < 0 or c >= nz or not (low[a, b, c] or (inner and low_inner[a, b, c])):
                                 continue
                             dx, dy, dz = di * spacing[0], dj * spacing[1], dk * spacing[2]
                             t = out[a, b, c] + math.sqrt((dx * dx + dy * dy) + dz * dz) / fill_speed_mps
