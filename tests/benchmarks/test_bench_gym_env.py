@@ -17,4 +17,8 @@ def test_gym_env_benchmark_registered_and_reports_its_targets() -> None:
         notes["target_steps_per_s"] == TARGET_STEPS_PER_S and notes["floor_steps_per_s"] == FLOOR_STEPS_PER_S
     )
     assert notes["met_floor"] == (notes["env_steps_per_s"] >= FLOOR_STEPS_PER_S)
-    assert -1.0 < notes["observation_share"] < 1.0
+    # A ratio of two wall times: its value is the benchmark's to report, not a test's to bound
+    # (one repeat on a loaded machine can time the mission step above the env step).
+    by = {c.name: c.median_s for c in res.cases}
+    share = 1.0 - by["mission-step-no-planner"] / by["env-step-random"]
+    assert notes["observation_share"] == share and share < 1.0

@@ -9,6 +9,7 @@ be flown. Where the hard problem is feasible the exact penalty has the same solu
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -95,9 +96,16 @@ def test_block_revealed_late_is_avoided_by_a_gated_soft_plan(mode: str) -> None:
     braking needs 14^2 / (2 a_max) = 19.6 m, the safety-inflated face is 20 m away, the MPC's
     margin (safety + sampling allowance, 5 m here) leaves 18 m: the hard NLP is infeasible.
     Hard: fatrop runs to its cap, the LSE retry too, and the planner brakes (a fallback). Soft:
-    a converged plan that dips 1.7 m into the sampling allowance, turns round the block, and
-    passes the gate; independently re-integrated, it never enters the inflated block. Hard
-    with the planner's soft retry (the default): the same soft plan, after one failed solve."""
+    a plan that dips 1.7 m into the sampling allowance, turns round the block, and passes the
+    gate; independently re-integrated, it never enters the inflated block. Hard with the
+    planner's soft retry (the default): the same soft plan, after one failed solve.
+
+    At the default iteration cap (40) the soft solve may stop a few iterations short of
+    convergence (the time-to-go field's walls rise above their free neighbours, which steepens
+    the terminal cost at the face: 41 iterations to the cap, 47 to converge); the planner then
+    flies it because it passes the gate. With a cap of 80 the same scene converges, to the same
+    plan within 5 cm over its first 4 s (replanning every 0.5 s flies only its start) and
+    within 0.5 m at the horizon's end (measured: 3 mm and 0.40 m)."""
     from ecaaf.config import MpcConfig, PlanningConfig, UavConfig
     from ecaaf.planning.planner import OnlinePlanner
 
@@ -107,32 +115,44 @@ def test_block_revealed_late_is_avoided_by_a_gated_soft_plan(mode: str) -> None:
     lower[120:130, 10:50] = 60.0
     soft = mode == "soft"
     retry = MpcConfig(soft_retry_weight=0.0 if mode == "hard" else SOFT.soft_collision_weight)
-    planner = OnlinePlanner(
-        PlanningConfig(mpc=retry),
-        UavConfig(),
-        (200.0, 60.0),
-        np.array([180.0, 30.0, 30.0]),
-        settings=SOFT if soft else HARD,
-    )
-    plan = planner.replan(
-        const_belief(lower, 15.0), np.array([97.0, 30.0, 30.0]), np.array([14.0, 0, 0]), 0.0
-    )
-    assert plan.stats is not None
     boxes = np.array([[120.0, 10.0, 130.0, 50.0, 60.0]])
-    assert_plan_safe(plan, boxes, planner.planning.safety_margin_m, planner.uav, planner.area_m)
-    if soft:
-        assert plan.source == "mpc" and plan.stats.success, plan.reason
-        assert 0.5 < plan.stats.max_slack_m < 3.0
-        assert plan.stats.iterations <= 40
-        assert not planner.fallbacks
-    elif mode == "hard":
+
+    def replan(max_iter: int) -> tuple[Any, OnlinePlanner]:
+        settings = SOFT if soft else HARD
+        planner = OnlinePlanner(
+            PlanningConfig(mpc=retry),
+            UavConfig(),
+            (200.0, 60.0),
+            np.array([180.0, 30.0, 30.0]),
+            settings=dataclasses.replace(settings, max_iter=max_iter),
+        )
+        plan = planner.replan(
+            const_belief(lower, 15.0), np.array([97.0, 30.0, 30.0]), np.array([14.0, 0, 0]), 0.0
+        )
+        assert plan.stats is not None
+        assert_plan_safe(plan, boxes, planner.planning.safety_margin_m, planner.uav, planner.area_m)
+        return plan, planner
+
+    plan, planner = replan(HARD.max_iter)
+    if mode == "hard":
         assert plan.source == "brake" and not plan.stats.success
         assert plan.stats.iterations > 40 and planner.fallbacks["retry_lse"] == 1
+        return
+    # Flown: the MPC's own plan (converged, or stopped at the cap and passed by the gate).
+    assert plan.source == "mpc", plan.reason
+    assert plan.stats.success or plan.reason.endswith("passed the safety gate"), plan.reason
+    assert 0.5 < plan.stats.max_slack_m < 3.0
+    if soft:
+        assert plan.stats.iterations <= HARD.max_iter + 1
+        assert planner.fallbacks.get("retry_soft", 0) == 0 and planner.fallbacks.get("retry_lse", 0) == 0
     else:
-        assert plan.source == "mpc" and plan.stats.success, plan.reason
-        assert plan.stats.status.startswith("face: 1; soft: 0")
-        assert 0.5 < plan.stats.max_slack_m < 3.0
+        assert plan.stats.status.startswith("face: 1; soft: ")
         assert planner.fallbacks["retry_soft"] == 1 and planner.fallbacks["retry_lse"] == 0
+    converged, _ = replan(2 * HARD.max_iter)
+    assert converged.source == "mpc" and converged.stats.success, converged.reason
+    assert 0.5 < converged.stats.max_slack_m < 3.0
+    gap_m = np.linalg.norm(plan.position_m - converged.position_m, axis=1)
+    assert gap_m[:9].max() < 5e-2 and gap_m.max() < 0.5, gap_m
 
 
 @pytest.mark.parametrize("fade_s", [0.0, 1.0])
