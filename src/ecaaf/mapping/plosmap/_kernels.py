@@ -481,26 +481,14 @@ def recompute_columns(
     """P(LoS) of columns ``cols`` (flat i * ny + j) into ``p_los[i, j, :]``; parallel over chunks."""
     m = cols.shape[0]
     nx, ny = inp.lower.shape
-    nz = gz.shape[0]
     rows = nx + ny + 4
     n_chunks = (m + CHUNK_COLUMNS - 1) // CHUNK_COLUMNS
     stride = mix_stride(n_chunks) if n_chunks > 0 else 1
     for qq in numba.prange(n_chunks):
         q = (qq * stride) % n_chunks
-        thr = np.empty((rows, nz))
-        span = np.empty((rows, 2))
-        vis = np.empty(rows, dtype=np.int64)
-        blocked = np.empty(nz, dtype=np.bool_)
-        hazard = np.empty(nz)
-        out = np.empty(nz)
-        for n in range(q * CHUNK_COLUMNS, min(m, (q + 1) * CHUNK_COLUMNS)):
-            i = cols[n] // gy.shape[0]
-            j = cols[n] % gy.shape[0]
-            column_probabilities(
-                inp, bs[0], bs[1], bs[2], gx[i], gy[j], gz, out, thr, span, vis, blocked, hazard
-            )
-            for k in range(nz):
-                p_los[i, j, k] = out[k]
+        _columns_into(
+            inp, bs, gx, gy, gz, cols, q * CHUNK_COLUMNS, min(m, (q + 1) * CHUNK_COLUMNS), rows, p_los
+        )
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -517,15 +505,32 @@ def recompute_columns_serial(
     results (columns are independent). For the few columns of an incremental update or a query,
     waking the thread pool costs more than the work (about a millisecond on a loaded machine)."""
     nx, ny = inp.lower.shape
+    _columns_into(inp, bs, gx, gy, gz, cols, 0, cols.shape[0], nx + ny + 4, p_los)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _columns_into(
+    inp: PlosInputs,
+    bs: NDArray[np.float64],
+    gx: NDArray[np.float64],
+    gy: NDArray[np.float64],
+    gz: NDArray[np.float64],
+    cols: NDArray[np.int64],
+    first: int,
+    stop: int,
+    rows: int,
+    p_los: NDArray[np.float64],
+) -> None:
+    """P(LoS) of columns ``cols[first:stop]`` into ``p_los[i, j, :]``, with its own scratch
+    (``rows`` ray rows): the per-column work of both recompute kernels."""
     nz = gz.shape[0]
-    rows = nx + ny + 4
     thr = np.empty((rows, nz))
     span = np.empty((rows, 2))
     vis = np.empty(rows, dtype=np.int64)
     blocked = np.empty(nz, dtype=np.bool_)
     hazard = np.empty(nz)
     out = np.empty(nz)
-    for n in range(cols.shape[0]):
+    for n in range(first, stop):
         i = cols[n] // gy.shape[0]
         j = cols[n] % gy.shape[0]
         column_probabilities(inp, bs[0], bs[1], bs[2], gx[i], gy[j], gz, out, thr, span, vis, blocked, hazard)
