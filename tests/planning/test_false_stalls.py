@@ -300,3 +300,39 @@ def test_cells_over_a_roof_lead_out_over_it_not_through_the_block() -> None:
         on_roof = (path[:, 0] > 37.0) & (path[:, 0] < 123.0) & (path[:, 1] > 27.0) & (path[:, 1] < 93.0)
         assert not on_roof[-1], path[::5]  # it leaves the roof ...
         assert (path[on_roof, 2] >= 49.0).all(), path[::5]  # ... above its inflated top (the former: 44.4 m)
+
+
+def test_a_descent_follows_a_one_cell_corridor_instead_of_bouncing_across_it() -> None:
+    """Campaign seed 2, test 50 (Baseline): after 22 m the UAV hovered for 60 s in a corridor
+    the field's 4 m cells left one cell wide. Across it the trilinear T is a V whose gradient
+    jumps at the floor: a walk of 1 m steps along ``-grad T`` crossed the floor at every step
+    (y = 114.0, 113.2, 114.1, ...) and advanced 3 m in 30, so the MPC's cone apex stayed 3 m
+    ahead and its plans ended where they began. A step now goes in the mean of the directions
+    at its start and where a plain step would land: across the floor they cancel, along it
+    they add, and the walk follows the floor."""
+    grid = FieldGrid.for_area(200.0, 200.0, 10.0, 50.0)
+    X, Y, Z = np.meshgrid(grid.x_m, grid.y_m, grid.z_m, indexing="ij")
+    # Falls 0.35 s/m along the corridor (row y = 114 m), rises 2.2 s/m into the walls beside it
+    # and 0.05 s/m with altitude (a floor across one axis; across two, the walk still bounces in
+    # the second by a fraction of a step: 76 % of its length goes along with a 0.3 s/m V in z).
+    T = 0.35 * (200.0 - X) + 2.2 * np.abs(Y - 114.0) + 0.05 * Z
+    blocked = np.abs(Y - 114.0) > 1.0
+    fld = TimeToGoField(grid, np.array([198.0, 114.0, 30.0]), T, blocked, ~blocked, 1e4)
+    for start in (
+        np.array([59.1, 114.0, 30.3]),
+        np.array([59.1, 113.4, 30.0]),
+        np.array([60.0, 114.9, 28.0]),
+    ):
+        path = fld.descent_path(start, 30.0, 1.0)
+        assert path[-1, 0] - start[0] >= 0.9 * 30.0, path[::5]
+        assert np.all(np.abs(path[5:, 1] - 114.0) <= 1.0)  # on the floor, not bouncing off the walls
+        apex, _, speed = fld.carrots(start[None], 30.0, 1.0, (0.5, 15.0))
+        assert apex[0, 0] - start[0] >= 0.9 * 30.0
+        assert speed[0] == pytest.approx(1 / 0.35, rel=0.1)  # the cone's speed: the corridor's
+
+    # The mechanism: plain steps along -grad T bounce across the floor.
+    p = np.array([59.1, 114.0, 30.3])
+    for _ in range(30):
+        _, g = fld.query(p)
+        p = p - g / np.linalg.norm(g)
+    assert p[0] - 59.1 < 0.5 * 30.0

@@ -46,6 +46,7 @@ CASES: tuple[tuple[int, int, str, dict[str, dict[str, Any]], str], ...] = (
         {},
         "hovered at the ceiling over a roof: its field cells' way out ran through the block",
     ),
+    (2, 50, "baseline", {}, "hovered in a corridor one field cell wide: the carrots' walk bounced across it"),
 )
 
 #: The other missions found stalling, by the same mechanisms (10-20 s each for ECAAF): replayed

@@ -1,6 +1,7 @@
 """The compiled descent and carrots reproduce the vectorised formulas bit for bit.
 
-The references below are numpy implementations of ``TimeToGoField.carrots`` (with
+The references below are numpy implementations of ``TimeToGoField.carrots`` (Heun steps along
+``-grad T``) (with
 ``segments_clear`` as its line-of-sight test; the walk ends at the goal inside the goal ball
 when the goal is in sight) and the scalar descent loop.
 """
@@ -16,6 +17,24 @@ from ecaaf.planning.field.queries import descent_path_py
 from ecaaf.planning.raster import inflated_heights_m, segments_clear
 
 MARGIN_M = 3.0
+
+
+def _heun_directions(fld: TimeToGoField, p: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit step directions (n, 3) and whether to step: the mean of the unit descent directions
+    at the points and where a plain step takes them (``queries.descent_step``)."""
+
+    def unit(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        _, g = fld.query(x)
+        n = np.sqrt((g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1]) + g[:, 2] * g[:, 2])
+        return -g / np.where(n > 1e-9, n, 1.0)[:, None], n
+
+    a, gn = unit(p)
+    b, hn = unit(fld.grid.clamp(p + a * step_m))
+    s = a + b
+    sn = np.sqrt((s[:, 0] * s[:, 0] + s[:, 1] * s[:, 1]) + s[:, 2] * s[:, 2])
+    d = np.where((hn > 1e-9)[:, None], s / np.where(sn > 1e-6, sn, 1.0)[:, None], a)
+    ok = (gn > 1e-9) & ((hn <= 1e-9) | (sn > 1e-6))
+    return d, ok
 
 
 def _reference_carrots(fld: TimeToGoField, points_m, lookahead_m, step_m, speed_bounds_mps, clear=None):
@@ -42,10 +61,9 @@ def _reference_carrots(fld: TimeToGoField, points_m, lookahead_m, step_m, speed_
     done = at_goal(p, length, np.zeros(p.shape[0], dtype=bool))
     best_p, best_len, sighted = p.copy(), length.copy(), np.ones(p.shape[0], dtype=bool)
     for k in range(max(1, round(lookahead_m / step_m))):
-        _, g = fld.query(p)
-        gn = np.linalg.norm(g, axis=1)
-        move = ~done & (gn > 1e-9)
-        d = np.where(move[:, None], -g / np.maximum(gn, 1e-12)[:, None] * step_m, 0.0)
+        a, ok = _heun_directions(fld, p, step_m)
+        move = ~done & ok
+        d = np.where(move[:, None], a * step_m, 0.0)
         p = fld.grid.clamp(p + d)
         length += np.where(move, step_m, 0.0)
         done = at_goal(p, length, done)

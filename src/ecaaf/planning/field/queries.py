@@ -1,6 +1,11 @@
 """Compiled loops of the time-to-go field's queries: descent along ``-grad T`` and the carrots.
 
-Both walk a few dozen points a few dozen steps along ``-grad T``; vectorised numpy paid its
+Both walk a few dozen points a few dozen steps along ``-grad T``, each step in the mean of the
+unit descent directions at the point and at the point a plain step reaches (a Heun step,
+:func:`descent_step`): the gradient of the trilinear ``T`` jumps at every cell face, and in a
+corridor one field cell wide (``T`` a V across it) a plain step crossed the valley floor at
+every step and advanced a tenth of its length; the two directions' cross components cancel
+there and the walk follows the floor. Vectorised numpy paid its
 per-call overhead at every step (~10 ms per replanning step, 10-15 % of a mission's wall time).
 The kernels evaluate, operation by operation, the same IEEE double expressions as
 :meth:`ecaaf.planning.field.TimeToGoField.query` (trilinear value and gradient, the point
@@ -66,6 +71,41 @@ def _trilinear_at(
     return val, gx, gy, gz
 
 
+@numba.njit(cache=True)
+def descent_step(
+    T: NDArray[np.float64],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    st: NDArray[np.float64],
+    px: float,
+    py: float,
+    pz: float,
+    step_m: float,
+) -> tuple[float, float, float, bool]:
+    """The unit direction of one descent step from a point clamped into the grid, and whether
+    to take it: the mean of ``-grad T / |grad T|`` at the point and at the point one plain step
+    of ``step_m`` reaches (the plain direction where the gradient vanishes there). No step where
+    the gradient vanishes at the point, or where the two directions cancel (a floor with no
+    fall along it: a minimum of the walk)."""
+    _, gx, gy, gz = trilinear(T, lo, st, px, py, pz)
+    gn = math.sqrt((gx * gx + gy * gy) + gz * gz)
+    if gn <= 1e-9:
+        return 0.0, 0.0, 0.0, False
+    ax, ay, az = -gx / gn, -gy / gn, -gz / gn
+    qx = _clamp(px + ax * step_m, lo[0], hi[0])
+    qy = _clamp(py + ay * step_m, lo[1], hi[1])
+    qz = _clamp(pz + az * step_m, lo[2], hi[2])
+    _, hx, hy, hz = trilinear(T, lo, st, qx, qy, qz)
+    hn = math.sqrt((hx * hx + hy * hy) + hz * hz)
+    if hn <= 1e-9:
+        return ax, ay, az, True
+    sx, sy, sz = ax - hx / hn, ay - hy / hn, az - hz / hn
+    sn = math.sqrt((sx * sx + sy * sy) + sz * sz)
+    if sn <= 1e-6:
+        return 0.0, 0.0, 0.0, False
+    return sx / sn, sy / sn, sz / sn, True
+
+
 @numba.njit(cache=True, inline="always")
 def _dist(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> float:
     dx, dy, dz = ax - bx, ay - by, az - bz
@@ -115,7 +155,7 @@ def descent_path(
     n_steps: int,
     step_m: float,
 ) -> NDArray[np.float64]:
-    """Points (k, 3) along ``-grad T`` from ``p0`` (see ``TimeToGoField.descent_path``)."""
+    """Points (k, 3) of :func:`descent_step` s from ``p0`` (see ``TimeToGoField.descent_path``)."""
     out = np.empty((n_steps + 1, 3))
     px, py, pz = _clamp(p0[0], lo[0], hi[0]), _clamp(p0[1], lo[1], hi[1]), _clamp(p0[2], lo[2], hi[2])
     out[0, 0], out[0, 1], out[0, 2] = px, py, pz
@@ -123,13 +163,12 @@ def descent_path(
     for _ in range(n_steps):
         if _dist(px, py, pz, goal[0], goal[1], goal[2]) <= step_m:
             break
-        _, gx, gy, gz = trilinear(T, lo, st, px, py, pz)
-        gn = math.sqrt(gx * gx + gy * gy + gz * gz)
-        if gn <= 1e-9:
+        dx, dy, dz, ok = descent_step(T, lo, hi, st, px, py, pz, step_m)
+        if not ok:
             break
-        px = _clamp(px - gx / gn * step_m, lo[0], hi[0])
-        py = _clamp(py - gy / gn * step_m, lo[1], hi[1])
-        pz = _clamp(pz - gz / gn * step_m, lo[2], hi[2])
+        px = _clamp(px + dx * step_m, lo[0], hi[0])
+        py = _clamp(py + dy * step_m, lo[1], hi[1])
+        pz = _clamp(pz + dz * step_m, lo[2], hi[2])
         out[m, 0], out[m, 1], out[m, 2] = px, py, pz
         m += 1
     return out[:m].copy()
@@ -235,16 +274,15 @@ def carrots(
     sighted = np.ones(n, dtype=np.bool_)
     for k in range(n_steps):
         for q in range(n):
-            _, gx, gy, gz = trilinear(T, lo, st, p[q, 0], p[q, 1], p[q, 2])
-            gn = math.sqrt((gx * gx + gy * gy) + gz * gz)
-            if not done[q] and gn > 1e-9:
-                m = max(gn, 1e-12)
-                p[q, 0] = _clamp(p[q, 0] + -gx / m * step_m, lo[0], hi[0])
-                p[q, 1] = _clamp(p[q, 1] + -gy / m * step_m, lo[1], hi[1])
-                p[q, 2] = _clamp(p[q, 2] + -gz / m * step_m, lo[2], hi[2])
+            if done[q]:
+                continue
+            dx, dy, dz, ok = descent_step(T, lo, hi, st, p[q, 0], p[q, 1], p[q, 2], step_m)
+            if ok:
+                p[q, 0] = _clamp(p[q, 0] + dx * step_m, lo[0], hi[0])
+                p[q, 1] = _clamp(p[q, 1] + dy * step_m, lo[1], hi[1])
+                p[q, 2] = _clamp(p[q, 2] + dz * step_m, lo[2], hi[2])
                 length[q] += step_m
-            if not done[q]:
-                done[q] = _at_goal(start, p, q, goals, step_m, goal_radius_m, sight, infl, cell_m, length)
+            done[q] = _at_goal(start, p, q, goals, step_m, goal_radius_m, sight, infl, cell_m, length)
         if sight:
             longest = 0.0
             for q in range(n):
@@ -261,6 +299,46 @@ def carrots(
     if sight:
         return best_p, best_len, t_start
     return p, length, t_start
+
+
+def _descent_step_py(
+    T: NDArray[np.float64],
+    lo: list[float],
+    hi: list[float],
+    st: list[float],
+    top: list[int],
+    p: list[float],
+    step_m: float,
+) -> list[float] | None:
+    """:func:`descent_step` as scalar Python (the unit direction, or None: no step)."""
+
+    def unit_descent(x: list[float]) -> tuple[list[float], float]:
+        u = [(x[k] - lo[k]) / st[k] for k in range(3)]
+        i = [min(max(math.floor(u[k]), 0), top[k]) for k in range(3)]
+        fx, fy, fz = (u[k] - i[k] for k in range(3))
+        c = T[i[0] : i[0] + 2, i[1] : i[1] + 2, i[2] : i[2] + 2]
+        zz = c[:, :, 0] + fz * (c[:, :, 1] - c[:, :, 0])  # (2, 2)
+        yy = zz[:, 0] + fy * (zz[:, 1] - zz[:, 0])  # (2,)
+        d = c[:, :, 1] - c[:, :, 0]
+        g = (
+            float(yy[1] - yy[0]) / st[0],
+            float((1 - fx) * (zz[0, 1] - zz[0, 0]) + fx * (zz[1, 1] - zz[1, 0])) / st[1],
+            float((1 - fx) * ((1 - fy) * d[0, 0] + fy * d[0, 1]) + fx * ((1 - fy) * d[1, 0] + fy * d[1, 1]))
+            / st[2],
+        )
+        n = math.sqrt((g[0] * g[0] + g[1] * g[1]) + g[2] * g[2])  # products: pow may differ by an ulp
+        return [-v / n if n > 1e-9 else 0.0 for v in g], n
+
+    a, gn = unit_descent(p)
+    if gn <= 1e-9:
+        return None
+    q = [min(max(p[k] + a[k] * step_m, lo[k]), hi[k]) for k in range(3)]
+    b, hn = unit_descent(q)
+    if hn <= 1e-9:
+        return a
+    s = [a[k] + b[k] for k in range(3)]
+    sn = math.sqrt((s[0] * s[0] + s[1] * s[1]) + s[2] * s[2])
+    return None if sn <= 1e-6 else [v / sn for v in s]
 
 
 def descent_path_py(
@@ -285,25 +363,9 @@ def descent_path_py(
     for _ in range(n_steps):
         if math.dist(p, (gx_, gy_, gz_)) <= step_m:
             break
-        u = [(p[k] - lo[k]) / st[k] for k in range(3)]
-        i = [min(max(math.floor(u[k]), 0), top[k]) for k in range(3)]
-        f = [u[k] - i[k] for k in range(3)]
-        c = T[i[0] : i[0] + 2, i[1] : i[1] + 2, i[2] : i[2] + 2]
-        fx, fy, fz = f
-        zz = c[:, :, 0] + fz * (c[:, :, 1] - c[:, :, 0])  # (2, 2)
-        yy = zz[:, 0] + fy * (zz[:, 1] - zz[:, 0])  # (2,)
-        d = c[:, :, 1] - c[:, :, 0]
-        grad = (
-            float(yy[1] - yy[0]) / st[0],
-            float((1 - fx) * (zz[0, 1] - zz[0, 0]) + fx * (zz[1, 1] - zz[1, 0])) / st[1],
-            float((1 - fx) * ((1 - fy) * d[0, 0] + fy * d[0, 1]) + fx * ((1 - fy) * d[1, 0] + fy * d[1, 1]))
-            / st[2],
-        )
-        gn = math.sqrt(
-            grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2]
-        )  # products: pow may differ by an ulp
-        if gn <= 1e-9:
+        d = _descent_step_py(T, lo, hi, st, top, p, step_m)
+        if d is None:
             break
-        p = [min(max(p[k] - grad[k] / gn * step_m, lo[k]), hi[k]) for k in range(3)]
+        p = [min(max(p[k] + d[k] * step_m, lo[k]), hi[k]) for k in range(3)]
         out.append(tuple(p))
     return np.asarray(out, dtype=float)
