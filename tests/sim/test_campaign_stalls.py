@@ -47,6 +47,7 @@ CASES: tuple[tuple[int, int, str, dict[str, dict[str, Any]], str], ...] = (
         "hovered at the ceiling over a roof: its field cells' way out ran through the block",
     ),
     (2, 50, "baseline", {}, "hovered in a corridor one field cell wide: the carrots' walk bounced across it"),
+    (0, 84, "ecaaf-plus", {}, "as seed 2 test 50, after 346 m"),
 )
 
 #: The other missions found stalling, by the same mechanisms (10-20 s each for ECAAF): replayed
