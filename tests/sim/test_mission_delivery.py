@@ -59,7 +59,9 @@ class Recorder:
 
 @pytest.fixture(scope="module")
 def fading_run() -> tuple[Scenario, Mission, Recorder]:
-    s = short_scenario("fading")
+    # Seed 3: a route on which both modes occur (193 edge / 79 onboard rows; seed 1's
+    # route has stayed at the edge since the field's descents take Heun steps).
+    s = short_scenario("fading", seed=3)
     city = build_city(s)
     start, goal = mission_endpoints(s, city)
     m = Mission(s, city, start, goal, "baseline")
@@ -74,7 +76,8 @@ def test_fading_mission_runs_and_its_modes_follow_the_delivery_probability(fadin
     assert m.result.end_reason in ("arrived", "time_limit")
     modes = tr["mode"]
     assert len(rec.decisions) == len(modes)  # one decision per row (the last closes the trace)
-    assert {int(x) for x in np.unique(modes)} == {ProcessingMode.EDGE, ProcessingMode.LOCAL}
+    used = {int(x) for x in np.unique(modes)}
+    assert used == {ProcessingMode.EDGE, ProcessingMode.LOCAL}, f"the route must mix both modes, used {used}"
     delivery = m.offload.delivery
     assert delivery is not None
     probs, edge = [], []
