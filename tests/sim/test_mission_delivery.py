@@ -19,9 +19,9 @@ from ecaaf.world import build_city
 
 
 def short_scenario(model: str, seed: int = 1) -> Scenario:
-    """A 200 x 200 m city, a 110 m mission of at most 40 s in which Baseline mixes edge and
-    onboard: v1's link budget (isotropic UAV antenna, 1.08 MHz uplink), whose weaker downlink and
-    faster uplink put both modes in play on this route."""
+    """A 200 x 200 m city, a 110 m mission of at most 40 s with v1's link budget (isotropic UAV
+    antenna, 1.08 MHz uplink), whose weaker downlink and faster uplink put both of Baseline's
+    modes in play (on seed 3's route, see ``fading_run``)."""
     return scenario_from_dict(
         {
             "seed": seed,
