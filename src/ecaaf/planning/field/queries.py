@@ -155,7 +155,7 @@ def descent_path(
     n_steps: int,
     step_m: float,
 ) -> NDArray[np.float64]:
-    """Points (k, 3) of :func:`descent_step` s from ``p0`` (see ``TimeToGoField.descent_path``)."""
+    """Points (k, 3) of successive :func:`descent_step` steps from ``p0`` (``TimeToGoField.descent_path``)."""
     out = np.empty((n_steps + 1, 3))
     px, py, pz = _clamp(p0[0], lo[0], hi[0]), _clamp(p0[1], lo[1], hi[1]), _clamp(p0[2], lo[2], hi[2])
     out[0, 0], out[0, 1], out[0, 2] = px, py, pz
