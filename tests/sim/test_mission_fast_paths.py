@@ -16,12 +16,14 @@ import pytest
 from ecaaf.comm.link import downlink_capacity_bps, downlink_sinr_db, uplink_capacity_bps
 from ecaaf.config import scenario_from_dict
 from ecaaf.experiments.endpoints import mission_endpoints
+from ecaaf.mapping.explored import ExploredMap
 from ecaaf.planning.trajectory import Plan, simulate
 from ecaaf.sim import flight
 from ecaaf.sim.mission import Mission, _norm3
 from ecaaf.sim.trace import TRACE_COLUMNS
 from ecaaf.sim.truth import TrueChannel
 from ecaaf.sim.wiring import PlanningRadioMap, predicted_state
+from ecaaf.vision.camera import DepthCamera
 from ecaaf.world import build_city
 
 
@@ -283,3 +285,51 @@ def test_first_replan_reuses_the_preflight_field() -> None:
     cached = m.planner.fields.time_to_go_cache["field"]
     m.step()
     assert m.planner.field is cached
+
+
+def test_coverage_is_the_known_mean_bit_for_bit() -> None:
+    """The counted coverage is the float ``known.mean()`` gives, on maps of every fill."""
+    rng = np.random.default_rng(4)
+    for shape in ((1, 1), (7, 3), (400, 400), (123, 457)):
+        for fill in (0.0, 1e-4, 0.3, 0.999, 1.0):
+            ex = ExploredMap.empty(shape, 1.0, 60.0)
+            known = rng.random(shape) < fill
+            ex.lower_m[known] = ex.upper_m[known] = 5.0
+            assert ex.coverage() == float(ex.known.mean())
+
+
+def test_render_hit_points_equal_the_broadcast_formula() -> None:
+    """The camera's hit points, built one coordinate at a time, are the (N, 3) broadcast's."""
+    s = _scenario(3)
+    city = build_city(s)
+    cam = DepthCamera(s.vision)
+    rng = np.random.default_rng(3)
+    for _ in range(8):
+        p = np.array([*rng.uniform(5.0, 195.0, 2), 0.0])
+        p[2] = float(city.height_at(p[:2])) + rng.uniform(2.0, 40.0)
+        f = cam.render(city, p, yaw_rad=float(rng.uniform(-math.pi, math.pi)))
+        length = f.trace.length_m.reshape(f.range_m.shape)
+        want = np.where(f.hit[:, :, None], p + length[:, :, None] * f.directions, np.nan)
+        assert np.array_equal(f.hit_m, want, equal_nan=True) and f.hit.any()
+
+
+def test_unobserved_bounds_kept_by_merges_equal_a_fresh_computation() -> None:
+    """A velocity-commanded mission keeps the unobserved bounds current cell by cell at each
+    merge: they are the explored map's ``unobserved_upper_m`` of the moment at every step."""
+    s = _scenario(2)
+    city = build_city(s)
+    start, goal = mission_endpoints(s, city)
+    m = Mission(s, city, start, goal, "ecaaf")
+    sensed = m.sense()
+    merges = 0
+    for k in range(120):
+        before = m.map_version
+        reason, _ = m.act_velocity(sensed, np.array([3.0 * math.cos(k / 9), 3.0 * math.sin(k / 9), 0.2]))
+        assert m._unobserved_upper_m is not None
+        assert np.array_equal(m._unobserved_upper_m, m.explored.unobserved_upper_m())
+        if reason is not None:
+            break
+        sensed = m.sense()
+        merges += m.map_version - before
+        assert np.array_equal(m._unobserved_upper_m, m.explored.unobserved_upper_m())
+    assert merges > 5

@@ -11,6 +11,9 @@ lattice cell or the belief changes.
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -39,26 +42,48 @@ def egocentric_patches(
     outside: float,
 ) -> tuple[NDArray[np.float32], ...]:
     """The (n, n) float32 patches of ``rasters`` (each (nx, ny), cells of ``cell_m``, one shape)
-    around ``center_xy_m``; the sample indices are computed once for all of them."""
-    nx, ny = rasters[0].shape
+    around ``center_xy_m`` (compiled: the observation reads two of them at every env step)."""
     off = patch_offsets_m(n, step_m)
-    x = float(center_xy_m[0]) + off
-    y = float(center_xy_m[1]) + off
-    fx = np.floor(x / cell_m).astype(np.intp)
-    fy = np.floor(y / cell_m).astype(np.intp)
-    # the area's far edge belongs to its last cell (City.cell_of)
-    fx[(fx == nx) & (x <= nx * cell_m)] = nx - 1
-    fy[(fy == ny) & (y <= ny * cell_m)] = ny - 1
-    in_x = (fx >= 0) & (fx < nx)
-    in_y = (fy >= 0) & (fy < ny)
-    rows, cols = np.ix_(in_x, in_y)
-    src = np.ix_(fx[in_x], fy[in_y])
+    x0, y0 = float(center_xy_m[0]), float(center_xy_m[1])
     out = []
     for raster in rasters:
-        patch = np.full((n, n), outside, dtype=np.float32)
-        patch[rows, cols] = raster[src]
+        patch = np.empty((n, n), dtype=np.float32)
+        _gather_patch(np.asarray(raster, dtype=np.float64), float(cell_m), x0, y0, off, float(outside), patch)
         out.append(patch)
     return tuple(out)
+
+
+@numba.njit(cache=True)
+def _gather_patch(
+    raster: NDArray[np.float64],
+    cell_m: float,
+    x0_m: float,
+    y0_m: float,
+    off_m: FloatArray,
+    outside: float,
+    out: NDArray[np.float32],
+) -> None:
+    """``out[i, j]``: the raster cell that ``(x0 + off[i], y0 + off[j])`` falls in, ``outside``
+    beyond the raster; the area's far edge belongs to its last cell (City.cell_of)."""
+    nx, ny = raster.shape
+    n = off_m.shape[0]
+    fy = np.empty(n, dtype=np.int64)
+    for j in range(n):
+        y = y0_m + off_m[j]
+        f = math.floor(y / cell_m)
+        if f == ny and y <= ny * cell_m:
+            f = ny - 1
+        fy[j] = f
+    for i in range(n):
+        x = x0_m + off_m[i]
+        fx = math.floor(x / cell_m)
+        if fx == nx and x <= nx * cell_m:
+            fx = nx - 1
+        for j in range(n):
+            if 0 <= fx < nx and 0 <= fy[j] < ny:
+                out[i, j] = raster[fx, fy[j]]
+            else:
+                out[i, j] = outside
 
 
 def egocentric_patch(

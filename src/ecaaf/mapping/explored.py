@@ -148,7 +148,9 @@ class ExploredMap:
 
     def coverage(self) -> float:
         """Fraction of cells whose height is known exactly."""
-        return float(self.known.mean())
+        # the count over the size: the float known.mean() gives (an exact integer sum divided
+        # once), at a third of its cost (the mission asks after every merge)
+        return np.count_nonzero(self.known) / self.lower_m.size
 
     def copy(self) -> ExploredMap:
         return ExploredMap(

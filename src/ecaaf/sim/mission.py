@@ -252,7 +252,9 @@ class Mission:
         self._in_flight: deque[_InFlight] = deque()
         self._coverage = self.explored.coverage()  # refreshed by _receive_features after merges
         self.map_version = 0  # counts the merges that changed the explored map
-        self._unobserved: tuple[int, FloatArray] | None = None  # (map_version, its unobserved_upper_m)
+        #: The explored map's unobserved_upper_m, built at the first velocity command and then
+        #: kept current cell by cell at each merge (act_velocity's stop-before-unobserved).
+        self._unobserved_upper_m: FloatArray | None = None
         self.last_csi_los: bool | None = None
         self.csi_reports = 0  # the serving BS's last CSI verdict (None before the first)
         self._last_stop_cap_mps = math.inf  # the stop-before-unobserved cap of the last step flown
@@ -456,9 +458,9 @@ class Mission:
         pos, vel, acc = flight.command_plan(self.p, self.v, capped, uav.max_accel_mps2, dt, n)
         self.plan = Plan(self.t_s, dt, pos, vel, acc, "command", True, "", math.nan, 0.0, None)
         self._tau_s = 0.0
-        if self._unobserved is None or self._unobserved[0] != self.map_version:
-            self._unobserved = (self.map_version, self.explored.unobserved_upper_m())
-        self._fly(sensed.speed_limit_mps, dt, self._unobserved[1])  # 7.
+        if self._unobserved_upper_m is None:
+            self._unobserved_upper_m = self.explored.unobserved_upper_m()
+        self._fly(sensed.speed_limit_mps, dt, self._unobserved_upper_m)  # 7.
         # The fence's braking is exact in continuous time; a step's discretisation (and an
         # acceleration shared with a horizontal change) can still carry the UAV a few
         # centimetres past a face: the autopilot's geofence holds it there (counted).
@@ -561,6 +563,11 @@ class Mission:
         self.map_version += 1
         # one merge's cells are already unique and sorted (ExploredMap.merge)
         flat = changed[0] if len(changed) == 1 else np.unique(np.concatenate(changed))
+        unobserved = self._unobserved_upper_m
+        if unobserved is not None:  # the merge returns every cell whose bounds changed
+            lo = self.explored.lower_m.reshape(-1)[flat]
+            up = self.explored.upper_m.reshape(-1)[flat]
+            unobserved.reshape(-1)[flat] = np.where(lo == up, -np.inf, up)
         return flat // ny, flat % ny
 
     def _csi_report(self, link: TrueLink, inverted: bool = False) -> bool:

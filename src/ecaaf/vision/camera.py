@@ -92,15 +92,18 @@ class DepthCamera:
         self._scratch: TraceScratch | None = None
         self._az_offsets_rad = np.deg2rad(_span(cfg.fov_h_deg, cfg.width_px))  # + left
         self._elevations_rad = np.deg2rad(cfg.pitch_deg + _span(cfg.fov_v_deg, cfg.height_px))
+        # the elevations' trigonometry is fixed by the configuration: once, not per frame
+        el = self._elevations_rad[:, None]
+        self._cos_el, self._sin_el = np.cos(el), np.sin(el)
 
     def ray_directions(self, yaw_rad: float) -> NDArray[np.float64]:
         """World-frame unit rays (H, W, 3) for heading ``yaw_rad`` (from +x, counter-clockwise)."""
         az = yaw_rad + self._az_offsets_rad
-        el = self._elevations_rad[:, None]
-        d = np.empty((el.shape[0], az.shape[0], 3))
-        d[..., 0] = np.cos(el) * np.cos(az)
-        d[..., 1] = np.cos(el) * np.sin(az)
-        d[..., 2] = np.sin(el)
+        cos_el = self._cos_el
+        d = np.empty((cos_el.shape[0], az.shape[0], 3))
+        d[..., 0] = cos_el * np.cos(az)
+        d[..., 1] = cos_el * np.sin(az)
+        d[..., 2] = self._sin_el
         return d
 
     def render(
@@ -144,7 +147,13 @@ class DepthCamera:
         )
         hit = (tr.kind == KIND_GROUND) | (tr.kind == KIND_ROOF) | (tr.kind == KIND_WALL)
         rng = np.where(hit, tr.length_m, np.inf)
-        pts = np.where(hit[:, None], pos + tr.length_m[:, None] * flat_dirs, np.nan)
+        # pos + length * direction, one coordinate at a time: the same operations as the (N, 3)
+        # broadcast, whose 3-long inner loop made it a third of the frame's time
+        pts = np.empty_like(flat_dirs)
+        for c in range(3):
+            np.multiply(tr.length_m, flat_dirs[:, c], out=pts[:, c])
+            pts[:, c] += pos[c]
+        pts[~hit] = np.nan
         hw = dirs.shape[:2]
         return DepthFrame(
             position_m=pos.copy(),
