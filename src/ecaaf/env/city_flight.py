@@ -37,7 +37,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from ecaaf.config import Scenario, load_scenario
-from ecaaf.env.patches import egocentric_patches, lattice_center_m, patch_points_m
+from ecaaf.env.patches import egocentric_patches, lattice_center_m, patch_offsets_m
 from ecaaf.env.render import top_view_rgb
 from ecaaf.env.reward import RewardConfig, step_reward
 from ecaaf.errors import InputError
@@ -114,6 +114,7 @@ class CityFlightEnv(gymnasium.Env[Observation, NDArray[np.float32]]):
         self.render_mode = render_mode
         self._map_n, self._map_step = map_patch_cells, float(map_patch_step_m)
         self._radio_n, self._radio_step = radio_patch_cells, float(radio_patch_step_m)
+        self._radio_offsets_m = patch_offsets_m(radio_patch_cells, self._radio_step)
 
         s = self.scenario
         uav = s.uav
@@ -143,7 +144,7 @@ class CityFlightEnv(gymnasium.Env[Observation, NDArray[np.float32]]):
         self.sensed: Sensed | None = None
         self.last_report: CommandReport | None = None
         self._path: list[FloatArray] = []
-        self._radio_cache: tuple[tuple[float, ...], NDArray[np.float32], NDArray[np.float32]] | None = None
+        self._radio_cache: tuple[tuple[Any, ...], NDArray[np.float32], NDArray[np.float32]] | None = None
 
     # -- gymnasium API --------------------------------------------------------------------------
     def reset(
@@ -269,22 +270,33 @@ class CityFlightEnv(gymnasium.Env[Observation, NDArray[np.float32]]):
 
     def _radio_patches(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """The belief's predicted NLoS and speed limit on the coarse patch at the UAV's altitude
-        (rounded to 1 m), recomputed when the lattice cell, that altitude, the explored map or
-        the CSI reports change (the belief changes only with the last two)."""
+        (rounded to 1 m), recomputed when the lattice cell, that altitude or the belief change:
+        the strategy's ``belief_version`` where it keeps one, else the explored map's version
+        and the CSI reports (the only inputs of a belief)."""
         m = self.mission
         assert m is not None
         p = m.p
         center = lattice_center_m(p[:2], self._radio_step)
         z = float(np.round(p[2]))
-        key = (float(center[0]), float(center[1]), z, m.map_version, m.csi_reports)
+        belief = getattr(m.strategy, "belief_version", None)
+        version = (m.map_version, m.csi_reports) if belief is None else belief
+        key = (float(center[0]), float(center[1]), z, version)
         if self._radio_cache is not None and self._radio_cache[0] == key:
             return self._radio_cache[1].copy(), self._radio_cache[2].copy()  # observations own their data
-        pts = patch_points_m(center, self._radio_n, self._radio_step).reshape(-1, 2)
+        n = self._radio_n
+        # the patch's samples in row-major (i, j) order: x of row i, y of column j
+        x = float(center[0]) + self._radio_offsets_m
+        y = float(center[1]) + self._radio_offsets_m
         sx, sy = m.city.size_m
-        inside = (pts[:, 0] >= 0) & (pts[:, 0] <= sx) & (pts[:, 1] >= 0) & (pts[:, 1] <= sy)
-        xyz = np.column_stack([pts[inside], np.full(int(inside.sum()), z)])
-        nlos = np.ones(pts.shape[0])
-        speed = np.zeros(pts.shape[0])
+        inside = np.repeat((x >= 0) & (x <= sx), n) & np.tile((y >= 0) & (y <= sy), n)
+        xyz = np.empty((n * n, 3))
+        xyz[:, 0] = np.repeat(x, n)
+        xyz[:, 1] = np.tile(y, n)
+        xyz[:, 2] = z
+        if not inside.all():
+            xyz = xyz[inside]
+        nlos = np.ones(n * n)
+        speed = np.zeros(n * n)
         if xyz.shape[0]:
             nlos[inside] = np.asarray(m.strategy.predicted_nlos(xyz), dtype=np.float64).ravel()
             speed[inside] = np.asarray(m.strategy.predicted_speed_limit_mps(xyz), dtype=np.float64).ravel()

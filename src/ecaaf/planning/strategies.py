@@ -76,6 +76,10 @@ class Strategy(Protocol):
     With handover (``[handover] mode = "a3"``): ``switch_serving_bs(b)`` (the UAV is now served
     by BS ``b``), ``observe_stations(heard)`` (each step: a bool per BS, measured above the
     detection floor) and ``predicted_best_bs(xyz_m)`` (the BS it expects to be best per point).
+
+    Optional for its users (the Gymnasium environment's radio patches cache on it):
+    ``belief_version``, a hashable that changes whenever ``predicted_speed_limit_mps`` or
+    ``predicted_nlos`` may answer differently at some point (None: not tracked).
     """
 
     name: str
@@ -159,6 +163,11 @@ class BaselineStrategy(_ExploringBelief):
     serving_bs: int = 0  # the index of serving_bs_m in stations_m (used with stations_m)
     _memo: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict, init=False, repr=False)
 
+    @property
+    def belief_version(self) -> int:
+        """The link belief changes only with the serving BS (fixed functions of position)."""
+        return self.serving_bs
+
     def los_probability_at(self, xyz_m: FloatArray) -> FloatArray:
         """Al-Hourani P_LoS by the elevation angle to the serving BS."""
         return self._los_probability(xyz_m)
@@ -237,6 +246,15 @@ class EcaafStrategy(_ExploringBelief):
     #: BS, each through a beam aimed at it): the link term takes the best of them. None: fixed.
     heard: set[int] | None = None
 
+    @property
+    def belief_version(self) -> tuple[int, int, int] | None:
+        """(serving BS, BSs heard, the radio map's tables version): the link belief is the
+        radio map's table answers for those BSs (None: a radio map that keeps no version)."""
+        tables = getattr(self.radio_map, "tables_version", None)
+        if tables is None:
+            return None
+        return (self.serving_bs, -1 if self.heard is None else len(self.heard), int(tables))
+
     def switch_serving_bs(self, b: int) -> None:
         """Handed over to BS ``b``: the link belief is its radio map of ``b`` from now on."""
         if self.heard is None:
@@ -313,6 +331,11 @@ class GlobeMapStrategy:
     #: when the UAV is handed over (a3): the link term takes the best BS. None: fixed.
     radio_maps: tuple[RadioMapLike, ...] | None = None
     _memo: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict, init=False, repr=False)
+
+    @property
+    def belief_version(self) -> int:
+        """The link belief changes only with the serving BS (the true map's, fixed)."""
+        return self.serving_bs
 
     def switch_serving_bs(self, b: int) -> None:
         """Handed over to BS ``b``: its radio map (beam aimed at ``b``) from now on."""

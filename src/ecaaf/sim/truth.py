@@ -14,6 +14,7 @@ purpose (GlobeMap).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,8 +33,9 @@ from ecaaf.comm.link import (
 from ecaaf.comm.pathloss import draw_shadow_fading_db
 from ecaaf.config import Scenario
 from ecaaf.errors import InputError
-from ecaaf.geometry.los import LOS, segment_states_prepared, true_los
-from ecaaf.geometry.traversal_aids import BLOCK_CELLS, block_maxima
+from ecaaf.geometry.los import LOS, SERIAL_SEGMENTS, segment_states_prepared, true_los
+from ecaaf.geometry.traversal import segment_states_parallel, segment_states_serial
+from ecaaf.geometry.traversal_aids import BLOCK_CELLS, NO_FREE, TraversalAids, block_maxima
 from ecaaf.world.city import City
 
 
@@ -64,6 +66,14 @@ class TrueChannel:
         h = np.ascontiguousarray(city.heights_m, dtype=np.float64)
         self._heights = h
         self._bmax = block_maxima(h, h, BLOCK_CELLS)[0]  # the city is static: prepare once
+        # ... and so are the BSs: the traversal's inputs that segment_states_prepared checks and
+        # packs at every call (a third of a step's link), checked and packed here once
+        no_fine = np.zeros((1, 1))
+        self._aids = TraversalAids(self._bmax, self._bmax, BLOCK_CELLS, no_fine, no_fine, 0, NO_FREE, 0)
+        self._bs_rows = np.ascontiguousarray(self.bs_xyz, dtype=np.float64)
+        self._bs_valid = bool(np.all(np.isfinite(self._bs_rows)) and self._bs_rows[:, 2].min() >= 0.0)
+        n = len(self.bs_xyz)
+        self._segment_kernel = segment_states_serial if n < SERIAL_SEGMENTS else segment_states_parallel
         # per-step link budget terms that depend on the configuration only, computed once with
         # the comm functions themselves (so every step does the same arithmetic as calling them)
         r = scenario.radio
@@ -85,8 +95,16 @@ class TrueChannel:
     def link(self, uav_xyz: NDArray[np.float64]) -> TrueLink:
         p = np.asarray(uav_xyz, dtype=np.float64).reshape(3)
         n = len(self.bs_xyz)
-        los = (
-            segment_states_prepared(
+        x, y, z = float(p[0]), float(p[1]), float(p[2])
+        if self._bs_valid and math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and z >= 0.0:
+            ends = np.empty((n, 3))
+            ends[:] = p
+            states = np.empty(n, dtype=np.int8)
+            self._segment_kernel(
+                self._heights, self._heights, float(self.city.cell_m), self._bs_rows, ends, states, self._aids
+            )
+        else:  # the validating path names the problem
+            states = segment_states_prepared(
                 self._heights,
                 self._heights,
                 self.city.cell_m,
@@ -96,8 +114,7 @@ class TrueChannel:
                 self._bmax,
                 BLOCK_CELLS,
             )
-            == LOS
-        )
+        los = states == LOS
         gain = gains_or_none(self.bs_xyz, p, los, self._link_par)  # compiled, same bits
         if gain is None:  # outside what the kernel takes: the validating path names the problem
             gain = channel_gain_db(self.bs_xyz, np.broadcast_to(p, (n, 3)), los, self.scenario, self._aim)

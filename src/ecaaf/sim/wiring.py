@@ -94,6 +94,12 @@ class PlanningRadioMap:
         self._last = (b, p.copy(), q)
         return q
 
+    @property
+    def tables_version(self) -> int:
+        """The radio map's :attr:`~ecaaf.mapping.radiomap.RadioMap.tables_version`: what
+        :meth:`query` answers changes only with it."""
+        return self.radio_map.tables_version
+
     def update(
         self, explored: ExploredMap, changed_ix: NDArray[np.intp], changed_iy: NDArray[np.intp]
     ) -> int:

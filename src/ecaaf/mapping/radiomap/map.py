@@ -217,6 +217,9 @@ class RadioMap:
         # planner reads about a quarter of them before the map changes under the rest).
         self._dirty = {b: np.ones(x_m.size * y_m.size, dtype=np.uint8) for b in self.active}
         self._budget: LinkBudgetTables | None = None  # the link-budget tables, once computed
+        #: Counts the changes of what :meth:`query_table` answers (columns newly marked for a
+        #: recompute, CSI bins newly marked): equal versions, equal table answers at any points.
+        self.tables_version = 0
 
     # -- construction ---------------------------------------------------------------------------
     @classmethod
@@ -516,6 +519,8 @@ class RadioMap:
                 float(self.z_m[-1]) + TIE_TOL_M,  # column_states' z_top
             )
             total += int(np.count_nonzero(dirty)) - before
+        if total:
+            self.tables_version += 1
         return total
 
     def apply_csi(
@@ -545,6 +550,7 @@ class RadioMap:
         cols = np.flatnonzero(np.isin(col_az, np.unique(new // n_el))).astype(np.int64)
         self.flush(b, cols)
         self.sticky_nlos[b][new] = True
+        self.tables_version += 1
         hit = np.isin(self.bins[b].reshape(-1, nz)[cols], new) & (
             self._map_state[b].reshape(-1, nz)[cols] == ASSUMED_LOS
         )
@@ -568,6 +574,7 @@ class RadioMap:
         if new.any():
             self.sticky_nlos[b] |= new
             self._dirty[b][:] = 1
+            self.tables_version += 1
         return int(np.count_nonzero(new))
 
     # -- files ----------------------------------------------------------------------------------
