@@ -5,10 +5,15 @@ Issue 22's targets: >= 1,000 env steps/s (>= 300 at the least) and ``reset`` <= 
 them, in the same run, the mission's own step without its planner (:meth:`Mission.sense` and
 :meth:`Mission.act_velocity`, no observation) -- the floor the environment adds its observation
 to -- so the observation's share is measured, not guessed.
+
+A round that ends an episode (a random policy collides) resets the environment inside it; the
+step rates leave that reset's time out (``reset`` is timed, and has its target, on its own) and
+report the rounds' whole time beside them (``*_with_resets``): one reset costs ~150 steps.
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -32,22 +37,31 @@ def bench_gym_env(repeats: int) -> BenchResult:
     # one random command held for a second at a time (a fresh one every step only jitters in place)
     commands = np.repeat(rng.uniform(-v_max, v_max, (STEPS // 10 + 1, 3)), 10, axis=0)[:STEPS]
     episode = {"seed": 0}
+    #: Per round of each step case: its time without the resets inside it, and their number.
+    step_only_s: dict[str, list[float]] = {"env-step-random": [], "mission-step-no-planner": []}
+    resets: dict[str, list[int]] = {"env-step-random": [], "mission-step-no-planner": []}
 
     def fresh() -> None:
         episode["seed"] += 1
         env.reset(seed=episode["seed"])
 
-    def run(step: Any) -> None:
+    def run(step: Any, case: str) -> None:
+        t0, reset_s, n = time.perf_counter(), 0.0, 0
         for k in range(STEPS):
             if step(commands[k]):
+                r0 = time.perf_counter()
                 fresh()
+                reset_s += time.perf_counter() - r0
+                n += 1
+        step_only_s[case].append(time.perf_counter() - t0 - reset_s)
+        resets[case].append(n)
 
     def env_steps() -> None:
         def one(c: np.ndarray) -> bool:
             _, _, terminated, truncated, _ = env.step(c.astype(np.float32))
             return bool(terminated or truncated)
 
-        run(one)
+        run(one, "env-step-random")
 
     def mission_steps() -> None:
         def one(c: np.ndarray) -> bool:
@@ -58,7 +72,7 @@ def bench_gym_env(repeats: int) -> BenchResult:
                 env.sensed = m.sense()
             return reason is not None
 
-        run(one)
+        run(one, "mission-step-no-planner")
 
     fresh()
     cases = compare(
@@ -66,9 +80,14 @@ def bench_gym_env(repeats: int) -> BenchResult:
         repeats=repeats,
     )
     by = {c.name: c for c in cases}
+    step_median_s = {}
     for name in ("env-step-random", "mission-step-no-planner"):
-        by[name].extra["steps_per_s"] = STEPS / by[name].median_s
-        by[name].extra["us_per_step"] = 1e6 * by[name].median_s / STEPS
+        timed = step_only_s[name][-repeats:]  # the rounds the harness timed (after its warm-up)
+        step_median_s[name] = float(np.median(timed))
+        by[name].extra["steps_per_s"] = STEPS / step_median_s[name]
+        by[name].extra["us_per_step"] = 1e6 * step_median_s[name] / STEPS
+        by[name].extra["steps_per_s_with_resets"] = STEPS / by[name].median_s
+        by[name].extra["resets_in_rounds"] = int(sum(resets[name][-repeats:]))
     rate = by["env-step-random"].extra["steps_per_s"]
     return BenchResult(
         "gym-env",
@@ -76,9 +95,10 @@ def bench_gym_env(repeats: int) -> BenchResult:
         cases,
         {
             "env_steps_per_s": rate,
+            "env_steps_per_s_with_resets": by["env-step-random"].extra["steps_per_s_with_resets"],
             "reset_s": by["reset"].median_s,
             "observation_share": 1.0
-            - by["mission-step-no-planner"].median_s / by["env-step-random"].median_s,
+            - step_median_s["mission-step-no-planner"] / step_median_s["env-step-random"],
             "target_steps_per_s": TARGET_STEPS_PER_S,
             "floor_steps_per_s": FLOOR_STEPS_PER_S,
             "target_reset_s": TARGET_RESET_S,
