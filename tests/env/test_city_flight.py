@@ -267,3 +267,36 @@ def test_mpc_driven_through_the_env_flies_the_normal_mission(strategy: str) -> N
     assert via_env.collisions == 0
     assert via_env.duration_s == pytest.approx(direct.duration_s, rel=0.10)
     assert via_env.distance_m == pytest.approx(direct.distance_m, rel=0.10)
+
+
+@pytest.mark.parametrize(
+    ("belief", "handover"),
+    [
+        ("ecaaf", "fixed"),
+        ("baseline", "fixed"),
+        ("globemap", "fixed"),
+        ("ecaaf-plus", "fixed"),
+        ("ecaaf", "a3"),
+    ],
+)
+def test_cached_radio_patches_equal_a_fresh_computation(belief: str, handover: str) -> None:
+    """The radio patches are recomputed only when the lattice cell, the altitude or the belief's
+    version changes: at every step they equal the patches computed afresh (cache dropped)."""
+    s = small_scenario()
+    s = s.model_copy(update={"handover": s.handover.model_copy(update={"mode": handover})})
+    env = CityFlightEnv(s, belief=belief)
+    env.reset(seed=4)
+    rng = np.random.default_rng(4)
+    recomputed = 0
+    for k in range(150):
+        if k % 10 == 0:
+            command = rng.uniform(-6.0, 6.0, 3).astype(np.float32)
+        obs, _, terminated, truncated, _ = env.step(command)
+        if terminated or truncated:
+            break
+        key = None if env._radio_cache is None else env._radio_cache[0]
+        env._radio_cache = None
+        nlos, speed = env._radio_patches()
+        assert np.array_equal(obs["radio_nlos"], nlos) and np.array_equal(obs["radio_speed_mps"], speed)
+        recomputed += int(key != env._radio_cache[0])
+    assert k > 50 and recomputed == 0  # the fresh computation's key is the cached one's

@@ -5,9 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ecaaf.config import scenario_from_dict
 from ecaaf.errors import InputError
+from ecaaf.experiments.endpoints import mission_endpoints
 from ecaaf.geometry.los import segment_states
 from ecaaf.mapping.explored import ExploredMap
+from ecaaf.sim.mission import Mission
+from ecaaf.world import build_city
 
 from .radiomap_reference import nearest_state, select
 from .test_radiomap import build, explore_frames, small
@@ -116,3 +120,33 @@ def test_direction_bins_equal_the_vectorised_formula(bins_deg: tuple[float, floa
         want = _direction_bins_numpy(bs, shaped, *bins_deg)
         assert got.dtype == np.int32 and got.shape == want.shape
         assert np.array_equal(got, want)
+
+
+def test_tables_version_changes_whenever_the_table_answers_do() -> None:
+    """Along an ECAAF mission (map updates, CSI corrections, lazy recomputes): a query_table
+    answer at fixed points never changes while ``tables_version`` stays the same."""
+    s = scenario_from_dict(
+        {
+            "seed": 2,
+            "area": {"size_x_m": 200.0, "size_y_m": 200.0},
+            "mission": {"start_dest_distance_m": 110.0, "time_limit_s": 8.0},
+        }
+    )
+    city = build_city(s)
+    start, goal = mission_endpoints(s, city)
+    m = Mission(s, city, start, goal, "ecaaf")
+    rm = m.strategy.radio_map.radio_map
+    rng = np.random.default_rng(2)
+    pts = np.column_stack([rng.uniform(0, 200, (400, 2)), rng.uniform(rm.z_m[0], rm.z_m[-1], 400)])
+    last = None
+    same = changed = 0
+    while m.step() is None:
+        q = rm.query_table(m.serving, pts)
+        answer = (rm.tables_version, q.state.copy(), q.capacity_bps.copy())
+        if last is not None and last[0] == answer[0]:
+            assert np.array_equal(last[1], answer[1]) and np.array_equal(last[2], answer[2])
+            same += 1
+        elif last is not None:
+            changed += 1
+        last = answer
+    assert same > 10 and changed > 3

@@ -353,6 +353,12 @@ class ExplorerStrategy:
             self._memo = (self._version, p.copy(), prob, speed)
         return prob, speed
 
+    @property
+    def belief_version(self) -> int:
+        """Counts the changes of the belief (map, CSI and link observations): what
+        :meth:`predicted_speed_limit_mps` and :meth:`predicted_nlos` answer changes only with it."""
+        return self._version
+
     def predicted_speed_limit_mps(self, xyz_m: FloatArray) -> FloatArray:
         speed = self._belief(xyz_m, True)[1]
         assert speed is not None

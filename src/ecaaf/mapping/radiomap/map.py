@@ -691,6 +691,7 @@ class RadioMap:
         rm._raw_lower, rm._raw_upper = a["raw_lower_m"], a["raw_upper_m"]
         rm._dirty = {b: np.zeros(x.size * y.size, dtype=np.uint8) for b in active}
         rm._budget = None
+        rm.tables_version = 0  # versions count one map object's changes, from its load
         if "path_loss_los_db" in a:
             rm._budget = LinkBudgetTables(a["path_loss_los_db"], a["path_loss_nlos_db"], a["bs_gain_db"])
         return rm
