@@ -45,6 +45,7 @@ towards ``g*`` (Rayleigh: closed-form inverse; Rician: the inverse tabulated onc
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -156,15 +157,25 @@ class SurvivalInverseTable:
 
     def __init__(self, k_linear: float) -> None:
         self.k = float(k_linear)
-        self.z = np.linspace(-self.Z_MAX, self.Z_MAX, self.POINTS)
-        # cdf = 1 - s = expit(-z) computed directly, so the lower tail keeps its precision
-        self.g = fading_quantile(special.expit(-self.z), self.k)
+        self.z, self.g = _survival_inverse_nodes(self.k, self.Z_MAX, self.POINTS)
 
     def __call__(self, s: ArrayLike) -> FloatArray:
         p = np.asarray(s, dtype=np.float64)
         with np.errstate(divide="ignore"):
             z = np.log(p) - np.log1p(-p)
         return np.asarray(np.interp(z, self.z, self.g), dtype=np.float64)
+
+
+@functools.lru_cache(maxsize=8)
+def _survival_inverse_nodes(k_linear: float, z_max: float, points: int) -> tuple[FloatArray, FloatArray]:
+    """The table's (z, g) nodes (read-only), computed once per K: every mission's offloading
+    model builds one, and the Rician quantiles cost ~20 ms, a seventh of an env reset."""
+    z = np.linspace(-z_max, z_max, points)
+    # cdf = 1 - s = expit(-z) computed directly, so the lower tail keeps its precision
+    g = fading_quantile(special.expit(-z), k_linear)
+    for a in (z, g):
+        a.flags.writeable = False
+    return z, g
 
 
 def outage_probability(
