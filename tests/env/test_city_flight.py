@@ -300,3 +300,30 @@ def test_cached_radio_patches_equal_a_fresh_computation(belief: str, handover: s
         assert np.array_equal(obs["radio_nlos"], nlos) and np.array_equal(obs["radio_speed_mps"], speed)
         recomputed += int(key != env._radio_cache[0])
     assert k > 50 and recomputed == 0  # the fresh computation's key is the cached one's
+
+
+def test_a_belief_without_a_version_gets_fresh_radio_patches_every_step() -> None:
+    """A strategy that keeps no ``belief_version`` may learn from anything: its patches are
+    never served from an earlier step's cache (here: a belief whose NLoS moves with time)."""
+
+    class Drifting:
+        def __init__(self, inner: object) -> None:
+            self.inner, self.calls = inner, 0
+
+        def __getattr__(self, name: str) -> object:
+            if name == "belief_version":  # keeps none
+                raise AttributeError(name)
+            return getattr(self.inner, name)
+
+        def predicted_nlos(self, xyz_m: np.ndarray) -> np.ndarray:
+            self.calls += 1
+            return np.full(np.shape(xyz_m)[:-1], (self.calls % 7) / 7.0)
+
+    env = CityFlightEnv(small_scenario(), belief="baseline")
+    env.reset(seed=4)
+    env.mission.strategy = Drifting(env.mission.strategy)
+    seen = set()
+    for _ in range(20):
+        obs, *_ = env.step(np.zeros(3, dtype=np.float32))  # hovering: same lattice cell and altitude
+        seen.add(float(obs["radio_nlos"][0, 0]))
+    assert len(seen) == 7 and env.mission.strategy.calls == 20

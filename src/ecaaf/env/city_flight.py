@@ -270,16 +270,16 @@ class CityFlightEnv(gymnasium.Env[Observation, NDArray[np.float32]]):
 
     def _radio_patches(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """The belief's predicted NLoS and speed limit on the coarse patch at the UAV's altitude
-        (rounded to 1 m), recomputed when the lattice cell, that altitude or the belief change:
-        the strategy's ``belief_version`` where it keeps one, else the explored map's version
-        and the CSI reports (the only inputs of a belief)."""
+        (rounded to 1 m), recomputed when the lattice cell, that altitude or the strategy's
+        ``belief_version`` change; a strategy that keeps no version may learn from anything
+        (the link at every step, say): its patches are recomputed at every step."""
         m = self.mission
         assert m is not None
         p = m.p
         center = lattice_center_m(p[:2], self._radio_step)
         z = float(np.round(p[2]))
         belief = getattr(m.strategy, "belief_version", None)
-        version = (m.map_version, m.csi_reports) if belief is None else belief
+        version = ("untracked", m.t_s) if belief is None else belief
         key = (float(center[0]), float(center[1]), z, version)
         if self._radio_cache is not None and self._radio_cache[0] == key:
             return self._radio_cache[1].copy(), self._radio_cache[2].copy()  # observations own their data
