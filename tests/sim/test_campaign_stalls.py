@@ -126,3 +126,32 @@ def test_more_campaign_missions_arrive(
     seed: int, test: int, strategy: str, overrides: dict[str, dict[str, Any]], why: str, new_defaults: bool
 ) -> None:
     _fly(seed, test, strategy, _with_new_defaults(overrides) if new_defaults else overrides)
+
+
+#: Missions that still stall, with the mechanism found (issue 23): each xfails strictly, so the
+#: fix that makes it arrive turns it red until it moves to ``CASES``. Replayed with
+#: ``ECAAF_ALL_STALL_CASES=1`` (40 s of wall time each).
+KNOWN_STALLS: tuple[tuple[int, int, str, dict[str, dict[str, Any]], str], ...] = (
+    (
+        1,
+        8,
+        "ecaaf",
+        {},
+        "hovers 17 m above its destination: the street round it is unobserved below the sight line "
+        "over a 35 m wall (upper bounds of 29.3-29.7 m 2.6-3.6 m from the 30 m destination), the "
+        "MPC's obstacle constraints (3 m margin) keep its plans' end 3.7 m above it, outside the 3 m "
+        "arrival tolerance, and the camera (pitched -20 deg, 60 deg FOV) cannot see that street "
+        "from above the destination",
+    ),
+)
+
+
+@pytest.mark.skipif(not ALL_CASES, reason="set ECAAF_ALL_STALL_CASES=1 to replay every stalled mission found")
+@pytest.mark.parametrize(
+    ("seed", "test", "strategy", "overrides", "why"), KNOWN_STALLS, ids=[_id(c) for c in KNOWN_STALLS]
+)
+@pytest.mark.xfail(strict=True, reason="a known stall (issue 23), see KNOWN_STALLS")
+def test_known_stalls_still_stall(
+    seed: int, test: int, strategy: str, overrides: dict[str, dict[str, Any]], why: str
+) -> None:
+    _fly(seed, test, strategy, overrides)
