@@ -143,6 +143,15 @@ KNOWN_STALLS: tuple[tuple[int, int, str, dict[str, dict[str, Any]], str], ...] =
         "arrival tolerance, and the camera (pitched -20 deg, 60 deg FOV) cannot see that street "
         "from above the destination",
     ),
+    (
+        0,
+        1,
+        "ecaaf-plus-prior",
+        {},
+        "hovers after 41 m at the mouth of a corridor one field cell wide that is a floor of T across "
+        "both y and z: the MPC's carrots walk 2 m steps, whose Heun mean cancels there (the walk "
+        "stops at its start), so the cone gives no pull",
+    ),
 )
 
 
