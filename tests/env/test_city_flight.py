@@ -17,7 +17,7 @@ from ecaaf.env.reward import step_reward
 from ecaaf.errors import InputError
 from ecaaf.experiments.campaign import campaign_test_case
 from ecaaf.sim.metrics import compute_metrics
-from ecaaf.sim.mission import run_mission
+from ecaaf.sim.mission import Mission, run_mission
 from ecaaf.world.city import City
 
 
@@ -327,3 +327,25 @@ def test_a_belief_without_a_version_gets_fresh_radio_patches_every_step() -> Non
         obs, *_ = env.step(np.zeros(3, dtype=np.float32))  # hovering: same lattice cell and altitude
         seen.add(float(obs["radio_nlos"][0, 0]))
     assert len(seen) == 7 and env.mission.strategy.calls == 20
+
+
+def test_radio_tables_across_resets_are_a_fresh_missions_and_never_another_citys() -> None:
+    """The env keeps the radio maps' gain and bin tables across resets (a bank): each reset's
+    map holds what a mission built on its own holds, and returning to a test gives its first
+    observation again."""
+    s = small_scenario()
+    env = CityFlightEnv(s)
+    first, _ = env.reset(seed=8, options={"test": 0})
+    for test in (1, 2):
+        env.reset(seed=8, options={"test": test})
+        derived, city, start, goal = campaign_test_case(s.model_copy(update={"seed": 8}), test)
+        alone = Mission(derived, city, start, goal, "ecaaf").strategy.radio_map.radio_map  # type: ignore[attr-defined]
+        banked = env.mission.strategy.radio_map.radio_map  # type: ignore[union-attr]
+        b = env.mission.serving  # type: ignore[union-attr]
+        assert alone.active == banked.active == (b,)
+        for name in ("gain_los_db", "gain_nlos_db", "capacity_los_bps", "capacity_nlos_bps", "bins"):
+            np.testing.assert_array_equal(getattr(alone, name)[b], getattr(banked, name)[b], err_msg=name)
+    assert env.link_tables.hits >= 2
+    again, _ = env.reset(seed=8, options={"test": 0})
+    for key in first:
+        np.testing.assert_array_equal(first[key], again[key], err_msg=key)

@@ -41,12 +41,12 @@ from ecaaf.env.patches import egocentric_patches, lattice_center_m, patch_offset
 from ecaaf.env.render import top_view_rgb
 from ecaaf.env.reward import RewardConfig, step_reward
 from ecaaf.errors import InputError
-from ecaaf.experiments.campaign import derive_test_scenario
-from ecaaf.experiments.endpoints import mission_endpoints
+from ecaaf.experiments.campaign import campaign_test_case
+from ecaaf.mapping.radiomap import LinkTableBank
 from ecaaf.planning.strategies import known_strategies
 from ecaaf.sim.metrics import compute_metrics
 from ecaaf.sim.mission import CommandReport, Mission, Sensed
-from ecaaf.world import City, build_city
+from ecaaf.world import City
 
 FloatArray = NDArray[np.float64]
 Observation = dict[str, Any]
@@ -145,6 +145,9 @@ class CityFlightEnv(gymnasium.Env[Observation, NDArray[np.float32]]):
         self.last_report: CommandReport | None = None
         self._path: list[FloatArray] = []
         self._radio_cache: tuple[tuple[Any, ...], NDArray[np.float32], NDArray[np.float32]] | None = None
+        # The radio maps' gain and direction-bin tables across resets: every city's BSs are cut
+        # out of a few tables over offsets (the same bits; ~70 ms per reset otherwise).
+        self.link_tables = LinkTableBank()
 
     # -- gymnasium API --------------------------------------------------------------------------
     def reset(
@@ -172,11 +175,9 @@ class CityFlightEnv(gymnasium.Env[Observation, NDArray[np.float32]]):
             if isinstance(test, bool) or not isinstance(test, (int, np.integer)) or test < 0:
                 raise InputError(f"reset options: 'test' must be an integer >= 0, got {test!r}")
             base = self.scenario.model_copy(update={"seed": self._root_seed})
-            scenario = derive_test_scenario(base, int(test))
-            city = build_city(scenario)
-            start, goal = mission_endpoints(scenario, city)
+            scenario, city, start, goal = campaign_test_case(base, int(test))
         self.city = city
-        self.mission = Mission(scenario, city, start, goal, self.belief)
+        self.mission = Mission(scenario, city, start, goal, self.belief, link_tables=self.link_tables)
         self.sensed = self.mission.sense()
         self.last_report = None
         self._radio_cache = None

@@ -182,6 +182,13 @@ def derive_test_scenario(scenario: Scenario, index: int) -> Scenario:
     With ``campaign.missions_per_city = N``, test ``index`` is mission ``index % N`` of city
     ``index // N``: the city's seed is drawn for ``index // N`` and the mission's endpoints by
     :func:`city_mission_scenario` (N = 1: test i is city i, as always)."""
+    return derive_test_city(scenario, index)[0]
+
+
+def derive_test_city(scenario: Scenario, index: int) -> tuple[Scenario, City]:
+    """Test ``index``'s scenario (:func:`derive_test_scenario`) and the city the endpoints were
+    drawn in: the city ``build_city`` gives for that scenario (its endpoints do not enter the
+    city), so a caller that flies the test need not build it again."""
     from ecaaf.world import build_city
 
     city_index = index // scenario.campaign.missions_per_city
@@ -190,7 +197,8 @@ def derive_test_scenario(scenario: Scenario, index: int) -> Scenario:
     data["seed"] = seed
     data["mission"]["start_m"] = data["mission"]["destination_m"] = None
     derived = scenario_from_dict(data)
-    return city_mission_scenario(derived, build_city(derived), index % scenario.campaign.missions_per_city)
+    city = build_city(derived)
+    return city_mission_scenario(derived, city, index % scenario.campaign.missions_per_city), city
 
 
 def city_mission_scenario(city_scenario: Scenario, city: City, mission: int) -> Scenario:
@@ -219,10 +227,7 @@ def campaign_test_case(
     scenario: Scenario, index: int
 ) -> tuple[Scenario, City, NDArray[np.float64], NDArray[np.float64]]:
     """Test ``index``'s (scenario, city, start, destination), as the campaign flies it."""
-    from ecaaf.world import build_city
-
-    derived = derive_test_scenario(scenario, index)
-    city = build_city(derived)
+    derived, city = derive_test_city(scenario, index)
     start, goal = mission_endpoints(derived, city)
     return derived, city, start, goal
 

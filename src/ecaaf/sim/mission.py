@@ -66,6 +66,7 @@ from ecaaf.errors import InputError
 from ecaaf.geometry.los import LOS, NLOS
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.mapfile import MapState
+from ecaaf.mapping.radiomap import LinkTableBank
 from ecaaf.offload.edge import default_processors
 from ecaaf.offload.model import ModeDecision, OffloadModel, speed_limit_mps, speed_limit_over_known_mps
 from ecaaf.planning.belief import PlannerBelief
@@ -162,6 +163,9 @@ class Mission:
             one of :func:`ecaaf.register_strategy`).
         prior_map: the map state an earlier mission in this city ended with (map reuse, module
             doc); None (default): the UAV knows nothing of the city at take-off.
+        link_tables: a bank the radio maps take their gain and direction-bin tables from, for a
+            caller that flies many missions (:class:`~ecaaf.mapping.radiomap.LinkTableBank`:
+            the same bits as computing them); None (default): computed for this mission.
 
     :meth:`run` flies until arrival, the time limit, a collision, a destination the belief
     cannot reach (``unreachable``) or a planner stall (``stalled``) and returns the :class:`~ecaaf.sim.trace.MissionResult` (one trace row per
@@ -176,6 +180,7 @@ class Mission:
         destination_m: FloatArray,
         strategy: str,
         prior_map: MapState | None = None,
+        link_tables: LinkTableBank | None = None,
     ) -> None:
         self.scenario, self.city = scenario, city
         self.start_m = np.asarray(start_m, dtype=np.float64).reshape(3)
@@ -209,7 +214,8 @@ class Mission:
         self.csi_tally = CsiTally()  # the BS's verdicts at the UAV's actual positions vs the truth
         self._csi_rng = scenario.rng("csi", strategy)
         self.strategy: Strategy = make_strategy(
-            strategy, strategy_inputs(strategy, scenario, city, self.serving, self.explored, self.offload)
+            strategy,
+            strategy_inputs(strategy, scenario, city, self.serving, self.explored, self.offload, link_tables),
         )
         #: What the planner plans with: the strategy, over a reused map's known space at v_max.
         self.belief: PlannerBelief = self.strategy

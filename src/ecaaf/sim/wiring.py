@@ -33,7 +33,14 @@ from ecaaf.errors import InputError
 from ecaaf.geometry.los import LOS, NLOS
 from ecaaf.mapping.explored import ExploredMap
 from ecaaf.mapping.plosmap import CityPrior, ProbabilisticRadioMap
-from ecaaf.mapping.radiomap import CsiCorrection, RadioMap, RadioQuery, comm_link_model, grid_axis
+from ecaaf.mapping.radiomap import (
+    CsiCorrection,
+    LinkTableBank,
+    RadioMap,
+    RadioQuery,
+    comm_link_model,
+    grid_axis,
+)
 from ecaaf.offload.model import OffloadModel, predicted_speed_limit_mps
 from ecaaf.planning.explorer import PLUS_STRATEGIES
 from ecaaf.planning.strategies import Strategy, StrategyInputs
@@ -115,12 +122,20 @@ class PlanningRadioMap:
 
 
 def strategy_inputs(
-    name: str, scenario: Scenario, city: City, serving_bs: int, explored: ExploredMap, offload: OffloadModel
+    name: str,
+    scenario: Scenario,
+    city: City,
+    serving_bs: int,
+    explored: ExploredMap,
+    offload: OffloadModel,
+    link_tables: LinkTableBank | None = None,
 ) -> StrategyInputs:
     """The inputs of strategy ``name``; radio maps are built only for strategies that use them.
 
     The radio maps' channel aims an ``aimed`` UAV antenna at the serving BS (fixed for the
-    mission), so every BS's table -- the interferers' too -- holds the gain through that pattern."""
+    mission), so every BS's table -- the interferers' too -- holds the gain through that pattern.
+    ``link_tables``: a bank the radio maps take their gain and bin tables from where it can give
+    them (the same bits; :mod:`ecaaf.mapping.radiomap.bank`), None: computed here."""
     bs_xyz = np.stack([b.position_m for b in city.stations])
     link = comm_link_model(scenario, aim_xyz=bs_xyz[serving_bs])
     builtin = name in ("baseline", "ecaaf", "globemap", *PLUS_STRATEGIES)
@@ -146,18 +161,27 @@ def strategy_inputs(
         # gets once served by it): the radio maps of all the BSs it may hear.
         explored_radio_map=(
             PlanningRadioMap(
-                RadioMap.build(explored, city.stations, scenario, link=comm_link_model(scenario))
+                RadioMap.build(
+                    explored, city.stations, scenario, link=comm_link_model(scenario), bank=link_tables
+                )
             )
             if handover
             else PlanningRadioMap(
                 RadioMap.build(
-                    explored, city.stations, scenario, link=link, active=[serving_bs] if builtin else None
+                    explored,
+                    city.stations,
+                    scenario,
+                    link=link,
+                    active=[serving_bs] if builtin else None,
+                    bank=link_tables,
                 )
             )
         )
         if name == "ecaaf" or not builtin
         else None,
-        true_radio_map=PlanningRadioMap(RadioMap.build(true_map, city.stations, scenario, link=link))
+        true_radio_map=PlanningRadioMap(
+            RadioMap.build(true_map, city.stations, scenario, link=link, bank=link_tables)
+        )
         if true_map is not None and not handover
         else None,
         handover=handover,
@@ -165,7 +189,13 @@ def strategy_inputs(
         # (the interferers seen off that beam, as the true channel sees them).
         true_radio_maps=tuple(
             PlanningRadioMap(
-                RadioMap.build(true_map, city.stations, scenario, link=comm_link_model(scenario, aim_xyz=xyz))
+                RadioMap.build(
+                    true_map,
+                    city.stations,
+                    scenario,
+                    link=comm_link_model(scenario, aim_xyz=xyz),
+                    bank=link_tables,
+                )
             )
             for xyz in bs_xyz
         )

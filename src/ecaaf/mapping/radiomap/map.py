@@ -83,6 +83,7 @@ from ecaaf.mapping.radiomap._kernels import (
     recompute_columns_serial,
     take_nearest_dirty,
 )
+from ecaaf.mapping.radiomap.bank import LinkTableBank
 from ecaaf.mapping.radiomap.dirty import ColumnIndex
 from ecaaf.mapping.radiomap.tables import (
     LinkBudgetTables,
@@ -159,6 +160,7 @@ class RadioMap:
         az_bin_deg: float,
         el_bin_deg: float,
         active: Sequence[int] | None = None,
+        bank: LinkTableBank | None = None,
     ) -> None:
         self.cell_m = float(explored.cell_m)
         self.shape_cells = explored.shape
@@ -177,7 +179,17 @@ class RadioMap:
         self.active = tuple(range(nb)) if active is None else tuple(sorted({int(b) for b in active}))
         if not self.active or self.active[0] < 0 or self.active[-1] >= nb:
             raise InputError(f"active base stations {active!r} must be a non-empty subset of 0..{nb - 1}")
-        pts = np.stack(np.meshgrid(x_m, y_m, z_m, indexing="ij"), axis=-1)
+        cuts = {
+            b: bank.tables(link, self.bs_xyz_m[b], x_m, y_m, z_m, az_bin_deg, el_bin_deg)
+            if bank is not None
+            else None
+            for b in self.active
+        }
+        pts = (
+            np.stack(np.meshgrid(x_m, y_m, z_m, indexing="ij"), axis=-1)
+            if any(c is None for c in cuts.values())
+            else np.empty((0, 3))  # every BS's tables from the bank
+        )
         f32 = np.float32
         self.gain_los_db = np.empty((nb, *shape), f32)
         self.gain_nlos_db = np.empty((nb, *shape), f32)
@@ -190,19 +202,28 @@ class RadioMap:
         both = getattr(link, "gain_tables_db", None)  # both states in one pass, where offered
         for b in self.active:
             bs = self.bs_xyz_m[b]
-            gains = (
-                both(bs, pts)
-                if both is not None
-                else (
-                    link.gain_db(bs, pts, np.full(shape, True)),
-                    link.gain_db(bs, pts, np.full(shape, False)),
+            cut = cuts[b]
+            if cut is not None:
+                self.gain_los_db[b], self.gain_nlos_db[b] = cut.gain_los_db, cut.gain_nlos_db
+                self.capacity_los_bps[b], self.capacity_nlos_bps[b] = (
+                    cut.capacity_los_bps,
+                    cut.capacity_nlos_bps,
                 )
-            )
-            for gain, g, cap in ((gains[0], self.gain_los_db, self.capacity_los_bps),
-                                 (gains[1], self.gain_nlos_db, self.capacity_nlos_bps)):  # fmt: skip
-                g[b] = gain
-                cap[b] = link.capacity_bps(gain)
-            self.bins[b] = direction_bins(bs, pts, az_bin_deg, el_bin_deg)
+                self.bins[b] = cut.bins
+            else:
+                gains = (
+                    both(bs, pts)
+                    if both is not None
+                    else (
+                        link.gain_db(bs, pts, np.full(shape, True)),
+                        link.gain_db(bs, pts, np.full(shape, False)),
+                    )
+                )
+                for gain, g, cap in ((gains[0], self.gain_los_db, self.capacity_los_bps),
+                                     (gains[1], self.gain_nlos_db, self.capacity_nlos_bps)):  # fmt: skip
+                    g[b] = gain
+                    cap[b] = link.capacity_bps(gain)
+                self.bins[b] = direction_bins(bs, pts, az_bin_deg, el_bin_deg)
             self._columns[b] = ColumnIndex(bs, x_m, y_m)
         self._map_state = np.empty((nb, *shape), np.int8)
         self._state = np.empty((nb, *shape), np.int8)
@@ -230,11 +251,13 @@ class RadioMap:
         scenario: Scenario,
         link: LinkModel | None = None,
         active: Sequence[int] | None = None,
+        bank: LinkTableBank | None = None,
     ) -> RadioMap:
         """Radio map of ``explored`` for ``stations`` on the scenario's grid.
 
         ``active``: the indices of the stations that get tables (default all); asking about
-        another one is an :class:`InputError`.
+        another one is an :class:`InputError`. ``bank``: where the gain and direction-bin tables
+        are taken from when it can give them (:mod:`ecaaf.mapping.radiomap.bank`: the same bits).
 
         ``link`` defaults to the real channel (:func:`comm_link_model`). Raises
         :class:`InputError` for a BS inside a building of the explored map's lower bound, a map
@@ -265,6 +288,7 @@ class RadioMap:
             rc.nlos_azimuth_bin_deg,
             rc.nlos_elevation_bin_deg,
             active,
+            bank,
         )
 
     def _refresh_blocks(

@@ -15,6 +15,10 @@ vectorised functions, so the channel is a parameter:
 - ``path_loss_db(bs_xyz, uav_xyz, los) -> (...) dB`` and ``bs_antenna_gain_db(bs_xyz, uav_xyz)
   -> (...) dBi`` (best sector) — the link budget's terms, for the radio map's per-cell tables of
   them (:meth:`RadioMap.link_budget_tables`); a model without them still gives gain and capacity;
+- optionally ``offset_gains(bs_xyz) -> OffsetGains | None``: the gains from that BS as a
+  function of the point-minus-BS offset and the heights alone (where they are one), so that a
+  :class:`~ecaaf.mapping.radiomap.bank.LinkTableBank` can cut every BS's tables out of one
+  table over offsets;
 - optionally ``name``: how a saved map records it (else the class name).
 
 The real model is ``ecaaf.comm.link`` (wired by :func:`comm_link_model`, named ``"comm"``). Its
@@ -42,7 +46,7 @@ capacity are.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import ClassVar, Protocol
 
@@ -189,6 +193,25 @@ class RecordedLinkModel:
         raise self._absent()
 
 
+@dataclass(frozen=True)
+class OffsetGains:
+    """A link model's gains from a BS, seen as a function of the offset (x - x_b, y - y_b) and
+    the two heights (the model's ``offset_gains``).
+
+    ``gain_tables_db(bs_xyz (3,), pts (n, 3)) -> (LoS, NLoS)`` gives them from a BS of the same
+    height anywhere: at points whose offsets (``pts - bs_xyz``, as computed in float64) equal
+    those of the original BS's points, the same bits; NaN where the compiled kernel does not take
+    a link (the caller then computes the tables itself). ``capacity_bps``: the model's
+    ``capacity_bps``, elementwise (each capacity a function of its gain alone, whatever the
+    array around it). ``key``: equal keys, equal functions."""
+
+    key: bytes
+    gain_tables_db: Callable[
+        [NDArray[np.float64], NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]
+    ]
+    capacity_bps: Callable[[NDArray[np.float64]], NDArray[np.float64]]
+
+
 def link_model_name(link: LinkModel) -> str:
     """The name a saved map records for ``link`` (its ``name``, else its class name)."""
     return str(getattr(link, "name", type(link).__name__))
@@ -230,6 +253,26 @@ def comm_link_model(scenario: Scenario, aim_xyz: NDArray[np.float64] | None = No
                     bs_xyz, uav_xyz, np.full(shape, False)
                 )
             return g_los.reshape(shape), g_nlos.reshape(shape)
+
+        def offset_gains(self, bs_xyz: NDArray[np.float64]) -> OffsetGains | None:
+            """The kernel's gains from ``bs_xyz`` as a function of the offset: the points enter it
+            only as ``x - x_b``, ``y - y_b`` and their height, but for an ``aimed`` antenna aimed
+            at another BS (then None). Aimed at this BS or at each link's own BS, the UAV gain is
+            the beam's peak either way: the parameters of the latter serve any BS."""
+            bs = np.asarray(bs_xyz, dtype=np.float64).reshape(3)
+            if scenario.uav.antenna == "aimed" and aim is not None and not np.array_equal(aim, bs):
+                return None
+            own = link.link_parameters(scenario, None)
+            key = b"comm" + own.tobytes() + bs[2:].tobytes()
+
+            def tables(
+                b: NDArray[np.float64], pts: NDArray[np.float64]
+            ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                return link.gain_tables_db(
+                    np.ascontiguousarray(b, dtype=np.float64), np.ascontiguousarray(pts), own
+                )
+
+            return OffsetGains(key, tables, self.capacity_bps)  # numpy ufuncs: elementwise
 
         def path_loss_db(
             self, bs_xyz: NDArray[np.float64], uav_xyz: NDArray[np.float64], los: NDArray[np.bool_]
