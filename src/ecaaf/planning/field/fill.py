@@ -96,6 +96,41 @@ def raise_pits(
     return _raise_pits(filled, reached, blocked, matter, spacing, fill_speed_mps, cap_s)
 
 
+@numba.njit(cache=True, inline="always")
+def _highest_rise(
+    values: NDArray[np.float64],
+    i: int,
+    j: int,
+    k: int,
+    low: NDArray[np.bool_],
+    low_extra: NDArray[np.bool_],
+    use_extra: bool,
+    spacing: tuple[float, float, float],
+    fill_speed_mps: float,
+) -> float:
+    """``max of values + distance / fill_speed`` over the 26-neighbours of cell (i, j, k) in
+    ``low`` (or, with ``use_extra``, in ``low_extra``); -inf when there is none."""
+    nx, ny, nz = values.shape
+    lifted = -math.inf
+    for di in range(-1, 2):
+        a = i + di
+        if a < 0 or a >= nx:
+            continue
+        for dj in range(-1, 2):
+            b = j + dj
+            if b < 0 or b >= ny:
+                continue
+            for dk in range(-1, 2):
+                c = k + dk
+                if c < 0 or c >= nz or not (low[a, b, c] or (use_extra and low_extra[a, b, c])):
+                    continue
+                dx, dy, dz = di * spacing[0], dj * spacing[1], dk * spacing[2]
+                lifted = max(
+                    lifted, values[a, b, c] + math.sqrt((dx * dx + dy * dy) + dz * dz) / fill_speed_mps
+                )
+    return lifted
+
+
 @numba.njit(cache=True)
 def _raise_pits(
     filled: NDArray[np.float64],
@@ -114,23 +149,7 @@ def _raise_pits(
             for k in range(nz):
                 if reached[i, j, k] or not blocked[i, j, k]:
                     continue
-                lifted = -math.inf  # max over reached neighbours of T + distance / fill speed
-                for di in range(-1, 2):
-                    a = i + di
-                    if a < 0 or a >= nx:
-                        continue
-                    for dj in range(-1, 2):
-                        b = j + dj
-                        if b < 0 or b >= ny:
-                            continue
-                        for dk in range(-1, 2):
-                            c = k + dk
-                            if c < 0 or c >= nz or not reached[a, b, c]:
-                                continue
-                            t = filled[a, b, c]
-                            dx, dy, dz = di * spacing[0], dj * spacing[1], dk * spacing[2]
-                            d = math.sqrt((dx * dx + dy * dy) + dz * dz)
-                            lifted = max(lifted, t + d / fill_speed_mps)
+                lifted = _highest_rise(filled, i, j, k, reached, reached, False, spacing, fill_speed_mps)
                 if lifted > -math.inf:
                     edge[i, j, k] = True
                     if filled[i, j, k] < lifted:
@@ -197,22 +216,7 @@ def _rise_from(
                 if not solid[i, j, k]:
                     continue
                 inner = not edge[i, j, k]
-                lifted = -math.inf
-                for di in range(-1, 2):
-                    a = i + di
-                    if a < 0 or a >= nx:
-                        continue
-                    for dj in range(-1, 2):
-                        b = j + dj
-                        if b < 0 or b >= ny:
-                            continue
-                        for dk in range(-1, 2):
-                            c = k + dk
-                            if c < 0 or c >= nz or not (low[a, b, c] or (inner and low_inner[a, b, c])):
-                                continue
-                            dx, dy, dz = di * spacing[0], dj * spacing[1], dk * spacing[2]
-                            t = out[a, b, c] + math.sqrt((dx * dx + dy * dy) + dz * dz) / fill_speed_mps
-                            lifted = max(lifted, t)
+                lifted = _highest_rise(out, i, j, k, low, low_inner, inner, spacing, fill_speed_mps)
                 if lifted > -math.inf:
                     done[i, j, k] = True
                     lifted = min(lifted, cap_s)
