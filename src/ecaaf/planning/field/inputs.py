@@ -33,50 +33,42 @@ __all__ = [
 
 
 @numba.njit(cache=True)
+def _block_extreme(h: NDArray[np.float64], nx: int, ny: int, q: int, maximum: bool) -> NDArray[np.float64]:
+    """(nx, ny) maxima (or minima) of the q x q blocks of ``h``, cells beyond ``h`` counting 0,
+    NaN propagating: what :func:`block_max` and :func:`block_min` answer."""
+    out = np.empty((nx, ny))
+    rows, cols = h.shape
+    for bi in range(nx):
+        for bj in range(ny):
+            m = -np.inf if maximum else np.inf
+            for i in range(bi * q, bi * q + q):
+                for j in range(bj * q, bj * q + q):
+                    v = h[i, j] if i < rows and j < cols else 0.0
+                    if (v > m if maximum else v < m) or v != v:
+                        m = v
+                        if v != v:
+                            break
+                if m != m:
+                    break
+            out[bi, bj] = m
+    return out
+
+
+@numba.njit(cache=True)
 def block_max(h: NDArray[np.float64], nx: int, ny: int, q: int) -> NDArray[np.float64]:
     """(nx, ny) maxima of the q x q blocks of ``h``, cells beyond ``h`` counting 0 (NaN propagates).
 
     ``pad.reshape(nx, q, ny, q).max(axis=(1, 3))`` of the zero-padded raster, without the
     strided reduction (4 ms per replanning step).
     """
-    top = np.empty((nx, ny))
-    rows, cols = h.shape
-    for bi in range(nx):
-        for bj in range(ny):
-            m = -np.inf
-            for i in range(bi * q, bi * q + q):
-                for j in range(bj * q, bj * q + q):
-                    v = h[i, j] if i < rows and j < cols else 0.0
-                    if v > m or v != v:
-                        m = v
-                        if v != v:
-                            break
-                if m != m:
-                    break
-            top[bi, bj] = m
-    return top
+    return _block_extreme(h, nx, ny, q, True)
 
 
 @numba.njit(cache=True)
 def block_min(h: NDArray[np.float64], nx: int, ny: int, q: int) -> NDArray[np.float64]:
     """(nx, ny) minima of the q x q blocks of ``h``, cells beyond ``h`` counting 0 (NaN propagates):
     ``pad.reshape(nx, q, ny, q).min(axis=(1, 3))`` of the zero-padded raster (as :func:`block_max`)."""
-    low = np.empty((nx, ny))
-    rows, cols = h.shape
-    for bi in range(nx):
-        for bj in range(ny):
-            m = np.inf
-            for i in range(bi * q, bi * q + q):
-                for j in range(bj * q, bj * q + q):
-                    v = h[i, j] if i < rows and j < cols else 0.0
-                    if v < m or v != v:
-                        m = v
-                        if v != v:
-                            break
-                if m != m:
-                    break
-            low[bi, bj] = m
-    return low
+    return _block_extreme(h, nx, ny, q, False)
 
 
 def blocked_layers(
