@@ -148,6 +148,21 @@ def _memoised(
     return value
 
 
+def _best_station(
+    speeds_mps: list[FloatArray], nlos: list[FloatArray], stations: NDArray[np.intp], shape: tuple[int, ...]
+) -> tuple[FloatArray, NDArray[np.intp], FloatArray]:
+    """(speed limit, BS, NLoS) of the station with the highest speed limit per point, from each
+    candidate station's (n,) speed limits and NLoS; ``stations`` names the candidates."""
+    k = np.argmax(np.stack(speeds_mps), axis=0)
+    cols = np.arange(k.size)
+    best = np.asarray(stations, dtype=np.intp)[k]
+    return (
+        np.stack(speeds_mps)[k, cols].reshape(shape),
+        best.reshape(shape),
+        np.stack(nlos)[k, cols].reshape(shape),
+    )
+
+
 @dataclass(eq=False)
 class BaselineStrategy(_ExploringBelief):
     """The Al-Hourani belief: speed limit and NLoS are fixed functions of position, so the field's
@@ -204,11 +219,9 @@ class BaselineStrategy(_ExploringBelief):
             raise InputError("baseline: the best BS per location needs stations_m (handover mode a3)")
         p, shape = _flat(xyz_m)
         bss = np.asarray(self.stations_m, dtype=float).reshape(-1, 3)
-        speeds = np.stack([self._speed_limit(p, bs) for bs in bss])
-        best = np.argmax(speeds, axis=0)
-        cols = np.arange(len(p))
-        nlos = np.stack([1.0 - self._los_probability(p, bs) for bs in bss])[best, cols]
-        return speeds[best, cols].reshape(shape), best.reshape(shape), nlos.reshape(shape)
+        speeds = [self._speed_limit(p, bs) for bs in bss]
+        nlos = [1.0 - self._los_probability(p, bs) for bs in bss]
+        return _best_station(speeds, nlos, np.arange(len(bss)), shape)
 
     def _speed_limit(self, xyz_m: FloatArray, bs_m: FloatArray | None = None) -> FloatArray:
         p, shape = _flat(xyz_m)
@@ -299,14 +312,7 @@ class EcaafStrategy(_ExploringBelief):
                 np.asarray(self.speed_model(np.asarray(q.capacity_bps, dtype=float), None), dtype=float)
             )
             nlos.append((np.asarray(q.state) == NLOS_CODE).astype(float))
-        k = np.argmax(np.stack(speeds), axis=0)
-        cols = np.arange(len(p))
-        best = np.asarray(bss, dtype=np.intp)[k]
-        return (
-            np.stack(speeds)[k, cols].reshape(shape),
-            best.reshape(shape),
-            np.stack(nlos)[k, cols].reshape(shape),
-        )
+        return _best_station(speeds, nlos, np.asarray(bss, dtype=np.intp), shape)
 
     def observe_map(self, changed_ix: Any, changed_iy: Any) -> None:
         self.radio_map.update(self.explored, changed_ix, changed_iy)
@@ -351,11 +357,9 @@ class GlobeMapStrategy:
         if self.radio_maps is None:
             raise InputError("globemap: the best BS per location needs handover mode 'a3'")
         p, shape = _flat(xyz_m)
-        speeds = np.stack([self._speed_limit(p, b) for b in range(self.n_stations)])
-        k = np.argmax(speeds, axis=0)
-        cols = np.arange(len(p))
-        nlos = np.stack([self._nlos(p, b) for b in range(self.n_stations)])[k, cols]
-        return speeds[k, cols].reshape(shape), k.reshape(shape), nlos.reshape(shape)
+        speeds = [self._speed_limit(p, b) for b in range(self.n_stations)]
+        nlos = [self._nlos(p, b) for b in range(self.n_stations)]
+        return _best_station(speeds, nlos, np.arange(self.n_stations), shape)
 
     @property
     def cell_m(self) -> float:
