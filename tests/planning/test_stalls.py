@@ -330,3 +330,62 @@ def test_slot_along_the_area_edge_is_not_declared_unreachable(slot_open: bool) -
     )
     assert connected == slot_open
     assert plan.unreachable == (not slot_open), plan.reason
+
+
+def test_the_destinations_street_is_street_for_every_valid_destination() -> None:
+    """The cells the planner takes as the destination's street (``goal_street_cells``) are street
+    in the true city for every destination that the endpoints' check (``valid_cells`` with the
+    safety margin as clearance) admits: random block rasters, every valid cell, random points
+    in it; and the disc reaches past the margin (it must cover every cell whose inflation could
+    block the destination)."""
+    from ecaaf.experiments.endpoints import valid_cells
+    from ecaaf.world.city import City
+
+    rng = np.random.default_rng(5)
+    cell = 2.0
+    checked = 0
+    for _ in range(12):
+        heights = np.where(rng.random((40, 40)) < 0.15, rng.uniform(10.0, 60.0, (40, 40)), 0.0)
+        city = City(cell_m=cell, heights_m=heights, boxes=np.zeros((0, 5)))
+        planner = small_planner((80.0, 80.0), np.array([40.0, 40.0, 30.0]))
+        margin = planner.planning.safety_margin_m
+        ok = valid_cells(city, margin)
+        for ix, iy in zip(*np.nonzero(ok), strict=True):
+            goal = np.array([(ix + rng.random()) * cell, (iy + rng.random()) * cell, 30.0])
+            planner.fields.goal_m = goal
+            gi, gj = planner.fields.goal_street_cells(cell, heights.shape)
+            assert np.all(heights[gi, gj] <= 0.0), (ix, iy)
+            # Every cell any point of which lies within the margin of the destination is in it.
+            x0, y0 = np.meshgrid(np.arange(40) * cell, np.arange(40) * cell, indexing="ij")
+            dx = np.maximum(np.maximum(x0 - goal[0], goal[0] - (x0 + cell)), 0.0)
+            dy = np.maximum(np.maximum(y0 - goal[1], goal[1] - (y0 + cell)), 0.0)
+            within = np.hypot(dx, dy) < margin
+            disc = np.zeros(heights.shape, dtype=bool)
+            disc[gi, gj] = True
+            assert np.all(disc[within])
+            checked += 1
+    assert checked > 100
+
+
+def test_a_street_crossed_above_round_the_destination_is_no_roof() -> None:
+    """Round the destination a column merely crossed above (proven 0 m, cautious raster
+    ``upper - margin`` = 26.5 m) is street in the step belief, a wall hit there keeps its
+    cautious height, and the same crossed column farther away keeps the cautious rule
+    (campaign seed 1 test 8 / ECAAF hovered 17 m above its destination: the street round it was
+    seen only over a 35 m wall, below the sight line)."""
+    lower = np.zeros((100, 100))
+    cautious = np.full((100, 100), 26.5)  # every column crossed above at 29.5 m
+    lower[52, 50], cautious[52, 50] = 20.0, 150.0  # a wall hit 4 m from the destination
+    belief = CautiousBelief(1.0, lower, cautious)
+    goal = np.array([50.5, 50.5, 30.0])
+    planner = small_planner((100.0, 100.0), goal)
+    heights = np.asarray(planner.fields.step_belief(belief, goal).obstacle_heights_m)  # type: ignore[arg-type]
+    r = planner.planning.safety_margin_m + np.sqrt(2.0)
+    x = np.arange(100) + 0.5
+    d = np.hypot(x[:, None] - 50.5, x[None, :] - 50.5)
+    disc = d < r
+    disc[52, 50] = False
+    assert np.all(heights[disc] == 0.0)
+    assert heights[52, 50] == 150.0
+    ring = (d >= r) & (d < planner.fields.cautious_radius_m - 2.0)
+    assert ring.any() and np.all(heights[ring] == 26.5)

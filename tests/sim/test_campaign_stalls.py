@@ -5,8 +5,8 @@ overrides named (the campaign's derived scenario, city and endpoints:
 :func:`ecaaf.experiments.campaign.campaign_test_case`); ``scripts/replay_campaign_test.py TEST
 STRATEGY --seed SEED --set KEY=VALUE`` flies the same. The mechanisms are rebuilt by hand in
 ``tests/planning/test_false_stalls.py``. One case per mechanism is replayed by default, on the
-defaults and on the new defaults (14 missions, 3-20 s each with the suite's interpreted MPC);
-``ECAAF_ALL_STALL_CASES=1`` adds the other missions found (12 more, ECAAF's 10-20 s each).
+defaults and on the new defaults (18 missions, 3-20 s each with the suite's interpreted MPC);
+``ECAAF_ALL_STALL_CASES=1`` adds the other missions found (14 more, ECAAF's 10-20 s each).
 
 The cases are checked on the defaults of the time of writing and on those the project is moving
 to (BS-aimed UAV antenna, fading downlink delivery), where a case's own overrides leave them.
@@ -47,13 +47,21 @@ CASES: tuple[tuple[int, int, str, dict[str, dict[str, Any]], str], ...] = (
         "hovered at the ceiling over a roof: its field cells' way out ran through the block",
     ),
     (2, 50, "baseline", {}, "hovered in a corridor one field cell wide: the carrots' walk bounced across it"),
-    (0, 84, "ecaaf-plus", {}, "as seed 2 test 50, after 346 m"),
+    (
+        1,
+        8,
+        "ecaaf",
+        {},
+        "hovered 17 m above its destination: the street round it, seen only over a 35 m wall, "
+        "was a roof in the cautious raster (crossed above at 29.3-29.7 m)",
+    ),
 )
 
 #: The other missions found stalling, by the same mechanisms (10-20 s each for ECAAF): replayed
 #: with ``ECAAF_ALL_STALL_CASES=1``.
 MORE_CASES: tuple[tuple[int, int, str, dict[str, dict[str, Any]], str], ...] = (
     (0, 9, "baseline", {"uav": {"antenna": "nadir"}}, "as seed 3 test 6"),
+    (0, 84, "ecaaf-plus", {}, "as seed 2 test 50, after 346 m"),
     (0, 6, "globemap", {"planning": {"nlos_weight": 5.0}}, "as seed 0 test 9 with one element"),
     (0, 8, "ecaaf", {"planning": {"nlos_weight": 5.0}}, "stalled"),
     (0, 13, "ecaaf", {"radio": {"bs_elements_vertical": 4}, "uav": {"antenna": "aimed"}}, "stalled"),
@@ -132,17 +140,6 @@ def test_more_campaign_missions_arrive(
 #: fix that makes it arrive turns it red until it moves to ``CASES``. Replayed with
 #: ``ECAAF_ALL_STALL_CASES=1`` (40 s of wall time each).
 KNOWN_STALLS: tuple[tuple[int, int, str, dict[str, dict[str, Any]], str], ...] = (
-    (
-        1,
-        8,
-        "ecaaf",
-        {},
-        "hovers 17 m above its destination: the street round it is unobserved below the sight line "
-        "over a 35 m wall (upper bounds of 29.3-29.7 m 2.6-3.6 m from the 30 m destination), the "
-        "MPC's obstacle constraints (3 m margin) keep its plans' end 3.7 m above it, outside the 3 m "
-        "arrival tolerance, and the camera (pitched -20 deg, 60 deg FOV) cannot see that street "
-        "from above the destination",
-    ),
     (
         0,
         1,

@@ -166,6 +166,8 @@ class FieldCache:
         self._age = 0  # steps the field has been reused
         self._obstacles: _Obstacles | None = None
         self._cautious_seen: NDArray[np.bool_] | None = None  # cells ever within cautious_radius_m
+        self._goal_street: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None  # goal_street_cells
+        self._goal_street_key: tuple[float, tuple[int, ...], float, float] | None = None
         self._presumed: NDArray[np.bool_] | None = None  # unobservable cells taken as matter
         self._held_since_s: float | None = None  # hovering, held back by unknown space, since
 
@@ -294,9 +296,43 @@ class FieldCache:
             win = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
             near = np.asarray(cautious(self.planning.safety_margin_m, win), dtype=float)
             lower[win] = np.where(seen[win], near, lower[win])
+            # The destination's street: a column there merely crossed above is no roof.
+            gi, gj = self.goal_street_cells(belief.cell_m, lower.shape)
+            proven = np.asarray(belief.obstacle_heights_m, dtype=float)[gi, gj]
+            lower[gi, gj] = np.where(proven > 0, lower[gi, gj], proven)
         if presumed is not None:
             lower[presumed] = np.maximum(lower[presumed], self.uav.max_altitude_m)
         return StepBelief(belief, lower)
+
+    def goal_street_cells(
+        self, cell_m: float, shape: tuple[int, ...]
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """The raster cells (indices) that a mission's destination guarantees to be street:
+        those whose centre lies within ``safety_margin_m + sqrt(2) * cell_m`` of the centre of
+        the destination's cell.
+
+        Endpoints are drawn or checked with :func:`ecaaf.experiments.endpoints.valid_cells`
+        (clearance = the safety margin), whose test is exactly that every building cell's centre
+        is at least that far from the endpoint cell's centre. This is the operator's knowledge
+        of the destination, not of the city: the cautious raster's "a column crossed above
+        counts up to ``upper - margin``" would otherwise make the street round a destination
+        seen only over a wall (its lower part below the camera's sight line) a roof 3-4 m below
+        the destination's altitude, which the MPC's margin then keeps the UAV above, out of the
+        arrival tolerance, for good (the camera cannot see that street from above it).
+        """
+        cached = self._goal_street
+        key = (cell_m, shape[:2], float(self.goal_m[0]), float(self.goal_m[1]))
+        if cached is None or self._goal_street_key != key:
+            ci = np.floor(np.asarray(self.goal_m[:2], dtype=float) / cell_m)
+            r = self.planning.safety_margin_m / cell_m + math.sqrt(2.0)
+            k = math.ceil(r)
+            di, dj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
+            near = di**2 + dj**2 < r**2
+            i, j = di[near] + int(ci[0]), dj[near] + int(ci[1])
+            inside = (i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])
+            cached = (i[inside].astype(np.intp), j[inside].astype(np.intp))
+            self._goal_street, self._goal_street_key = cached, key
+        return cached
 
     def presume_unobservable(
         self,
