@@ -5,7 +5,7 @@ overrides named (the campaign's derived scenario, city and endpoints:
 :func:`ecaaf.experiments.campaign.campaign_test_case`); ``scripts/replay_campaign_test.py TEST
 STRATEGY --seed SEED --set KEY=VALUE`` flies the same. The mechanisms are rebuilt by hand in
 ``tests/planning/test_false_stalls.py``. One case per mechanism is replayed by default, on the
-defaults and on the new defaults (20 missions, 3-20 s each with the suite's interpreted MPC);
+defaults and on the new defaults (18 missions, 3-20 s each with the suite's interpreted MPC);
 ``ECAAF_ALL_STALL_CASES=1`` adds the other missions found (14 more, ECAAF's 10-20 s each).
 
 The cases are checked on the defaults of the time of writing and on those the project is moving
@@ -54,14 +54,6 @@ CASES: tuple[tuple[int, int, str, dict[str, dict[str, Any]], str], ...] = (
         {},
         "hovered 17 m above its destination: the street round it, seen only over a 35 m wall, "
         "was a roof in the cautious raster (crossed above at 29.3-29.7 m)",
-    ),
-    (
-        0,
-        1,
-        "ecaaf-plus-prior",
-        {},
-        "hovered after 41 m in a street one field cell wide on the floor of the goal's altitude layer "
-        "(T a V across y and z): the Heun mean of two directions bounced in z and climbed T",
     ),
 )
 
@@ -142,3 +134,30 @@ def test_more_campaign_missions_arrive(
     seed: int, test: int, strategy: str, overrides: dict[str, dict[str, Any]], why: str, new_defaults: bool
 ) -> None:
     _fly(seed, test, strategy, _with_new_defaults(overrides) if new_defaults else overrides)
+
+
+#: Missions that still stall, with the mechanism found (issue 23): each xfails strictly, so the
+#: fix that makes it arrive turns it red until it moves to ``CASES``. Replayed with
+#: ``ECAAF_ALL_STALL_CASES=1`` (40 s of wall time each).
+KNOWN_STALLS: tuple[tuple[int, int, str, dict[str, dict[str, Any]], str], ...] = (
+    (
+        0,
+        1,
+        "ecaaf-plus-prior",
+        {},
+        "hovers after 41 m at the mouth of a corridor one field cell wide that is a floor of T across "
+        "both y and z: the MPC's carrots walk 2 m steps, whose Heun mean cancels there (the walk "
+        "stops at its start), so the cone gives no pull",
+    ),
+)
+
+
+@pytest.mark.skipif(not ALL_CASES, reason="set ECAAF_ALL_STALL_CASES=1 to replay every stalled mission found")
+@pytest.mark.parametrize(
+    ("seed", "test", "strategy", "overrides", "why"), KNOWN_STALLS, ids=[_id(c) for c in KNOWN_STALLS]
+)
+@pytest.mark.xfail(strict=True, reason="a known stall (issue 23), see KNOWN_STALLS")
+def test_known_stalls_still_stall(
+    seed: int, test: int, strategy: str, overrides: dict[str, dict[str, Any]], why: str
+) -> None:
+    _fly(seed, test, strategy, overrides)

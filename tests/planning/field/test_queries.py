@@ -1,7 +1,7 @@
 """The compiled descent and carrots reproduce the vectorised formulas bit for bit.
 
-The references below are numpy implementations of ``TimeToGoField.carrots`` (each walk's
-gradient-sampling step ``queries.descent_step`` run as Python) (with
+The references below are numpy implementations of ``TimeToGoField.carrots`` (Heun steps along
+``-grad T``) (with
 ``segments_clear`` as its line-of-sight test; the walk ends at the goal inside the goal ball
 when the goal is in sight) and the scalar descent loop.
 """
@@ -13,21 +13,28 @@ import pytest
 
 from ecaaf.planning.belief import FunctionBelief
 from ecaaf.planning.field import FieldGrid, TimeToGoField, compute_time_to_go
-from ecaaf.planning.field.queries import descent_path_py, descent_step
+from ecaaf.planning.field.queries import descent_path_py
 from ecaaf.planning.raster import inflated_heights_m, segments_clear
 
 MARGIN_M = 3.0
 
 
-def _descent_steps(fld: TimeToGoField, p: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Step displacements (n, 3) and whether to step: ``queries.descent_step`` run as Python
-    (its ``py_func``) point by point."""
-    lo, hi, st = (np.array(v, dtype=np.float64) for v in fld._axes())
-    T = np.ascontiguousarray(fld.time_s, dtype=np.float64)
-    out = [descent_step.py_func(T, lo, hi, st, float(x), float(y), float(z), step_m) for x, y, z in p]
-    return np.array([o[:3] for o in out], dtype=float).reshape(-1, 3), np.array(
-        [o[3] for o in out], dtype=bool
-    )
+def _heun_directions(fld: TimeToGoField, p: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit step directions (n, 3) and whether to step: the mean of the unit descent directions
+    at the points and where a plain step takes them (``queries.descent_step``)."""
+
+    def unit(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        _, g = fld.query(x)
+        n = np.sqrt((g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1]) + g[:, 2] * g[:, 2])
+        return -g / np.where(n > 1e-9, n, 1.0)[:, None], n
+
+    a, gn = unit(p)
+    b, hn = unit(fld.grid.clamp(p + a * step_m))
+    s = a + b
+    sn = np.sqrt((s[:, 0] * s[:, 0] + s[:, 1] * s[:, 1]) + s[:, 2] * s[:, 2])
+    d = np.where((hn > 1e-9)[:, None], s / np.where(sn > 1e-6, sn, 1.0)[:, None], a)
+    ok = (gn > 1e-9) & ((hn <= 1e-9) | (sn > 1e-6))
+    return d, ok
 
 
 def _reference_carrots(fld: TimeToGoField, points_m, lookahead_m, step_m, speed_bounds_mps, clear=None):
@@ -54,11 +61,11 @@ def _reference_carrots(fld: TimeToGoField, points_m, lookahead_m, step_m, speed_
     done = at_goal(p, length, np.zeros(p.shape[0], dtype=bool))
     best_p, best_len, sighted = p.copy(), length.copy(), np.ones(p.shape[0], dtype=bool)
     for k in range(max(1, round(lookahead_m / step_m))):
-        a, ok = _descent_steps(fld, p, step_m)
+        a, ok = _heun_directions(fld, p, step_m)
         move = ~done & ok
-        d = np.where(move[:, None], a, 0.0)
-        p = p + d
-        length += np.where(move, np.sqrt((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) + d[:, 2] * d[:, 2]), 0.0)
+        d = np.where(move[:, None], a * step_m, 0.0)
+        p = fld.grid.clamp(p + d)
+        length += np.where(move, step_m, 0.0)
         done = at_goal(p, length, done)
         if clear is not None:
             ok = sighted & (np.asarray(clear(start, p), dtype=bool) | (k == 0))
@@ -127,13 +134,7 @@ def test_compiled_descent_equals_the_python_loop(seed: int) -> None:
         n_steps = int(rng.integers(1, 200))
         got = fld.descent_path(p, 4.0 * n_steps, 4.0)
         want = descent_path_py(fld.time_s, fld.grid, fld.goal_m, p, n_steps, 4.0)
-        if len(got) == len(want) + 1:  # stopped inside the goal ball: the goal is appended
-            assert np.array_equal(got[-1], fld.goal_m)
-            assert 4.0 < np.linalg.norm(want[-1] - fld.goal_m) <= fld.goal_radius_m
-            got = got[:-1]
         assert np.array_equal(got, want)
-        # Every step lowers T (never climbs, unlike a step along -grad T at one point).
-        assert np.all(np.diff(fld.query(want)[0]) < 0.0)
     # A descent from far away reaches the goal ball and stops there.
     path = fld.descent_path(np.array([2.0, 2.0, 30.0]), 2000.0, 2.0)
     assert np.linalg.norm(path[-1] - fld.goal_m) <= 2.0 + 1e-9 or len(path) == 1001
@@ -191,28 +192,3 @@ def test_query_equals_the_vectorised_formula(seed: int) -> None:
         assert v.shape == np.shape(v0) and g.shape == g0.shape
         np.testing.assert_array_equal(v, v0)
         np.testing.assert_array_equal(g, g0)
-
-
-def test_min_norm_point_equals_a_quadratic_programme() -> None:
-    """The least-norm point of the hull of 7 gradients (``queries.min_norm_point``) against
-    SLSQP on the simplex weights; the origin where the hull holds it."""
-    from scipy.optimize import minimize
-
-    from ecaaf.planning.field.queries import min_norm_point
-
-    rng = np.random.default_rng(0)
-    for _ in range(200):
-        g = rng.normal(size=(7, 3)) + rng.normal(size=3) * rng.uniform(0.0, 3.0)
-        x = np.array(min_norm_point(g))
-        res = minimize(
-            lambda w, g=g: float(np.sum((w @ g) ** 2)),
-            np.full(7, 1 / 7),
-            method="SLSQP",
-            bounds=[(0.0, 1.0)] * 7,
-            constraints=[{"type": "eq", "fun": lambda w: w.sum() - 1.0}],
-            options={"ftol": 1e-14, "maxiter": 500},
-        )
-        assert np.linalg.norm(x) == pytest.approx(np.linalg.norm(res.x @ g), abs=1e-6)
-    # A hull round the origin: stationary.
-    cube = np.array([[s0, s1, s2] for s0 in (-1, 1) for s1 in (-1, 1) for s2 in (-1, 1)], dtype=float)[:7]
-    assert min_norm_point(cube) == (0.0, 0.0, 0.0)

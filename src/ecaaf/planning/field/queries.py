@@ -1,11 +1,11 @@
 """Compiled loops of the time-to-go field's queries: descent along ``-grad T`` and the carrots.
 
-Both walk a few dozen points a few dozen steps down ``T``, each a gradient-sampling step
-(:func:`descent_step`): the gradient of the trilinear ``T`` jumps at every cell face, and along
-a valley floor on a face (a corridor one field cell wide, ``T`` a V across it; the goal's
-altitude layer, ``T`` a V across it too) a step along ``-grad T`` at one point crossed the floor
-at every step, advanced a tenth of its length or climbed ``T``; a step against the min-norm
-gradient of the kink's sides follows the floor and never climbs. Vectorised numpy paid its
+Both walk a few dozen points a few dozen steps along ``-grad T``, each step in the mean of the
+unit descent directions at the point and at the point a plain step reaches (a Heun step,
+:func:`descent_step`): the gradient of the trilinear ``T`` jumps at every cell face, and in a
+corridor one field cell wide (``T`` a V across it) a plain step crossed the valley floor at
+every step and advanced a tenth of its length; the two directions' cross components cancel
+there and the walk follows the floor. Vectorised numpy paid its
 per-call overhead at every step (~10 ms per replanning step, 10-15 % of a mission's wall time).
 The kernels evaluate, operation by operation, the same IEEE double expressions as
 :meth:`ecaaf.planning.field.TimeToGoField.query` (trilinear value and gradient, the point
@@ -71,71 +71,6 @@ def _trilinear_at(
     return val, gx, gy, gz
 
 
-#: Halvings of a step that does not lower ``T`` before the walk stops (the last tries step / 16).
-STEP_HALVINGS = 4
-
-
-@numba.njit(cache=True)
-def _dot(g: NDArray[np.float64], a: int, b: int) -> float:
-    return (g[a, 0] * g[b, 0] + g[a, 1] * g[b, 1]) + g[a, 2] * g[b, 2]
-
-
-@numba.njit(cache=True)
-def min_norm_point(g: NDArray[np.float64]) -> tuple[float, float, float]:
-    """The point of least norm in the convex hull of the rows of ``g`` (k, 3), exactly: the
-    least of the least-norm points of every vertex, edge and triangle of the rows that lies
-    in its simplex (the hull's least-norm point lies on one of them, unless the hull holds the
-    origin); (0, 0, 0) where it does (no row's projection on that point reaches its norm)."""
-    k = g.shape[0]
-    best = math.inf
-    b0 = b1 = b2 = 0.0
-    for a in range(k):
-        n = _dot(g, a, a)
-        if n < best:
-            best, b0, b1, b2 = n, g[a, 0], g[a, 1], g[a, 2]
-    for a in range(k):
-        for b in range(a + 1, k):
-            aa, ab, bb = _dot(g, a, a), _dot(g, a, b), _dot(g, b, b)
-            uu = (aa - 2.0 * ab) + bb
-            if uu <= 1e-24:
-                continue
-            t = (aa - ab) / uu
-            if 0.0 < t < 1.0:
-                x0 = g[a, 0] + t * (g[b, 0] - g[a, 0])
-                x1 = g[a, 1] + t * (g[b, 1] - g[a, 1])
-                x2 = g[a, 2] + t * (g[b, 2] - g[a, 2])
-                n = (x0 * x0 + x1 * x1) + x2 * x2
-                if n < best:
-                    best, b0, b1, b2 = n, x0, x1, x2
-    for a in range(k):
-        for b in range(a + 1, k):
-            for c in range(b + 1, k):
-                u0, u1, u2 = g[b, 0] - g[a, 0], g[b, 1] - g[a, 1], g[b, 2] - g[a, 2]
-                v0, v1, v2 = g[c, 0] - g[a, 0], g[c, 1] - g[a, 1], g[c, 2] - g[a, 2]
-                uu = (u0 * u0 + u1 * u1) + u2 * u2
-                uv = (u0 * v0 + u1 * v1) + u2 * v2
-                vv = (v0 * v0 + v1 * v1) + v2 * v2
-                au = (g[a, 0] * u0 + g[a, 1] * u1) + g[a, 2] * u2
-                av = (g[a, 0] * v0 + g[a, 1] * v1) + g[a, 2] * v2
-                det = uu * vv - uv * uv
-                if det <= 1e-12 * (uu * vv + 1e-300):
-                    continue
-                s_ = (-au * vv + av * uv) / det
-                t_ = (-av * uu + au * uv) / det
-                if s_ > 0.0 and t_ > 0.0 and s_ + t_ < 1.0:
-                    x0 = g[a, 0] + s_ * u0 + t_ * v0
-                    x1 = g[a, 1] + s_ * u1 + t_ * v1
-                    x2 = g[a, 2] + s_ * u2 + t_ * v2
-                    n = (x0 * x0 + x1 * x1) + x2 * x2
-                    if n < best:
-                        best, b0, b1, b2 = n, x0, x1, x2
-    # Optimality: every row's projection on the point reaches its norm, else the hull holds 0.
-    for a in range(k):
-        if (g[a, 0] * b0 + g[a, 1] * b1) + g[a, 2] * b2 < best - 1e-9 * (best + _dot(g, a, a)):
-            return 0.0, 0.0, 0.0
-    return b0, b1, b2
-
-
 @numba.njit(cache=True)
 def descent_step(
     T: NDArray[np.float64],
@@ -147,48 +82,28 @@ def descent_step(
     pz: float,
     step_m: float,
 ) -> tuple[float, float, float, bool]:
-    """One descent step of at most ``step_m`` from a point clamped into the grid: the
-    displacement, and whether one is taken (False: the walk has reached a minimum of ``T`` at
-    this step's scale).
-
-    A gradient-sampling step (Burke, Lewis & Overton, SIAM J. Optim. 15(3), 2005): the
-    trilinear ``T`` is smooth inside each cell and kinked at every cell face, so ``-grad T`` at
-    one point bounces across a valley floor that runs along a face. The step goes against the
-    min-norm point of the convex hull of the gradients at the point and at the point +- step/2
-    along each axis (the hull holds the kink's every side: across a floor the sides cancel,
-    along it the fall remains), and only as far as ``T`` falls: ``step_m``, else halved up to
-    :data:`STEP_HALVINGS` times. No step where the min-norm gradient vanishes (a stationary
-    point of the nonsmooth ``T``).
-    """
-    h = 0.5 * step_m
-    g = np.empty((7, 3))
-    for s in range(7):
-        qx, qy, qz = px, py, pz
-        if s > 0:
-            sign = 1.0 if s % 2 == 1 else -1.0
-            axis = (s - 1) // 2
-            if axis == 0:
-                qx = _clamp(px + sign * h, lo[0], hi[0])
-            elif axis == 1:
-                qy = _clamp(py + sign * h, lo[1], hi[1])
-            else:
-                qz = _clamp(pz + sign * h, lo[2], hi[2])
-        _, g[s, 0], g[s, 1], g[s, 2] = trilinear(T, lo, st, qx, qy, qz)
-    x0, x1, x2 = min_norm_point(g)
-    n = math.sqrt((x0 * x0 + x1 * x1) + x2 * x2)
-    if n <= 1e-9:
+    """The unit direction of one descent step from a point clamped into the grid, and whether
+    to take it: the mean of ``-grad T / |grad T|`` at the point and at the point one plain step
+    of ``step_m`` reaches (the plain direction where the gradient vanishes there). No step where
+    the gradient vanishes at the point, or where the two directions cancel (a floor with no
+    fall along it: a minimum of the walk)."""
+    _, gx, gy, gz = trilinear(T, lo, st, px, py, pz)
+    gn = math.sqrt((gx * gx + gy * gy) + gz * gz)
+    if gn <= 1e-9:
         return 0.0, 0.0, 0.0, False
-    ux, uy, uz = -x0 / n, -x1 / n, -x2 / n
-    t0 = trilinear(T, lo, st, px, py, pz)[0]
-    step = step_m
-    for _ in range(STEP_HALVINGS + 1):
-        qx = _clamp(px + ux * step, lo[0], hi[0])
-        qy = _clamp(py + uy * step, lo[1], hi[1])
-        qz = _clamp(pz + uz * step, lo[2], hi[2])
-        if trilinear(T, lo, st, qx, qy, qz)[0] < t0:
-            return qx - px, qy - py, qz - pz, True
-        step *= 0.5
-    return 0.0, 0.0, 0.0, False
+    ax, ay, az = -gx / gn, -gy / gn, -gz / gn
+    qx = _clamp(px + ax * step_m, lo[0], hi[0])
+    qy = _clamp(py + ay * step_m, lo[1], hi[1])
+    qz = _clamp(pz + az * step_m, lo[2], hi[2])
+    _, hx, hy, hz = trilinear(T, lo, st, qx, qy, qz)
+    hn = math.sqrt((hx * hx + hy * hy) + hz * hz)
+    if hn <= 1e-9:
+        return ax, ay, az, True
+    sx, sy, sz = ax - hx / hn, ay - hy / hn, az - hz / hn
+    sn = math.sqrt((sx * sx + sy * sy) + sz * sz)
+    if sn <= 1e-6:
+        return 0.0, 0.0, 0.0, False
+    return sx / sn, sy / sn, sz / sn, True
 
 
 @numba.njit(cache=True, inline="always")
@@ -251,7 +166,9 @@ def descent_path(
         dx, dy, dz, ok = descent_step(T, lo, hi, st, px, py, pz, step_m)
         if not ok:
             break
-        px, py, pz = px + dx, py + dy, pz + dz
+        px = _clamp(px + dx * step_m, lo[0], hi[0])
+        py = _clamp(py + dy * step_m, lo[1], hi[1])
+        pz = _clamp(pz + dz * step_m, lo[2], hi[2])
         out[m, 0], out[m, 1], out[m, 2] = px, py, pz
         m += 1
     return out[:m].copy()
@@ -361,8 +278,10 @@ def carrots(
                 continue
             dx, dy, dz, ok = descent_step(T, lo, hi, st, p[q, 0], p[q, 1], p[q, 2], step_m)
             if ok:
-                p[q, 0], p[q, 1], p[q, 2] = p[q, 0] + dx, p[q, 1] + dy, p[q, 2] + dz
-                length[q] += math.sqrt((dx * dx + dy * dy) + dz * dz)
+                p[q, 0] = _clamp(p[q, 0] + dx * step_m, lo[0], hi[0])
+                p[q, 1] = _clamp(p[q, 1] + dy * step_m, lo[1], hi[1])
+                p[q, 2] = _clamp(p[q, 2] + dz * step_m, lo[2], hi[2])
+                length[q] += step_m
             done[q] = _at_goal(start, p, q, goals, step_m, goal_radius_m, sight, infl, cell_m, length)
         if sight:
             longest = 0.0
@@ -382,6 +301,46 @@ def carrots(
     return p, length, t_start
 
 
+def _descent_step_py(
+    T: NDArray[np.float64],
+    lo: list[float],
+    hi: list[float],
+    st: list[float],
+    top: list[int],
+    p: list[float],
+    step_m: float,
+) -> list[float] | None:
+    """:func:`descent_step` as scalar Python (the unit direction, or None: no step)."""
+
+    def unit_descent(x: list[float]) -> tuple[list[float], float]:
+        u = [(x[k] - lo[k]) / st[k] for k in range(3)]
+        i = [min(max(math.floor(u[k]), 0), top[k]) for k in range(3)]
+        fx, fy, fz = (u[k] - i[k] for k in range(3))
+        c = T[i[0] : i[0] + 2, i[1] : i[1] + 2, i[2] : i[2] + 2]
+        zz = c[:, :, 0] + fz * (c[:, :, 1] - c[:, :, 0])  # (2, 2)
+        yy = zz[:, 0] + fy * (zz[:, 1] - zz[:, 0])  # (2,)
+        d = c[:, :, 1] - c[:, :, 0]
+        g = (
+            float(yy[1] - yy[0]) / st[0],
+            float((1 - fx) * (zz[0, 1] - zz[0, 0]) + fx * (zz[1, 1] - zz[1, 0])) / st[1],
+            float((1 - fx) * ((1 - fy) * d[0, 0] + fy * d[0, 1]) + fx * ((1 - fy) * d[1, 0] + fy * d[1, 1]))
+            / st[2],
+        )
+        n = math.sqrt((g[0] * g[0] + g[1] * g[1]) + g[2] * g[2])  # products: pow may differ by an ulp
+        return [-v / n if n > 1e-9 else 0.0 for v in g], n
+
+    a, gn = unit_descent(p)
+    if gn <= 1e-9:
+        return None
+    q = [min(max(p[k] + a[k] * step_m, lo[k]), hi[k]) for k in range(3)]
+    b, hn = unit_descent(q)
+    if hn <= 1e-9:
+        return a
+    s = [a[k] + b[k] for k in range(3)]
+    sn = math.sqrt((s[0] * s[0] + s[1] * s[1]) + s[2] * s[2])
+    return None if sn <= 1e-6 else [v / sn for v in s]
+
+
 def descent_path_py(
     T: NDArray[np.float64],
     grid: Any,
@@ -397,16 +356,16 @@ def descent_path_py(
     lo = [float(a[0]) for a in ax]
     hi = [float(a[-1]) for a in ax]
     st = [float(a[1] - a[0]) for a in ax]
-    lo_a, hi_a, st_a = (np.array(v, dtype=np.float64) for v in (lo, hi, st))
+    top = [a.size - 2 for a in ax]
     gx_, gy_, gz_ = (float(v) for v in goal_m)
     p = [min(max(float(v), lo[k]), hi[k]) for k, v in enumerate(np.asarray(xyz_m, dtype=float).reshape(3))]
     out = [tuple(p)]
     for _ in range(n_steps):
         if math.dist(p, (gx_, gy_, gz_)) <= step_m:
             break
-        dx, dy, dz, ok = descent_step.py_func(T, lo_a, hi_a, st_a, p[0], p[1], p[2], step_m)
-        if not ok:
+        d = _descent_step_py(T, lo, hi, st, top, p, step_m)
+        if d is None:
             break
-        p = [p[0] + dx, p[1] + dy, p[2] + dz]
+        p = [min(max(p[k] + d[k] * step_m, lo[k]), hi[k]) for k in range(3)]
         out.append(tuple(p))
     return np.asarray(out, dtype=float)

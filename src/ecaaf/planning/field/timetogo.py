@@ -123,9 +123,7 @@ class TimeToGoField:
         )
 
     def descent_path(self, xyz_m: FloatArray, length_m: float, step_m: float) -> FloatArray:
-        """Points (k, 3) down ``T`` from a point, at most ``step_m`` apart, up to ``length_m`` of
-        steps (:func:`ecaaf.planning.field.queries.descent_step`), and the goal when the walk stops
-        inside the goal ball.
+        """Points (k, 3) along ``-grad T`` from a point, ``step_m`` apart, up to ``length_m``.
 
         Compiled (:func:`ecaaf.planning.field.queries.descent_path`, same bits as
         :func:`~ecaaf.planning.field.queries.descent_path_py`); the Python loop decides when the distance to the goal is
@@ -140,13 +138,7 @@ class TimeToGoField:
         )
         d = np.linalg.norm(out - self.goal_m, axis=1)
         if bool(np.any(np.abs(d - step_m) <= 1e-9 * max(step_m, 1.0))):
-            out = queries.descent_path_py(self.time_s, self.grid, self.goal_m, p0, n_steps, step_m)
-        end = float(np.linalg.norm(out[-1] - self.goal_m))
-        if step_m < end <= self.goal_radius_m:
-            # Inside the goal ball T is the exact cone to the goal, but its trilinear interpolant
-            # has its minimum on the altitude layer nearest the goal (linear in z between
-            # layers 10 m apart), where the walk stops: the rest of the way is straight.
-            out = np.vstack([out, self.goal_m[None]])
+            return queries.descent_path_py(self.time_s, self.grid, self.goal_m, p0, n_steps, step_m)
         return out
 
     def cell_index(self, xyz_m: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
