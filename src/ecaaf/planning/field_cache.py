@@ -272,8 +272,10 @@ class FieldCache:
         reopen in the field once the UAV turns away (the UAV then shuttled between two such
         streets, each open in the field only from afar).
 
-        Cells presumed unobservable (:meth:`presume_unobservable`) and still unobserved count
-        as walls the UAV cannot overfly.
+        The destination's street (:meth:`goal_street_cells`) keeps its proven bounds: a column
+        there merely crossed above is no roof. Cells presumed unobservable
+        (:meth:`presume_unobservable`) and still unobserved count as walls the UAV cannot
+        overfly.
         """
         cautious = getattr(belief, "cautious_heights_m", None)
         presumed = self._presumed
