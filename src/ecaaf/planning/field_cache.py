@@ -166,8 +166,8 @@ class FieldCache:
         self._age = 0  # steps the field has been reused
         self._obstacles: _Obstacles | None = None
         self._cautious_seen: NDArray[np.bool_] | None = None  # cells ever within cautious_radius_m
-        self._goal_street: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None  # goal_street_cells
-        self._goal_street_key: tuple[float, tuple[int, ...], float, float] | None = None
+        #: goal_street_cells' last (cell size, raster shape, goal xy) and its cells.
+        self._goal_street: tuple[tuple[float, ...], tuple[NDArray[np.intp], NDArray[np.intp]]] | None = None
         self._presumed: NDArray[np.bool_] | None = None  # unobservable cells taken as matter
         self._held_since_s: float | None = None  # hovering, held back by unknown space, since
 
@@ -315,16 +315,13 @@ class FieldCache:
 
         Endpoints are drawn or checked with :func:`ecaaf.experiments.endpoints.valid_cells`
         (clearance = the safety margin), whose test is exactly that every building cell's centre
-        is at least that far from the endpoint cell's centre. This is the operator's knowledge
-        of the destination, not of the city: the cautious raster's "a column crossed above
-        counts up to ``upper - margin``" would otherwise make the street round a destination
-        seen only over a wall (its lower part below the camera's sight line) a roof 3-4 m below
-        the destination's altitude, which the MPC's margin then keeps the UAV above, out of the
-        arrival tolerance, for good (the camera cannot see that street from above it).
+        is at least that far from the endpoint cell's centre: the operator's knowledge of the
+        destination, not of the city. A street round the destination seen only from above (its
+        lower part below the camera's sight line) is then no roof that keeps the UAV out of the
+        arrival tolerance.
         """
-        cached = self._goal_street
-        key = (cell_m, shape[:2], float(self.goal_m[0]), float(self.goal_m[1]))
-        if cached is None or self._goal_street_key != key:
+        key = (cell_m, *shape[:2], float(self.goal_m[0]), float(self.goal_m[1]))
+        if self._goal_street is None or self._goal_street[0] != key:
             ci = np.floor(np.asarray(self.goal_m[:2], dtype=float) / cell_m)
             r = self.planning.safety_margin_m / cell_m + math.sqrt(2.0)
             k = math.ceil(r)
@@ -332,9 +329,8 @@ class FieldCache:
             near = di**2 + dj**2 < r**2
             i, j = di[near] + int(ci[0]), dj[near] + int(ci[1])
             inside = (i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])
-            cached = (i[inside].astype(np.intp), j[inside].astype(np.intp))
-            self._goal_street, self._goal_street_key = cached, key
-        return cached
+            self._goal_street = key, (i[inside].astype(np.intp), j[inside].astype(np.intp))
+        return self._goal_street[1]
 
     def presume_unobservable(
         self,
